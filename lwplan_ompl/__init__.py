@@ -1,0 +1,62 @@
+"""lwplan-ompl: learned guidance maps as a hybrid OMPL sampler.
+
+Swap the sampler of an existing OMPL ``SimpleSetup`` in one call::
+
+    import lwplan_ompl
+    grid = lwplan_ompl.load_map("map.png")
+    guidance = lwplan_ompl.GuidanceMap.from_file("guide.png", grid)
+    stats = lwplan_ompl.use_guidance(simple_setup, guidance, bias_factor=0.9, seed=0)
+    simple_setup.solve(1.0)
+    stats.samples, stats.guided_samples
+
+OMPL is imported through :mod:`lwplan_ompl._ompl` only (it pins ompl 1.7.0 and fixes the
+1.7.0 wheel's crash at interpreter exit); ``lwplan_ompl.ob``, ``og``, ``ou``, ``ot`` re-export it.
+"""
+
+from __future__ import annotations
+
+from ._ompl import ob, og, ot, ou
+from .errors import LwplanError
+from .grid import OccupancyGrid
+from .guidance import GuidanceMap, InferenceInfo
+from .maps import load_map
+from .plan import PlanResult, plan
+from .planners import PLANNERS, make_planner, planner_label
+from .problem import make_setup, make_space, make_state, path_xy, validate_task
+from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
+from .seeding import seed_everything
+from .segments import SegmentChecker
+from .validity import GridValidityChecker, SegmentMotionValidator, install_validity
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "PLANNERS",
+    "GridValidityChecker",
+    "GuidanceMap",
+    "GuidedValidStateSampler",
+    "HybridStateSampler",
+    "InferenceInfo",
+    "LwplanError",
+    "OccupancyGrid",
+    "PlanResult",
+    "SamplerStats",
+    "SegmentChecker",
+    "SegmentMotionValidator",
+    "install_validity",
+    "load_map",
+    "make_planner",
+    "make_setup",
+    "make_space",
+    "make_state",
+    "ob",
+    "og",
+    "ot",
+    "ou",
+    "path_xy",
+    "plan",
+    "planner_label",
+    "seed_everything",
+    "use_guidance",
+    "validate_task",
+]

@@ -1,0 +1,148 @@
+"""``lwplan``: the plugin's command line.
+
+``lwplan plan MAP --start X Y --goal X Y`` plans one query and prints a summary (or one JSON
+object with ``--json``); ``--out plan.png`` draws it. Exit codes: 0 solved, 1 no exact solution
+within the time limit, 2 bad input (one line on stderr, nothing written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .errors import LwplanError
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
+    sub = p.add_subparsers(dest="command", required=True)
+    q = sub.add_parser(
+        "plan",
+        help="plan one query on a map",
+        description="Plan from --start to --goal on MAP with an OMPL planner, guided by a "
+        "guidance map (the shipped default model unless --guidance or --no-guidance).",
+    )
+    q.add_argument("map", help="map file: PNG/JPG/PGM image (white free, black obstacle), ROS "
+                   "map_server .yaml, Moving AI .map, or .npy (non-zero = free)")
+    q.add_argument("--start", nargs=2, type=float, required=True, metavar=("X", "Y"),
+                   help="start position in world units (metres; cells for images, x = column, "
+                   "y = row)")
+    q.add_argument("--goal", nargs=2, type=float, required=True, metavar=("X", "Y"),
+                   help="goal position in world units")
+    q.add_argument("--planner", default="RRTstar",
+                   help="RRT, RRTstar, InformedRRTstar or PRM (default RRTstar)")
+    g = q.add_mutually_exclusive_group()
+    g.add_argument("--guidance", metavar="FILE",
+                   help="guidance map: .npy of the map's shape, or an image (paper format: "
+                   "green = guidance; grayscale: value/255)")
+    g.add_argument("--no-guidance", action="store_true",
+                   help="plan unguided (uniform sampling, counted by the same Python sampler)")
+    q.add_argument("--bias", type=float, default=0.9,
+                   help="BiasFactor: probability of drawing from the guidance map, in [0, 1] "
+                   "(default 0.9)")
+    q.add_argument("--time", type=_positive_float, default=1.0,
+                   help="planning time limit in seconds (> 0, default 1.0); RRT stops at its "
+                   "first solution")
+    q.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    q.add_argument("--space", default="realvector",
+                   help="state space: realvector, se2, dubins or reedsshepp (default realvector)")
+    q.add_argument("--range", type=float, default=2.0, dest="range_cells",
+                   help="tree planners' step size in cells (default 2, the paper's)")
+    q.add_argument("--resolution", type=float, default=None,
+                   help="metres per cell for maps that carry none (images, .map, .npy; "
+                   "default 1)")
+    q.add_argument("--robot-radius", type=float, default=0.0,
+                   help="inflate obstacles by this radius in metres (default 0)")
+    q.add_argument("--out", metavar="PNG",
+                   help="write a picture: map, guidance, samples, tree and path")
+    q.add_argument("--json", action="store_true",
+                   help="print one JSON object (solved, path_length, path, samples, "
+                   "guided_samples, planning_time_s, ...)")
+    return p
+
+
+def _load_guidance(args, grid):
+    from .guidance import GuidanceMap
+
+    if args.no_guidance:
+        return None
+    if args.guidance:
+        return GuidanceMap.from_file(args.guidance, grid)
+    from . import model
+
+    return model.default_guidance(grid, tuple(args.start), tuple(args.goal))
+
+
+def _cmd_plan(args) -> int:
+    from .maps import load_map
+    from .plan import plan
+    from .render import render_plan, write_image_atomic
+
+    if not math.isfinite(args.time) or args.time <= 0:
+        raise LwplanError(f"--time must be a positive number of seconds, got {args.time}")
+    out = Path(args.out) if args.out else None
+    if out is not None and not out.parent.exists():
+        raise LwplanError(f"cannot write {out}: folder {out.parent} does not exist")
+    grid = load_map(args.map, resolution=args.resolution, robot_radius=args.robot_radius)
+    from .planners import canonical_planner_name
+    from .problem import validate_task
+    from .sampler import check_bias_factor
+
+    canonical_planner_name(args.planner)
+    check_bias_factor(args.bias)
+    validate_task(grid, tuple(args.start), tuple(args.goal))
+    guidance = _load_guidance(args, grid)
+    res = plan(grid, tuple(args.start), tuple(args.goal), planner=args.planner, guidance=guidance,
+               bias_factor=args.bias, time_limit=args.time, seed=args.seed, space=args.space,
+               range_cells=args.range_cells, record=out is not None)
+    if out is not None:
+        share = f"{100 * res.guided_samples / res.samples:.0f}% guided" if res.samples else ""
+        length = f"{res.path_length:.1f}" if res.solved else "no path"
+        title = f"{res.planner}  length {length}  samples {res.samples} {share}"
+        img = render_plan(grid, tuple(args.start), tuple(args.goal), res.path, guidance,
+                          res.tree, res.sample_points, res.sample_guided, title)
+        write_image_atomic(out, img)
+    if args.json:
+        d = res.to_json()
+        d["map"] = str(args.map)
+        d["guidance"] = guidance.info.source if guidance is not None else None
+        print(json.dumps(d))
+    else:
+        status = "solved" if res.solved else ("approximate only" if res.approximate else "not solved")
+        print(f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
+              f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
+              f"guidance inference {res.inference_time_s * 1000:.1f} ms")
+        if out is not None:
+            print(f"picture: {out}")
+    return 0 if res.solved else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``lwplan``; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "plan":
+            return _cmd_plan(args)
+    except LwplanError as exc:
+        print(f"lwplan: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lwplan: interrupted", file=sys.stderr)
+        return 130
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

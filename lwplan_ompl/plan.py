@@ -1,0 +1,178 @@
+"""One planning query end to end: ``plan(grid, start, goal, ...) -> PlanResult``.
+
+This is what ``lwplan plan`` runs; library users with their own ``SimpleSetup`` only need
+:func:`lwplan_ompl.use_guidance`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ._ompl import ob, ou
+from .errors import LwplanError
+from .grid import OccupancyGrid
+from .guidance import GuidanceMap
+from .planners import canonical_planner_name, make_planner
+from .problem import make_setup, path_xy, validate_task
+from .sampler import check_bias_factor, use_guidance
+from .seeding import seed_everything
+
+
+@dataclass
+class PlanResult:
+    """The outcome of one query.
+
+    Attributes:
+        planner: the planner's name, e.g. "Guided-RRTstar".
+        solved: an exact solution was found.
+        approximate: only an approximate solution (closest state to the goal) was found.
+        path: (N, 2) world (x, y) waypoints in metres (empty if nothing was found).
+        path_length: metres (NaN if no path).
+        samples: states the sampler drew (from the planner's iteration count for unguided
+            Informed RRT*, which keeps OMPL's own informed sampler).
+        guided_samples: of those, drawn from the guidance map.
+        planning_time_s: wall-clock seconds in ``solve``.
+        inference_time_s: seconds spent making the guidance map (0 if none or from a file).
+        bias_factor: probability of a guided draw (0 when unguided).
+        seed: the run's seed.
+        tree: (E, 2, 2) edges of the planner's graph in world coordinates (for pictures).
+        sample_points: (S, 2) served samples and ``sample_guided`` (S,) flags (when recorded).
+    """
+
+    planner: str
+    solved: bool
+    approximate: bool
+    path: np.ndarray
+    path_length: float
+    samples: int
+    guided_samples: int
+    planning_time_s: float
+    inference_time_s: float
+    bias_factor: float
+    seed: int
+    tree: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)), repr=False)
+    sample_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    sample_guided: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool), repr=False)
+
+    def to_json(self) -> dict:
+        """A JSON-ready dict (path as a list of [x, y]; tree and samples left out)."""
+        d = asdict(self)
+        for k in ("tree", "sample_points", "sample_guided"):
+            d.pop(k)
+        d["path"] = [[float(x), float(y)] for x, y in self.path]
+        d["path_length"] = None if math.isnan(self.path_length) else float(self.path_length)
+        return d
+
+
+def planner_graph_edges(planner, si) -> np.ndarray:
+    """(E, 2, 2) world-coordinate edges of a planner's graph (tree or roadmap)."""
+    pd = ob.PlannerData(si)
+    planner.getPlannerData(pd)
+    n = pd.numVertices()
+    xy = np.empty((n, 2))
+    for i in range(n):
+        s = pd.getVertex(i).getState()
+        try:
+            xy[i] = (s.getX(), s.getY())
+        except AttributeError:
+            xy[i] = (s[0], s[1])
+    edges = []
+    out = ou.vectorUint()
+    for i in range(n):
+        pd.getEdges(i, out)
+        edges.extend((i, j) for j in out)
+    if not edges:
+        return np.zeros((0, 2, 2))
+    e = np.array(edges)
+    return np.stack([xy[e[:, 0]], xy[e[:, 1]]], axis=1)
+
+
+def plan(
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    planner: str = "RRTstar",
+    guidance: GuidanceMap | None = None,
+    bias_factor: float = 0.9,
+    time_limit: float = 1.0,
+    seed: int = 0,
+    space: str = "realvector",
+    range_cells: float = 2.0,
+    record: bool = False,
+) -> PlanResult:
+    """Plan from ``start`` to ``goal`` (world metres) on ``grid``.
+
+    Args:
+        grid: the map.
+        start, goal: world (x, y) in metres.
+        planner: "RRT", "RRTstar", "InformedRRTstar" or "PRM".
+        guidance: a guidance map, or None to plan unguided (the hybrid sampler then runs with
+            bias 0 so samples are still counted; unguided Informed RRT* keeps OMPL's direct
+            informed sampler).
+        bias_factor: probability of a guided draw, in [0, 1] (ignored without guidance).
+        time_limit: seconds (> 0). RRT stops at its first solution; the others use all of it.
+        seed: seeds OMPL's RNG and the samplers.
+        space: "realvector", "se2", "dubins" or "reedsshepp".
+        range_cells: tree step size in cells (paper: 2).
+        record: keep the tree and every sample for pictures.
+
+    Raises:
+        LwplanError: bad start/goal, bias, time limit or planner name.
+    """
+    canon = canonical_planner_name(planner)
+    bias = check_bias_factor(bias_factor)
+    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+        raise LwplanError(f"time limit must be a positive number of seconds, got {time_limit}")
+    validate_task(grid, start, goal)
+    if guidance is not None and guidance.grid.shape != grid.shape:
+        raise LwplanError(
+            f"guidance map shape {guidance.grid.height}x{guidance.grid.width} does not match "
+            f"the map's {grid.height}x{grid.width} cells"
+        )
+    seed_everything(seed)
+    ss = make_setup(grid, start, goal, space=space, check=False)
+    si = ss.getSpaceInformation()
+    guided = guidance is not None
+    stats = None
+    if guided:
+        stats = use_guidance(ss, guidance, bias, seed=seed, record=record)
+    elif canon != "InformedRRTstar":
+        stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
+    p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)
+    ss.setPlanner(p)
+    t0 = time.perf_counter()
+    status = ss.solve(float(time_limit))
+    elapsed = time.perf_counter() - t0
+    exact = bool(ss.haveExactSolutionPath())
+    have = bool(ss.haveSolutionPath()) and bool(status)
+    if have:
+        sol = ss.getSolutionPath()
+        path, length = path_xy(sol), float(sol.length())
+    else:
+        path, length = np.zeros((0, 2)), math.nan
+    if stats is not None:
+        samples, guided_n = stats.samples, stats.guided_samples
+    else:
+        samples, guided_n = int(p.numIterations()), 0
+    res = PlanResult(
+        planner=p.getName(),
+        solved=exact,
+        approximate=have and not exact,
+        path=path,
+        path_length=length,
+        samples=int(samples),
+        guided_samples=int(guided_n),
+        planning_time_s=elapsed,
+        inference_time_s=guidance.info.inference_time_s if guided else 0.0,
+        bias_factor=bias if guided else 0.0,
+        seed=seed,
+    )
+    if record:
+        res.tree = planner_graph_edges(p, si)
+        if stats is not None:
+            res.sample_points, res.sample_guided = stats.points()
+    return res

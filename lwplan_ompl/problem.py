@@ -1,0 +1,130 @@
+"""Building an OMPL problem on a grid: state space, validity checking, start and goal.
+
+Everything here is what a user with an existing ``SimpleSetup`` already has; the project's own
+CLIs, benchmarks and dataset generator build theirs with :func:`make_setup`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._ompl import ob, og
+from .errors import LwplanError
+from .grid import OccupancyGrid
+from .validity import install_validity
+
+SPACES = ("realvector", "se2", "dubins", "reedsshepp")
+
+
+def validate_task(grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]) -> None:
+    """Check that start and goal (world metres) are inside the map, in free cells, and in one
+    8-connected free component.
+
+    Raises:
+        LwplanError: naming which point is wrong and why.
+    """
+    for label, p in (("start", start), ("goal", goal)):
+        x, y = float(p[0]), float(p[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise LwplanError(f"{label} ({p[0]}, {p[1]}) is not a finite point")
+        if not grid.contains(x, y):
+            x0, x1, y0, y1 = grid.bounds
+            raise LwplanError(
+                f"{label} ({x:g}, {y:g}) is outside the map (x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
+            )
+        if not grid.is_free(x, y):
+            raise LwplanError(f"{label} ({x:g}, {y:g}) is inside an obstacle")
+    if not grid.same_component(start, goal):
+        raise LwplanError(
+            f"start ({start[0]:g}, {start[1]:g}) and goal ({goal[0]:g}, {goal[1]:g}) are in "
+            "different free components: no path exists"
+        )
+
+
+def make_space(grid: OccupancyGrid, space: str = "realvector", turning_radius: float = 2.0):
+    """A state space whose (x, y) bounds are the grid's extent.
+
+    Args:
+        grid: the map.
+        space: "realvector" (R^2), "se2", "dubins" or "reedsshepp".
+        turning_radius: metres, for Dubins and Reeds-Shepp.
+    """
+    if space == "realvector":
+        sp = ob.RealVectorStateSpace(2)
+    elif space == "se2":
+        sp = ob.SE2StateSpace()
+    elif space == "dubins":
+        sp = ob.DubinsStateSpace(turning_radius)
+    elif space == "reedsshepp":
+        sp = ob.ReedsSheppStateSpace(turning_radius)
+    else:
+        raise LwplanError(f"unknown state space {space!r}; choose one of {', '.join(SPACES)}")
+    x0, x1, y0, y1 = grid.bounds
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, x0)
+    b.setHigh(0, x1)
+    b.setLow(1, y0)
+    b.setHigh(1, y1)
+    sp.setBounds(b)
+    return sp
+
+
+def make_state(space, x: float, y: float, yaw: float = 0.0):
+    """An ``ob.State`` of ``space`` at world (x, y) (and yaw, radians, for SE2-like spaces)."""
+    s = ob.State(space)
+    if isinstance(space, ob.SE2StateSpace):
+        s().setX(float(x))
+        s().setY(float(y))
+        s().setYaw(float(yaw))
+    else:
+        s()[0] = float(x)
+        s()[1] = float(y)
+    return s
+
+
+def make_setup(
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    space: str = "realvector",
+    motion: str = "segment",
+    turning_radius: float = 2.0,
+    start_yaw: float = 0.0,
+    goal_yaw: float = 0.0,
+    check: bool = True,
+):
+    """A ready ``og.SimpleSetup``: space over the grid, validity checker, motion validator,
+    path-length objective, start and goal.
+
+    Args:
+        grid: the map.
+        start, goal: world (x, y) in metres.
+        space: see :func:`make_space`.
+        motion: "segment" (exact, one Python call per motion) or "discrete" (OMPL's default
+            per-state checks through the same checker).
+        turning_radius: metres, for Dubins and Reeds-Shepp.
+        start_yaw, goal_yaw: radians, for SE2-like spaces.
+        check: validate start and goal first (:func:`validate_task`).
+    """
+    if check:
+        validate_task(grid, start, goal)
+    sp = make_space(grid, space, turning_radius)
+    ss = og.SimpleSetup(sp)
+    si = ss.getSpaceInformation()
+    install_validity(si, grid, motion)
+    ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    ss.setStartAndGoalStates(make_state(sp, *start, start_yaw), make_state(sp, *goal, goal_yaw))
+    return ss
+
+
+def path_xy(path) -> np.ndarray:
+    """An ``og.PathGeometric`` -> (N, 2) float array of world (x, y)."""
+    pts = []
+    for s in path.getStates():
+        try:
+            pts.append((s.getX(), s.getY()))
+        except AttributeError:
+            pts.append((s[0], s[1]))
+    return np.array(pts, dtype=float).reshape(-1, 2)

@@ -1,0 +1,129 @@
+"""OMPL validity checking on an occupancy grid: a state validity checker with clearance and a
+motion validator that checks a whole straight segment in one Python call.
+
+Without :class:`SegmentMotionValidator`, OMPL's ``DiscreteMotionValidator`` calls the Python
+checker once per interpolated state (every ``longest_valid_segment_fraction`` of the space's
+extent), which costs about a microsecond per call and still can step over a thin wall. The
+segment validator walks the exact cells the segment crosses (:mod:`lwplan_ompl.segments`).
+
+Straight segments are the motions of ``RealVectorStateSpace`` and ``SE2StateSpace`` (whose
+interpolation is linear in x, y). Dubins and Reeds-Shepp motions are curves: for them
+:func:`install_validity` keeps OMPL's discrete validator, driven by the same grid checker, at a
+resolution of a quarter cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from ._ompl import ob
+from .grid import OccupancyGrid
+from .segments import SegmentChecker
+
+
+def position_getter(space: ob.StateSpace) -> Callable[[object], tuple[float, float]]:
+    """A function state -> world (x, y) for RealVector(>=2), SE2, Dubins and Reeds-Shepp
+    spaces."""
+    if isinstance(space, ob.SE2StateSpace):
+        return lambda s: (s.getX(), s.getY())
+    if isinstance(space, ob.RealVectorStateSpace):
+        if space.getDimension() < 2:
+            raise ValueError("a RealVectorStateSpace needs at least 2 dimensions (x, y)")
+        return lambda s: (s[0], s[1])
+    raise TypeError(
+        f"unsupported state space {type(space).__name__}: use RealVectorStateSpace(2), "
+        "SE2StateSpace, DubinsStateSpace or ReedsSheppStateSpace"
+    )
+
+
+def is_straight_line_space(space: ob.StateSpace) -> bool:
+    """True where OMPL interpolates positions along straight segments."""
+    if isinstance(space, (ob.DubinsStateSpace, ob.ReedsSheppStateSpace)):
+        return False
+    return isinstance(space, (ob.SE2StateSpace, ob.RealVectorStateSpace))
+
+
+class GridValidityChecker(ob.StateValidityChecker):
+    """A state is valid when its (x, y) lies in a free cell of the grid.
+
+    ``clearance(state)`` returns the distance in metres from the state's cell centre to the
+    nearest obstacle cell centre (from the grid's distance transform).
+    """
+
+    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+        super().__init__(si)
+        self.grid = grid
+        self.checker = SegmentChecker(grid)
+        self._pos = position_getter(si.getStateSpace())
+        self._point_free = self.checker.point_free
+        self._clear = grid.clearance_map
+
+    def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
+        x, y = self._pos(state)
+        return self._point_free(x, y)
+
+    def clearance(self, state) -> float:
+        x, y = self._pos(state)
+        if not self._point_free(x, y):
+            return 0.0
+        row, col = self.grid.world_to_cell(x, y)
+        return float(self._clear[row, col])
+
+
+class SegmentMotionValidator(ob.MotionValidator):
+    """Checks the straight motion s1 -> s2 against every grid cell it crosses, in one call.
+
+    Counts ``checks`` (calls) and ``invalid`` (rejected motions) for diagnostics.
+    """
+
+    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+        super().__init__(si)
+        self._si = si
+        self._checker = SegmentChecker(grid)
+        self._pos = position_getter(si.getStateSpace())
+        self.checks = 0
+        self.invalid = 0
+
+    def checkMotion(self, s1, s2, last_valid=None) -> bool:  # noqa: N802 (OMPL's name)
+        self.checks += 1
+        x0, y0 = self._pos(s1)
+        x1, y1 = self._pos(s2)
+        hit = self._checker.first_hit(x0, y0, x1, y1)
+        if hit is None:
+            return True
+        self.invalid += 1
+        if last_valid is not None:
+            t = max(0.0, hit - 1e-6)
+            self._si.getStateSpace().interpolate(s1, s2, t, last_valid[0])
+            last_valid[1] = t
+        return False
+
+
+def install_validity(
+    si: ob.SpaceInformation, grid: OccupancyGrid, motion: str = "segment"
+) -> GridValidityChecker:
+    """Install the grid checker and a motion validator on ``si``.
+
+    Args:
+        si: the SpaceInformation of a 2-D position space (see :func:`position_getter`).
+        grid: the map.
+        motion: "segment" (exact, one call per motion; falls back to "discrete" on curved
+            Dubins/Reeds-Shepp motions) or "discrete" (OMPL's per-state checks, a quarter cell
+            apart).
+
+    Returns:
+        The installed validity checker.
+    """
+    if motion not in ("segment", "discrete"):
+        raise ValueError(f"motion must be 'segment' or 'discrete', got {motion!r}")
+    checker = GridValidityChecker(si, grid)
+    si.setStateValidityChecker(checker)
+    space = si.getStateSpace()
+    extent = space.getMaximumExtent()
+    if extent > 0:
+        si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
+    if motion == "segment" and is_straight_line_space(space):
+        si.setMotionValidator(SegmentMotionValidator(si, grid))
+    else:
+        si.setMotionValidator(ob.DiscreteMotionValidator(si))
+    return checker

@@ -1,0 +1,40 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = REPO.parent / "shared" / "data"
+DEMO_MAPS = REPO / "lwplan_ompl" / "data" / "maps"
+
+
+@pytest.fixture
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip("../shared/data is not present")
+    return SHARED_DATA
+
+
+@pytest.fixture
+def wall_grid():
+    """60x60 map with a vertical wall (gap at the bottom) between start (5, 30) and goal (55, 30)."""
+    from lwplan_ompl import OccupancyGrid
+
+    free = np.ones((60, 60), dtype=bool)
+    free[0:50, 28:32] = False
+    return OccupancyGrid(free, name="wall")
+
+
+def dense_segment_hits(free: np.ndarray, p: np.ndarray, q: np.ndarray, step: float = 0.002) -> bool:
+    """Independent reference: sample the segment (cell coordinates) every ``step`` cells."""
+    n = max(2, int(np.ceil(np.hypot(*(q - p)) / step)) + 1)
+    t = np.linspace(0.0, 1.0, n)
+    pts = p[None, :] + t[:, None] * (q - p)[None, :]
+    cols = np.floor(pts[:, 0]).astype(int)
+    rows = np.floor(pts[:, 1]).astype(int)
+    h, w = free.shape
+    if (cols < 0).any() or (rows < 0).any() or (cols >= w).any() or (rows >= h).any():
+        return True
+    return bool((~free[rows, cols]).any())

@@ -27,5 +27,10 @@ def seed_everything(seed: int) -> np.random.Generator:
         raise ValueError(f"seed must be >= 0, got {seed}")
     random.seed(seed)
     np.random.seed(seed % 2**32)
-    ou.RNG.setSeed(int(seed % (2**31 - 1)) or 1_000_003)
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)  # re-seeding logs a (harmless) error once RNGs exist
+    try:
+        ou.RNG.setSeed(int(seed % (2**31 - 1)) or 1_000_003)
+    finally:
+        ou.setLogLevel(level)
     return np.random.default_rng(seed)

@@ -94,8 +94,9 @@ class SegmentMotionValidator(ob.MotionValidator):
         self.invalid += 1
         if last_valid is not None:
             t = max(0.0, hit - 1e-6)
-            self._si.getStateSpace().interpolate(s1, s2, t, last_valid[0])
-            last_valid[1] = t
+            if last_valid.first is not None:
+                self._si.getStateSpace().interpolate(s1, s2, t, last_valid.first)
+            last_valid.second = t
         return False
 
 

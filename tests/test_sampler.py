@@ -1,0 +1,140 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import lwplan_ompl as L
+
+
+def _band_guidance(grid: L.OccupancyGrid) -> L.GuidanceMap:
+    """Guidance on a horizontal band of rows 40..49 (through the wall's gap at the bottom)."""
+    prob = np.zeros(grid.shape, np.float32)
+    prob[50:58, :] = 1.0
+    prob[:, 2:8] = 1.0
+    prob[:, 52:58] = 1.0
+    return L.GuidanceMap(prob, grid)
+
+
+@pytest.mark.parametrize("planner", ["RRT", "RRTstar", "InformedRRTstar", "PRM"])
+def test_every_planner_really_calls_the_guided_sampler(wall_grid, planner):
+    L.seed_everything(0)
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=0.9, seed=0)
+    p = L.make_planner(planner, ss.getSpaceInformation(), guided=True)
+    ss.setPlanner(p)
+    ss.solve(0.3)
+    assert p.getName() == f"Guided-{planner}"
+    assert stats.samples > 50
+    assert stats.guided_samples > 0.7 * stats.samples
+
+
+def test_unguided_informed_rrtstar_keeps_ompls_direct_sampler(wall_grid):
+    L.seed_everything(0)
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=0.9, seed=0)
+    p = L.make_planner("InformedRRTstar", ss.getSpaceInformation(), guided=False)
+    ss.setPlanner(p)
+    ss.solve(0.3)
+    assert ss.haveExactSolutionPath()
+    # before the first solution Informed RRT* samples uniformly with the *default* sampler
+    assert stats.samples == 0
+
+
+@pytest.mark.parametrize("bias", [0.1, 0.5, 0.9])
+def test_guided_share_matches_bias_factor(wall_grid, bias):
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=bias, seed=3)
+    space = ss.getStateSpace()
+    sampler = space.allocStateSampler()
+    st = L.ob.State(space)
+    n = 20000
+    for _ in range(n):
+        sampler.sampleUniform(st())
+    assert stats.samples == n
+    sigma = math.sqrt(n * bias * (1 - bias))
+    assert abs(stats.guided_samples - n * bias) < 5 * sigma
+
+
+def _draw(ss, n, record=True):
+    space = ss.getStateSpace()
+    sampler = space.allocStateSampler()
+    st = L.ob.State(space)
+    out = []
+    for _ in range(n):
+        sampler.sampleUniform(st())
+        s = st()
+        try:
+            out.append((s.getX(), s.getY(), s.getYaw()))
+        except AttributeError:
+            out.append((s[0], s[1], 0.0))
+    return np.array(out)
+
+
+def test_bias_zero_is_uniform_and_bias_one_stays_in_the_guidance(wall_grid):
+    gm = _band_guidance(wall_grid)
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, gm, bias_factor=0.0, seed=1)
+    pts = _draw(ss, 20000)
+    assert stats.guided_samples == 0
+    hist, _, _ = np.histogram2d(pts[:, 0], pts[:, 1], bins=4, range=[[0, 60], [0, 60]])
+    assert hist.min() > 0.9 * 20000 / 16 and hist.max() < 1.1 * 20000 / 16
+    ss1 = L.make_setup(wall_grid, (5, 30), (55, 30))
+    L.use_guidance(ss1, gm, bias_factor=1.0, seed=1)
+    pts1 = _draw(ss1, 5000)
+    assert gm.mass_at(pts1[:, 0], pts1[:, 1]).all()
+
+
+@pytest.mark.parametrize("space", ["se2", "dubins", "reedsshepp"])
+def test_se2_like_spaces_get_uniform_yaw(wall_grid, space):
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30), space=space)
+    gm = _band_guidance(wall_grid)
+    L.use_guidance(ss, gm, bias_factor=0.9, seed=2)
+    pts = _draw(ss, 8000)
+    yaw = pts[:, 2]
+    assert yaw.min() >= -math.pi and yaw.max() < math.pi
+    hist, _ = np.histogram(yaw, bins=8, range=(-math.pi, math.pi))
+    assert hist.min() > 0.85 * 1000
+    assert gm.mass_at(pts[:, 0], pts[:, 1]).mean() > 0.88
+
+
+@pytest.mark.parametrize("space", ["se2", "dubins"])
+def test_planning_in_se2_like_spaces_uses_the_sampler(wall_grid, space):
+    L.seed_everything(0)
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30), space=space)
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=0.9, seed=0)
+    ss.setPlanner(L.make_planner("RRT", ss.getSpaceInformation(), guided=True))
+    ss.solve(1.0)
+    assert stats.samples > 0 and stats.guided_samples > 0
+
+
+def test_seeded_runs_are_reproducible(wall_grid):
+    def once():
+        r = L.plan(wall_grid, (5, 30), (55, 30), planner="RRT", guidance=_band_guidance(wall_grid),
+                   seed=7, time_limit=2.0)
+        return r.samples, r.guided_samples, r.path.round(9).tolist()
+
+    assert once() == once()
+    r2 = L.plan(wall_grid, (5, 30), (55, 30), planner="RRT", guidance=_band_guidance(wall_grid),
+                seed=8, time_limit=2.0)
+    assert r2.path.round(9).tolist() != once()[2]
+
+
+@pytest.mark.parametrize("bias", [-0.1, 1.5, float("nan"), "x"])
+def test_bad_bias_factor(wall_grid, bias):
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    with pytest.raises(L.LwplanError, match="bias factor"):
+        L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=bias)
+
+
+def test_valid_state_sampler_serves_only_free_states(wall_grid):
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=0.5, seed=0)
+    si = ss.getSpaceInformation()
+    vs = si.allocValidStateSampler()
+    st = L.ob.State(ss.getStateSpace())
+    for _ in range(3000):
+        assert vs.sample(st())
+        assert wall_grid.is_free(st()[0], st()[1])
+    assert stats.samples == 3000

@@ -1,0 +1,459 @@
+"""Dataset file format: scenario shards plus a JSON manifest (pure numpy, no torch).
+
+The dataset generator (``datagen``) writes datasets with this module and the training
+code (``nets.train``) reads them. The names below are a stable API.
+
+Layout of a dataset directory ``DIR``::
+
+    DIR/manifest.json
+    DIR/shards/train-00000.npy
+    DIR/shards/train-00001.npy
+    DIR/shards/test-00000.npy
+    ...
+
+Each shard is a 1-D numpy structured array saved with ``np.save`` (uncompressed, no
+pickles), so ``np.load(path, mmap_mode="r")`` maps it without unpacking. Its dtype is
+:func:`scenario_dtype` ``(H, W)`` with the fields:
+
+=============  =======  =========  ===================================================
+field          dtype    shape      meaning
+=============  =======  =========  ===================================================
+``map``        uint8    (H, W)     1 free, 0 obstacle
+``start``      float32  (2,)       start ``(x, y)`` in cells (x = column, y = row)
+``goal``       float32  (2,)       goal ``(x, y)`` in cells
+``mask``       uint8    (H, W)     1 where at least one RRT path passed the cell
+``counts``     uint8    (H, W)     number of RRT runs whose path passed the cell
+                                   (0..``runs``)
+``family``     uint8    ()         index into ``manifest["families"]``
+``map_id``     int64    ()         id of the map the scenario was drawn from
+``task_id``    int64    ()         id of the task (start/goal pair)
+``successes``  uint8    ()         number of RRT runs that succeeded
+=============  =======  =========  ===================================================
+
+Coordinates follow :mod:`nets.encoding`: cell ``(r, c)`` covers x in ``[c, c+1)``
+and y in ``[r, r+1)``.
+
+``manifest.json`` holds at least (see :data:`MANIFEST_KEYS`)::
+
+    {
+      "format_version": 1,
+      "generator_version": "...",        # free-form string of the generator
+      "seed": 0,
+      "params": {...},                    # generator parameters
+      "size": [H, W],
+      "runs": 50,                         # RRT runs per scenario
+      "families": ["maze", "corridor", "rooms", "junction", "objects"],
+      "shards": [{"file": "shards/train-00000.npy", "split": "train", "count": 1000},
+                 ...],
+      "counts": {"train": {"maze": n, ...}, "test": {"maze": n, ...}}
+    }
+
+API:
+
+* :func:`scenario_dtype` ``(h, w)``, :func:`empty_records` ``(n, h, w)``,
+  :func:`shard_filename` ``(split, index)``
+* :func:`write_shard` ``(path, records)`` -- atomic (temporary file + ``os.replace``)
+* :func:`read_shard` ``(path, size=None)`` -- memory-mapped, validated; raises
+  :class:`ShardError`
+* :func:`write_manifest` ``(dir, manifest)`` (atomic) and :func:`read_manifest` ``(dir)``
+* :class:`ScenarioDataset` ``(dir, split)`` -- map-style dataset over a split
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nets.encoding import DEFAULT_POINT_RADIUS, encode_task, single_from_dual
+
+#: Version of this on-disk format; bump on incompatible changes.
+FORMAT_VERSION: int = 1
+
+#: Scenario family names in index order (``family`` field indexes this list).
+FAMILIES: tuple[str, ...] = ("maze", "corridor", "rooms", "junction", "objects")
+
+#: Dataset splits.
+SPLITS: tuple[str, ...] = ("train", "test")
+
+#: Keys every manifest must have.
+MANIFEST_KEYS: tuple[str, ...] = (
+    "format_version",
+    "generator_version",
+    "seed",
+    "params",
+    "size",
+    "runs",
+    "families",
+    "shards",
+    "counts",
+)
+
+MANIFEST_NAME: str = "manifest.json"
+
+
+class ShardError(ValueError):
+    """A shard or manifest is missing, corrupt, truncated or has the wrong layout."""
+
+
+def scenario_dtype(h: int, w: int) -> np.dtype:
+    """Structured dtype of one scenario record for ``(h, w)`` maps.
+
+    Args:
+        h: map height in cells.
+        w: map width in cells.
+
+    Returns:
+        The numpy structured dtype described in the module docstring.
+    """
+    h, w = int(h), int(w)
+    if h < 1 or w < 1:
+        raise ValueError(f"map size must be positive, got {h}x{w}")
+    return np.dtype(
+        [
+            ("map", np.uint8, (h, w)),
+            ("start", np.float32, (2,)),
+            ("goal", np.float32, (2,)),
+            ("mask", np.uint8, (h, w)),
+            ("counts", np.uint8, (h, w)),
+            ("family", np.uint8),
+            ("map_id", np.int64),
+            ("task_id", np.int64),
+            ("successes", np.uint8),
+        ]
+    )
+
+
+def empty_records(n: int, h: int, w: int) -> np.ndarray:
+    """Zero-filled record array of ``n`` scenarios, ready to be filled and written.
+
+    Args:
+        n: number of records.
+        h: map height in cells.
+        w: map width in cells.
+
+    Returns:
+        ``(n,)`` structured array with dtype :func:`scenario_dtype` ``(h, w)``.
+    """
+    return np.zeros(int(n), dtype=scenario_dtype(h, w))
+
+
+def shard_filename(split: str, index: int) -> str:
+    """Relative path of a shard inside a dataset directory.
+
+    Args:
+        split: ``"train"`` or ``"test"``.
+        index: shard number (>= 0).
+
+    Returns:
+        ``"shards/{split}-{index:05d}.npy"``.
+    """
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
+    return f"shards/{split}-{int(index):05d}.npy"
+
+
+def _atomic_write_bytes(path: Path, write: Any) -> None:
+    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _size_of(dtype: np.dtype) -> tuple[int, int] | None:
+    if dtype.names is None or "map" not in dtype.names:
+        return None
+    shape = dtype["map"].shape
+    if len(shape) != 2:
+        return None
+    return int(shape[0]), int(shape[1])
+
+
+def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> None:
+    """Write scenario records to a shard file atomically.
+
+    Args:
+        path: destination ``.npy`` file (its directory is created if needed).
+        records: ``(n,)`` structured array with dtype :func:`scenario_dtype`.
+
+    Raises:
+        ValueError: if ``records`` does not have the scenario dtype.
+    """
+    records = np.asarray(records)
+    size = _size_of(records.dtype)
+    if records.ndim != 1 or size is None or records.dtype != scenario_dtype(*size):
+        raise ValueError(
+            f"records for {os.fspath(path)} must be a 1-D array of scenario_dtype(h, w), "
+            f"got dtype {records.dtype} with shape {records.shape}"
+        )
+    records = np.ascontiguousarray(records)
+    _atomic_write_bytes(Path(path), lambda fh: np.save(fh, records, allow_pickle=False))
+
+
+def read_shard(
+    path: str | os.PathLike[str], size: Sequence[int] | None = None
+) -> np.ndarray:
+    """Open a shard read-only (memory-mapped) and validate its layout.
+
+    Args:
+        path: shard ``.npy`` file.
+        size: expected ``(H, W)``; ``None`` accepts any size.
+
+    Returns:
+        ``(n,)`` read-only memory-mapped structured array.
+
+    Raises:
+        ShardError: one-line message naming the file if it is missing, truncated,
+            corrupt, pickled or has a dtype other than :func:`scenario_dtype`.
+    """
+    name = os.fspath(path)
+    try:
+        arr = np.load(name, mmap_mode="r", allow_pickle=False)
+    except FileNotFoundError:
+        raise ShardError(f"shard {name}: file not found") from None
+    except (ValueError, OSError, EOFError, TypeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ShardError(f"shard {name}: corrupt or truncated ({msg})") from None
+    if not isinstance(arr, np.ndarray):
+        raise ShardError(f"shard {name}: not a single numpy array")
+    found = _size_of(arr.dtype)
+    if arr.ndim != 1 or found is None or arr.dtype != scenario_dtype(*found):
+        raise ShardError(f"shard {name}: wrong layout (dtype {arr.dtype}, shape {arr.shape})")
+    if size is not None and tuple(int(s) for s in size) != found:
+        raise ShardError(
+            f"shard {name}: map size {found[0]}x{found[1]} does not match "
+            f"manifest size {int(size[0])}x{int(size[1])}"
+        )
+    return arr
+
+
+def write_manifest(directory: str | os.PathLike[str], manifest: dict[str, Any]) -> Path:
+    """Validate and write ``manifest.json`` atomically.
+
+    Args:
+        directory: dataset directory.
+        manifest: dict with at least :data:`MANIFEST_KEYS`.
+
+    Returns:
+        Path of the written manifest.
+
+    Raises:
+        ValueError: if a required key is missing or not JSON-serialisable.
+    """
+    missing = [k for k in MANIFEST_KEYS if k not in manifest]
+    if missing:
+        raise ValueError(f"manifest is missing keys: {', '.join(missing)}")
+    text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    path = Path(directory) / MANIFEST_NAME
+    _atomic_write_bytes(path, lambda fh: fh.write(text.encode("utf-8")))
+    return path
+
+
+def read_manifest(directory: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and validate ``manifest.json`` of a dataset directory.
+
+    Args:
+        directory: dataset directory.
+
+    Returns:
+        The manifest dict.
+
+    Raises:
+        ShardError: one-line message naming the file if it is missing, not JSON, has
+            an unsupported ``format_version`` or lacks required keys.
+    """
+    path = Path(directory) / MANIFEST_NAME
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ShardError(f"manifest {path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ShardError(f"manifest {path}: unreadable ({exc})") from None
+    try:
+        manifest = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ShardError(f"manifest {path}: invalid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ShardError(f"manifest {path}: top level is not an object")
+    missing = [k for k in MANIFEST_KEYS if k not in manifest]
+    if missing:
+        raise ShardError(f"manifest {path}: missing keys {', '.join(missing)}")
+    if manifest["format_version"] != FORMAT_VERSION:
+        raise ShardError(
+            f"manifest {path}: format_version {manifest['format_version']!r} "
+            f"is not supported (expected {FORMAT_VERSION})"
+        )
+    size = manifest["size"]
+    if not (
+        isinstance(size, list)
+        and len(size) == 2
+        and all(isinstance(s, int) and s > 0 for s in size)
+    ):
+        raise ShardError(f"manifest {path}: size must be [H, W], got {size!r}")
+    shards = manifest["shards"]
+    if not isinstance(shards, list) or not all(
+        isinstance(s, dict) and {"file", "split", "count"} <= set(s) for s in shards
+    ):
+        raise ShardError(f"manifest {path}: shards must be a list of {{file, split, count}}")
+    runs = manifest["runs"]
+    if not isinstance(runs, int) or runs < 1:
+        raise ShardError(f"manifest {path}: runs must be a positive integer, got {runs!r}")
+    return manifest
+
+
+def split_shards(manifest: dict[str, Any], split: str) -> list[dict[str, Any]]:
+    """Shard entries of one split in manifest order.
+
+    Args:
+        manifest: as returned by :func:`read_manifest`.
+        split: ``"train"`` or ``"test"``.
+
+    Returns:
+        List of ``{"file", "split", "count"}`` dicts.
+    """
+    return [s for s in manifest["shards"] if s["split"] == split]
+
+
+class ScenarioDataset:
+    """Map-style dataset over all shards of one split (usable with ``DataLoader``).
+
+    It implements the ``torch.utils.data.Dataset`` protocol (``__len__`` /
+    ``__getitem__``) without importing torch, so this module stays importable by the
+    numpy-only dataset generator; ``DataLoader``'s default collation turns the
+    returned numpy arrays into tensors. Shards are opened lazily (memory-mapped) in
+    the process that reads them, so the dataset pickles cheaply to loader workers.
+
+    Each item is a tuple:
+
+    * ``input``: ``(2, H, W)`` float32 from :func:`nets.encoding.encode_task`
+      (``encoding="dual"``) or ``(1, H, W)`` from the single-image encoding
+      (``encoding="single"``);
+    * ``target``: ``(1, H, W)`` float32 ``mask`` (1 on any RRT path);
+    * if ``soft_target``: ``(1, H, W)`` float32 ``counts / runs`` in [0, 1];
+    * if ``return_points``: ``start`` and ``goal``, each ``(2,)`` float32 ``(x, y)``.
+
+    Args:
+        directory: dataset directory holding ``manifest.json``.
+        split: ``"train"`` or ``"test"``.
+        encoding: ``"dual"`` or ``"single"``.
+        soft_target: also return the soft target.
+        return_points: also return the start and goal coordinates.
+        point_radius: disc radius in cells of the encoded points.
+        limit: use only the first ``limit`` scenarios of the split (``None`` = all).
+        validate: open every shard now, so layout errors surface at construction.
+
+    Raises:
+        ShardError: on a bad manifest, a missing split or a bad shard.
+    """
+
+    def __init__(
+        self,
+        directory: str | os.PathLike[str],
+        split: str,
+        *,
+        encoding: str = "dual",
+        soft_target: bool = False,
+        return_points: bool = False,
+        point_radius: float = DEFAULT_POINT_RADIUS,
+        limit: int | None = None,
+        validate: bool = True,
+    ) -> None:
+        if encoding not in ("dual", "single"):
+            raise ValueError(f"encoding must be 'dual' or 'single', got {encoding!r}")
+        self.directory = Path(directory)
+        self.split = split
+        self.encoding = encoding
+        self.soft_target = soft_target
+        self.return_points = return_points
+        self.point_radius = float(point_radius)
+        self.manifest = read_manifest(self.directory)
+        self.size: tuple[int, int] = (int(self.manifest["size"][0]), int(self.manifest["size"][1]))
+        self.runs: int = int(self.manifest["runs"])
+        entries = split_shards(self.manifest, split)
+        self.files: list[Path] = [self.directory / e["file"] for e in entries]
+        counts = [int(e["count"]) for e in entries]
+        self._arrays: dict[int, np.ndarray] = {}
+        if validate:
+            for i, f in enumerate(self.files):
+                arr = read_shard(f, self.size)
+                if len(arr) != counts[i]:
+                    raise ShardError(
+                        f"shard {f}: holds {len(arr)} records but the manifest says {counts[i]}"
+                    )
+                self._arrays[i] = arr
+        self._offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
+        total = int(self._offsets[-1])
+        self._len = total if limit is None else max(0, min(total, int(limit)))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_arrays"] = {}
+        return state
+
+    def __len__(self) -> int:
+        return self._len
+
+    def _shard(self, i: int) -> np.ndarray:
+        arr = self._arrays.get(i)
+        if arr is None:
+            arr = read_shard(self.files[i], self.size)
+            self._arrays[i] = arr
+        return arr
+
+    def record(self, index: int) -> np.void:
+        """The raw structured record of scenario ``index`` (see module docstring)."""
+        if index < 0:
+            index += self._len
+        if not 0 <= index < self._len:
+            raise IndexError(f"index {index} out of range for {self._len} scenarios")
+        shard = int(np.searchsorted(self._offsets, index, side="right") - 1)
+        return self._shard(shard)[index - int(self._offsets[shard])]
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, ...]:
+        rec = self.record(int(index))
+        x = encode_task(rec["map"], rec["start"], rec["goal"], self.point_radius)
+        if self.encoding == "single":
+            x = single_from_dual(x)
+        items: list[np.ndarray] = [x, (rec["mask"] != 0).astype(np.float32)[None]]
+        if self.soft_target:
+            items.append((rec["counts"].astype(np.float32) / self.runs)[None])
+        if self.return_points:
+            items.append(np.asarray(rec["start"], dtype=np.float32).copy())
+            items.append(np.asarray(rec["goal"], dtype=np.float32).copy())
+        return tuple(items)
+
+    def __iter__(self) -> Iterator[tuple[np.ndarray, ...]]:
+        for i in range(len(self)):
+            yield self[i]
+
+
+def family_counts(records: np.ndarray, families: Sequence[str] = FAMILIES) -> dict[str, int]:
+    """Count records per family name (helper for the manifest's ``counts``).
+
+    Args:
+        records: structured array with a ``family`` field.
+        families: names in index order.
+
+    Returns:
+        ``{name: count}`` for every family (zero counts included).
+    """
+    idx = np.asarray(records["family"], dtype=np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= len(families)):
+        raise ValueError(f"family index out of range 0..{len(families) - 1}")
+    binc = np.bincount(idx, minlength=len(families))
+    return {name: int(binc[i]) for i, name in enumerate(families)}

@@ -1,0 +1,210 @@
+"""Generator checkpoints: atomic save, safe (``weights_only``) load.
+
+A checkpoint is one ``torch.save`` file holding a plain dict:
+
+==================  =============================================================
+key                 value
+==================  =============================================================
+``kind``            ``"lwplan-nets-checkpoint"``
+``format_version``  :data:`FORMAT_VERSION`
+``model_name``      ``"lwnet"`` or ``"unet"`` (key of :data:`nets.models.GENERATORS`)
+``model_config``    the model's config as a plain dict (``config.to_dict()``)
+``input_kind``      ``"dual"`` or ``"single"`` (how to encode the input)
+``state_dict``      generator weights
+``train_config``    dict of the training configuration (or ``{}``)
+``metrics``         dict of validation metrics (or ``{}``)
+``epoch``           number of completed epochs (or ``None``)
+``extra``           anything else needed to resume training (discriminator and
+                    optimiser states, RNG states, history); only tensors, numbers,
+                    strings, lists, tuples, dicts and ``None``
+==================  =============================================================
+
+Loading uses ``torch.load(..., weights_only=True)`` ONLY, so a crafted file cannot run
+code. Any problem -- missing, truncated or corrupt file, a pickle that is not
+weights-only, a wrong format, or weights that do not fit the stored architecture --
+raises :class:`CheckpointError` with a one-line message naming the file.
+
+:func:`load_generator` is what the run-time planner plugin calls; this module imports
+only torch and :mod:`nets.models` (no training code).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from nets.models import build_generator, generator_spec
+
+__all__ = [
+    "FORMAT_VERSION",
+    "KIND",
+    "CheckpointError",
+    "load_checkpoint",
+    "load_generator",
+    "save_checkpoint",
+]
+
+#: Version of the checkpoint dict layout.
+FORMAT_VERSION: int = 1
+#: Marker identifying our checkpoints.
+KIND: str = "lwplan-nets-checkpoint"
+
+_REQUIRED = ("kind", "format_version", "model_name", "model_config", "state_dict")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, unsafe, of the wrong format or architecture."""
+
+
+def _one_line(exc: BaseException, limit: int = 200) -> str:
+    """A short single-line summary of an exception (torch's messages span lines)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    if lines[0].startswith("Weights only load failed"):
+        # The useful part is the line naming the refused global / instruction.
+        detail = [ln for ln in lines[1:] if not ln.startswith(("Check the documentation", "Re-running"))]
+        msg = "refused by the weights-only unpickler" + (f": {detail[0]}" if detail else "")
+    else:
+        msg = " ".join(lines[:2])
+    return msg if len(msg) <= limit else msg[: limit - 3] + "..."
+
+
+def save_checkpoint(
+    path: str | os.PathLike[str],
+    model: nn.Module,
+    *,
+    train_config: dict[str, Any] | None = None,
+    metrics: dict[str, Any] | None = None,
+    epoch: int | None = None,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Save a generator checkpoint atomically (temporary file + ``os.replace``).
+
+    Args:
+        path: destination file; its directory is created if needed.
+        model: a generator from :mod:`nets.models` (has ``model_name``, ``config``).
+        train_config: training configuration to store.
+        metrics: validation metrics to store.
+        epoch: number of completed epochs.
+        extra: resume state (must be weights-only loadable: tensors, numbers, str,
+            lists, tuples, dicts, ``None``).
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    payload: dict[str, Any] = {
+        "kind": KIND,
+        "format_version": FORMAT_VERSION,
+        **generator_spec(model),
+        "input_kind": model.input_kind,
+        "state_dict": state,
+        "train_config": dict(train_config or {}),
+        "metrics": dict(metrics or {}),
+        "epoch": epoch,
+        "extra": dict(extra or {}),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_checkpoint(
+    path: str | os.PathLike[str], map_location: str | torch.device = "cpu"
+) -> dict[str, Any]:
+    """Load and validate a checkpoint dict with ``weights_only=True``.
+
+    Args:
+        path: checkpoint file.
+        map_location: device for the loaded tensors.
+
+    Returns:
+        The checkpoint dict (see module docstring).
+
+    Raises:
+        CheckpointError: one-line message naming the file.
+    """
+    name = os.fspath(path)
+    if not os.path.isfile(name):
+        raise CheckpointError(f"checkpoint {name}: file not found")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = torch.load(name, map_location=map_location, weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any failure means "not a safe checkpoint"
+        raise CheckpointError(
+            f"checkpoint {name}: corrupt, truncated or not a weights-only file ({_one_line(exc)})"
+        ) from None
+    if not isinstance(data, dict) or data.get("kind") != KIND:
+        raise CheckpointError(f"checkpoint {name}: not an lwplan nets checkpoint")
+    missing = [k for k in _REQUIRED if k not in data]
+    if missing:
+        raise CheckpointError(f"checkpoint {name}: missing keys {', '.join(missing)}")
+    if data["format_version"] != FORMAT_VERSION:
+        raise CheckpointError(
+            f"checkpoint {name}: format_version {data['format_version']!r} is not supported "
+            f"(expected {FORMAT_VERSION})"
+        )
+    if not isinstance(data["state_dict"], dict) or not isinstance(data["model_config"], dict):
+        raise CheckpointError(f"checkpoint {name}: state_dict/model_config are not dicts")
+    return data
+
+
+def load_generator(
+    path: str | os.PathLike[str], device: str | torch.device = "cpu"
+) -> tuple[nn.Module, dict[str, Any]]:
+    """Rebuild a generator from a checkpoint, ready for inference.
+
+    Args:
+        path: checkpoint file.
+        device: device to put the model on.
+
+    Returns:
+        ``(model, info)``: the model in eval mode on ``device`` and the checkpoint's
+        other entries (``model_name``, ``model_config``, ``input_kind``,
+        ``train_config``, ``metrics``, ``epoch``, ``path``; no weights, no resume state).
+
+    Raises:
+        CheckpointError: one-line message naming the file, also when the stored
+            weights do not match the stored architecture.
+    """
+    name = os.fspath(path)
+    data = load_checkpoint(name, map_location="cpu")
+    try:
+        model = build_generator(data)
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {name}: bad model description ({_one_line(exc)})") from None
+    try:
+        model.load_state_dict(data["state_dict"], strict=True)
+    except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(
+            f"checkpoint {name}: weights do not match the {data['model_name']} architecture "
+            f"({_one_line(exc)})"
+        ) from None
+    model.to(device).eval()
+    info = {
+        k: data.get(k)
+        for k in ("model_name", "model_config", "input_kind", "train_config", "metrics", "epoch")
+    }
+    info["input_kind"] = model.input_kind
+    info["path"] = name
+    return model, info

@@ -1,0 +1,29 @@
+"""The one seeding helper of the project's training code."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import torch
+
+__all__ = ["seed_everything"]
+
+
+def seed_everything(seed: int, deterministic: bool = True) -> None:
+    """Seed Python's ``random``, numpy's global RNG and torch (CPU and all CUDA devices).
+
+    Args:
+        seed: the seed (any int; reduced modulo 2**32 for numpy).
+        deterministic: also ask cuDNN for deterministic kernels (no autotuning).
+            CPU kernels used by the nets are deterministic already.
+    """
+    seed = int(seed)
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    if torch.cuda.is_available():
+        torch.cuda.manual_seed_all(seed)
+    if deterministic:
+        torch.backends.cudnn.deterministic = True
+        torch.backends.cudnn.benchmark = False

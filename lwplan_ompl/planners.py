@@ -10,6 +10,11 @@ switches to rejection sampling (``setInformedSampling(False)``, ``setSampleRejec
 OMPL's ``RejectionInfSampler`` draws from ``space.allocStateSampler()``, i.e. our hybrid sampler,
 and rejects draws outside the informed ellipse. The unguided Informed RRT* keeps OMPL's direct
 informed sampler: it is the strongest unguided baseline.
+
+RRT* and Informed RRT* use the r-disc rewiring neighbourhood (``setKNearest(False)``) instead of
+OMPL's default k-nearest one: asymptotic optimality holds for both, and on these maps the
+k-nearest search made the C++ planner itself about 10x slower per iteration (measured: 1.8k vs
+18k iterations/s on the 128 x 128 demo map with an all-valid C++ checker).
 """
 
 from __future__ import annotations
@@ -71,9 +76,11 @@ def make_planner(name: str, si, guided: bool = False, range_cells: float = 2.0, 
     elif canon == "RRTstar":
         planner = og.RRTstar(si)
         planner.setRange(step)
+        planner.setKNearest(False)
     elif canon == "InformedRRTstar":
         planner = og.InformedRRTstar(si)
         planner.setRange(step)
+        planner.setKNearest(False)
         if guided:
             planner.setInformedSampling(False)
             planner.setSampleRejection(True)

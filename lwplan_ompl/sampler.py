@@ -23,7 +23,7 @@ check is made in numpy on the whole batch).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import weakref
 
 import numpy as np
 
@@ -34,48 +34,83 @@ from .guidance import GuidanceMap
 BATCH = 4096
 
 
-@dataclass
 class SamplerStats:
     """What the samplers installed by one :func:`use_guidance` call drew, over all planners
-    and runs that used them (counters only grow; call :meth:`reset` between runs).
+    and runs that used them.
+
+    Counters are computed when read (the samplers only move an index per draw, which keeps
+    the per-sample cost of the Python sampler close to OMPL's C++ one).
 
     Attributes:
         samples: states returned by ``sampleUniform`` (guided + uniform) and by the valid-state
-            sampler's ``sample``.
+            sampler's ``sample`` since the last :meth:`reset`.
         guided_samples: of those, the ones drawn from the guidance map.
         near_samples: ``sampleUniformNear`` and ``sampleGaussian`` calls (not in ``samples``).
         allocations: samplers allocated so far (OMPL allocates one per planner setup).
-        record: keep every served (x, y) in :meth:`points` (for pictures).
+        record: keep every served (x, y) for :meth:`points` (pictures).
     """
 
-    samples: int = 0
-    guided_samples: int = 0
-    near_samples: int = 0
-    allocations: int = 0
-    record: bool = False
-    _batches: list = field(default_factory=list, repr=False)
+    def __init__(self, record: bool = False) -> None:
+        self.record = record
+        self.near_samples = 0
+        self.allocations = 0
+        self._done = 0  # served by samplers that are gone or batches that are used up
+        self._done_guided = 0
+        self._live: weakref.WeakSet = weakref.WeakSet()
+        self._zero = (0, 0)
+        self._batches: list[list] = []
 
-    def reset(self) -> None:
-        """Zero the counters and drop recorded points (allocations are kept)."""
-        self.samples = self.guided_samples = self.near_samples = 0
-        self._batches.clear()
+    def _totals(self) -> tuple[int, int]:
+        n, g = self._done, self._done_guided
+        for smp in list(self._live):
+            i = smp._i
+            n += i
+            if i:
+                g += smp._gcum[i - 1]
+        return n, g
+
+    @property
+    def samples(self) -> int:
+        return self._totals()[0] - self._zero[0]
+
+    @property
+    def guided_samples(self) -> int:
+        return self._totals()[1] - self._zero[1]
 
     @property
     def guided_share(self) -> float:
         """guided_samples / samples (NaN before the first sample)."""
-        return self.guided_samples / self.samples if self.samples else math.nan
+        n, g = self._totals()
+        n -= self._zero[0]
+        return (g - self._zero[1]) / n if n else math.nan
+
+    def reset(self) -> None:
+        """Start counting from zero again and drop recorded points (allocations are kept)."""
+        self._zero = self._totals()
+        self.near_samples = 0
+        for b in self._batches:
+            b[3] = b[2]() if callable(b[2]) else b[2]
+        self._batches = [b for b in self._batches if callable(b[2])]
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
-        """Recorded samples (needs ``record=True``).
+        """Recorded samples since the last reset (needs ``record=True``).
 
         Returns:
             ((N, 2) world (x, y) metres, (N,) bool guided flag).
         """
-        if not self._batches:
+        xs, gs = [], []
+        for xy, guided, served, skip in self._batches:
+            n = served() if callable(served) else served
+            xs.append(xy[skip:n])
+            gs.append(guided[skip:n])
+        if not xs:
             return np.zeros((0, 2)), np.zeros(0, dtype=bool)
-        xy = np.concatenate([b[0][: b[2][0]] for b in self._batches])
-        guided = np.concatenate([b[1][: b[2][0]] for b in self._batches])
-        return xy, guided
+        return np.concatenate(xs), np.concatenate(gs)
+
+    def __repr__(self) -> str:
+        n, g = self._totals()
+        return (f"SamplerStats(samples={n - self._zero[0]}, guided_samples={g - self._zero[1]}, "
+                f"near_samples={self.near_samples}, allocations={self.allocations})")
 
 
 def check_bias_factor(bias_factor: float) -> float:
@@ -87,76 +122,6 @@ def check_bias_factor(bias_factor: float) -> float:
     if not (0.0 <= b <= 1.0):  # also false for NaN
         raise LwplanError(f"bias factor must be in [0, 1], got {bias_factor}")
     return b
-
-
-class _HybridStream:
-    """Pre-drawn batches of hybrid samples: positions, guided flags, yaws, extra dims."""
-
-    def __init__(
-        self,
-        guidance: GuidanceMap,
-        bias_factor: float,
-        bounds: tuple[np.ndarray, np.ndarray],
-        rng: np.random.Generator,
-        stats: SamplerStats,
-    ) -> None:
-        self.guidance = guidance
-        self.bias = bias_factor
-        self.low, self.high = bounds
-        self.rng = rng
-        self.stats = stats
-        self.i = BATCH
-        self.x: list[float] = []
-        self.y: list[float] = []
-        self.g: list[bool] = []
-        self.yaw: list[float] = []
-        self.extra: np.ndarray | None = None
-
-    def refill(self, valid_only: np.ndarray | None = None) -> None:
-        rng = self.rng
-        n = BATCH
-        guided = rng.random(n) < self.bias
-        xy = np.empty((n, 2))
-        ng = int(guided.sum())
-        if ng:
-            xy[guided] = self.guidance.sample(ng, rng)
-        nu = n - ng
-        if nu:
-            xy[~guided] = rng.uniform(self.low[:2], self.high[:2], size=(nu, 2))
-        yaw = rng.uniform(-math.pi, math.pi, n)
-        extra = None
-        if self.low.size > 2:
-            extra = rng.uniform(self.low[2:], self.high[2:], size=(n, self.low.size - 2))
-        if valid_only is not None:
-            keep = valid_only(xy)
-            xy, guided, yaw = xy[keep], guided[keep], yaw[keep]
-            if extra is not None:
-                extra = extra[keep]
-        self.x = xy[:, 0].tolist()
-        self.y = xy[:, 1].tolist()
-        self.g = guided.tolist()
-        self.yaw = yaw.tolist()
-        self.extra = extra
-        self.i = 0
-        if self.stats.record:
-            # [xy, guided, [served count]]: the count is updated as states are served
-            self._served = [0]
-            self.stats._batches.append((xy, guided, self._served))
-
-    def next_index(self) -> int:
-        while self.i >= len(self.x):
-            self.refill(self._valid_only)
-        i = self.i
-        self.i = i + 1
-        st = self.stats
-        st.samples += 1
-        if self.g[i]:
-            st.guided_samples += 1
-        if st.record:
-            self._served[0] = i + 1
-        return i
-
-    _valid_only = None
 
 
 def _space_bounds(space: ob.StateSpace) -> tuple[np.ndarray, np.ndarray]:
@@ -174,36 +139,112 @@ def _space_bounds(space: ob.StateSpace) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
-def _state_writer(space: ob.StateSpace):
-    """A function (state, stream, i) that writes sample i of the stream into the state."""
-    if isinstance(space, ob.SE2StateSpace):
+class _BatchedHybrid:
+    """Mixin: pre-drawn batches of hybrid samples served by index.
 
-        def write_se2(state, st, i):
-            state.setX(st.x[i])
-            state.setY(st.y[i])
-            state.setYaw(st.yaw[i])
+    After :meth:`_refill`, ``_x``, ``_y``, ``_yaw`` are Python lists (fast to index),
+    ``_gcum[i]`` is the number of guided draws among the first i + 1, ``_extra`` holds the
+    extra RealVector dimensions, ``_i`` is the next index and ``_n`` the batch length.
+    """
 
-        return write_se2
-    dim = space.getDimension()
-    if dim == 2:
+    def _init_batches(self, space, guidance, bias_factor, rng, stats, valid_only=None) -> None:
+        self._guidance = guidance
+        self._bias = check_bias_factor(bias_factor)
+        self._low, self._high = _space_bounds(space)
+        self._rng = rng
+        self._stats = stats
+        self._valid_only = valid_only
+        self._se2 = isinstance(space, ob.SE2StateSpace)
+        self._dim = 2 if self._se2 else space.getDimension()
+        self._i = 0
+        self._n = 0
+        self._x: list[float] = []
+        self._y: list[float] = []
+        self._yaw: list[float] = []
+        self._gcum = np.zeros(0, dtype=np.int64)
+        self._extra: np.ndarray | None = None
+        self._batch_rec: list | None = None
+        stats._live.add(self)
 
-        def write_rv2(state, st, i):
-            state[0] = st.x[i]
-            state[1] = st.y[i]
+    def _refill(self) -> None:
+        st = self._stats
+        if self._n:  # retire the used-up batch
+            st._done += self._n
+            st._done_guided += int(self._gcum[-1])
+            if self._batch_rec is not None:
+                self._batch_rec[2] = self._n
+        while True:
+            rng = self._rng
+            n = BATCH
+            guided = rng.random(n) < self._bias
+            xy = np.empty((n, 2))
+            ng = int(guided.sum())
+            if ng:
+                xy[guided] = self._guidance.sample(ng, rng)
+            if n - ng:
+                xy[~guided] = rng.uniform(self._low[:2], self._high[:2], size=(n - ng, 2))
+            yaw = rng.uniform(-math.pi, math.pi, n)
+            extra = None
+            if self._dim > 2:
+                extra = rng.uniform(self._low[2:], self._high[2:], size=(n, self._dim - 2))
+            if self._valid_only is not None:
+                keep = self._valid_only(xy)
+                xy, guided, yaw = xy[keep], guided[keep], yaw[keep]
+                if extra is not None:
+                    extra = extra[keep]
+            if len(xy):
+                break
+        self._x = xy[:, 0].tolist()
+        self._y = xy[:, 1].tolist()
+        self._yaw = yaw.tolist()
+        self._gcum = np.cumsum(guided)
+        self._extra = extra
+        self._n = len(xy)
+        self._i = 0
+        if st.record:
+            ref = weakref.ref(self)
 
-        return write_rv2
+            def served(ref=ref):
+                smp = ref()
+                return smp._i if smp is not None else rec[3]
 
-    def write_rvn(state, st, i):
-        state[0] = st.x[i]
-        state[1] = st.y[i]
-        row = st.extra[i]
-        for k in range(dim - 2):
-            state[k + 2] = float(row[k])
+            rec = [xy, guided, served, 0]
+            # [xy, guided, served count (callable while live), first index after a reset]
+            self._batch_rec = rec
+            rec[2] = served
+            st._batches.append(rec)
 
-    return write_rvn
+    def _write(self, state, i: int) -> None:
+        if self._se2:
+            state.setX(self._x[i])
+            state.setY(self._y[i])
+            state.setYaw(self._yaw[i])
+            return
+        state[0] = self._x[i]
+        state[1] = self._y[i]
+        if self._dim > 2:
+            row = self._extra[i]
+            for k in range(self._dim - 2):
+                state[k + 2] = float(row[k])
+
+    def _retire(self) -> None:
+        st = getattr(self, "_stats", None)
+        if st is None:
+            return
+        i = self._i
+        st._done += i
+        if i:
+            st._done_guided += int(self._gcum[i - 1])
+        st._live.discard(self)
+        if self._batch_rec is not None:
+            self._batch_rec[2] = i
+        self._stats = None
+
+    def __del__(self) -> None:
+        self._retire()
 
 
-class HybridStateSampler(ob.StateSampler):
+class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
     """Guided with probability ``bias_factor``, uniform over the space's bounds otherwise.
 
     Works on ``RealVectorStateSpace(n >= 2)`` (x, y first; further dimensions uniform),
@@ -227,15 +268,28 @@ class HybridStateSampler(ob.StateSampler):
         rng: np.random.Generator,
         stats: SamplerStats,
     ) -> None:
-        super().__init__(space)
-        self._stream = _HybridStream(guidance, check_bias_factor(bias_factor), _space_bounds(space), rng, stats)
-        self._write = _state_writer(space)
+        ob.StateSampler.__init__(self, space)
+        self._init_batches(space, guidance, bias_factor, rng, stats)
         self._default = space.allocDefaultStateSampler()
-        self._stats = stats
+        if not self._se2 and self._dim == 2:
+            self.sampleUniform = self._sample_rv2  # the hot path, without a branch
+
+    def _sample_rv2(self, state) -> None:
+        i = self._i
+        if i >= self._n:
+            self._refill()
+            i = 0
+        self._i = i + 1
+        state[0] = self._x[i]
+        state[1] = self._y[i]
 
     def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
-        st = self._stream
-        self._write(state, st, st.next_index())
+        i = self._i
+        if i >= self._n:
+            self._refill()
+            i = 0
+        self._i = i + 1
+        self._write(state, i)
 
     def sampleUniformNear(self, state, near, distance) -> None:  # noqa: N802
         self._stats.near_samples += 1
@@ -246,7 +300,7 @@ class HybridStateSampler(ob.StateSampler):
         self._default.sampleGaussian(state, mean, std_dev)
 
 
-class GuidedValidStateSampler(ob.ValidStateSampler):
+class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
     """Valid-state sampler for PRM-family planners: hybrid draws whose cell is free.
 
     ``sample`` always succeeds while the map has a free cell (invalid draws are filtered in
@@ -262,13 +316,14 @@ class GuidedValidStateSampler(ob.ValidStateSampler):
         rng: np.random.Generator,
         stats: SamplerStats,
     ) -> None:
-        super().__init__(si)
+        ob.ValidStateSampler.__init__(self, si)
         self.setName("guided_valid")
         space = si.getStateSpace()
         self._si = si
-        stream = _HybridStream(guidance, check_bias_factor(bias_factor), _space_bounds(space), rng, stats)
         grid = guidance.grid
         free = grid.free
+        if not free.any():
+            raise LwplanError("the map has no free cell to sample")
 
         def valid_only(xy: np.ndarray) -> np.ndarray:
             rows, cols = grid.world_to_cell(xy[:, 0], xy[:, 1])
@@ -277,17 +332,16 @@ class GuidedValidStateSampler(ob.ValidStateSampler):
             ok[inside] = free[rows[inside], cols[inside]]
             return ok
 
-        if not free.any():
-            raise LwplanError("the map has no free cell to sample")
-        stream._valid_only = valid_only
-        self._stream = stream
-        self._write = _state_writer(space)
+        self._init_batches(space, guidance, bias_factor, rng, stats, valid_only)
         self._default = space.allocDefaultStateSampler()
-        self._stats = stats
 
     def sample(self, state) -> bool:
-        st = self._stream
-        self._write(state, st, st.next_index())
+        i = self._i
+        if i >= self._n:
+            self._refill()
+            i = 0
+        self._i = i + 1
+        self._write(state, i)
         return bool(self._si.isValid(state))
 
     def sampleNear(self, state, near, distance) -> bool:  # noqa: N802

@@ -36,6 +36,11 @@ class SegmentChecker:
         self._h = grid.height
         self._ox, self._oy = grid.origin
         self._inv = 1.0 / grid.resolution
+        # clearance in cells, minus the worst case of where inside the cells the points lie
+        # (half a diagonal at each end): a segment from a cell with clear[idx] > length is free
+        dist = grid.clearance_map.astype(np.float64) / grid.resolution - math.sqrt(2.0)
+        dist[~grid.free] = -1.0
+        self._clear = dist.ravel().tolist()
 
     def _cell(self, fx: float, fy: float) -> tuple[int, int] | None:
         """Continuous cell coordinates -> (row, col) or None when outside the map."""
@@ -86,6 +91,8 @@ class SegmentChecker:
             return 1.0 if outside else None
         dx = fx1 - fx0
         dy = fy1 - fy0
+        if not outside and self._clear[r * w + c] > math.sqrt(dx * dx + dy * dy):
+            return None  # no obstacle cell within reach of the start cell
         if dx > 0:
             step_c, t_dx = 1, 1.0 / dx
             t_mx = (c + 1 - fx0) / dx

@@ -73,22 +73,23 @@ class GridValidityChecker(ob.StateValidityChecker):
 class SegmentMotionValidator(ob.MotionValidator):
     """Checks the straight motion s1 -> s2 against every grid cell it crosses, in one call.
 
-    Counts ``checks`` (calls) and ``invalid`` (rejected motions) for diagnostics.
+    Counts ``invalid`` (rejected motions) for diagnostics.
     """
 
     def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
         super().__init__(si)
         self._si = si
         self._checker = SegmentChecker(grid)
-        self._pos = position_getter(si.getStateSpace())
-        self.checks = 0
+        self._first_hit = self._checker.first_hit
+        self._se2 = isinstance(si.getStateSpace(), ob.SE2StateSpace)
+        position_getter(si.getStateSpace())  # fail early on an unsupported space
         self.invalid = 0
 
     def checkMotion(self, s1, s2, last_valid=None) -> bool:  # noqa: N802 (OMPL's name)
-        self.checks += 1
-        x0, y0 = self._pos(s1)
-        x1, y1 = self._pos(s2)
-        hit = self._checker.first_hit(x0, y0, x1, y1)
+        if self._se2:
+            hit = self._first_hit(s1.getX(), s1.getY(), s2.getX(), s2.getY())
+        else:
+            hit = self._first_hit(s1[0], s1[1], s2[0], s2[1])
         if hit is None:
             return True
         self.invalid += 1

@@ -3,8 +3,10 @@
 1. RRT* iterations per second with the guided hybrid sampler (bias 0.9, a band guidance) vs
    OMPL's own C++ sampler, on the same map with the same validity checker and segment motion
    validator. Target: >= 0.9x. Guided samples cluster, which changes the planner's own work
-   per iteration (more rewiring neighbours), so the same run also reports the hybrid sampler at
-   bias 0 (the same uniform distribution as OMPL's): that ratio is the sampler's overhead alone.
+   per iteration (more rewiring neighbours within the 2-cell radius), so the same run also
+   reports the guided code path at bias 0.9 on a guidance map that is uniform over the free
+   cells, and the hybrid sampler at bias 0: both draw (nearly) OMPL's distribution, so those
+   ratios are the sampler's own overhead.
 2. Planning iterations per second with the segment motion validator vs OMPL's default
    ``DiscreteMotionValidator`` calling the same Python state checker (states a quarter cell
    apart, so that it rarely steps over a one-cell wall), both with OMPL's own sampler.
@@ -56,7 +58,8 @@ def iterations_per_s(
 
     Args:
         planner: "RRTstar" or "PRM".
-        sampler: "guided" (hybrid, bias 0.9), "hybrid0" (hybrid, bias 0) or "ompl" (OMPL's
+        sampler: "guided" (hybrid, bias 0.9, band guidance), "guided_flat" (hybrid, bias 0.9,
+            guidance uniform over free cells), "hybrid0" (hybrid, bias 0) or "ompl" (OMPL's
             default C++ sampler).
         motion: "segment" or "discrete".
     """
@@ -64,9 +67,11 @@ def iterations_per_s(
     ss = L.make_setup(grid, START, GOAL, motion=motion)
     if sampler == "guided":
         L.use_guidance(ss, _guidance(grid), bias_factor=0.9, seed=seed, valid_sampler=False)
+    elif sampler == "guided_flat":
+        L.use_guidance(ss, L.GuidanceMap.uniform(grid), bias_factor=0.9, seed=seed, valid_sampler=False)
     elif sampler == "hybrid0":
         L.use_guidance(ss, _guidance(grid), bias_factor=0.0, seed=seed, valid_sampler=False)
-    p = L.make_planner(planner, ss.getSpaceInformation(), guided=sampler == "guided")
+    p = L.make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
     ss.setPlanner(p)
     t0 = time.perf_counter()
     ss.solve(seconds)
@@ -103,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     configs = {
         "rrtstar_guided_segment": ("RRTstar", "guided", "segment"),
+        "rrtstar_guided_flat_segment": ("RRTstar", "guided_flat", "segment"),
         "rrtstar_hybrid0_segment": ("RRTstar", "hybrid0", "segment"),
         "rrtstar_ompl_segment": ("RRTstar", "ompl", "segment"),
         "rrtstar_ompl_discrete": ("RRTstar", "ompl", "discrete"),
@@ -124,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         "median_iterations_per_s": med,
         "ratios": {
             "rrtstar_guided_sampler_vs_ompl_sampler": med["rrtstar_guided_segment"] / med["rrtstar_ompl_segment"],
+            "rrtstar_guided_flat_map_vs_ompl_sampler": med["rrtstar_guided_flat_segment"] / med["rrtstar_ompl_segment"],
             "rrtstar_hybrid_bias0_vs_ompl_sampler": med["rrtstar_hybrid0_segment"] / med["rrtstar_ompl_segment"],
             "rrtstar_segment_vs_discrete": med["rrtstar_ompl_segment"] / med["rrtstar_ompl_discrete"],
             "prm_segment_vs_discrete": med["prm_ompl_segment"] / med["prm_ompl_discrete"],

@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
         "plan",
         help="plan one query on a map",
         description="Plan from --start to --goal on MAP with an OMPL planner, guided by a "
-        "guidance map (the shipped default model unless --guidance or --no-guidance).",
+        "guidance map: the shipped default model unless --guidance, --model or --no-guidance.",
     )
     q.add_argument("map", help="map file: PNG/JPG/PGM image (white free, black obstacle), ROS "
                    "map_server .yaml, Moving AI .map, or .npy (non-zero = free)")
@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--guidance", metavar="FILE",
                    help="guidance map: .npy of the map's shape, or an image (paper format: "
                    "green = guidance; grayscale: value/255)")
+    g.add_argument("--model", metavar="CKPT",
+                   help="guidance from this generator checkpoint (made by lwplan-train) instead "
+                   "of the shipped default model")
     g.add_argument("--no-guidance", action="store_true",
                    help="plan unguided (uniform sampling, counted by the same Python sampler)")
     q.add_argument("--bias", type=float, default=0.9,
@@ -64,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "default 1)")
     q.add_argument("--robot-radius", type=float, default=0.0,
                    help="inflate obstacles by this radius in metres (default 0)")
+    q.add_argument("--device", default="cpu",
+                   help="where the guidance network runs: cpu or cuda (default cpu)")
     q.add_argument("--out", metavar="PNG",
                    help="write a picture: map, guidance, samples, tree and path")
     q.add_argument("--json", action="store_true",
@@ -81,7 +86,11 @@ def _load_guidance(args, grid):
         return GuidanceMap.from_file(args.guidance, grid)
     from . import model
 
-    return model.default_guidance(grid, tuple(args.start), tuple(args.goal))
+    if args.model is None and not model.DEFAULT_MODEL.is_file():
+        print("lwplan: no default model is installed; planning unguided", file=sys.stderr)
+        return None
+    return GuidanceMap.from_model(grid, tuple(args.start), tuple(args.goal), checkpoint=args.model,
+                                  device=args.device)
 
 
 def _cmd_plan(args) -> int:

@@ -144,6 +144,31 @@ class GuidanceMap:
         return cls.from_image(path, grid, **kw)
 
     @classmethod
+    def from_model(
+        cls,
+        grid: OccupancyGrid,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        checkpoint: str | Path | None = None,
+        device: str = "cpu",
+    ) -> GuidanceMap:
+        """From the generator network (the shipped default model unless ``checkpoint``).
+
+        Args:
+            grid: the map (any size: it is resized to the network's input, see
+                :mod:`lwplan_ompl.model`).
+            start, goal: world (x, y) in metres.
+            checkpoint: a ``.pt`` file made by ``lwplan-train``; None = the shipped default.
+            device: "cpu" or "cuda".
+
+        Returns:
+            The predicted map; ``info.inference_time_s`` is what the prediction cost.
+        """
+        from .model import predict_guidance
+
+        return predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+
+    @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:
         """All free cells equally likely (useful as a control)."""
         return cls(grid.free.astype(np.float32), grid, threshold=0.0, info=InferenceInfo("uniform"))

@@ -1,17 +1,122 @@
-"""Guidance from the trained network (filled in by the network issue).
+"""Guidance from the trained generator network.
 
-Until a default model ships, :func:`default_guidance` returns None and planning runs unguided.
+The runtime loads a checkpoint through one small function, :func:`nets.checkpoint.load_generator`
+(``torch.load(..., weights_only=True)``: a checkpoint can never run code), and never imports
+training code. torch is imported only when a model is first used.
+
+Any map size is handled by resizing it to the network's input (:data:`INPUT_SIZE` cells on the
+longer side, the size the shipped model was trained at) with its aspect ratio kept and the rest
+padded with obstacle; the prediction is cropped and resized back to the grid. Shrinking uses
+area averaging (a network cell is free when at least half of what it covers is free), enlarging
+uses nearest-neighbour.
 """
 
 from __future__ import annotations
 
-import sys
+import time
+from functools import lru_cache
+from pathlib import Path
 
+import cv2
+import numpy as np
+
+from .errors import LwplanError
 from .grid import OccupancyGrid
-from .guidance import GuidanceMap
+from .guidance import GuidanceMap, InferenceInfo
+
+DEFAULT_MODEL = Path(__file__).resolve().parent / "data" / "models" / "default.pt"
+INPUT_SIZE = 128
 
 
-def default_guidance(grid: OccupancyGrid, start, goal) -> GuidanceMap | None:
-    """Guidance from the shipped default model, or None (with a notice) when none ships."""
-    print("lwplan: no default model shipped yet; planning unguided", file=sys.stderr)
-    return None
+@lru_cache(maxsize=4)
+def _load(path: str, device: str):
+    from nets.checkpoint import CheckpointError, load_generator
+
+    try:
+        return load_generator(path, device=device)
+    except CheckpointError as exc:
+        raise LwplanError(str(exc)) from None
+
+
+def load_model(checkpoint: str | Path | None = None, device: str = "cpu"):
+    """Load (once, then cached) a generator checkpoint.
+
+    Args:
+        checkpoint: path of a ``.pt`` checkpoint; None = the shipped default model.
+        device: "cpu" or "cuda".
+
+    Returns:
+        (model in eval mode, info dict from the checkpoint).
+
+    Raises:
+        LwplanError: missing, corrupt or mismatched checkpoint (one line naming the file).
+    """
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_MODEL
+    if not path.is_file():
+        what = "the default model" if checkpoint is None else "checkpoint"
+        raise LwplanError(f"{what} {path} does not exist")
+    return _load(str(path.resolve()), device)
+
+
+def _to_network(grid: OccupancyGrid, size: int) -> tuple[np.ndarray, float, float, int, int]:
+    h, w = grid.shape
+    s = size / max(h, w)
+    nh, nw = max(1, round(h * s)), max(1, round(w * s))
+    src = grid.free.astype(np.float32)
+    interp = cv2.INTER_AREA if s < 1 else cv2.INTER_NEAREST
+    small = cv2.resize(src, (nw, nh), interpolation=interp) >= 0.5
+    canvas = np.zeros((size, size), dtype=bool)  # padding = obstacle
+    canvas[:nh, :nw] = small
+    return canvas, nw / w, nh / h, nh, nw
+
+
+def predict_guidance(
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    checkpoint: str | Path | None = None,
+    device: str = "cpu",
+    input_size: int = INPUT_SIZE,
+) -> GuidanceMap:
+    """Run the generator on a task and return its guidance map on the grid.
+
+    Args:
+        grid: the map (any size).
+        start, goal: world (x, y) in metres.
+        checkpoint: model file; None = the shipped default.
+        device: "cpu" or "cuda".
+        input_size: network input side in cells (multiple of 16).
+
+    Returns:
+        A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
+        pass, and whose ``info.source`` is ``model:<file name>``.
+    """
+    import torch
+
+    from nets.encoding import encode_single_image, encode_task
+
+    if input_size % 16:
+        raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
+    model, info = load_model(checkpoint, device)
+    t0 = time.perf_counter()
+    canvas, sx, sy, nh, nw = _to_network(grid, input_size)
+    fs = grid.world_to_cells_float(*start)
+    fg = grid.world_to_cells_float(*goal)
+    s_xy = (fs[0] * sx, fs[1] * sy)
+    g_xy = (fg[0] * sx, fg[1] * sy)
+    if info.get("input_kind") == "single":
+        x = encode_single_image(canvas, s_xy, g_xy)
+    else:
+        x = encode_task(canvas, s_xy, g_xy)
+    with torch.inference_mode():
+        out = model(torch.from_numpy(x[None]).to(device))
+    prob = out[0, 0].float().cpu().numpy()[:nh, :nw]
+    prob = cv2.resize(prob, (grid.width, grid.height), interpolation=cv2.INTER_LINEAR)
+    elapsed = time.perf_counter() - t0
+    name = Path(info.get("path", "model")).name
+    return GuidanceMap(np.clip(prob, 0, 1), grid, info=InferenceInfo(f"model:{name}", elapsed))
+
+
+def default_guidance(grid: OccupancyGrid, start, goal) -> GuidanceMap:
+    """Guidance from the shipped default model (raises LwplanError if it is missing)."""
+    return predict_guidance(grid, start, goal)

@@ -138,3 +138,27 @@ def test_valid_state_sampler_serves_only_free_states(wall_grid):
         assert vs.sample(st())
         assert wall_grid.is_free(st()[0], st()[1])
     assert stats.samples == 3000
+
+
+def test_near_and_gaussian_sampling_behave_like_ompls(wall_grid):
+    ss = L.make_setup(wall_grid, (5, 30), (55, 30))
+    stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=1.0, seed=0)
+    space = ss.getStateSpace()
+    sampler = space.allocStateSampler()
+    near = L.make_state(space, 20.0, 10.0)
+    st = L.ob.State(space)
+    pts = []
+    for _ in range(2000):
+        sampler.sampleUniformNear(st(), near(), 3.0)
+        pts.append((st()[0], st()[1]))
+    pts = np.array(pts)
+    assert np.abs(pts - [20.0, 10.0]).max() <= 3.0 + 1e-9  # a box of half-width 3, like OMPL's
+    assert np.abs(pts - [20.0, 10.0]).max() > 2.9
+    g = []
+    for _ in range(4000):
+        sampler.sampleGaussian(st(), near(), 2.0)
+        g.append((st()[0], st()[1]))
+    g = np.array(g)
+    assert np.allclose(g.mean(axis=0), [20.0, 10.0], atol=0.15)
+    assert np.allclose(g.std(axis=0), 2.0, rtol=0.1)
+    assert stats.near_samples == 6000 and stats.samples == 0

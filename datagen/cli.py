@@ -1,0 +1,302 @@
+"""``lwplan-datagen``: make a dataset of planning scenarios, preview it, export scenarios.
+
+Usage::
+
+    lwplan-datagen --out DIR --count N [--size 128] [--families maze,corridor,...] [--runs 50]
+                   [--workers 2] [--seed 0] [--scheduler ADDRESS] [--force]
+    lwplan-datagen preview DIR --out grid.png
+    lwplan-datagen export DIR --index I --out FOLDER [--split train]
+
+``generate`` is the default command, so ``lwplan-datagen --out DIR --count N`` works as is.
+Bad input prints one line on stderr and exits with code 2; Ctrl-C exits with 130 and the same
+command resumes the job.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Sequence
+
+from .scenes import FAMILIES
+
+PROG = "lwplan-datagen"
+COMMANDS = ("generate", "preview", "export")
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        if "x" in text.lower():
+            h, w = (int(v) for v in text.lower().split("x"))
+        else:
+            h = w = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N or HxW, got {text!r}") from None
+    return h, w
+
+
+def _families(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    for n in names:
+        if n not in FAMILIES:
+            raise argparse.ArgumentTypeError(
+                f"unknown family {n!r}; choose from {','.join(FAMILIES)}"
+            )
+    return names
+
+
+def _generate_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=PROG,
+        usage=f"{PROG} [generate] --out DIR --count N [options]",
+        description=(
+            "Make a dataset of planning scenarios: randomised maps of five scene families, "
+            "start/goal tasks, and ground-truth guidance masks from OMPL RRT runs. Writes "
+            "DIR/shards/{train,test}-NNNNN.npy and DIR/manifest.json; re-running the same "
+            "command resumes an interrupted job."
+        ),
+    )
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="dataset directory (created if missing)"
+    )
+    p.add_argument(
+        "--count", required=True, type=int, metavar="N", help="number of scenarios to make (>= 1)"
+    )
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=(128, 128),
+        metavar="N|HxW",
+        help="map size in cells (default 128, i.e. 128x128)",
+    )
+    p.add_argument(
+        "--families",
+        type=_families,
+        default=FAMILIES,
+        metavar="F1,F2,..",
+        help=f"scene families, cycled map by map (default all: {','.join(FAMILIES)})",
+    )
+    p.add_argument(
+        "--runs",
+        type=int,
+        default=50,
+        help="RRT runs per task, 1..255 (default 50, as in the paper)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="local worker processes (default 2); the data do not depend on it",
+    )
+    p.add_argument("--seed", type=int, default=0, help="global random seed (default 0)")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the shards on a Dask distributed cluster at this scheduler address (tcp://host:8786) instead of local workers; start its workers with --nthreads 1",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace a dataset made with other parameters in DIR (it is deleted)",
+    )
+    p.add_argument(
+        "--tasks-per-map",
+        type=int,
+        default=4,
+        help="start/goal tasks drawn on each map (default 4)",
+    )
+    p.add_argument(
+        "--maps-per-shard",
+        type=int,
+        default=8,
+        help="maps per shard file (default 8, so 32 scenarios)",
+    )
+    p.add_argument(
+        "--test-fraction",
+        type=float,
+        default=0.15,
+        help="share of maps in the test split, in [0, 1) (default 0.15, paper 12k/80k)",
+    )
+    p.add_argument(
+        "--thickness",
+        type=int,
+        default=3,
+        help="width in cells of each rasterised RRT path (default 3)",
+    )
+    p.add_argument(
+        "--min-distance",
+        type=float,
+        default=None,
+        help="smallest start-goal distance in cells (default a third of the map diagonal)",
+    )
+    p.add_argument(
+        "--range",
+        dest="range_cells",
+        type=float,
+        default=2.0,
+        help="RRT step size in cells (default 2, as in the paper)",
+    )
+    p.add_argument(
+        "--max-iterations",
+        type=int,
+        default=20000,
+        help="RRT iterations per run before it counts as failed (default 20000; an iteration bound keeps the data deterministic)",
+    )
+    p.add_argument(
+        "--min-success",
+        type=float,
+        default=0.5,
+        help="drop a task when fewer than this share of its runs succeed (default 0.5)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def _preview_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=f"{PROG} preview",
+        description="Draw one picture laid out like the paper's dataset table: a row per family with map, points, task, guidance and overview.",
+    )
+    p.add_argument("dir", metavar="DIR", help="dataset directory")
+    p.add_argument("--out", required=True, metavar="PNG", help="picture to write")
+    p.add_argument(
+        "--pick", type=int, default=0, help="show the PICK-th scenario of each family (default 0)"
+    )
+    return p
+
+
+def _export_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog=f"{PROG} export",
+        description="Write one scenario as PNGs in the paper's convention (map, points, task, guidance, overview; white free, black obstacle, blue start, red goal, green guidance) plus counts.png and scenario.json.",
+    )
+    p.add_argument("dir", metavar="DIR", help="dataset directory")
+    p.add_argument(
+        "--index",
+        type=int,
+        required=True,
+        help="scenario number within the split (0-based, manifest order)",
+    )
+    p.add_argument(
+        "--split", choices=("train", "test"), default="train", help="split (default train)"
+    )
+    p.add_argument("--out", required=True, metavar="FOLDER", help="folder to write into")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from .job import Params, run_job
+
+    params = Params(
+        count=args.count,
+        size=args.size,
+        families=args.families,
+        runs=args.runs,
+        seed=args.seed,
+        tasks_per_map=args.tasks_per_map,
+        maps_per_shard=args.maps_per_shard,
+        test_fraction=args.test_fraction,
+        thickness=args.thickness,
+        min_distance=args.min_distance,
+        range_cells=args.range_cells,
+        max_iterations=args.max_iterations,
+        min_success_fraction=args.min_success,
+    )
+    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        result = run_job(
+            args.out,
+            params,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            force=args.force,
+            progress=not args.quiet,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"{PROG}: interrupted; finished shards are kept, run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    if result.shards_made == 0:
+        print(
+            f"{args.out}: already complete ({result.shards_total} shards, {params.count} scenarios)"
+        )
+    else:
+        s = result.stats
+        print(
+            f"{args.out}: made {result.scenarios_made} scenarios in {result.shards_made} shards "
+            f"({result.shards_skipped} already done) in {result.seconds:.1f} s, "
+            f"{result.scenarios_per_second:.2f} scenarios/s; {s.rrt_runs} RRT runs, "
+            f"{s.tasks_dropped} tasks dropped"
+        )
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``lwplan-datagen``.
+
+    Args:
+        argv: arguments without the program name (None = ``sys.argv[1:]``).
+
+    Returns:
+        Exit code: 0 done, 2 bad input, 130 interrupted.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        _generate_parser().print_help()
+        print(
+            f"\nother commands: {PROG} preview DIR --out grid.png | {PROG} export DIR --index I --out FOLDER (each with --help)"
+        )
+        return 0
+    command = argv[0] if argv[0] in COMMANDS else "generate"
+    rest = argv[1:] if argv[0] in COMMANDS else argv
+    from .job import DatagenError
+
+    try:
+        return _dispatch(command, rest)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, already printed)
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    except DatagenError as exc:
+        return _fail(str(exc))
+
+
+def _dispatch(command: str, rest: list[str]) -> int:
+    if command == "generate":
+        return _generate(_generate_parser().parse_args(rest))
+    if command == "preview":
+        from .export import preview
+
+        args = _preview_parser().parse_args(rest)
+        print(preview(args.dir, args.out, pick=args.pick))
+        return 0
+    from .export import export_scenario
+
+    args = _export_parser().parse_args(rest)
+    for path in export_scenario(args.dir, args.index, args.out, split=args.split):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

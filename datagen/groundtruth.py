@@ -1,0 +1,257 @@
+"""Ground truth for one task: OMPL RRT run many times, each found path rasterised and stacked.
+
+For a task (map, start, goal) :func:`ground_truth` runs OMPL's RRT ``runs`` times (step size
+``range_cells``, 2 cells as in the paper) with the project's validity checking
+(:func:`lwplan_ompl.install_validity`: a grid state checker and an exact segment motion
+validator), draws every path that reached the goal with a line of ``thickness`` cells, keeps only
+free cells, and returns the per-cell count of paths (``counts``) and their union (``mask``).
+
+Determinism. Every run is bounded by a number of RRT iterations, never by wall-clock time:
+a time limit would make a run succeed on an idle machine and fail on a loaded one, and the
+shards would differ from one run of the generator to the next. OMPL's random generator is
+seeded once per task (:func:`lwplan_ompl.seed_everything`) before the planner is built, so the
+``runs`` runs of a task form one fixed random sequence, whatever the process, worker count or
+order of tasks.
+
+Runs stop early once the task can no longer reach ``min_successes``: the task is dropped
+(``None``), and the caller draws another one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+import lwplan_ompl
+from lwplan_ompl import ob, og, ou
+
+#: Sub-cell precision (bits) used when rasterising paths with cv2.
+_SHIFT = 4
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The stacked RRT paths of one task.
+
+    Attributes:
+        mask: (H, W) uint8, 1 where at least one successful path passed (free cells only).
+        counts: (H, W) uint8, number of successful paths through each cell, in [0, runs].
+        successes: runs that reached the goal.
+        runs: runs made (``runs`` requested unless the task was given up early).
+        iterations: RRT iterations over all runs (for profiling).
+    """
+
+    mask: np.ndarray
+    counts: np.ndarray
+    successes: int
+    runs: int
+    iterations: int
+
+
+def path_kernel(thickness: int) -> np.ndarray | None:
+    """Structuring element that widens a thin path to ``thickness`` cells (None for 1).
+
+    Args:
+        thickness: band width in cells (>= 1).
+
+    Returns:
+        (T, T) uint8 disc (``cv2.MORPH_ELLIPSE``; for T = 3 the plus-shaped cross), or None.
+    """
+    t = int(thickness)
+    if t <= 1:
+        return None
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (t, t))
+
+
+def rasterise_path(
+    points: np.ndarray,
+    free: np.ndarray,
+    thickness: int,
+    out: np.ndarray | None = None,
+    kernel: np.ndarray | None = None,
+) -> np.ndarray:
+    """Draw a path as a band ``thickness`` cells wide and keep its free cells.
+
+    The path is first drawn as a thin 8-connected line through the cells it crosses (sub-cell
+    precise end points), then dilated by a disc of diameter ``thickness`` cells
+    (:func:`path_kernel`): a straight axis-aligned path covers exactly ``thickness`` rows or
+    columns. Cells outside ``free`` are removed (``mask &= free``).
+
+    Args:
+        points: (N, 2) float, path vertices ``(x, y)`` in cells (cell (r, c) covers
+            x in [c, c+1), y in [r, r+1)).
+        free: (H, W) bool, True = free.
+        thickness: band width in cells (1 = the thin line).
+        out: optional (H, W) uint8 buffer to draw into (it is cleared first).
+        kernel: optional precomputed :func:`path_kernel` ``(thickness)``.
+
+    Returns:
+        (H, W) uint8, 1 on the free cells the path covers. The cells holding the first and the
+        last vertex are always included.
+    """
+    h, w = free.shape
+    img = np.zeros((h, w), np.uint8) if out is None else out
+    img.fill(0)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return img
+    # cv2 draws with pixel centres at integer coordinates: cell (r, c) centre is (c, r)
+    fixed = np.round((pts - 0.5) * (1 << _SHIFT)).astype(np.int32)
+    cv2.polylines(img, [fixed], False, 1, thickness=1, lineType=cv2.LINE_8, shift=_SHIFT)
+    for x, y in (pts[0], pts[-1]):
+        c, r = int(math.floor(x)), int(math.floor(y))
+        if 0 <= r < h and 0 <= c < w:
+            img[r, c] = 1
+    if kernel is None:
+        kernel = path_kernel(thickness)
+    if kernel is not None:
+        cv2.dilate(img, kernel, dst=img, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    img &= free.view(np.uint8) if free.dtype == bool else (free != 0).astype(np.uint8)
+    return img
+
+
+def _fast_realvector_space(grid: lwplan_ompl.OccupancyGrid) -> ob.StateSpace:
+    """A 2-D RealVectorStateSpace over the grid that OMPL allocated itself.
+
+    A space constructed from Python (``ob.RealVectorStateSpace(2)``) is a boost.python wrapper:
+    every ``distance`` call from C++ first looks for a Python override, which made RRT's
+    nearest-neighbour search about 5x slower (measured: 29 us vs 5.7 us per iteration on an
+    empty 128 x 128 map). The position component of an ``SE2StateSpace`` is a plain C++
+    ``RealVectorStateSpace(2)``; it behaves identically otherwise.
+    """
+    space = ob.SE2StateSpace().getSubspace(0)
+    x0, x1, y0, y1 = grid.bounds
+    b = ob.RealVectorBounds(2)
+    b.setLow(0, x0)
+    b.setHigh(0, x1)
+    b.setLow(1, y0)
+    b.setHigh(1, y1)
+    space.setBounds(b)
+    return space
+
+
+def _seed_ompl(seed: int) -> None:
+    """Seed OMPL (and numpy/random) without OMPL's "changing seed" error message on stderr."""
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        lwplan_ompl.seed_everything(int(seed))
+    finally:
+        ou.setLogLevel(level)
+
+
+def make_rrt_setup(
+    grid: lwplan_ompl.OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    range_cells: float = 2.0,
+    fast_space: bool = True,
+) -> og.SimpleSetup:
+    """A SimpleSetup with the project's validity checking and an RRT planner.
+
+    Args:
+        grid: the map.
+        start: (x, y) in world units (cells for the generator's unit grids).
+        goal: (x, y) in world units.
+        range_cells: RRT step size in cells.
+        fast_space: use an OMPL-allocated state space (see :func:`_fast_realvector_space`);
+            False uses :func:`lwplan_ompl.make_setup` unchanged.
+
+    Returns:
+        The set-up ``og.SimpleSetup`` with its RRT planner installed.
+    """
+    if fast_space:
+        space = _fast_realvector_space(grid)
+        ss = og.SimpleSetup(space)
+        si = ss.getSpaceInformation()
+        lwplan_ompl.install_validity(si, grid)
+        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+        ss.setStartAndGoalStates(
+            lwplan_ompl.make_state(space, *start), lwplan_ompl.make_state(space, *goal)
+        )
+    else:
+        ss = lwplan_ompl.make_setup(grid, start, goal, check=False)
+    planner = lwplan_ompl.make_planner(
+        "RRT", ss.getSpaceInformation(), range_cells=range_cells, resolution=grid.resolution
+    )
+    ss.setPlanner(planner)
+    ss.setup()
+    return ss
+
+
+def ground_truth(
+    free: np.ndarray,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    *,
+    runs: int = 50,
+    seed: int = 1,
+    thickness: int = 3,
+    range_cells: float = 2.0,
+    max_iterations: int = 20000,
+    min_successes: int = 25,
+    fast_space: bool = True,
+) -> GroundTruth | None:
+    """Run RRT ``runs`` times on one task and stack the found paths.
+
+    Args:
+        free: (H, W) bool map, True = free; one cell = one world unit.
+        start: (x, y) in cells.
+        goal: (x, y) in cells.
+        runs: number of RRT runs (1..255).
+        seed: OMPL seed of this task (>= 1).
+        thickness: path band width in cells (see :func:`rasterise_path`).
+        range_cells: RRT step size in cells.
+        max_iterations: RRT iterations allowed per run; a run that has not reached the goal
+            exactly by then fails.
+        min_successes: successes needed to keep the task; the runs stop as soon as this is
+            out of reach.
+        fast_space: see :func:`make_rrt_setup`.
+
+    Returns:
+        A :class:`GroundTruth`, or None when fewer than ``min_successes`` runs succeeded.
+    """
+    free = np.asarray(free, dtype=bool)
+    grid = lwplan_ompl.OccupancyGrid(free)
+    _seed_ompl(seed)
+    ss = make_rrt_setup(grid, start, goal, range_cells, fast_space)
+    h, w = free.shape
+    counts = np.zeros((h, w), np.uint16)
+    buf = np.zeros((h, w), np.uint8)
+    kernel = path_kernel(thickness)
+    successes = 0
+    done = 0
+    total_iters = 0
+    limit = int(max_iterations)
+    for run in range(runs):
+        if successes + (runs - run) < min_successes:
+            break  # cannot reach min_successes any more
+        ss.clear()
+        it = [0]
+
+        def stop(it: list[int] = it) -> bool:
+            it[0] += 1
+            return it[0] > limit
+
+        ss.solve(ob.PlannerTerminationCondition(ob.PlannerTerminationConditionFn(stop)))
+        done += 1
+        total_iters += min(it[0], limit)
+        if not ss.haveExactSolutionPath():
+            continue
+        states = ss.getSolutionPath().getStates()
+        pts = np.array([(s[0], s[1]) for s in states], dtype=np.float64)
+        counts += rasterise_path(pts, free, thickness, out=buf, kernel=kernel)
+        successes += 1
+    if successes < min_successes:
+        return None
+    c8 = counts.astype(np.uint8)
+    return GroundTruth(
+        mask=(c8 > 0).astype(np.uint8),
+        counts=c8,
+        successes=successes,
+        runs=done,
+        iterations=total_iters,
+    )

@@ -1,0 +1,307 @@
+"""Dataset generator: scene families, tasks, RRT ground truth, shards, resume, Dask, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datagen import cli
+from datagen.groundtruth import ground_truth, rasterise_path
+from datagen.job import DatagenError, Params, plan_shards, run_job
+from datagen.scenes import FAMILIES, MIN_SIZE, generate_map
+from datagen.tasks import TaskSampler, default_min_distance
+from nets import shards as fmt
+
+SMALL = dict(count=6, size=(48, 48), runs=5, tasks_per_map=2, maps_per_shard=1, seed=3)
+
+
+def _bytes(directory: Path) -> dict[str, bytes]:
+    files = sorted((directory / "shards").glob("*.npy")) + [directory / "manifest.json"]
+    return {str(f.relative_to(directory)): f.read_bytes() for f in files}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The SMALL dataset made in this process (workers=1)."""
+    out = tmp_path_factory.mktemp("ref") / "ds"
+    run_job(out, Params(**SMALL), workers=1, progress=False)
+    return out
+
+
+# ------------------------------------------------------------------------------ families
+# (free-fraction range, family) sanity bounds: solid-rock families are mostly obstacle,
+# open families mostly free
+FREE_RANGE = {
+    "maze": (0.35, 0.9),
+    "corridor": (0.05, 0.6),
+    "rooms": (0.7, 0.97),
+    "junction": (0.08, 0.6),
+    "objects": (0.6, 0.93),
+}
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_family_makes_solvable_tasks(family: str) -> None:
+    size = (48, 48)
+    runs = 5
+    kept = 0
+    for i in range(3):
+        rng = np.random.default_rng(100 + i)
+        free = generate_map(family, size, rng)
+        assert free.shape == size and free.dtype == bool
+        lo, hi = FREE_RANGE[family]
+        assert lo <= free.mean() <= hi, f"{family} map {i}: free fraction {free.mean():.2f}"
+        task = TaskSampler(free, default_min_distance(*size)).sample(rng)
+        assert task is not None
+        (sx, sy), (gx, gy) = task
+        assert math.hypot(gx - sx, gy - sy) >= default_min_distance(*size)
+        gt = ground_truth(free, task.start, task.goal, runs=runs, seed=1 + i, min_successes=3)
+        if gt is None:
+            continue
+        kept += 1
+        assert 3 <= gt.successes <= runs
+        assert gt.counts.dtype == np.uint8 and gt.mask.dtype == np.uint8
+        assert gt.counts.max() <= gt.successes <= runs
+        assert np.array_equal(gt.mask != 0, gt.counts > 0)
+        assert not (gt.mask.astype(bool) & ~free).any(), "mask must hold only free cells"
+        for x, y in (task.start, task.goal):
+            assert gt.mask[int(y), int(x)] == 1
+            assert gt.counts[int(y), int(x)] == gt.successes
+    assert kept >= 2, f"{family}: most tasks unsolvable"
+
+
+def test_families_are_seeded_and_distinct() -> None:
+    for family in FAMILIES:
+        a = generate_map(family, (64, 64), np.random.default_rng(7))
+        b = generate_map(family, (64, 64), np.random.default_rng(7))
+        c = generate_map(family, (64, 64), np.random.default_rng(8))
+        assert np.array_equal(a, b)
+        assert not np.array_equal(a, c)
+    # non-square sizes work too
+    for family in FAMILIES:
+        assert generate_map(family, (40, 72), np.random.default_rng(1)).shape == (40, 72)
+
+
+def test_rasterise_path_thickness_and_clipping() -> None:
+    free = np.ones((20, 20), bool)
+    free[:, 10] = False
+    pts = np.array([[2.5, 5.5], [17.5, 5.5]])
+    thin = rasterise_path(pts, free, 1)
+    thick = rasterise_path(pts, free, 3)
+    assert thin[5, 2:10].all() and thin[4].sum() == 0
+    assert thick[4:7, 3:10].all() and thick[3, 5] == 0 and thick[8, 5] == 0
+    assert thick[:, 10].sum() == 0  # clipped to free cells
+    assert thick[5, 2] == 1 and thick[5, 17] == 1
+
+
+# ------------------------------------------------------------------------------ plan
+def test_plan_split_is_by_map_and_exact() -> None:
+    p = Params(count=1001, tasks_per_map=4, maps_per_shard=8)
+    plan = plan_shards(p)
+    assert sum(s.n_scenarios for s in plan) == 1001
+    test = [s for s in plan if s.split == "test"]
+    frac = sum(s.n_scenarios for s in test) / 1001
+    assert 0.10 < frac < 0.20
+    maps = {s.split: set() for s in plan}
+    for s in plan:
+        maps[s.split].update(range(s.first_map, s.first_map + s.n_maps))
+    assert not maps["train"] & maps["test"]
+    assert [s.split_index for s in test] == list(range(len(test)))
+
+
+def test_reference_dataset(reference: Path) -> None:
+    m = fmt.read_manifest(reference)
+    assert m["complete"] is True
+    assert m["families"] == list(FAMILIES)
+    assert m["size"] == [48, 48] and m["runs"] == 5
+    total = sum(sum(c.values()) for c in m["counts"].values())
+    assert total == SMALL["count"] == sum(e["count"] for e in m["shards"])
+    ids = {"train": set(), "test": set()}
+    for e in m["shards"]:
+        arr = fmt.read_shard(reference / e["file"], m["size"])
+        assert len(arr) == e["count"]
+        ids[e["split"]].update(int(v) for v in arr["map_id"])
+        assert (arr["counts"] <= 5).all() and (arr["successes"] >= 3).all()
+        assert not ((arr["mask"] != 0) & (arr["map"] == 0)).any()
+    assert ids["test"] and not ids["train"] & ids["test"]
+    train = fmt.ScenarioDataset(reference, "train")
+    assert len(train) == m["counts"]["train"]["maze"] + sum(
+        v for k, v in m["counts"]["train"].items() if k != "maze"
+    )
+
+
+# ------------------------------------------------------------------------------ determinism
+def test_same_bytes_with_two_workers(reference: Path, tmp_path: Path) -> None:
+    run_job(tmp_path / "w2", Params(**SMALL), workers=2, progress=False)
+    assert _bytes(tmp_path / "w2") == _bytes(reference)
+
+
+def test_resume_after_interruption_gives_same_bytes(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    made = []
+
+    def interrupt(spec) -> None:
+        made.append(spec)
+        if len(made) == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_job(out, Params(**SMALL), workers=1, progress=False, on_shard=interrupt)
+    m = fmt.read_manifest(out)
+    assert m["complete"] is False and len(m["shards"]) == 1
+    # a half-written shard left by a killed process is never counted or read
+    stale = out / "shards" / ".train-00001.npy.abc123.tmp"
+    stale.write_bytes(b"\x93NUMPY garbage")
+    r = run_job(out, Params(**SMALL), workers=1, progress=False)
+    assert r.shards_skipped == 1 and r.shards_made == len(plan_shards(Params(**SMALL))) - 1
+    assert not stale.exists()
+    assert _bytes(out) == _bytes(reference)
+    assert run_job(out, Params(**SMALL), workers=1, progress=False).shards_made == 0
+
+
+def test_truncated_shard_is_made_again(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    run_job(out, Params(**SMALL), workers=1, progress=False)
+    victim = out / fmt.read_manifest(out)["shards"][0]["file"]
+    victim.write_bytes(victim.read_bytes()[:500])
+    run_job(out, Params(**SMALL), workers=1, progress=False)
+    assert _bytes(out) == _bytes(reference)
+
+
+def test_dask_local_cluster_gives_same_bytes(reference: Path, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
+    ) as cluster:
+        run_job(
+            tmp_path / "dask", Params(**SMALL), scheduler=cluster.scheduler_address, progress=False
+        )
+    assert _bytes(tmp_path / "dask") == _bytes(reference)
+
+
+# ------------------------------------------------------------------------------ CLI
+def _run_cli(args: list[str], capsys) -> tuple[int, str, str]:
+    code = cli.main(args)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--families", "maze,castle"], "unknown family 'castle'"),
+        (["--count", "0"], "--count must be at least 1"),
+        (["--size", "20"], "too small for family"),
+        (["--runs", "0"], "--runs must be in 1..255"),
+        (["--runs", "300"], "--runs must be in 1..255"),
+        (["--size", "big"], "expected N or HxW"),
+    ],
+)
+def test_cli_bad_input(tmp_path: Path, capsys, extra: list[str], needle: str) -> None:
+    out = tmp_path / "ds"
+    args = ["--out", str(out), "--count", "2", "--quiet", *extra]
+    code, _, err = _run_cli(args, capsys)
+    assert code == 2
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_cli_unwritable_output(tmp_path: Path, capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code, _, err = _run_cli(["--out", str(blocker / "ds"), "--count", "2", "--quiet"], capsys)
+    assert code == 2 and "cannot create output directory" in err
+    code, _, err = _run_cli(["--out", str(blocker), "--count", "2", "--quiet"], capsys)
+    assert code == 2 and "not a directory" in err
+
+
+def test_cli_refuses_other_dataset_unless_force(reference: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "ds"
+    base = [
+        "--out",
+        str(out),
+        "--size",
+        "48",
+        "--runs",
+        "3",
+        "--tasks-per-map",
+        "1",
+        "--maps-per-shard",
+        "1",
+        "--quiet",
+        "--workers",
+        "1",
+    ]
+    assert _run_cli([*base, "--count", "2"], capsys)[0] == 0
+    before = _bytes(out)
+    code, _, err = _run_cli([*base, "--count", "3"], capsys)
+    assert code == 2 and "other parameters" in err and "count 2 -> 3" in err
+    assert _bytes(out) == before
+    code, _, _ = _run_cli([*base, "--count", "3", "--force"], capsys)
+    assert code == 0
+    m = fmt.read_manifest(out)
+    assert m["params"]["count"] == 3 and sum(e["count"] for e in m["shards"]) == 3
+    assert len(list((out / "shards").glob("*.npy"))) == 3  # old shards gone, never mixed
+    # a foreign dataset (no job file) is refused too
+    code, _, err = _run_cli(["--out", str(reference), "--count", "2", "--quiet"], capsys)
+    assert code == 2 and "already holds" in err
+
+
+def test_cli_corrupt_shard_is_named(reference: Path, tmp_path: Path, capsys) -> None:
+    import shutil
+
+    ds = tmp_path / "ds"
+    shutil.copytree(reference, ds)
+    shard = ds / fmt.read_manifest(ds)["shards"][0]["file"]
+    shard.write_bytes(shard.read_bytes()[:1000])
+    code, _, err = _run_cli(["preview", str(ds), "--out", str(tmp_path / "p.png")], capsys)
+    assert code == 2 and str(shard) in err and len(err.strip().splitlines()) == 1
+    code, _, err = _run_cli(
+        ["export", str(ds), "--index", "0", "--out", str(tmp_path / "e")], capsys
+    )
+    assert code == 2 and str(shard) in err
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_export_and_preview(reference: Path, tmp_path: Path, capsys) -> None:
+    import cv2
+
+    code, out, _ = _run_cli(
+        ["export", str(reference), "--index", "1", "--out", str(tmp_path / "e")], capsys
+    )
+    assert code == 0
+    meta = json.loads((tmp_path / "e" / "scenario.json").read_text())
+    rec = fmt.ScenarioDataset(reference, "train").record(1)
+    assert meta["start"] == [float(v) for v in rec["start"]]
+    guide = cv2.imread(str(tmp_path / "e" / "guidance.png"))[..., ::-1]
+    mp = cv2.imread(str(tmp_path / "e" / "map.png"), cv2.IMREAD_GRAYSCALE)
+    assert set(np.unique(mp)) <= {0, 255}
+    assert np.array_equal(mp == 255, rec["map"] == 1)
+    green = (guide == [0, 200, 0]).all(-1)
+    assert green.any() and not (green & (rec["map"] == 0)).any()
+    sx, sy = (int(v) for v in rec["start"])
+    gx, gy = (int(v) for v in rec["goal"])
+    assert (guide[sy, sx] == [0, 0, 255]).all() and (guide[gy, gx] == [255, 0, 0]).all()
+    counts = cv2.imread(str(tmp_path / "e" / "counts.png"), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(counts, rec["counts"])
+    code, _, err = _run_cli(
+        ["export", str(reference), "--index", "999", "--out", str(tmp_path / "x")], capsys
+    )
+    assert code == 2 and "out of range" in err
+    code, _, _ = _run_cli(["preview", str(reference), "--out", str(tmp_path / "grid.png")], capsys)
+    assert code == 0
+    grid = cv2.imread(str(tmp_path / "grid.png"))
+    assert grid is not None and grid.shape[0] > 300
+
+
+def test_min_size_table_matches_generators() -> None:
+    for family, n in MIN_SIZE.items():
+        generate_map(family, (n, n), np.random.default_rng(0))
+        with pytest.raises(ValueError):
+            generate_map(family, (n - 1, n - 1), np.random.default_rng(0))
+    with pytest.raises(DatagenError):
+        Params(count=1, size=(20, 20), families=("maze",)).validate()

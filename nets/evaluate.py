@@ -1,0 +1,313 @@
+"""``lwplan-eval-net``: accuracy, size and speed of a trained generator vs. UNet.
+
+Usage::
+
+    lwplan-eval-net [CKPT] [--data DIR] [--split test] [--max N] [--json]
+                    [--repeats 30] [--warmup 5] [--threads 2] [--baseline CKPT]
+
+For the generator in ``CKPT`` (default: the shipped model
+``lwplan_ompl/data/models/default.pt`` of this repository) it reports
+
+* ``miou``, ``mdice``, ``connectivity`` on a dataset split (``--data``; see
+  :mod:`nets.metrics` for the definitions; ``null`` without ``--data``);
+* ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
+  128x128 forward; see :mod:`nets.flops`) and ``gmacs_128``;
+* ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,
+  ``torch.inference_mode``, channels-last, median of ``--repeats`` runs after
+  ``--warmup`` runs, with ``torch.set_num_threads(--threads)`` (reported as
+  ``cpu_threads``);
+* ``cuda_ms_128`` / ``cuda_ms_256`` when a CUDA GPU is present (synchronised timing);
+
+and the same keys under ``baseline`` for the original UNet: latency, params and FLOPs
+always (from a freshly built UNet, or from the ``--baseline`` checkpoint's
+architecture), accuracy only when ``--baseline CKPT`` is given. ``--json`` prints one
+JSON object; otherwise a small table. Bad input: one line on stderr, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import torch
+from torch import nn
+
+from nets.checkpoint import CheckpointError, load_generator
+from nets.flops import model_cost
+from nets.metrics import MetricAccumulator
+from nets.models import UNet, to_model_input
+from nets.shards import ScenarioDataset, ShardError
+
+#: The shipped default model, relative to the repository root.
+DEFAULT_MODEL: Path = Path(__file__).resolve().parents[1] / "lwplan_ompl/data/models/default.pt"
+
+PROG = "lwplan-eval-net"
+
+
+class UsageError(Exception):
+    """Bad command-line input; reported as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def evaluate_accuracy(
+    model: nn.Module,
+    dataset: ScenarioDataset,
+    device: torch.device | str = "cpu",
+    batch_size: int = 16,
+    workers: int = 0,
+) -> dict[str, float]:
+    """mIoU, mDice and connectivity of ``model`` on ``dataset``.
+
+    Args:
+        model: generator (its train/eval mode is restored afterwards).
+        dataset: a :class:`ScenarioDataset` built with ``encoding="dual"`` and
+            ``return_points=True``.
+        device: where to run the model.
+        batch_size: evaluation batch size.
+        workers: DataLoader worker processes.
+
+    Returns:
+        ``{"miou", "mdice", "connectivity", "n"}`` (NaN for an empty dataset).
+    """
+    from torch.utils.data import DataLoader
+
+    device = torch.device(device)
+    was_training = model.training
+    model.eval()
+    acc = MetricAccumulator()
+    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers)
+    try:
+        with torch.inference_mode():
+            for x, y, start, goal in loader:
+                x = x.to(device)
+                pred = model(to_model_input(x, model.input_kind))
+                acc.update(pred, y, start, goal)
+    finally:
+        model.train(was_training)
+    return acc.compute()
+
+
+def measure_latency(
+    model: nn.Module,
+    size: int,
+    device: torch.device | str = "cpu",
+    repeats: int = 30,
+    warmup: int = 5,
+) -> float:
+    """Median batch-1 inference latency in milliseconds.
+
+    Args:
+        model: generator with ``in_channels``.
+        size: input height = width.
+        device: ``"cpu"`` (model and input channels-last) or a CUDA device.
+        repeats: timed runs.
+        warmup: untimed runs first.
+
+    Returns:
+        Median latency in ms.
+    """
+    device = torch.device(device)
+    fmt = torch.channels_last
+    model = model.to(device=device, memory_format=fmt).eval()
+    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=fmt)
+    cuda = device.type == "cuda"
+    times: list[float] = []
+    with torch.inference_mode():
+        for i in range(warmup + repeats):
+            if cuda:
+                torch.cuda.synchronize(device)
+            t0 = time.perf_counter()
+            model(x)
+            if cuda:
+                torch.cuda.synchronize(device)
+            if i >= warmup:
+                times.append((time.perf_counter() - t0) * 1e3)
+    return float(statistics.median(times))
+
+
+def profile_model(
+    model: nn.Module,
+    dataset: ScenarioDataset | None,
+    *,
+    repeats: int,
+    warmup: int,
+    batch_size: int,
+    with_accuracy: bool = True,
+) -> dict[str, Any]:
+    """All figures of one model (see module docstring for the keys)."""
+    out: dict[str, Any] = {"model": model.model_name, "input_kind": model.input_kind}
+    acc_device = "cuda" if torch.cuda.is_available() else "cpu"
+    if dataset is not None and with_accuracy:
+        model.to(acc_device)
+        metrics = evaluate_accuracy(model, dataset, acc_device, batch_size)
+        out.update({k: metrics[k] for k in ("miou", "mdice", "connectivity")})
+        out["n"] = int(metrics["n"])
+    else:
+        out.update({"miou": None, "mdice": None, "connectivity": None, "n": 0})
+    model.to("cpu")
+    cost = model_cost(model, 128)
+    out["params"] = int(cost["params"])
+    out["gflops_128"] = cost["gflops"]
+    out["gmacs_128"] = cost["gmacs"]
+    for size in (128, 256):
+        out[f"cpu_ms_{size}"] = measure_latency(model, size, "cpu", repeats, warmup)
+    if torch.cuda.is_available():
+        for size in (128, 256):
+            out[f"cuda_ms_{size}"] = measure_latency(model, size, "cuda", repeats, warmup)
+        model.to("cpu")
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``lwplan-eval-net`` argument parser."""
+    p = _Parser(
+        prog=PROG,
+        description="Evaluate a trained guidance-map generator (accuracy, size, CPU/GPU "
+        "latency) next to the original-UNet baseline.",
+    )
+    p.add_argument(
+        "checkpoint",
+        nargs="?",
+        default=None,
+        help=f"generator checkpoint (.pt); default: the shipped model {DEFAULT_MODEL}",
+    )
+    p.add_argument("--data", default=None, help="dataset directory (manifest.json + shards/); "
+                   "without it only size and latency are reported")
+    p.add_argument("--split", default="test", choices=("train", "test"),
+                   help="dataset split to score (default: test)")
+    p.add_argument("--max", type=int, default=None, metavar="N",
+                   help="score only the first N scenarios of the split")
+    p.add_argument("--batch-size", type=int, default=16,
+                   help="batch size for the accuracy pass (default: 16)")
+    p.add_argument("--repeats", type=int, default=30,
+                   help="timed runs per latency figure; the median is reported (default: 30)")
+    p.add_argument("--warmup", type=int, default=5,
+                   help="untimed warm-up runs before timing (default: 5)")
+    p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1),
+                   help="torch CPU threads for the CPU latency (default: min(2, CPUs))")
+    p.add_argument("--baseline", default=None, metavar="CKPT",
+                   help="UNet baseline checkpoint; adds its accuracy (latency, params and "
+                   "FLOPs of a default UNet are always reported)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    return p
+
+
+def _fmt(v: Any, spec: str) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return format(v, spec)
+
+
+def _table(result: dict[str, Any]) -> str:
+    rows = [("lwnet" if result["model"] == "lwnet" else result["model"], result),
+            ("baseline " + result["baseline"]["model"], result["baseline"])]
+    cols = [("miou", ".3f"), ("mdice", ".3f"), ("connectivity", ".3f"), ("params", ",d"),
+            ("gflops_128", ".3f"), ("cpu_ms_128", ".1f"), ("cpu_ms_256", ".1f")]
+    if "cuda_ms_128" in result:
+        cols += [("cuda_ms_128", ".2f"), ("cuda_ms_256", ".2f")]
+    head = f"{'model':<16}" + "".join(f"{c:>14}" for c, _ in cols)
+    lines = [head]
+    for name, r in rows:
+        lines.append(f"{name:<16}" + "".join(f"{_fmt(r.get(c), s):>14}" for c, s in cols))
+    lines.append(
+        f"checkpoint {result['checkpoint']}; split {result['split']} (n={result['n']}); "
+        f"CPU threads {result['cpu_threads']}; median of {result['repeats']} runs"
+    )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Evaluate per parsed arguments; raises :class:`UsageError` on bad input."""
+    for name in ("repeats", "batch_size", "threads"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.warmup < 0:
+        raise UsageError("--warmup must be >= 0")
+    if args.max is not None and args.max < 1:
+        raise UsageError("--max must be >= 1")
+    ckpt = Path(args.checkpoint) if args.checkpoint else DEFAULT_MODEL
+    if args.checkpoint is None and not ckpt.is_file():
+        raise UsageError(f"no checkpoint given and the default model {ckpt} does not exist yet")
+    try:
+        model, info = load_generator(ckpt)
+        baseline_info: dict[str, Any] | None = None
+        if args.baseline:
+            baseline, baseline_info = load_generator(args.baseline)
+        else:
+            baseline = UNet()
+    except CheckpointError as exc:
+        raise UsageError(str(exc)) from None
+    dataset = None
+    if args.data is not None:
+        if not Path(args.data).is_dir():
+            raise UsageError(f"data directory {args.data} does not exist")
+        try:
+            dataset = ScenarioDataset(args.data, args.split, return_points=True, limit=args.max)
+        except ShardError as exc:
+            raise UsageError(str(exc)) from None
+        if len(dataset) == 0:
+            raise UsageError(f"dataset {args.data} has no {args.split} scenarios")
+        size = dataset.size
+        if size[0] % 16 or size[1] % 16:
+            raise UsageError(f"dataset map size {size[0]}x{size[1]} is not divisible by 16")
+
+    torch.set_num_threads(args.threads)
+    kw = {"repeats": args.repeats, "warmup": args.warmup, "batch_size": args.batch_size}
+    result = profile_model(model, dataset, **kw)
+    result.update({"checkpoint": str(ckpt), "epoch": info.get("epoch"),
+                   "split": args.split, "cpu_threads": torch.get_num_threads(),
+                   "repeats": args.repeats,
+                   "device_name": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None})
+    base = profile_model(baseline, dataset, with_accuracy=baseline_info is not None, **kw)
+    base["checkpoint"] = baseline_info["path"] if baseline_info else None
+    base["model_config"] = baseline.config.to_dict()
+    result["baseline"] = base
+    if base["cpu_ms_128"] > 0:
+        result["cpu_ratio_128"] = result["cpu_ms_128"] / base["cpu_ms_128"]
+        result["cpu_ratio_256"] = result["cpu_ms_256"] / base["cpu_ms_256"]
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console entry point; returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        result = run(args)
+    except UsageError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    if args.json:
+        print(json.dumps(_clean(result), sort_keys=True))
+    else:
+        print(_table(result))
+    return 0
+
+
+def _clean(o: Any) -> Any:
+    """Replace NaN/inf by ``None`` so that the output is strict JSON."""
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    return o
+
+
+if __name__ == "__main__":
+    sys.exit(main())

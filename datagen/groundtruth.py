@@ -13,8 +13,8 @@ seeded once per task (:func:`lwplan_ompl.seed_everything`) before the planner is
 ``runs`` runs of a task form one fixed random sequence, whatever the process, worker count or
 order of tasks.
 
-Runs stop early once the task can no longer reach ``min_successes``: the task is dropped
-(``None``), and the caller draws another one.
+Runs stop early once the task can no longer reach ``min_successes``, or when its first few runs
+all fail: the task is dropped (``kept`` is False) and the caller draws another one.
 """
 
 from __future__ import annotations
@@ -42,6 +42,8 @@ class GroundTruth:
         successes: runs that reached the goal.
         runs: runs made (``runs`` requested unless the task was given up early).
         iterations: RRT iterations over all runs (for profiling).
+        kept: True when at least ``min_successes`` runs succeeded; a dropped task's mask and
+            counts hold only the runs made before it was given up.
     """
 
     mask: np.ndarray
@@ -49,6 +51,7 @@ class GroundTruth:
     successes: int
     runs: int
     iterations: int
+    kept: bool
 
 
 def path_kernel(thickness: int) -> np.ndarray | None:
@@ -193,8 +196,9 @@ def ground_truth(
     range_cells: float = 2.0,
     max_iterations: int = 20000,
     min_successes: int = 25,
+    give_up_after: int | None = None,
     fast_space: bool = True,
-) -> GroundTruth | None:
+) -> GroundTruth:
     """Run RRT ``runs`` times on one task and stack the found paths.
 
     Args:
@@ -209,10 +213,15 @@ def ground_truth(
             exactly by then fails.
         min_successes: successes needed to keep the task; the runs stop as soon as this is
             out of reach.
+        give_up_after: also give the task up when its first ``give_up_after`` runs all
+            fail (default ``max(3, runs // 10)``; 0 disables). A task that fails 5 times in a
+            row is very unlikely to succeed in half of its runs (a task with a success rate of
+            one half passes this test 97 % of the time), and hopeless tasks would otherwise
+            cost ``runs - min_successes + 1`` runs of ``max_iterations`` each.
         fast_space: see :func:`make_rrt_setup`.
 
     Returns:
-        A :class:`GroundTruth`, or None when fewer than ``min_successes`` runs succeeded.
+        A :class:`GroundTruth`; check ``kept``.
     """
     free = np.asarray(free, dtype=bool)
     grid = lwplan_ompl.OccupancyGrid(free)
@@ -226,9 +235,12 @@ def ground_truth(
     done = 0
     total_iters = 0
     limit = int(max_iterations)
+    streak = max(3, runs // 10) if give_up_after is None else int(give_up_after)
     for run in range(runs):
         if successes + (runs - run) < min_successes:
             break  # cannot reach min_successes any more
+        if streak and run >= streak and successes == 0:
+            break  # the first runs all failed: give the task up
         ss.clear()
         it = [0]
 
@@ -245,8 +257,6 @@ def ground_truth(
         pts = np.array([(s[0], s[1]) for s in states], dtype=np.float64)
         counts += rasterise_path(pts, free, thickness, out=buf, kernel=kernel)
         successes += 1
-    if successes < min_successes:
-        return None
     c8 = counts.astype(np.uint8)
     return GroundTruth(
         mask=(c8 > 0).astype(np.uint8),
@@ -254,4 +264,5 @@ def ground_truth(
         successes=successes,
         runs=done,
         iterations=total_iters,
+        kept=successes >= min_successes,
     )

@@ -316,12 +316,11 @@ def make_map_records(params: Params, map_id: int, stats: ShardStats | None = Non
                 max_iterations=params.max_iterations,
                 min_successes=params.min_successes,
             )
-            if gt is None:
-                stats.tasks_dropped += 1
-                # runs were cut short; count what was made
-                continue
             stats.rrt_runs += gt.runs
             stats.iterations += gt.iterations
+            if not gt.kept:
+                stats.tasks_dropped += 1
+                continue
             r = recs[k]
             r["map"] = free
             r["start"] = task.start

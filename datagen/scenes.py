@@ -81,8 +81,8 @@ def maze(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
         (h, w) bool, True = free.
     """
     s = _scale(h, w)
-    cw = _span(rng, 5, 14, s, 3)  # corridor width
-    ww = _span(rng, 1, 3, s, 1)  # wall thickness
+    cw = _span(rng, 7, 16, s, 3)  # corridor width
+    ww = _span(rng, 1, 4, s, 1)  # wall thickness
     while True:
         pitch = cw + ww
         nr, nc = (h - ww) // pitch, (w - ww) // pitch

@@ -60,7 +60,7 @@ def test_family_makes_solvable_tasks(family: str) -> None:
         (sx, sy), (gx, gy) = task
         assert math.hypot(gx - sx, gy - sy) >= default_min_distance(*size)
         gt = ground_truth(free, task.start, task.goal, runs=runs, seed=1 + i, min_successes=3)
-        if gt is None:
+        if not gt.kept:
             continue
         kept += 1
         assert 3 <= gt.successes <= runs

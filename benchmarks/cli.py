@@ -1,0 +1,307 @@
+"""``lwplan-bench``: guided vs unguided OMPL planners on a suite of tasks.
+
+``lwplan-bench`` with no arguments runs the shipped ``quick`` suite into ``bench_out/quick``:
+one OMPL ``.log`` per task (``logs/``), ``benchmark.db`` for Planner Arena, pictures
+(``plots/``), ``summary.md`` and ``summary.json``. Exit codes: 0 done, 1 a task failed while
+running, 2 bad input (one line on stderr, nothing written), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import lwplan_ompl as L
+from benchmarks.harness import BenchConfig, WorkerError, run_all
+from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks
+
+PROG = "lwplan-bench"
+#: (runs, time limit s) defaults per suite.
+SUITE_DEFAULTS = {"quick": (3, 1.0), "paper": (50, 4.0), "maps": (10, 2.0)}
+CONFIG_NAME = "config.json"
+#: What this program writes into an output folder (and may delete with --force).
+OUTPUTS = ("logs", "recordings", "plots", "benchmark.db", "summary.md", "summary.json", CONFIG_NAME)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (every option is explained in ``--help``)."""
+    p = _Parser(
+        prog=PROG,
+        description="Benchmark guided against unguided OMPL planners (RRT, RRT*, Informed RRT*, PRM) "
+        "with ompl.tools.Benchmark. Guided-* planners use the default network "
+        "(lwplan_ompl.GuidanceMap.from_model) when one is installed; Oracle-* planners use the "
+        "task's perfect guidance (the dataset's ground-truth mask, or a 3-cell band around the "
+        "near-optimal path). Writes OMPL .log files, benchmark.db (Planner Arena), plots/ and "
+        "summary.md/.json into --out.",
+        epilog="Without arguments: the quick suite (5 tasks on 64x64 maps shipped with the project, "
+        "3 runs, 1 s), about 1-2 minutes on 2 cores. Re-running the same command into the same "
+        "folder resumes it (tasks whose log exists are kept).",
+    )
+    p.add_argument("--suite", default="quick",
+                   help=f"task suite: {' or '.join(SUITES)} (default quick; ignored with --maps). "
+                   "quick: maps shipped in benchmarks/suites/quick; paper: the test split of a "
+                   "datagen dataset (--dataset), all five families")
+    p.add_argument("--maps", metavar="DIR",
+                   help="benchmark every map in DIR instead of a suite (PNG/JPG/PGM/BMP/TIF images, "
+                   "MP dataset images, ROS .yaml, Moving AI .map, .npy)")
+    p.add_argument("--tasks", metavar="K|FILE",
+                   help="with --maps: K random solvable tasks per map (seeded by --seed; default 3) "
+                   "or a JSON tasks file (map paths relative to DIR); with --suite paper: K tasks "
+                   "per family (default 2)")
+    p.add_argument("--dataset", metavar="DIR", default=os.environ.get("LWPLAN_DATASET", "data/dataset"),
+                   help="dataset folder of the paper suite, made by lwplan-datagen (default "
+                   "$LWPLAN_DATASET or data/dataset)")
+    p.add_argument("--planners", nargs="+", default=list(L.PLANNERS), metavar="NAME",
+                   help=f"planners to run (default all: {' '.join(L.PLANNERS)}); each also runs "
+                   "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)")
+    p.add_argument("--runs", type=_integer, default=None,
+                   help="runs per planner and task, >= 1 (default: quick 3, paper 50, --maps 10)")
+    p.add_argument("--time", type=_number, default=None,
+                   help="time limit per run in seconds, > 0 (default: quick 1, paper 4, --maps 2). "
+                   "RRT and PRM stop at their first solution; the RRT* family uses all of it")
+    p.add_argument("--seed", type=_integer, default=0, help="master random seed, >= 0 (default 0)")
+    p.add_argument("--bias", type=_number, nargs="+", default=[0.9], metavar="B",
+                   help="bias factor(s) of the guided planners: probability of drawing a sample from "
+                   "the guidance map, in [0, 1] (default 0.9); several values sweep it "
+                   "(planners are then named e.g. Guided-RRT-b0.5)")
+    p.add_argument("--no-oracle", action="store_true", help="leave out the Oracle-* planners")
+    p.add_argument("--no-model", action="store_true",
+                   help="never use the network even if one is installed (no Guided-* planners)")
+    p.add_argument("--workers", type=_integer, default=1,
+                   help="tasks run in parallel processes, >= 1 (default 1; timings are fairest with 1 "
+                   "worker per free core)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default bench_out/<suite>)")
+    p.add_argument("--force", action="store_true",
+                   help="replace results of a different configuration in --out (they are deleted)")
+    p.add_argument("--pictures", type=_integer, default=2,
+                   help="number of tasks (the first ones) drawn as guided-vs-unguided sampling "
+                   "pictures (default 2)")
+    p.add_argument("--range", type=_number, default=2.0, dest="range_cells",
+                   help="step size of the tree planners in cells, > 0 (default 2, the paper's)")
+    p.add_argument("--tolerance", type=_number, default=1.05,
+                   help="'near optimal' means a path at most this factor longer than the task's "
+                   "near-optimal length, >= 1 (default 1.05)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
+    """Validate numbers and names; returns (suite key, runs, time)."""
+    key = "maps" if args.maps else args.suite
+    if not args.maps and args.suite not in SUITES:
+        raise L.LwplanError(f"unknown suite {args.suite!r}; choose {' or '.join(SUITES)}, or use --maps DIR")
+    runs, t = SUITE_DEFAULTS[key]
+    runs = runs if args.runs is None else args.runs
+    t = t if args.time is None else args.time
+    if runs < 1:
+        raise L.LwplanError(f"--runs must be >= 1, got {runs}")
+    if not (math.isfinite(t) and t > 0):
+        raise L.LwplanError(f"--time must be a positive number of seconds, got {t:g}")
+    if args.workers < 1:
+        raise L.LwplanError(f"--workers must be >= 1, got {args.workers}")
+    if args.seed < 0:
+        raise L.LwplanError(f"--seed must be >= 0, got {args.seed}")
+    if args.pictures < 0:
+        raise L.LwplanError(f"--pictures must be >= 0, got {args.pictures}")
+    if not (math.isfinite(args.range_cells) and args.range_cells > 0):
+        raise L.LwplanError(f"--range must be > 0 cells, got {args.range_cells:g}")
+    if not (math.isfinite(args.tolerance) and args.tolerance >= 1):
+        raise L.LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
+    for b in args.bias:
+        if not (0.0 <= b <= 1.0):
+            raise L.LwplanError(f"--bias must be in [0, 1], got {b:g}")
+    if len(set(args.bias)) != len(args.bias):
+        raise L.LwplanError("--bias lists a value twice")
+    from lwplan_ompl.planners import canonical_planner_name
+
+    names = [canonical_planner_name(n) for n in args.planners]
+    if len(set(names)) != len(names):
+        raise L.LwplanError("--planners lists a planner twice")
+    args.planners = names
+    return key, runs, t
+
+
+def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
+    oracle = not args.no_oracle
+    if key == "maps":
+        k, file = 3, None
+        if args.tasks is not None:
+            if args.tasks.strip().lstrip("-").isdigit():
+                k = int(args.tasks)
+                if k < 1:
+                    raise L.LwplanError(f"--tasks must be >= 1 tasks per map, got {k}")
+            else:
+                file = Path(args.tasks)
+                if not file.is_file():
+                    raise L.LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
+        return folder_tasks(args.maps, k, file, seed=args.seed, oracle=oracle)
+    if args.tasks is not None and key == "quick":
+        raise L.LwplanError("--tasks applies to --maps and --suite paper, not to the quick suite")
+    if key == "paper":
+        k = 2
+        if args.tasks is not None:
+            if not args.tasks.strip().isdigit() or int(args.tasks) < 1:
+                raise L.LwplanError(f"--tasks with --suite paper must be a number of tasks per family >= 1, got {args.tasks!r}")
+            k = int(args.tasks)
+        return paper_tasks(args.dataset, k, oracle=oracle)
+    return quick_tasks(oracle=oracle)
+
+
+def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
+    return {
+        "format": 1,
+        "config": cfg.to_json(),
+        "tasks": [{"name": t.name, "map": t.map_name, "family": t.family, "start": list(t.start),
+                   "goal": list(t.goal), "shape": list(t.grid.shape),
+                   "near_optimal_length": round(float(t.optimal_length), 6),
+                   "oracle": t.oracle_source if t.oracle is not None else "none"} for t in tasks],
+    }
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        json.dump(doc, f, indent=1)
+        f.write("\n")
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
+    """Check the output folder against this configuration.
+
+    Returns:
+        Names of tasks whose logs can be kept (a resumed run of the same configuration).
+
+    Raises:
+        LwplanError: the folder holds results of another configuration (and not ``force``),
+            or it is not a folder.
+    """
+    if out.exists() and not out.is_dir():
+        raise L.LwplanError(f"--out {out} exists and is not a folder")
+    cfg_path = out / CONFIG_NAME
+    have_results = out.is_dir() and any((out / n).exists() for n in OUTPUTS)
+    same = False
+    if cfg_path.is_file():
+        try:
+            same = json.loads(cfg_path.read_text()) == identity
+        except (OSError, ValueError):
+            same = False
+    if have_results and not same:
+        if not force:
+            raise L.LwplanError(
+                f"--out {out} holds results of a different configuration; use another folder or "
+                "--force to replace them"
+            )
+        for n in OUTPUTS:
+            p = out / n
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    if not same:
+        _write_json(cfg_path, identity)
+        return set()
+    logs = out / "logs"
+    return {p.stem for p in logs.glob("*.log")} if logs.is_dir() else set()
+
+
+def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_time: float) -> None:
+    """After the runs: logs -> ``benchmark.db``, pictures, ``summary.md``/``.json``."""
+    import platform
+
+    from benchmarks.logdb import logs_to_db, parse_log
+    from benchmarks.plots import make_plots
+    from benchmarks.summary import write_summary
+
+    logs = [out / "logs" / f"{t.name}.log" for t in tasks]
+    missing = [p.name for p in logs if not p.is_file()]
+    if missing:
+        raise L.LwplanError(f"logs missing after the run: {', '.join(missing)}")
+    db = logs_to_db(logs, out / "benchmark.db")
+    make_plots(db, out / "plots", tasks, cfg.time, cfg.tolerance, out / "recordings")
+    models = set()
+    oracles = set()
+    for p in logs:
+        props = {n: v for n, _, v in parse_log(p).properties}
+        models.add(props.get("model", "none"))
+        oracles.add(props.get("oracle", "none"))
+    notes = sorted({r.model_note for r in results if r.model_note})
+    meta = {"suite": cfg.suite, "tasks": len(tasks), "runs": cfg.runs, "time": cfg.time,
+            "bias": ",".join(f"{b:g}" for b in cfg.biases), "seed": cfg.seed,
+            "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
+            "model_note": "; ".join(notes) if "none" in models else "",
+            "oracle": ", ".join(sorted(oracles)), "wall_time_s": wall_time,
+            "host": f"{platform.node()} ({os.cpu_count()} CPUs)", "config": cfg.to_json(),
+            "task_names": [t.name for t in tasks]}
+    write_summary(db, out, meta)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``lwplan-bench``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        key, runs, tlim = _check_args(args)
+        tasks = _load_tasks(args, key)
+        suite = f"maps:{Path(args.maps).name}" if key == "maps" else key
+        cfg = BenchConfig(suite=suite, planners=tuple(args.planners), runs=runs, time=tlim,
+                          seed=args.seed, biases=tuple(args.bias), oracle=not args.no_oracle,
+                          model="off" if args.no_model else "auto", tolerance=args.tolerance,
+                          range_cells=args.range_cells, pictures=args.pictures)
+        out = Path(args.out) if args.out else Path("bench_out") / (key if key != "maps" else Path(args.maps).name)
+        done = prepare_out(out, _identity(cfg, tasks), args.force)
+    except L.LwplanError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        results = run_all(tasks, cfg, out, workers=args.workers, progress=not args.no_progress, skip=done)
+        finish(out, tasks, cfg, results, wall_time=time.perf_counter() - t0)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    except L.LwplanError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except WorkerError as exc:
+        msg = str(exc)
+        (out / "error.txt").write_text(msg + "\n")
+        print(f"{PROG}: error: {msg.splitlines()[0]} (traceback in {out / 'error.txt'})", file=sys.stderr)
+        return 1
+    print(f"{PROG}: {len(tasks)} tasks in {time.perf_counter() - t0:.1f} s; results in {out} "
+          f"(summary.md, benchmark.db, plots/)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,314 @@
+"""Benchmark tasks and suites: which maps, starts, goals and oracle guidance a run covers.
+
+A :class:`Task` is one planning query (map, start, goal) plus what the benchmark needs around
+it: the map family, the near-optimal length (:mod:`benchmarks.optimal`) and the "oracle"
+guidance (a perfect guidance map: the dataset's ground-truth mask, a shipped mask file, or a
+band of a few cells around the near-optimal path).
+
+Suites:
+
+* ``quick`` (the default): the tasks of ``benchmarks/suites/quick/tasks.json``, small maps
+  shipped with the project, with their oracle masks and near-optimal lengths precomputed.
+* ``paper``: tasks of the test split of a dataset written by ``datagen`` (``--dataset DIR``;
+  the shard format of ``nets/shards.py``, read here with numpy only), ``per_family`` tasks of
+  each of the five families; the oracle is the dataset's ground-truth mask.
+* a folder of maps (``--maps DIR``): every map file the core can load (PNG/JPG/PGM/BMP/TIF
+  images, ROS ``.yaml``, Moving AI ``.map``, ``.npy``), with ``k`` random solvable tasks per map
+  (seeded) or the tasks of a tasks file.
+
+Tasks file (JSON; map paths relative to the file's folder, or to ``--maps DIR`` if given)::
+
+    {"tasks": [{"map": "rooms.png", "start": [5.5, 5.5], "goal": [120.5, 120.5],
+                "name": "rooms-0", "family": "rooms", "oracle": "rooms-0_oracle.png",
+                "oracle_kind": "dataset-mask", "optimal_length": 165.59, "resolution": 1.0}]}
+
+Only ``map``, ``start`` and ``goal`` are required; start and goal are world (x, y) in metres
+(cells for images, x = column, y = row).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import lwplan_ompl as L
+from benchmarks.optimal import near_optimal_path, oracle_band
+
+SUITES = ("quick", "paper")
+QUICK_DIR = Path(__file__).resolve().parent / "suites" / "quick"
+QUICK_TASKS = QUICK_DIR / "tasks.json"
+MAP_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".tif", ".tiff", ".yaml", ".yml", ".map", ".npy")
+#: Oracle band half-width in cells around the near-optimal path (maps without a mask).
+ORACLE_RADIUS = 3.0
+
+
+@dataclass
+class Task:
+    """One planning query of a suite.
+
+    Attributes:
+        name: unique, file-name safe label (used for the log file and the experiment name).
+        grid: the map.
+        start, goal: world (x, y) metres.
+        family: scene family ("maze", "rooms", ...) or "other".
+        map_name: the map's label (file stem, or ``family-map_id`` for dataset maps).
+        optimal_length: near-optimal path length in metres (:mod:`benchmarks.optimal`).
+        optimal_path: (N, 2) world waypoints of that path.
+        oracle: (H, W) float32 perfect guidance, or None.
+        oracle_source: where ``oracle`` came from ("dataset-mask", "file:<name>", "band-3").
+    """
+
+    name: str
+    grid: L.OccupancyGrid
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    family: str = "other"
+    map_name: str = ""
+    optimal_length: float = math.nan
+    optimal_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    oracle: np.ndarray | None = None
+    oracle_source: str = ""
+
+
+def safe_name(text: str) -> str:
+    """A label usable as a file name and as OMPL's one-word experiment name."""
+    s = re.sub(r"[^A-Za-z0-9_.+-]+", "_", text).strip("_.")
+    return s or "task"
+
+
+def finish_task(task: Task, oracle: bool = True) -> Task:
+    """Check that the task is solvable and fill in its near-optimal length and oracle band.
+
+    Raises:
+        LwplanError: start or goal off the map, in an obstacle, or no collision-free path.
+    """
+    L.validate_task(task.grid, task.start, task.goal)
+    if not math.isfinite(task.optimal_length) or len(task.optimal_path) < 2:
+        opt = near_optimal_path(task.grid, task.start, task.goal)
+        if not math.isfinite(opt.length):
+            raise L.LwplanError(
+                f"task {task.name}: no collision-free path from start {tuple(task.start)} to goal "
+                f"{tuple(task.goal)} (a passage is blocked where obstacles touch at a corner)"
+            )
+        if not math.isfinite(task.optimal_length):
+            task.optimal_length = opt.length
+        task.optimal_path = opt.path
+    if oracle and task.oracle is None:
+        task.oracle = oracle_band(task.grid, task.optimal_path, ORACLE_RADIUS)
+        task.oracle_source = f"band-{ORACLE_RADIUS:g}"
+    return task
+
+
+# ------------------------------------------------------------------ tasks files
+def _point(value, what: str, where: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise L.LwplanError(f"{where}: {what} must be [x, y], got {value!r}") from None
+    return x, y
+
+
+def load_tasks_file(path: str | Path, base: str | Path | None = None, oracle: bool = True) -> list[Task]:
+    """Tasks of a tasks file (format in the module docstring).
+
+    Args:
+        path: the JSON file.
+        base: folder that map and oracle paths are relative to (default: the file's folder).
+        oracle: fill in oracle guidance.
+
+    Raises:
+        LwplanError: unreadable file, bad entries, unloadable maps or unsolvable tasks.
+    """
+    path = Path(path)
+    base = Path(base) if base is not None else path.parent
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as exc:
+        raise L.LwplanError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise L.LwplanError(f"tasks file {path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    entries = doc.get("tasks") if isinstance(doc, dict) else doc
+    if not isinstance(entries, list) or not entries:
+        raise L.LwplanError(f"tasks file {path} has no tasks (expected {{\"tasks\": [...]}})")
+    tasks: list[Task] = []
+    grids: dict[tuple[str, float | None], L.OccupancyGrid] = {}
+    seen: set[str] = set()
+    for i, e in enumerate(entries):
+        where = f"tasks file {path}, task {i}"
+        if not isinstance(e, dict) or "map" not in e or "start" not in e or "goal" not in e:
+            raise L.LwplanError(f"{where}: needs 'map', 'start' and 'goal'")
+        res = e.get("resolution")
+        key = (str(e["map"]), res)
+        if key not in grids:
+            grids[key] = L.load_map(base / str(e["map"]), resolution=res)
+        grid = grids[key]
+        name = safe_name(str(e.get("name") or f"{grid.name}-{i}"))
+        if name in seen:
+            raise L.LwplanError(f"{where}: duplicate task name {name!r}")
+        seen.add(name)
+        t = Task(name=name, grid=grid, start=_point(e["start"], "start", where),
+                 goal=_point(e["goal"], "goal", where), family=str(e.get("family", "other")),
+                 map_name=grid.name, optimal_length=float(e.get("optimal_length", math.nan)))
+        if oracle and e.get("oracle"):
+            gm = L.GuidanceMap.from_file(base / str(e["oracle"]), grid)
+            t.oracle = gm.prob
+            t.oracle_source = str(e.get("oracle_kind") or f"file:{e['oracle']}")
+        tasks.append(finish_task(t, oracle))
+    return tasks
+
+
+# ------------------------------------------------------------------ random tasks
+def random_tasks(grid: L.OccupancyGrid, k: int, rng: np.random.Generator, attempts: int = 200) -> list[tuple]:
+    """``k`` random solvable (start, goal) pairs on a map.
+
+    Starts and goals are centres of free cells that do not touch an obstacle (when the map has
+    such cells), in one free component, at least a third of the map's diagonal apart (a quarter,
+    then a sixth, if no pair is that far), with a collision-free path.
+
+    Raises:
+        LwplanError: the map has no solvable task.
+    """
+    free = grid.free
+    h, w = grid.shape
+    inner = free.copy()
+    inner[1:, :] &= free[:-1, :]
+    inner[:-1, :] &= free[1:, :]
+    inner[:, 1:] &= free[:, :-1]
+    inner[:, :-1] &= free[:, 1:]
+    cand = np.argwhere(inner if inner.any() else free)
+    labels = grid.component_labels
+    out: list[tuple] = []
+    if len(cand) >= 2:
+        diag = math.hypot(h, w)
+        for frac in (3.0, 4.0, 6.0):
+            min_d = diag / frac
+            tries = 0
+            while len(out) < k and tries < attempts:
+                tries += 1
+                a, b = cand[rng.integers(len(cand), size=2)]
+                if labels[a[0], a[1]] != labels[b[0], b[1]] or math.hypot(*(a - b)) < min_d:
+                    continue
+                s = grid.cell_to_world(int(a[0]), int(a[1]))
+                g = grid.cell_to_world(int(b[0]), int(b[1]))
+                opt = near_optimal_path(grid, s, g)
+                if math.isfinite(opt.length):
+                    out.append((s, g, opt))
+            if len(out) >= k:
+                break
+    if not out:
+        raise L.LwplanError(
+            f"map {grid.name!r} has no solvable task: no two free cells in one free component "
+            "far enough apart with a collision-free path between them"
+        )
+    return out[:k]
+
+
+def _map_files(folder: Path) -> list[Path]:
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MAP_SUFFIXES)
+    # images referenced by a ROS .yaml are part of that map, not maps of their own
+    referenced = set()
+    for p in files:
+        if p.suffix.lower() in (".yaml", ".yml"):
+            m = re.search(r"^\s*image\s*:\s*(\S+)", p.read_text(errors="replace"), re.MULTILINE)
+            if m:
+                referenced.add((folder / m.group(1).strip("'\"")).resolve())
+    return [p for p in files if p.resolve() not in referenced]
+
+
+def folder_tasks(folder: str | Path, k: int | None = 3, tasks_file: str | Path | None = None,
+                 seed: int = 0, oracle: bool = True) -> list[Task]:
+    """Tasks on every map of a folder.
+
+    Args:
+        folder: the maps folder.
+        k: random tasks per map (ignored with ``tasks_file``).
+        tasks_file: a tasks file whose map paths are relative to ``folder``.
+        seed: seed of the random tasks (map i uses ``(seed, i)``).
+        oracle: fill in oracle bands.
+
+    Raises:
+        LwplanError: missing or empty folder, unloadable map, map with no solvable task.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise L.LwplanError(f"maps folder {folder} does not exist")
+    if tasks_file is not None:
+        return load_tasks_file(tasks_file, base=folder, oracle=oracle)
+    files = _map_files(folder)
+    if not files:
+        raise L.LwplanError(f"maps folder {folder} holds no map files ({', '.join(MAP_SUFFIXES)})")
+    tasks = []
+    for i, p in enumerate(files):
+        grid = L.load_map(p)
+        for j, (s, g, opt) in enumerate(random_tasks(grid, k or 1, np.random.default_rng([seed, i]))):
+            t = Task(name=safe_name(f"{p.stem}-{j}"), grid=grid, start=s, goal=g,
+                     map_name=grid.name, optimal_length=opt.length, optimal_path=opt.path)
+            tasks.append(finish_task(t, oracle))
+    return tasks
+
+
+# ------------------------------------------------------------------ suites
+def quick_tasks(oracle: bool = True) -> list[Task]:
+    """The shipped quick suite."""
+    return load_tasks_file(QUICK_TASKS, oracle=oracle)
+
+
+def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -> list[Task]:
+    """Tasks of a dataset's test split: the first ``per_family`` scenarios of each family.
+
+    The dataset is a ``datagen`` output folder (``manifest.json`` + ``shards/test-*.npy``, see
+    ``nets/shards.py``); the oracle is each scenario's ground-truth ``mask``.
+
+    Raises:
+        LwplanError: no dataset there, no test split, or a family without test scenarios.
+    """
+    folder = Path(dataset)
+    man_path = folder / "manifest.json"
+    if not man_path.is_file():
+        raise L.LwplanError(f"no dataset at {folder}: {man_path.name} is missing (make one with datagen)")
+    try:
+        manifest = json.loads(man_path.read_text())
+        families = list(manifest["families"])
+        shards = [s for s in manifest["shards"] if s.get("split") == "test"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise L.LwplanError(f"dataset manifest {man_path} is unreadable or lacks 'families'/'shards'") from None
+    if not shards:
+        raise L.LwplanError(f"dataset {folder} has no test split")
+    picked: dict[int, list] = {i: [] for i in range(len(families))}
+    for s in shards:
+        try:
+            recs = np.load(folder / s["file"], mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise L.LwplanError(f"cannot read dataset shard {s['file']}: {exc}") from None
+        for rec in recs:
+            fam = int(rec["family"])
+            if fam in picked and len(picked[fam]) < per_family:
+                picked[fam].append(rec)
+        if all(len(v) >= per_family for v in picked.values()):
+            break
+    missing = [families[i] for i, v in picked.items() if not v]
+    if len(missing) == len(families):
+        raise L.LwplanError(f"dataset {folder}: its test split holds no scenarios")
+    if missing:
+        print(f"lwplan-bench: warning: dataset {folder} has no test scenarios of "
+              f"{', '.join(missing)}", file=sys.stderr)
+    tasks = []
+    for fam, recs in picked.items():
+        for rec in recs:
+            fname = families[fam]
+            mname = f"{fname}-{int(rec['map_id'])}"
+            grid = L.OccupancyGrid(np.asarray(rec["map"]) != 0, name=mname)
+            t = Task(name=safe_name(f"{mname}-{int(rec['task_id'])}"), grid=grid,
+                     start=tuple(float(v) for v in rec["start"]),
+                     goal=tuple(float(v) for v in rec["goal"]), family=fname, map_name=mname)
+            if oracle:
+                t.oracle = (np.asarray(rec["mask"]) != 0).astype(np.float32)
+                t.oracle_source = "dataset-mask"
+            tasks.append(finish_task(t, oracle))
+    return tasks

@@ -291,11 +291,11 @@ class _Recorder:
         for k, v in vals.items():
             run[k] = _fmt(v)
         if c["record"]:
-            self._save_recording(planner, spec, success)
+            self._save_recording(planner, spec, success, first[1])
         self.run_index[spec.name] = self.run_index.get(spec.name, 0) + 1
         self.tick()
 
-    def _save_recording(self, planner, spec: PlannerSpec, success: bool) -> None:
+    def _save_recording(self, planner, spec: PlannerSpec, success: bool, first_samples: int | None) -> None:
         from lwplan_ompl.plan import planner_graph_edges
 
         xy, guided = self.cur["stats"].points()
@@ -308,7 +308,8 @@ class _Recorder:
             extra["guidance"] = self.guidance[spec.kind].prob.astype(np.float16)
         with open(tmp, "wb") as f:
             np.savez_compressed(f, samples=xy.astype(np.float32), guided=guided, tree=edges.astype(np.float32),
-                                path=path, planner=spec.name, task=self.task.name, **extra)
+                                path=path, planner=spec.name, task=self.task.name,
+                                first_samples=-1 if first_samples is None else int(first_samples), **extra)
         os.replace(tmp, out)
         self.recordings.append(str(out))
 

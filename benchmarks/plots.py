@@ -178,6 +178,11 @@ def plot_convergence(runs: list[dict], progress: list[dict], path: Path, time_li
     return _save(fig, path)
 
 
+def base_of(label: str) -> str:
+    """``Oracle-RRTstar-b0.5`` -> ``RRTstar``."""
+    return split_label(label)[1]
+
+
 def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
     """Fig. 9 style: run 0 of RRT and RRT*, unguided vs guided, side by side on the map.
 
@@ -202,20 +207,27 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
             gm = None
             if "guidance" in d.files and d["guidance"].shape == task.grid.shape:
                 gm = L.GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
+            n_all = len(d["samples"])
+            n = n_all
+            if base_of(label) != "RRT" and "first_samples" in d.files and 0 < int(d["first_samples"]) < n_all:
+                n = int(d["first_samples"])  # RRT*: the samples up to its first solution
             img = render_plan(task.grid, task.start, task.goal, d["path"], gm, d["tree"],
-                              d["samples"], d["guided"])
+                              d["samples"][:n], d["guided"][:n])
             ax = axes[i][j]
             ax.imshow(img[:, :, ::-1], interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
-            n, ng = len(d["samples"]), int(d["guided"].sum())
+            ng = int(d["guided"][:n].sum())
             plen = float(np.hypot(*np.diff(d["path"], axis=0).T).sum()) if len(d["path"]) > 1 else math.nan
             ratio = plen / task.optimal_length if math.isfinite(plen) else math.nan
             txt = f"{label}: {n} samples" + (f" ({ng} guided)" if ng else "")
-            txt += f"\npath {plen:.1f} = {ratio:.3f} x near-optimal" if math.isfinite(plen) else "\nno path"
+            if n < n_all:
+                txt += f" to the first solution, {n_all} in all"
+            txt += (f"\nfinal path {plen:.1f} = {ratio:.3f} x near-optimal" if math.isfinite(plen)
+                    else "\nno path")
             ax.set_title(txt, fontsize=9)
-    fig.suptitle(f"{task.name}: sampling of run 0 (orange guided, blue-grey uniform samples; "
-                 "grey tree; magenta path)", fontsize=10)
+    fig.suptitle(f"{task.name}, run 0: orange = guided samples, blue-grey = uniform samples, grey = tree "
+                 "at the end, magenta = final path, blue = start, red = goal", fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -1,0 +1,254 @@
+"""The benchmark harness (issue 5): a tiny real OMPL run, the log converter, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import sqlite3
+
+import cv2
+import numpy as np
+import pytest
+
+from benchmarks import cli
+from benchmarks.harness import BenchConfig, planner_specs
+from benchmarks.logdb import convert_value, logs_to_db, parse_log, parse_log_text, read_runs
+from benchmarks.optimal import near_optimal_path
+from benchmarks.tasks import QUICK_DIR, quick_tasks
+
+PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM")
+TINY_TASKS = ("maze-0", "corridor-0")
+BIAS = 0.9
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """2 tasks x 2 runs x 8 planners (4 unguided + 4 oracle), 0.25 s per run."""
+    base = tmp_path_factory.mktemp("tiny")
+    maps = base / "maps"
+    maps.mkdir()
+    doc = json.loads((QUICK_DIR / "tasks.json").read_text())
+    entries = [e for e in doc["tasks"] if e["name"] in TINY_TASKS]
+    for e in entries:
+        shutil.copy(QUICK_DIR / e["map"], maps / e["map"])
+        shutil.copy(QUICK_DIR / e["oracle"], maps / e["oracle"])
+    (maps / "tasks.json").write_text(json.dumps({"tasks": entries}))
+    out = base / "out"
+    rc = cli.main(["--maps", str(maps), "--tasks", str(maps / "tasks.json"), "--runs", "2",
+                   "--time", "0.25", "--out", str(out), "--no-progress", "--pictures", "1",
+                   "--no-model"])
+    assert rc == 0
+    return out
+
+
+def test_tiny_run_outputs(tiny):
+    logs = sorted(p.stem for p in (tiny / "logs").glob("*.log"))
+    assert logs == sorted(TINY_TASKS)
+    con = sqlite3.connect(tiny / "benchmark.db")
+    names = {r[0] for r in con.execute("SELECT name FROM plannerConfigs")}
+    expected = {f"geometric_{p}" for p in PLANNERS} | {f"geometric_Oracle-{p}" for p in PLANNERS}
+    assert names == expected
+    assert con.execute("SELECT COUNT(*) FROM experiments").fetchone()[0] == 2
+    assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2 * 2 * len(expected)
+    for table in ("experiments", "plannerConfigs", "enums", "runs", "progress"):
+        assert con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0] > 0, table
+    cols = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
+    for c in ("samples_drawn", "guided_samples", "first_solution_samples", "first_solution_time",
+              "first_solution_length", "inference_time", "time_incl_inference", "best_cost"):
+        assert c in cols
+    exp_cols = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
+    assert {"bias_factor", "model", "map_name", "family", "near_optimal_length"} <= exp_cols
+    for name in ("lengths.png", "samples.png", "convergence.png", f"sampling_{TINY_TASKS[0]}.png"):
+        img = cv2.imread(str(tiny / "plots" / name))
+        assert img is not None and img.shape[0] > 200 and img.shape[1] > 200, name
+    summary = json.loads((tiny / "summary.json").read_text())
+    assert set(summary["groups"]["all"]) == {n.split("_", 1)[1] for n in expected}
+    assert "Oracle-RRTstar" in summary["ratios"]["all"]
+    assert (tiny / "summary.md").read_text().startswith("# Benchmark summary")
+
+
+def test_guided_share_matches_bias(tiny):
+    rows = read_runs(tiny / "benchmark.db")
+    by = {}
+    for r in rows:
+        by.setdefault(r["planner"].split("_", 1)[1], []).append(r)
+    for p in PLANNERS:
+        unguided = by[p]
+        assert all(r["guided_samples"] == 0 and r["samples_drawn"] > 0 for r in unguided), p
+        guided = by[f"Oracle-{p}"]
+        n = sum(r["samples_drawn"] for r in guided)
+        g = sum(r["guided_samples"] for r in guided)
+        assert n > 100, p
+        sigma = math.sqrt(n * BIAS * (1 - BIAS))
+        if p == "PRM":
+            # PRM's valid-state sampler drops invalid uniform draws, so the served share is higher
+            assert g >= n * BIAS - 5 * sigma
+        else:
+            assert abs(g - n * BIAS) <= 5 * sigma, (p, g, n)
+    for r in rows:
+        if r["success"]:
+            assert r["first_solution_samples"] > 0 and r["first_solution_time"] > 0
+            assert r["first_solution_length"] >= r["exp_near_optimal_length"] * (1 - 1e-6)
+            assert r["solution_length"] <= r["first_solution_length"] * (1 + 1e-6)
+
+
+def test_converter_round_trip(tiny, tmp_path):
+    logs = sorted((tiny / "logs").glob("*.log"))
+    db = logs_to_db(logs, tmp_path / "rt.db")
+    con = sqlite3.connect(db)
+    con.row_factory = sqlite3.Row
+    for exp_id, path in enumerate(logs, start=1):
+        e = parse_log(path)
+        row = con.execute("SELECT * FROM experiments WHERE id=?", (exp_id,)).fetchone()
+        assert row["name"] == e.name and row["timelimit"] == e.timelimit and row["runcount"] == 2
+        assert row["version"] == "OMPL 1.7.0"
+        for name, typ, value in e.properties:
+            assert row[name] == convert_value(value, typ)
+        for p in e.planners:
+            pid = con.execute("SELECT id FROM plannerConfigs WHERE name=?", (p.name,)).fetchone()[0]
+            runs = con.execute("SELECT * FROM runs WHERE experimentid=? AND plannerid=? ORDER BY id",
+                               (exp_id, pid)).fetchall()
+            assert len(runs) == len(p.runs)
+            for raw, db_row in zip(p.runs, runs, strict=True):
+                for (prop, typ), v in zip(p.properties, raw, strict=True):
+                    assert db_row["_".join(prop.split())] == convert_value(v, typ), prop
+            assert len(p.progress) in (0, len(runs))
+            for samples, db_row in zip(p.progress, runs, strict=False):
+                got = con.execute("SELECT * FROM progress WHERE runid=? ORDER BY time", (db_row["id"],)).fetchall()
+                assert len(got) == len({s[[n for n, _ in p.progress_properties].index("time")] for s in samples})
+
+
+SYNTHETIC = """OMPL version 1.7.0
+Experiment demo
+1 experiment properties
+bias_factor REAL = 0.9
+Running on host
+Starting at 2026-01-01 10:00:00
+<<<|
+setup line
+|>>>
+<<<|
+cpu
+|>>>
+7 is the random seed
+1.5 seconds per run
+100 MB per run
+2 runs per planner
+3.25 seconds spent to collect the data
+1 enum type
+status|Unknown status|Exact solution
+1 planners
+geometric_X
+1 common properties
+range = 2
+3 properties for each run
+samples drawn INTEGER
+solution length REAL
+status ENUM
+2 runs
+10; 5.5; 1;<SP>
+; nan; 0;<SP>
+2 progress properties for each run
+best cost REAL
+time REAL
+2 runs
+inf,0.1,;7.5,0.2,;
+inf,0.1,;
+.
+""".replace("<SP>", " ")  # OMPL ends every run line with "; "
+
+
+def test_converter_synthetic(tmp_path):
+    log = tmp_path / "demo.log"
+    log.write_text(SYNTHETIC)
+    e = parse_log(log)
+    assert e.name == "demo" and e.seed == "7" and e.runcount == 2 and e.totaltime == 3.25
+    assert e.properties == [("bias_factor", "REAL", "0.9")]
+    assert e.enums == [("status", ["Unknown status", "Exact solution"])]
+    db = logs_to_db([log], tmp_path / "demo.db")
+    con = sqlite3.connect(db)
+    assert con.execute("SELECT samples_drawn, solution_length, status FROM runs ORDER BY id").fetchall() == [
+        (10, 5.5, 1), (None, None, 0)]
+    assert con.execute("SELECT runid, time, best_cost FROM progress ORDER BY runid, time").fetchall() == [
+        (1, 0.1, None), (1, 0.2, 7.5), (2, 0.1, None)]
+    assert con.execute("SELECT bias_factor, cpuinfo FROM experiments").fetchone() == (0.9, "cpu\n")
+    assert con.execute("SELECT * FROM enums ORDER BY value").fetchall() == [
+        ("status", 0, "Unknown status"), ("status", 1, "Exact solution")]
+    with pytest.raises(ValueError, match="line 29"):
+        parse_log_text(SYNTHETIC.replace("10; 5.5; 1; ", "10; 5.5; "), "bad.log")
+
+
+def test_near_optimal_matches_brute_force():
+    for t in quick_tasks(oracle=False):
+        fast = near_optimal_path(t.grid, t.start, t.goal)
+        brute = near_optimal_path(t.grid, t.start, t.goal, all_corners=True)
+        assert fast.length == pytest.approx(brute.length, abs=1e-9)
+        assert fast.length == pytest.approx(t.optimal_length, abs=1e-5)
+        assert math.dist(t.start, t.goal) <= fast.length <= fast.grid_length + 1e-9
+        p = fast.path
+        from lwplan_ompl import SegmentChecker
+
+        chk = SegmentChecker(t.grid)
+        assert all(chk.segment_free(*a, *b) for a, b in zip(p[:-1], p[1:], strict=True))
+
+
+def test_planner_specs_sweep():
+    cfg = BenchConfig(planners=("RRT",), biases=(0.1, 0.5))
+    names = [s.name for s in planner_specs(cfg, have_model=True, have_oracle=True)]
+    assert names == ["RRT", "Guided-RRT-b0.1", "Guided-RRT-b0.5", "Oracle-RRT-b0.1", "Oracle-RRT-b0.5"]
+
+
+# ------------------------------------------------------------------ bad input
+def _bad(capsys, argv):
+    rc = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and "error" in err and "Traceback" not in err
+    return err
+
+
+def test_bad_inputs(tmp_path, capsys):
+    out = tmp_path / "out"
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    img = np.zeros((20, 20), np.uint8)
+    img[5, 5] = 255
+    cv2.imwrite(str(blocked / "wall.png"), img)
+    cases = [
+        (["--maps", str(tmp_path / "nope")], "does not exist"),
+        (["--maps", str(empty)], "no map files"),
+        (["--maps", str(blocked)], "no solvable task"),
+        (["--planners", "RRT", "FOO"], "unknown planner"),
+        (["--suite", "nope"], "unknown suite"),
+        (["--runs", "0"], "--runs"),
+        (["--time", "0"], "--time"),
+        (["--time", "-1"], "--time"),
+        (["--bias", "1.5"], "--bias"),
+        (["--suite", "paper", "--dataset", str(empty)], "no dataset"),
+    ]
+    for argv, needle in cases:
+        err = _bad(capsys, [*argv, "--out", str(out), "--no-progress"])
+        assert needle in err, (argv, err)
+        assert not out.exists(), argv
+    # an output folder that holds another configuration's results
+    out.mkdir()
+    (out / "config.json").write_text(json.dumps({"format": 1, "config": {"runs": 99}}))
+    (out / "logs").mkdir()
+    (out / "logs" / "x.log").write_text("old")
+    err = _bad(capsys, ["--out", str(out), "--runs", "1", "--no-progress"])
+    assert "different configuration" in err and "--force" in err
+    assert (out / "logs" / "x.log").read_text() == "old"
+
+
+def test_help_explains_every_option(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for opt in ("--suite", "--maps", "--tasks", "--dataset", "--planners", "--runs", "--time", "--seed",
+                "--bias", "--no-oracle", "--no-model", "--workers", "--out", "--force", "--pictures",
+                "--range", "--tolerance", "--no-progress"):
+        assert opt in text

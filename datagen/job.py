@@ -443,13 +443,14 @@ def _locked(out: Path) -> Iterator[None]:
         fh.close()
 
 
-def prepare_output(out: Path, params: Params, force: bool) -> None:
+def prepare_output(out: Path, params: Params, force: bool, wipe: bool = True) -> None:
     """Check that ``out`` can take this job; with ``force`` delete another dataset there.
 
     Args:
         out: the dataset directory (created if missing).
         params: the job's parameters.
         force: replace a dataset made with other parameters.
+        wipe: actually delete it (only while holding the directory lock); False only checks.
 
     Raises:
         DatagenError: not a directory, not writable, or holding another dataset.
@@ -657,7 +658,7 @@ def run_job(
     if workers < 1:
         raise DatagenError(f"--workers must be at least 1, got {workers}")
     outp = Path(out)
-    prepare_output(outp, params, force)
+    prepare_output(outp, params, force, wipe=False)  # refuse before anything is written
     with _locked(outp):
         prepare_output(outp, params, force)  # again, now that no one else can write
         plan = plan_shards(params)

@@ -305,3 +305,62 @@ def test_min_size_table_matches_generators() -> None:
             generate_map(family, (n - 1, n - 1), np.random.default_rng(0))
     with pytest.raises(DatagenError):
         Params(count=1, size=(20, 20), families=("maze",)).validate()
+
+
+def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
+    """SIGKILL a real ``lwplan-datagen`` mid-job, run it again, compare with an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    repo = Path(__file__).resolve().parents[1]
+    params = dict(count=8, size=(48, 48), runs=30, tasks_per_map=1, maps_per_shard=1, seed=5)
+    args = [
+        "--count",
+        "8",
+        "--size",
+        "48",
+        "--runs",
+        "30",
+        "--tasks-per-map",
+        "1",
+        "--maps-per-shard",
+        "1",
+        "--seed",
+        "5",
+        "--workers",
+        "1",
+        "--quiet",
+    ]
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(repo)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "datagen", "--out", str(out), *args], cwd=repo, env=env
+    )
+    deadline = time.monotonic() + 60
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                if len(fmt.read_manifest(out)["shards"]) >= 2:
+                    break
+            except fmt.ShardError:
+                pass
+            time.sleep(0.005)
+        was_running = proc.poll() is None
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert was_running, "the job finished before it could be killed"
+    m = fmt.read_manifest(out)
+    assert m["complete"] is False and 2 <= len(m["shards"]) < 8
+    for e in m["shards"]:  # whatever the manifest lists is complete
+        fmt.read_shard(out / e["file"], m["size"])
+    code = subprocess.run(
+        [sys.executable, "-m", "datagen", "--out", str(out), *args], cwd=repo, env=env
+    ).returncode
+    assert code == 0
+    ref = tmp_path / "ref"
+    run_job(ref, Params(**params), workers=1, progress=False)
+    assert _bytes(out) == _bytes(ref)

@@ -28,7 +28,8 @@ Run properties added to OMPL's own in the post-run event (names are part of the 
 best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never).
 Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``model``,
 ``map_name``, ``family``, ``suite``, ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
-``step_size``, ``inference_time``.
+``step_size``, ``inference_time``, ``lost_runs`` (runs OMPL dropped from the log, by planner:
+``PRM:1,...`` or ``none``; the summary counts them as failures).
 
 Every task runs in a fresh process: OMPL's global seed (``ou.RNG.setSeed``) can only be set
 before its first random number, so a fresh process per task makes each task's results depend
@@ -216,11 +217,25 @@ class _Recorder:
         self.run_index: dict[str, int] = {}
         self.near = cfg.tolerance * task.optimal_length
         self.recordings: list[str] = []
+        self.lost: dict[str, int] = {}
         self.cur: dict = {}
         self._callback = L.ob.ReportIntermediateSolutionFn(self._on_solution)
 
     # -- events -------------------------------------------------------------------
+    def settle(self) -> None:
+        """Account for a run whose post-run event never came: OMPL 1.7.0's Benchmark drops a
+        run when extracting its results throws (seen with PRM timing out on a large map:
+        "There was an error in the extraction of planner results ... No solution path")."""
+        c = self.cur
+        if c and not c.get("posted"):
+            name = c["spec"].name
+            self.run_index[name] = self.run_index.get(name, 0) + 1
+            self.lost[name] = self.lost.get(name, 0) + 1
+            c["posted"] = True
+            self.tick()
+
     def pre(self, planner) -> None:
+        self.settle()
         name = planner.getName()
         spec = self.by_name[name]
         k = self.run_index.get(name, 0)
@@ -293,6 +308,7 @@ class _Recorder:
         if c["record"]:
             self._save_recording(planner, spec, success, first[1])
         self.run_index[spec.name] = self.run_index.get(spec.name, 0) + 1
+        c["posted"] = True
         self.tick()
 
     def _save_recording(self, planner, spec: PlannerSpec, success: bool, first_samples: int | None) -> None:
@@ -392,6 +408,10 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
     # fails on the (state, fraction) pair that OMPL's path simplifier passes (see the report).
     req.simplify = False
     bench.benchmark(req)
+    rec.settle()
+    # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
+    bench.addExperimentParameter("lost_runs", "TEXT",
+                                 ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none")
     log = out_dir / "logs" / f"{task.name}.log"
     tmp = _atomic_path(log)
     bench.saveResultsToFile(str(tmp))

@@ -420,7 +420,8 @@ def read_runs(db_path: str | Path) -> list[dict]:
         exp_cols = [r[1] for r in conn.execute("PRAGMA table_info(experiments)") if r[1] not in base]
         sel = ", ".join(f"e.{_q(c)} AS {_q('exp_' + c)}" for c in exp_cols)
         rows = conn.execute(
-            "SELECT r.*, e.name AS experiment, e.timelimit AS exp_timelimit, p.name AS planner"
+            "SELECT r.*, e.name AS experiment, e.timelimit AS exp_timelimit, e.runcount AS exp_runcount, "
+            "p.name AS planner"
             + (", " + sel if sel else "")
             + " FROM runs r JOIN experiments e ON r.experimentid = e.id "
             "JOIN plannerConfigs p ON r.plannerid = p.id ORDER BY r.id").fetchall()

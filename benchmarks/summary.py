@@ -113,20 +113,47 @@ def _num(x) -> float:
     return math.inf if x == "inf" else float(x)
 
 
+def _experiments(db_path) -> dict[str, tuple[str, str]]:
+    """experiment name -> (lost_runs parameter, family) read from the experiments table."""
+    import sqlite3
+
+    con = sqlite3.connect(str(db_path))
+    try:
+        cols = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
+        lost = "lost_runs" if "lost_runs" in cols else "'none'"
+        fam = "family" if "family" in cols else "'other'"
+        return {n: (lr or "none", f or "other")
+                for n, lr, f in con.execute(f"SELECT name, {lost}, {fam} FROM experiments")}
+    finally:
+        con.close()
+
+
 def summarise(db_path: str | Path) -> dict:
     """The summary document (what ``summary.json`` holds, less the run metadata)."""
     runs = read_runs(db_path)
     groups: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    exp_info = _experiments(db_path)
     for r in runs:
         label = planner_label(r["planner"])
         f = run_figures(r)
         groups["all"][label].append(f)
         groups[f"family:{r.get('exp_family') or 'other'}"][label].append(f)
+    # runs OMPL dropped from a log (experiment parameter lost_runs, see benchmarks.harness)
+    # count as failures
+    lost: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for text, fam in exp_info.values():
+        for item in ([] if text == "none" else str(text).split(",")):
+            lab, _, k = item.rpartition(":")
+            for g in ("all", f"family:{fam}"):
+                lost[g][lab] += int(k)
+                groups[g].setdefault(lab, [])
     doc: dict = {"groups": {}, "ratios": {}}
     for g, by_planner in groups.items():
         out = {}
         for label, figs in by_planner.items():
-            entry = {"runs": len(figs), "success_rate": sum(f["success"] for f in figs) / len(figs)}
+            n_lost = lost[g][label]
+            entry = {"runs": len(figs), "lost_runs": n_lost,
+                     "success_rate": sum(f["success"] for f in figs) / max(1, len(figs) + n_lost)}
             for key, _, _ in FIGURES:
                 entry[key] = _stats([f[key] for f in figs])
             out[label] = entry
@@ -239,7 +266,9 @@ def to_markdown(doc: dict, meta: dict) -> str:
     lines += ["", "Medians with [25 %, 75 %] over all runs. Lengths are ratios to the task's near-optimal "
               "length; samples / lower bound divides first-solution samples by near-optimal length / "
               "step size. 'never': the median run did not get within the tolerance of the "
-              "near-optimal length. RRT and PRM stop at their first solution.", ""]
+              "near-optimal length. RRT and PRM stop at their first solution. 'lost': runs that "
+              "OMPL's Benchmark dropped from the log (it does when extracting a run's results fails, "
+              "seen with PRM timing out); they count as failures in the success rate.", ""]
     groups = doc["groups"]
     order = ["all"] + sorted(k for k in groups if k != "all")
     for g in order:
@@ -249,7 +278,8 @@ def to_markdown(doc: dict, meta: dict) -> str:
         lines.append("| " + " | ".join(head) + " |")
         lines.append("|" + "---|" * len(head))
         for label, e in groups[g].items():
-            row = [label, str(e["runs"]), f"{100 * e['success_rate']:.0f} %"]
+            runs_txt = str(e["runs"]) + (f" (+{e['lost_runs']} lost)" if e.get("lost_runs") else "")
+            row = [label, runs_txt, f"{100 * e['success_rate']:.0f} %"]
             row += [_cell(e[k], u) for k, _, u in FIGURES[:-2]]
             lines.append("| " + " | ".join(row) + " |")
         ratios = doc["ratios"].get(g, {})

@@ -1,0 +1,178 @@
+"""End-to-end CLIs: lwplan-train (tiny synthetic data) and lwplan-eval-net."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+import nets.evaluate as evaluate
+from nets import train
+from nets.checkpoint import load_checkpoint, load_generator, save_checkpoint
+from nets.factory import define_G
+from nets.synthetic import make_synthetic_dataset
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    return make_synthetic_dataset(tmp_path_factory.mktemp("data") / "ds", n_train=16, n_test=4,
+                                  size=32, shard_size=8)
+
+
+def _args(data: Path, out: Path, *extra: str) -> list[str]:
+    return ["--data", str(data), "--out", str(out), "--batch-size", "8", "--threads", "1",
+            "--device", "cpu", *extra]
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> None:
+    full = tmp_path / "full"
+    assert train.main(_args(dataset, full, "--epochs", "2")) == 0
+    for name in ("log.csv", "curves.png", "best.pt", "last.pt", "config.json"):
+        assert (full / name).is_file(), name
+    assert not list(full.glob("*.tmp")) and not list(full.glob(".*"))
+    rows = list(csv.DictReader((full / "log.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert set(train.LOG_COLUMNS) == set(rows[0])
+    config = json.loads((full / "config.json").read_text())
+    assert config["model"] == "lwnet" and config["lr_g"] == 0.005 and config["epochs"] == 2
+    assert config["result"]["completed_epochs"] == 2
+    model, info = load_generator(full / "best.pt")
+    assert info["model_name"] == "lwnet" and info["train_config"]["batch_size"] == 8
+    assert 0.0 <= info["metrics"]["miou"] <= 1.0
+
+    # Interrupted after epoch 1 (simulated by --epochs 1), then resumed to 2 epochs.
+    part = tmp_path / "part"
+    assert train.main(_args(dataset, part, "--epochs", "1")) == 0
+    assert load_checkpoint(part / "last.pt")["epoch"] == 1
+    assert train.main(_args(dataset, part, "--epochs", "2")) == 0
+    a = load_checkpoint(full / "last.pt")
+    b = load_checkpoint(part / "last.pt")
+    assert b["epoch"] == 2
+    for key, value in a["state_dict"].items():
+        assert torch.allclose(value.float(), b["state_dict"][key].float(), atol=1e-6), key
+    rows_b = list(csv.DictReader((part / "log.csv").open()))
+    assert [r["loss_g"] for r in rows_b] == [r["loss_g"] for r in rows]
+
+    # A finished run is left alone; a different configuration is refused...
+    capsys.readouterr()
+    assert train.main(_args(dataset, full, "--epochs", "2")) == 0
+    assert train.main(_args(dataset, full, "--epochs", "2", "--lr-g", "0.001")) == 2
+    assert "lr_g" in _one_line_error(capsys)
+    assert train.main(_args(dataset, full, "--epochs", "2", "--no-resume")) == 2
+    assert "--force" in _one_line_error(capsys)
+    # ...unless forced, which starts over.
+    assert train.main(_args(dataset, full, "--epochs", "1", "--lr-g", "0.001", "--force")) == 0
+    assert len(list(csv.DictReader((full / "log.csv").open()))) == 1
+
+
+def test_train_without_discriminator_and_unet(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "nod"
+    assert train.main(_args(dataset, out, "--epochs", "1", "--lambda-gan", "0",
+                            "--max-train", "8", "--max-test", "2")) == 0
+    row = next(csv.DictReader((out / "log.csv").open()))
+    assert float(row["loss_d"]) == 0.0 and float(row["loss_gan"]) == 0.0
+    # UNet baseline (single input) through the same loop, tiny width via a direct call.
+    out2 = tmp_path / "unet"
+    assert train.main(_args(dataset, out2, "--epochs", "1", "--model", "unet",
+                            "--max-train", "8", "--max-test", "2")) == 0
+    assert load_generator(out2 / "best.pt")[1]["input_kind"] == "single"
+
+
+def _bad_train_cases(dataset: Path, tmp_path: Path) -> dict[str, list[str]]:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    corrupt = tmp_path / "corrupt"
+    make_synthetic_dataset(corrupt, n_train=4, n_test=2, size=32)
+    shard = corrupt / "shards" / "train-00000.npy"
+    shard.write_bytes(shard.read_bytes()[:300])
+    odd = tmp_path / "odd"
+    make_synthetic_dataset(odd, n_train=2, n_test=1, size=24)
+    out = tmp_path / "out"
+    return {
+        "does not exist": _args(tmp_path / "missing", out),
+        "manifest": _args(empty, out),
+        "epochs": _args(dataset, out, "--epochs", "0"),
+        "batch-size": [*_args(dataset, out), "--batch-size", "0"],
+        "unknown model": _args(dataset, out, "--model", "resnet"),
+        "train-00000.npy": _args(corrupt, out),
+        "divisible by 16": _args(odd, out),
+        "unrecognized arguments": _args(dataset, out, "--bogus"),
+        "--data": ["--out", str(out)],
+        "invalid int": _args(dataset, out, "--epochs", "many"),
+    }
+
+
+def test_train_bad_inputs(dataset: Path, tmp_path: Path, capsys) -> None:
+    for needle, argv in _bad_train_cases(dataset, tmp_path).items():
+        capsys.readouterr()
+        assert train.main(argv) == 2, needle
+        line = _one_line_error(capsys)
+        assert needle in line, (needle, line)
+        assert not (tmp_path / "out").exists(), needle  # nothing half-written
+
+
+def test_train_help(capsys) -> None:
+    assert train.main(["--help"]) == 0
+    text = capsys.readouterr().out
+    for opt in ("--data", "--out", "--model", "--epochs", "--batch-size", "--lr-g", "--lr-d",
+                "--lambda-gan", "--lambda-l1", "--lambda-dice", "--device", "--seed",
+                "--max-train", "--max-test", "--workers", "--resume", "--force"):
+        assert opt in text, opt
+
+
+def test_eval_json(tmp_path: Path, dataset: Path, capsys) -> None:
+    ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"), epoch=1)
+    base = save_checkpoint(tmp_path / "u.pt", define_G("unet", base_channels=4), epoch=1)
+    argv = [str(ckpt), "--data", str(dataset), "--json", "--repeats", "1", "--warmup", "0",
+            "--threads", "1", "--max", "3", "--baseline", str(base)]
+    assert evaluate.main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    keys = ("miou", "mdice", "connectivity", "params", "gflops_128", "cpu_ms_128", "cpu_ms_256")
+    for key in keys:
+        assert key in result and key in result["baseline"], key
+    assert result["n"] == 3 and result["cpu_threads"] == 1
+    assert 0.0 <= result["miou"] <= 1.0 and 0.0 <= result["baseline"]["mdice"] <= 1.0
+    assert result["params"] < 4.42e6 and result["gflops_128"] < 3.22
+    assert result["baseline"]["model"] == "unet" and result["baseline"]["checkpoint"]
+    if torch.cuda.is_available():
+        assert "cuda_ms_128" in result and "cuda_ms_256" in result["baseline"]
+
+
+def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> None:
+    ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"))
+    (tmp_path / "bad.pt").write_bytes(b"junk")
+    cases = {
+        "not found": [str(tmp_path / "missing.pt")],
+        "bad.pt": [str(tmp_path / "bad.pt")],
+        "does not exist": [str(ckpt), "--data", str(tmp_path / "nodata")],
+        "manifest": [str(ckpt), "--data", str(tmp_path)],
+        "--repeats": [str(ckpt), "--repeats", "0"],
+        "invalid choice": [str(ckpt), "--split", "val"],
+    }
+    for needle, argv in cases.items():
+        capsys.readouterr()
+        assert evaluate.main(argv) == 2, needle
+        assert needle in _one_line_error(capsys), needle
+    monkeypatch.setattr(evaluate, "DEFAULT_MODEL", tmp_path / "default.pt")
+    assert evaluate.main(["--json"]) == 2
+    assert "default model" in _one_line_error(capsys)
+    assert evaluate.DEFAULT_MODEL.name == "default.pt"

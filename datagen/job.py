@@ -44,7 +44,7 @@ from .scenes import FAMILIES, MIN_SIZE, generate_map
 from .tasks import TaskSampler, default_min_distance
 
 #: Bump when a change makes the generator produce different data for the same parameters.
-GENERATOR_VERSION = "lwplan-datagen 1"
+GENERATOR_VERSION = "lwplan-datagen 2"
 
 JOB_FILE = "datagen.json"
 LOCK_FILE = ".datagen.lock"

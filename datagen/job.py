@@ -591,20 +591,39 @@ def _iter_local(
         pool.join()
 
 
-def _iter_dask(
-    params: Params, specs: list[ShardSpec], scheduler: Any
-) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
+def connect_dask(scheduler: Any) -> tuple[Any, bool]:
+    """A ``distributed.Client`` for an address (or the given client).
+
+    Args:
+        scheduler: scheduler address such as ``tcp://host:8786``, or a ``Client``.
+
+    Returns:
+        ``(client, owned)``; close an owned client when done.
+
+    Raises:
+        DatagenError: when dask.distributed is missing or the scheduler cannot be reached
+            within 10 s.
+    """
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:  # pragma: no cover - dask[distributed] is a dependency
         raise DatagenError(
             "--scheduler needs dask.distributed (pip install 'dask[distributed]')"
         ) from None
-    own = not isinstance(scheduler, Client)
+    if isinstance(scheduler, Client):
+        return scheduler, False
     try:
-        client = Client(scheduler, timeout=30) if own else scheduler
-    except (OSError, TimeoutError) as exc:
-        raise DatagenError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+        return Client(scheduler, timeout="10s"), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DatagenError(f"cannot reach the Dask scheduler {scheduler}: {msg}") from None
+
+
+def _iter_dask(
+    params: Params, specs: list[ShardSpec], client: Any
+) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
+    from distributed import as_completed
+
     pj = params.to_json()
     futures = [
         client.submit(
@@ -622,9 +641,6 @@ def _iter_dask(
     except BaseException:
         client.cancel(futures)
         raise
-    finally:
-        if own:
-            client.close()
 
 
 def run_job(
@@ -659,6 +675,23 @@ def run_job(
         raise DatagenError(f"--workers must be at least 1, got {workers}")
     outp = Path(out)
     prepare_output(outp, params, force, wipe=False)  # refuse before anything is written
+    client, owned = connect_dask(scheduler) if scheduler is not None else (None, False)
+    try:
+        return _run_locked(outp, params, workers, client, force, progress, on_shard)
+    finally:
+        if owned:
+            client.close()
+
+
+def _run_locked(
+    outp: Path,
+    params: Params,
+    workers: int,
+    client: Any,
+    force: bool,
+    progress: bool,
+    on_shard: Callable[[ShardSpec], None] | None,
+) -> JobResult:
     with _locked(outp):
         prepare_output(outp, params, force)  # again, now that no one else can write
         plan = plan_shards(params)
@@ -689,8 +722,8 @@ def run_job(
         )
         t0 = time.perf_counter()
         it = (
-            _iter_dask(params, pending, scheduler)
-            if scheduler is not None
+            _iter_dask(params, pending, client)
+            if client is not None
             else _iter_local(params, pending, workers)
         )
         try:

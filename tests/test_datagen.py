@@ -116,7 +116,7 @@ def test_plan_split_is_by_map_and_exact() -> None:
 def test_reference_dataset(reference: Path) -> None:
     m = fmt.read_manifest(reference)
     assert m["complete"] is True
-    assert m["families"] == list(FAMILIES)
+    assert m["families"] == list(FAMILIES) == list(fmt.FAMILIES)
     assert m["size"] == [48, 48] and m["runs"] == 5
     total = sum(sum(c.values()) for c in m["counts"].values())
     assert total == SMALL["count"] == sum(e["count"] for e in m["shards"])
@@ -364,3 +364,52 @@ def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
     ref = tmp_path / "ref"
     run_job(ref, Params(**params), workers=1, progress=False)
     assert _bytes(out) == _bytes(ref)
+
+
+def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
+    """SIGINT to a real ``lwplan-datagen --workers 2``: exit 130, one line, finished shards kept."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    repo = Path(__file__).resolve().parents[1]
+    args = [
+        "--count",
+        "8",
+        "--size",
+        "48",
+        "--runs",
+        "30",
+        "--tasks-per-map",
+        "1",
+        "--maps-per-shard",
+        "1",
+        "--seed",
+        "6",
+        "--workers",
+        "2",
+        "--quiet",
+    ]
+    out = tmp_path / "ds"
+    env = {**os.environ, "PYTHONPATH": str(repo)}
+    cmd = [sys.executable, "-m", "datagen", "--out", str(out), *args]
+    proc = subprocess.Popen(cmd, cwd=repo, env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if len(fmt.read_manifest(out)["shards"]) >= 1:
+                break
+        except fmt.ShardError:
+            pass
+        time.sleep(0.005)
+    assert proc.poll() is None, "the job finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    m = fmt.read_manifest(out)
+    assert not m["complete"] and len(m["shards"]) < 8
+    assert subprocess.run(cmd, cwd=repo, env=env).returncode == 0
+    assert fmt.read_manifest(out)["complete"] is True

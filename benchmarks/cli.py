@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import lwplan_ompl as L
-from benchmarks.harness import BenchConfig, WorkerError, run_all
+from benchmarks.harness import BenchConfig, WorkerError, resolve_model, run_all
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks
 
 PROG = "lwplan-bench"
@@ -93,8 +93,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "the guidance map, in [0, 1] (default 0.9); several values sweep it "
                    "(planners are then named e.g. Guided-RRT-b0.5)")
     p.add_argument("--no-oracle", action="store_true", help="leave out the Oracle-* planners")
-    p.add_argument("--no-model", action="store_true",
+    m = p.add_mutually_exclusive_group()
+    m.add_argument("--no-model", action="store_true",
                    help="never use the network even if one is installed (no Guided-* planners)")
+    m.add_argument("--model", metavar="CKPT", default=None,
+                   help="guide the Guided-* planners with this checkpoint (made by lwplan-train) "
+                   "instead of the shipped default model")
+    p.add_argument("--inference-threads", type=_integer, default=1,
+                   help="CPU threads of the network's forward pass, >= 1 (default 1: steadiest "
+                   "timings when cores are shared)")
     p.add_argument("--workers", type=_integer, default=1,
                    help="tasks run in parallel processes, >= 1 (default 1; timings are fairest with 1 "
                    "worker per free core)")
@@ -126,6 +133,8 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
         raise L.LwplanError(f"--runs must be >= 1, got {runs}")
     if not (math.isfinite(t) and t > 0):
         raise L.LwplanError(f"--time must be a positive number of seconds, got {t:g}")
+    if args.inference_threads < 1:
+        raise L.LwplanError(f"--inference-threads must be >= 1, got {args.inference_threads}")
     if args.workers < 1:
         raise L.LwplanError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
@@ -256,11 +265,10 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
         props = {n: v for n, _, v in parse_log(p).properties}
         models.add(props.get("model", "none"))
         oracles.add(props.get("oracle", "none"))
-    notes = sorted({r.model_note for r in results if r.model_note})
     meta = {"suite": cfg.suite, "tasks": len(tasks), "runs": cfg.runs, "time": cfg.time,
             "bias": ",".join(f"{b:g}" for b in cfg.biases), "seed": cfg.seed,
             "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
-            "model_note": "; ".join(notes) if "none" in models else "",
+            "model_note": cfg.model_note if "none" in models else "",
             "oracle": ", ".join(sorted(oracles)), "wall_time_s": wall_time,
             "host": f"{platform.node()} ({os.cpu_count()} CPUs)", "config": cfg.to_json(),
             "task_names": [t.name for t in tasks]}
@@ -275,10 +283,15 @@ def main(argv: list[str] | None = None) -> int:
         key, runs, tlim = _check_args(args)
         tasks = _load_tasks(args, key)
         suite = f"maps:{Path(args.maps).name}" if key == "maps" else key
+        if args.model is not None and not Path(args.model).is_file():
+            raise L.LwplanError(f"--model {args.model}: no such file")
+        requested = "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
+        model, note = resolve_model(requested, tasks[0])
         cfg = BenchConfig(suite=suite, planners=tuple(args.planners), runs=runs, time=tlim,
                           seed=args.seed, biases=tuple(args.bias), oracle=not args.no_oracle,
-                          model="off" if args.no_model else "auto", tolerance=args.tolerance,
-                          range_cells=args.range_cells, pictures=args.pictures)
+                          model=model, model_note=note, tolerance=args.tolerance,
+                          range_cells=args.range_cells, pictures=args.pictures,
+                          inference_threads=args.inference_threads)
         out = Path(args.out) if args.out else Path("bench_out") / (key if key != "maps" else Path(args.maps).name)
         done = prepare_out(out, _identity(cfg, tasks), args.force)
     except L.LwplanError as exc:

@@ -28,7 +28,8 @@ Run properties added to OMPL's own in the post-run event (names are part of the 
 best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never).
 Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``model``,
 ``map_name``, ``family``, ``suite``, ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
-``step_size``, ``inference_time``, ``lost_runs`` (runs OMPL dropped from the log, by planner:
+``step_size``, ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
+process's first, cold pass, not counted), ``lost_runs`` (runs OMPL dropped from the log, by planner:
 ``PRM:1,...`` or ``none``; the summary counts them as failures).
 
 Every task runs in a fresh process: OMPL's global seed (``ou.RNG.setSeed``) can only be set
@@ -74,12 +75,18 @@ class BenchConfig:
         seed: master seed.
         biases: bias factors of the guided planners, each in [0, 1].
         oracle: add the Oracle-* planners.
-        model: use the default network when available ("auto") or never ("off").
+        model: "default" (the shipped network), a checkpoint path, or "off" (no Guided-*
+            planners); :func:`resolve_model` turns the user's "auto" into one of these.
+        model_note: why there is no model (when ``model`` is "off").
         tolerance: "near optimal" means within this factor of the near-optimal length.
         range_cells: tree planners' step size in cells.
         pictures: tasks (the first ones) whose run 0 is recorded for sampling pictures.
         update_interval: seconds between OMPL progress samples (best cost over time).
         max_mem: OMPL's memory limit per run, MB.
+        inference_threads: CPU threads of the network's forward pass (set through
+            ``OMP_NUM_THREADS`` in each worker before PyTorch loads). 1 by default: with more
+            threads than free cores, one pass varied from 0.1 s to 1.8 s on this project's
+            shared 2-core machine, against a steady 20 ms with one thread.
     """
 
     suite: str = "quick"
@@ -89,12 +96,14 @@ class BenchConfig:
     seed: int = 0
     biases: tuple[float, ...] = (0.9,)
     oracle: bool = True
-    model: str = "auto"
+    model: str = "off"
+    model_note: str = ""
     tolerance: float = 1.05
     range_cells: float = 2.0
     pictures: int = 2
     update_interval: float = 0.05
     max_mem: float = 4096.0
+    inference_threads: int = 1
 
     def to_json(self) -> dict:
         """A JSON-ready dict."""
@@ -154,25 +163,56 @@ def planner_specs(cfg: BenchConfig, have_model: bool, have_oracle: bool) -> list
     return specs
 
 
-def model_guidance(task: Task, mode: str = "auto") -> tuple[L.GuidanceMap | None, str]:
-    """The default network's guidance for a task, if lwplan_ompl ships one.
+def model_guidance(task: Task, mode: str = "default") -> tuple[L.GuidanceMap | None, str]:
+    """The network's guidance for a task.
 
-    Uses ``lwplan_ompl.GuidanceMap.from_model(grid, start, goal)`` (which resizes maps larger
-    than the network's input itself) when it exists; a ``LwplanError`` from it (no model
-    shipped) means no model.
+    Uses ``lwplan_ompl.GuidanceMap.from_model(grid, start, goal[, checkpoint=...])``, which
+    resizes maps larger than the network's input itself; a ``LwplanError`` from it (e.g. no
+    model shipped) means no model.
+
+    Args:
+        task: the task.
+        mode: "default" (the shipped model), a checkpoint path, or "off".
 
     Returns:
         (guidance or None, a note on why there is none).
     """
     if mode == "off":
-        return None, "model disabled (--no-model)"
+        return None, "model disabled"
     if not hasattr(L.GuidanceMap, "from_model"):
-        return None, "lwplan_ompl has no GuidanceMap.from_model yet (no network shipped)"
+        return None, "lwplan_ompl has no GuidanceMap.from_model (no network support)"
     try:
-        gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal)
+        if mode == "default":
+            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal)
+        else:
+            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal, checkpoint=mode)
     except L.LwplanError as exc:
         return None, f"no model: {exc}"
     return gm, ""
+
+
+def resolve_model(requested: str, probe: Task) -> tuple[str, str]:
+    """Decide once, in the parent process, which model the workers use.
+
+    Args:
+        requested: "auto" (the shipped model if there is one), "off", or a checkpoint path.
+        probe: a task to try the model on (one inference).
+
+    Returns:
+        (mode for :class:`BenchConfig`: "default", the checkpoint path or "off"; note).
+
+    Raises:
+        LwplanError: an explicitly requested checkpoint does not work.
+    """
+    if requested == "off":
+        return "off", "model disabled (--no-model)"
+    mode = "default" if requested == "auto" else requested
+    gm, note = model_guidance(probe, mode)
+    if gm is None:
+        if requested != "auto":
+            raise L.LwplanError(f"--model {requested}: {note}")
+        return "off", note
+    return mode, ""
 
 
 def _seed_of(*parts) -> int:
@@ -342,8 +382,7 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
         out_dir: output folder (``logs/`` and ``recordings/`` are created in it).
         index: the task's position in the suite (tasks with ``index < cfg.pictures`` record
             run 0 of RRT and RRT* for pictures).
-        tick: ``tick(1)`` after every run; ``tick(-n)`` once at the start when a model adds
-            ``n`` runs to the count of :func:`runs_per_task` without a model (progress).
+        tick: ``tick(n)``: ``n`` runs done (progress).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -354,6 +393,14 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
         rec_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(_seed_of(cfg.seed, task.name))
     gm, note = model_guidance(task, cfg.model)
+    note = note if cfg.model != "off" else cfg.model_note
+    first_inference = math.nan
+    if gm is not None:
+        # PyTorch's first forward pass in a process pays one-off set-up (kernels, thread pools):
+        # seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference
+        # time is that of a second pass; the first one is kept as `inference_time_first`.
+        first_inference = float(gm.info.inference_time_s)
+        gm, note = model_guidance(task, cfg.model)
     guidance: dict[str, L.GuidanceMap] = {}
     inference = 0.0
     model_name = ""
@@ -365,8 +412,9 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
         guidance["oracle"] = L.GuidanceMap(task.oracle, task.grid,
                                            info=L.InferenceInfo(source=f"oracle:{task.oracle_source}"))
     specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance)
-    if tick is not None and "guided" in guidance:
-        tick(-cfg.runs * len([s for s in specs if s.kind == "guided"]))  # a negative tick grows the bar
+    if tick is not None and cfg.model != "off" and "guided" not in guidance:
+        # the parent counted Guided-* runs for this task that will not happen
+        tick(cfg.runs * len(planner_specs(cfg, True, False)) - cfg.runs * len(planner_specs(cfg, False, False)))
     ss = L.make_setup(task.grid, task.start, task.goal)
     si = ss.getSpaceInformation()
     bench = L.ot.Benchmark(ss, task.name)
@@ -387,6 +435,8 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
         ("near_optimal_tolerance", "REAL", repr(float(cfg.tolerance))),
         ("step_size", "REAL", repr(float(cfg.range_cells * task.grid.resolution))),
         ("inference_time", "REAL", repr(inference)),
+        ("inference_time_first", "REAL", repr(first_inference) if gm is not None else "0.0"),
+        ("inference_threads", "INTEGER", str(int(cfg.inference_threads))),
     ]
     if len(cfg.biases) == 1:
         params.insert(0, ("bias_factor", "REAL", repr(float(cfg.biases[0]))))
@@ -425,9 +475,11 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
 _QUEUE = None
 
 
-def _init_worker(q) -> None:
+def _init_worker(q, threads: int) -> None:
     global _QUEUE
     _QUEUE = q
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
 
 
 def _tick(n: int = 1) -> None:
@@ -457,11 +509,7 @@ def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool) -> int:
 
 
 def _advance(bar, n: int) -> None:
-    if n < 0:
-        bar.total += -n
-        bar.refresh()
-    else:
-        bar.update(n)
+    bar.update(n)
 
 
 def run_all(tasks: Sequence[Task], cfg: BenchConfig, out_dir: str | Path, workers: int = 1,
@@ -485,7 +533,7 @@ def run_all(tasks: Sequence[Task], cfg: BenchConfig, out_dir: str | Path, worker
     todo = [(t, cfg, str(out_dir), i) for i, t in enumerate(tasks) if t.name not in skip]
     if not todo:
         return []
-    total = sum(runs_per_task(cfg, t[0], False) for t in todo)
+    total = sum(runs_per_task(cfg, t[0], cfg.model != "off") for t in todo)
     ctx = mp.get_context("spawn")
     manager = ctx.Manager()
     q = manager.Queue()
@@ -493,7 +541,7 @@ def run_all(tasks: Sequence[Task], cfg: BenchConfig, out_dir: str | Path, worker
                dynamic_ncols=True)
     results: list[TaskResult] = []
     try:
-        with ctx.Pool(processes=max(1, workers), initializer=_init_worker, initargs=(q,),
+        with ctx.Pool(processes=max(1, workers), initializer=_init_worker, initargs=(q, cfg.inference_threads),
                       maxtasksperchild=1) as pool:
             pending = pool.map_async(_worker, todo, chunksize=1)
             while True:

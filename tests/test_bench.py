@@ -250,5 +250,5 @@ def test_help_explains_every_option(capsys):
     text = capsys.readouterr().out
     for opt in ("--suite", "--maps", "--tasks", "--dataset", "--planners", "--runs", "--time", "--seed",
                 "--bias", "--no-oracle", "--no-model", "--workers", "--out", "--force", "--pictures",
-                "--range", "--tolerance", "--no-progress"):
+                "--range", "--tolerance", "--no-progress", "--model", "--inference-threads"):
         assert opt in text

@@ -43,6 +43,18 @@ def validate_task(grid: OccupancyGrid, start: tuple[float, float], goal: tuple[f
         )
 
 
+def _cpp_realvector2():
+    """A RealVectorStateSpace(2) created on the C++ side.
+
+    An ``ob.RealVectorStateSpace(2)`` constructed from Python is a boost.python wrapper whose
+    every virtual call (``distance``, ``interpolate``, ...) first looks for a Python override;
+    the (x, y) subspace that ``SE2StateSpace`` builds in C++ is a plain RealVectorStateSpace
+    and made RRT about 2.85x faster per iteration (measured by the dataset generator's
+    author), with identical results.
+    """
+    return ob.SE2StateSpace().getSubspace(0)
+
+
 def make_space(grid: OccupancyGrid, space: str = "realvector", turning_radius: float = 2.0):
     """A state space whose (x, y) bounds are the grid's extent.
 
@@ -52,7 +64,7 @@ def make_space(grid: OccupancyGrid, space: str = "realvector", turning_radius: f
         turning_radius: metres, for Dubins and Reeds-Shepp.
     """
     if space == "realvector":
-        sp = ob.RealVectorStateSpace(2)
+        sp = _cpp_realvector2()
     elif space == "se2":
         sp = ob.SE2StateSpace()
     elif space == "dubins":

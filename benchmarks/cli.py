@@ -261,8 +261,11 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
     make_plots(db, out / "plots", tasks, cfg.time, cfg.tolerance, out / "recordings")
     models = set()
     oracles = set()
+    bench_time = 0.0
     for p in logs:
-        props = {n: v for n, _, v in parse_log(p).properties}
+        e = parse_log(p)
+        bench_time += e.totaltime
+        props = {n: v for n, _, v in e.properties}
         models.add(props.get("model", "none"))
         oracles.add(props.get("oracle", "none"))
     meta = {"suite": cfg.suite, "tasks": len(tasks), "runs": cfg.runs, "time": cfg.time,
@@ -270,6 +273,7 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
             "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
             "model_note": cfg.model_note if "none" in models else "",
             "oracle": ", ".join(sorted(oracles)), "wall_time_s": wall_time,
+            "benchmark_time_s": bench_time,
             "host": f"{platform.node()} ({os.cpu_count()} CPUs)", "config": cfg.to_json(),
             "task_names": [t.name for t in tasks]}
     write_summary(db, out, meta)

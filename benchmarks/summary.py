@@ -260,7 +260,8 @@ def to_markdown(doc: dict, meta: dict) -> str:
         f"{meta.get('tasks', '?')} tasks, {meta.get('runs', '?')} runs per planner, "
         f"{meta.get('time', '?')} s per run, bias {meta.get('bias', '?')}, seed {meta.get('seed', '?')}; "
         f"guidance model: {meta.get('model') or 'none'}; oracle: {meta.get('oracle', 'none')}; "
-        f"wall time {meta.get('wall_time_s', 0):.0f} s on {meta.get('host', '?')}.")
+        f"OMPL benchmark time {meta.get('benchmark_time_s', 0):.0f} s (sum over tasks), this "
+        f"invocation {meta.get('wall_time_s', 0):.0f} s wall, on {meta.get('host', '?')}.")
     if meta.get("model_note"):
         lines.append(f"No Guided-* rows: {meta['model_note']}. Oracle-* rows use perfect guidance.")
     lines += ["", "Medians with [25 %, 75 %] over all runs. Lengths are ratios to the task's near-optimal "

@@ -454,8 +454,8 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
     req.timeBetweenUpdates = float(cfg.update_interval)
     req.displayProgress = False
     req.saveConsoleOutput = False
-    # No simplification: it is not part of what is compared, and lwplan_ompl's motion validator
-    # fails on the (state, fraction) pair that OMPL's path simplifier passes (see the report).
+    # No path simplification: it is not part of what is compared (raw planner output is), and it
+    # would add its time to every run.
     req.simplify = False
     bench.benchmark(req)
     rec.settle()

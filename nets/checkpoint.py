@@ -170,13 +170,18 @@ def load_checkpoint(
 
 
 def load_generator(
-    path: str | os.PathLike[str], device: str | torch.device = "cpu"
+    path: str | os.PathLike[str],
+    device: str | torch.device = "cpu",
+    channels_last: bool = True,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Rebuild a generator from a checkpoint, ready for inference.
 
     Args:
         path: checkpoint file.
         device: device to put the model on.
+        channels_last: store the weights channels-last (faster depthwise convs on
+            CPU; inputs may stay in the default layout, outputs are numerically the
+            same up to float rounding).
 
     Returns:
         ``(model, info)``: the model in eval mode on ``device`` and the checkpoint's
@@ -200,7 +205,8 @@ def load_generator(
             f"checkpoint {name}: weights do not match the {data['model_name']} architecture "
             f"({_one_line(exc)})"
         ) from None
-    model.to(device).eval()
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+    model.to(device=device, memory_format=fmt).eval()
     info = {
         k: data.get(k)
         for k in ("model_name", "model_config", "input_kind", "train_config", "metrics", "epoch")

@@ -42,7 +42,9 @@ def test_round_trip_same_outputs(tmp_path, name: str) -> None:
     assert info["input_kind"] == g.input_kind
     assert "state_dict" not in info
     with torch.no_grad():
-        assert torch.equal(model(x), ref)
+        assert torch.allclose(model(x), ref, atol=1e-5)  # channels-last: rounding only
+        exact, _ = load_generator(path, channels_last=False)
+        assert torch.equal(exact(x), ref)
     assert load_checkpoint(path)["extra"] == {"note": [1, 2]}
 
 

@@ -20,7 +20,7 @@ from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceMap, InferenceInfo
 from .maps import load_map
-from .plan import PlanResult, plan
+from .plan import PlanResult, plan, planner_graph_edges
 from .planners import PLANNERS, make_planner, planner_label
 from .problem import make_setup, make_space, make_state, path_xy, validate_task
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
@@ -55,6 +55,7 @@ __all__ = [
     "ou",
     "path_xy",
     "plan",
+    "planner_graph_edges",
     "planner_label",
     "seed_everything",
     "use_guidance",

@@ -4,6 +4,9 @@ The runtime loads a checkpoint through one small function, :func:`nets.checkpoin
 (``torch.load(..., weights_only=True)``: a checkpoint can never run code), and never imports
 training code. torch is imported only when a model is first used.
 
+The first load of a model in a process also runs one warm-up forward pass, so that
+``info.inference_time_s`` is the steady per-query cost and not the one-off kernel set-up.
+
 Any map size is handled by resizing it to the network's input (:data:`INPUT_SIZE` cells on the
 longer side, the size the shipped model was trained at) with its aspect ratio kept and the rest
 padded with obstacle; the prediction is cropped and resized back to the grid. Shrinking uses
@@ -30,12 +33,20 @@ INPUT_SIZE = 128
 
 @lru_cache(maxsize=4)
 def _load(path: str, device: str):
+    import torch
+
     from nets.checkpoint import CheckpointError, load_generator
 
     try:
-        return load_generator(path, device=device)
+        model, info = load_generator(path, device=device)
     except CheckpointError as exc:
         raise LwplanError(str(exc)) from None
+    # warm-up: the first forward pass of a process pays one-off kernel set-up (seconds on a
+    # busy CPU); do it here so that reported inference times are the steady per-query cost
+    channels = 1 if getattr(model, "input_kind", "dual") == "single" else 2
+    with torch.inference_mode():
+        model(torch.zeros(1, channels, INPUT_SIZE, INPUT_SIZE, device=device))
+    return model, info
 
 
 def load_model(checkpoint: str | Path | None = None, device: str = "cpu"):
@@ -91,13 +102,13 @@ def predict_guidance(
         A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
         pass, and whose ``info.source`` is ``model:<file name>``.
     """
+    if input_size % 16:
+        raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
+    model, info = load_model(checkpoint, device)  # checks the file before importing torch
     import torch
 
     from nets.encoding import encode_single_image, encode_task
 
-    if input_size % 16:
-        raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
-    model, info = load_model(checkpoint, device)
     t0 = time.perf_counter()
     canvas, sx, sy, nh, nw = _to_network(grid, input_size)
     fs = grid.world_to_cells_float(*start)

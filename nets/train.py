@@ -127,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "0 trains without a discriminator")
     p.add_argument("--lambda-l1", type=float, default=LossWeights.l1,
                    help=f"weight of the L1 loss (default: {LossWeights.l1}, as in pix2pix)")
+    p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=True,
+                   help="random rotations by quarter turns and flips of each batch (map, points "
+                   "and target together; default on)")
     p.add_argument("--lambda-dice", type=float, default=LossWeights.dice,
                    help=f"weight of the soft Dice loss (default: {LossWeights.dice})")
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
@@ -275,6 +278,27 @@ class _EpochOrder:
         return self.n
 
 
+def dihedral(x: torch.Tensor, y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Apply symmetry ``k`` in 0..7 of the square's dihedral group to a batch.
+
+    Map, points and target move together, so the task stays consistent (a start/goal disc is
+    rotated with the map). Bits 0-1 give the number of quarter turns (square maps only),
+    bit 2 a left-right flip.
+
+    Args:
+        x: (N, C, H, W) inputs; y: (N, 1, H, W) targets.
+        k: which symmetry.
+    """
+    turns = k % 4 if x.shape[-1] == x.shape[-2] else 0
+    if turns:
+        x = torch.rot90(x, turns, dims=(2, 3))
+        y = torch.rot90(y, turns, dims=(2, 3))
+    if k & 4:
+        x = torch.flip(x, dims=(3,))
+        y = torch.flip(y, dims=(3,))
+    return x, y
+
+
 def _set_requires_grad(module: nn.Module, flag: bool) -> None:
     for p in module.parameters():
         p.requires_grad_(flag)
@@ -345,6 +369,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "lambda_gan": args.lambda_gan,
         "lambda_l1": args.lambda_l1,
         "lambda_dice": args.lambda_dice,
+        "augment": args.augment,
         "dice_smooth": LossWeights.dice_smooth,
         "point_radius": train_set.point_radius,
         "target": "mask",
@@ -473,6 +498,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         bar = tqdm(loader, desc=f"epoch {epoch + 1}/{args.epochs}", leave=False,
                    disable=None if progress is None else not progress, file=sys.stderr)
         for x, y in bar:
+            if args.augment:
+                x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
             x = x.to(device).contiguous(memory_format=fmt)
             y = y.to(device).contiguous(memory_format=fmt)
             fake = G(to_model_input(x, G.input_kind))

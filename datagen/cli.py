@@ -4,6 +4,7 @@ Usage::
 
     lwplan-datagen --out DIR --count N [--size 128] [--families maze,corridor,...] [--runs 50]
                    [--workers 2] [--seed 0] [--scheduler ADDRESS] [--force]
+    lwplan-datagen --out DIR --maps MAPDIR [--tasks-per-map 4] [--split test] [same options]
     lwplan-datagen preview DIR --out grid.png
     lwplan-datagen export DIR --index I --out FOLDER [--split train]
 
@@ -56,19 +57,23 @@ def _families(text: str) -> tuple[str, ...]:
 def _generate_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog=PROG,
-        usage=f"{PROG} [generate] --out DIR --count N [options]",
+        usage=f"{PROG} [generate] --out DIR (--count N | --maps MAPDIR) [options]",
         description=(
-            "Make a dataset of planning scenarios: randomised maps of five scene families, "
-            "start/goal tasks, and ground-truth guidance masks from OMPL RRT runs. Writes "
-            "DIR/shards/{train,test}-NNNNN.npy and DIR/manifest.json; re-running the same "
-            "command resumes an interrupted job."
+            "Make a dataset of planning scenarios: randomised maps of five scene families "
+            "(--count) or your own map files (--maps), start/goal tasks, and ground-truth "
+            "guidance masks from OMPL RRT runs. Writes DIR/shards/{train,test}-NNNNN.npy and "
+            "DIR/manifest.json; re-running the same command resumes an interrupted job."
         ),
     )
     p.add_argument(
         "--out", required=True, metavar="DIR", help="dataset directory (created if missing)"
     )
     p.add_argument(
-        "--count", required=True, type=int, metavar="N", help="number of scenarios to make (>= 1)"
+        "--count",
+        type=int,
+        default=None,
+        metavar="N",
+        help="number of scenarios to make (>= 1); required without --maps",
     )
     p.add_argument(
         "--size",
@@ -77,12 +82,25 @@ def _generate_parser() -> argparse.ArgumentParser:
         metavar="N|HxW",
         help="map size in cells (default 128, i.e. 128x128)",
     )
-    p.add_argument(
+    source = p.add_mutually_exclusive_group()
+    source.add_argument(
         "--families",
         type=_families,
-        default=FAMILIES,
+        default=None,
         metavar="F1,F2,..",
         help=f"scene families, cycled map by map (default all: {','.join(FAMILIES)})",
+    )
+    source.add_argument(
+        "--maps",
+        metavar="MAPDIR",
+        default=None,
+        help="instead of scene families, use every map file under MAPDIR, recursively in sorted "
+        "order (PNG/JPG/PGM/BMP/TIF images incl. MP dataset PNGs, ROS .yaml, Moving AI .map, "
+        ".npy; an image named by a ROS .yaml is part of that map). Each map is resized to "
+        "--size (square) as the runtime does for the network (longer side scaled, aspect kept, "
+        "the rest obstacle); --tasks-per-map tasks are drawn on each, so the dataset holds "
+        "files x tasks scenarios. A map's family is its folder relative to MAPDIR (files at the "
+        "top: 'maps'); manifest.json lists each map's file in map_files (index = map_id)",
     )
     p.add_argument(
         "--runs",
@@ -125,6 +143,13 @@ def _generate_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.15,
         help="share of maps in the test split, in [0, 1) (default 0.15, paper 12k/80k)",
+    )
+    p.add_argument(
+        "--split",
+        choices=("auto", "test"),
+        default="auto",
+        help="auto: --test-fraction of the maps to the test split (default); test: everything "
+        "in the test split (an evaluation set, e.g. of your own --maps)",
     )
     p.add_argument(
         "--thickness",
@@ -203,12 +228,10 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from .job import Params, run_job
+    from .job import DatagenError, MapSource, Params, load_map_folder, map_params, run_job
 
-    params = Params(
-        count=args.count,
+    common = dict(
         size=args.size,
-        families=args.families,
         runs=args.runs,
         seed=args.seed,
         tasks_per_map=args.tasks_per_map,
@@ -219,7 +242,27 @@ def _generate(args: argparse.Namespace) -> int:
         range_cells=args.range_cells,
         max_iterations=args.max_iterations,
         min_success_fraction=args.min_success,
+        split=args.split,
     )
+    source: MapSource | None = None
+    if args.maps is not None:
+        if args.count is not None:
+            raise DatagenError(
+                "--count does not go with --maps (the dataset holds --tasks-per-map tasks on "
+                "each map file)"
+            )
+        h, w = args.size
+        if h != w:
+            raise DatagenError(
+                f"--size {h}x{w}: with --maps the size must be square (the network input is)"
+            )
+        Params(count=1, **common).validate_common()  # bad options before the maps are read
+        source, digest = load_map_folder(args.maps, h)
+        params = map_params(source, digest, **common)
+    else:
+        if args.count is None:
+            raise DatagenError("--count N (scenarios to make) or --maps MAPDIR is required")
+        params = Params(count=args.count, families=args.families or FAMILIES, **common)
     old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = run_job(
@@ -229,6 +272,7 @@ def _generate(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             force=args.force,
             progress=not args.quiet,
+            source=source,
         )
     except KeyboardInterrupt:
         print(

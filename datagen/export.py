@@ -10,7 +10,8 @@ start point blue, goal point red, the guidance area (union of the RRT paths) gre
 * ``overview.png``: the map with the per-cell path counts as a heat overlay (light green = few
   paths, dark green = all runs), start and goal on top.
 * ``counts.png``: 8-bit grayscale, the raw path count of each cell (0..runs), for tools.
-* ``scenario.json``: start, goal (x, y in cells, x = column), family, ids, runs, successes.
+* ``scenario.json``: start, goal (x, y in cells, x = column), family, ids, runs, successes,
+  and ``map_file`` (the source file) for a ``--maps`` dataset.
 
 Discs are drawn with :func:`nets.encoding.draw_points` (radius ``point_radius`` cells), the
 same rasterisation the network input uses.
@@ -232,6 +233,9 @@ def export_scenario(
             "guidance": "green",
         },
     }
+    map_files = m.get("map_files")
+    if isinstance(map_files, list) and 0 <= int(rec["map_id"]) < len(map_files):
+        meta["map_file"] = map_files[int(rec["map_id"])]  # a --maps dataset: the source file
     p = outp / "scenario.json"
     p.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     written.append(p)

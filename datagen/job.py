@@ -5,12 +5,17 @@ Plan. ``count`` scenarios come from ``ceil(count / tasks_per_map)`` maps; map ``
 family ``families[j % len(families)]`` and holds ``tasks_per_map`` tasks (the last map fewer,
 so the total is exactly ``count``). ``maps_per_shard`` consecutive maps make one shard, and
 whole shards are assigned to the test split (evenly spaced, ``round(test_fraction * shards)``
-of them, at least one when there are two shards or more), so no map is in both splits.
+of them, at least one when there are two shards or more; all of them with ``split="test"``),
+so no map is in both splits. The maps come from a :class:`~datagen.sources.MapSource`: the scene
+families above, or the user's map files (``--maps``: one map per file, ``tasks_per_map`` tasks
+on each, ``count = files x tasks_per_map``); planning, making and writing shards are the same
+for both.
 
 Determinism. A shard is a pure function of the parameters and its index: map ``j``, attempt
 ``a`` draws everything (the map, its tasks, the OMPL seed of each task) from
 ``numpy.random.SeedSequence(seed, spawn_key=(j, a))``, and RRT runs are bounded by iterations,
-not time (:mod:`datagen.groundtruth`). Which process makes a shard, and when, does not matter:
+not time (:mod:`datagen.groundtruth`); a file map is the same on every attempt, only its
+tasks are drawn again. Which process makes a shard, and when, does not matter:
 the same parameters give byte-identical shard files with any ``--workers`` or on a cluster.
 
 Resume. ``DIR/datagen.json`` records the generator version and the parameters when a job
@@ -40,8 +45,41 @@ import numpy as np
 
 from nets import shards as fmt
 
-from .scenes import FAMILIES, MIN_SIZE, generate_map
+from .errors import DatagenError
+from .scenes import FAMILIES, MIN_SIZE
+from .sources import (
+    FILE_MAP_ATTEMPTS,
+    MAX_FAMILIES,
+    MAX_MAP_ATTEMPTS,
+    MapFiles,
+    MapSource,
+    SceneFamilies,
+    family_name,
+    load_map_folder,
+    source_for,
+)
 from .tasks import TaskSampler, default_min_distance
+
+__all__ = [
+    "FILE_MAP_ATTEMPTS",
+    "GENERATOR_VERSION",
+    "MAX_MAP_ATTEMPTS",
+    "DatagenError",
+    "JobResult",
+    "MapFiles",
+    "MapSource",
+    "Params",
+    "SceneFamilies",
+    "ShardSpec",
+    "ShardStats",
+    "check_maps",
+    "load_map_folder",
+    "make_map_records",
+    "make_shard",
+    "map_params",
+    "plan_shards",
+    "run_job",
+]
 
 #: Bump when a change makes the generator produce different data for the same parameters.
 GENERATOR_VERSION = "lwplan-datagen 2"
@@ -49,13 +87,9 @@ GENERATOR_VERSION = "lwplan-datagen 2"
 JOB_FILE = "datagen.json"
 LOCK_FILE = ".datagen.lock"
 
-#: Map attempts per map id before the job gives up (a map is redrawn when it cannot yield
-#: ``tasks_per_map`` tasks whose RRT runs mostly succeed).
-MAX_MAP_ATTEMPTS = 50
-
-
-class DatagenError(ValueError):
-    """Bad input or an unusable output directory; the CLI prints it as one line, exit 2."""
+#: Dataset splits a job can make: ``auto`` (``test_fraction`` of the shards to test) or ``test``
+#: (everything in the test split: an evaluation set).
+SPLIT_MODES = ("auto", "test")
 
 
 @dataclass(frozen=True)
@@ -63,9 +97,11 @@ class Params:
     """Everything that determines a dataset's bytes.
 
     Attributes:
-        count: number of scenarios (>= 1).
-        size: (H, W) of every map, cells.
-        families: scene families used, cycled map by map.
+        count: number of scenarios (>= 1); with ``map_files`` exactly
+            ``len(map_files) * tasks_per_map``.
+        size: (H, W) of every map, cells (square with ``map_files``).
+        families: scene families used, cycled map by map; with ``map_files`` the families of
+            the files (:func:`datagen.sources.family_name`), sorted.
         runs: RRT runs per task (1..255).
         seed: global seed (>= 0).
         tasks_per_map: start/goal tasks drawn on each map.
@@ -76,6 +112,13 @@ class Params:
         range_cells: RRT step size in cells (paper: 2).
         max_iterations: RRT iterations allowed per run.
         min_success_fraction: a task is dropped when fewer than this share of its runs succeed.
+        map_files: the user's map files (POSIX paths relative to ``--maps``, sorted, index =
+            map id); empty = scene families.
+        maps_sha256: content hash of those maps as loaded (:func:`load_map_folder`).
+        split: one of :data:`SPLIT_MODES`.
+
+    ``map_files``, ``maps_sha256`` and ``split`` are left out of :meth:`to_json` at their
+    defaults, so a scene-family dataset records the same parameters as before they existed.
     """
 
     count: int
@@ -91,6 +134,9 @@ class Params:
     range_cells: float = 2.0
     max_iterations: int = 20000
     min_success_fraction: float = 0.5
+    map_files: tuple[str, ...] = ()
+    maps_sha256: str = ""
+    split: str = "auto"
 
     def validate(self) -> None:
         """Raise :class:`DatagenError` with a one-line message on the first bad value."""
@@ -99,6 +145,40 @@ class Params:
         h, w = self.size
         if h < 1 or w < 1:
             raise DatagenError(f"--size must be positive, got {h}x{w}")
+        if self.map_files:
+            self._validate_maps()
+        else:
+            self._validate_families()
+        self.validate_common()
+
+    def _validate_maps(self) -> None:
+        h, w = self.size
+        if h != w:
+            raise DatagenError(
+                f"--size {h}x{w}: with --maps the size must be square (the network input is)"
+            )
+        if h < 8:
+            raise DatagenError(f"--size {h} is too small for map files (needs at least 8)")
+        want = tuple(sorted({family_name(f) for f in self.map_files}))
+        if self.families != want:
+            raise DatagenError(
+                f"families {','.join(self.families)} do not match the map files' folders "
+                f"{','.join(want)}"
+            )
+        if len(want) > MAX_FAMILIES:
+            raise DatagenError(f"{len(want)} map folders; at most {MAX_FAMILIES} families")
+        if self.tasks_per_map >= 1 and self.count != len(self.map_files) * self.tasks_per_map:
+            raise DatagenError(
+                f"count {self.count} must be {len(self.map_files)} map files x "
+                f"{self.tasks_per_map} tasks per map"
+            )
+        if not self.maps_sha256:
+            raise DatagenError("maps_sha256 is missing (use map_params or load_map_folder)")
+
+    def _validate_families(self) -> None:
+        h, w = self.size
+        if self.maps_sha256:
+            raise DatagenError("maps_sha256 without map_files")
         if not self.families:
             raise DatagenError("--families is empty")
         for f in self.families:
@@ -112,6 +192,18 @@ class Params:
                     f"--size {h}x{w} is too small for family {f!r} (needs at least "
                     f"{MIN_SIZE[f]}x{MIN_SIZE[f]})"
                 )
+
+    def validate_common(self) -> None:
+        """The checks that hold for every map source (all but count, families, map files).
+
+        Raises:
+            DatagenError: one line naming the first bad value.
+        """
+        h, w = self.size
+        if h < 1 or w < 1:
+            raise DatagenError(f"--size must be positive, got {h}x{w}")
+        if self.split not in SPLIT_MODES:
+            raise DatagenError(f"--split must be one of {', '.join(SPLIT_MODES)}, got {self.split!r}")
         if not 1 <= self.runs <= 255:
             raise DatagenError(
                 f"--runs must be in 1..255 (counts are stored as uint8), got {self.runs}"
@@ -157,6 +249,12 @@ class Params:
         d["size"] = [int(self.size[0]), int(self.size[1])]
         d["families"] = list(self.families)
         d["min_distance"] = self.resolved_min_distance
+        if self.map_files:
+            d["map_files"] = list(self.map_files)
+        else:
+            del d["map_files"], d["maps_sha256"]
+        if self.split == "auto":
+            del d["split"]
         return d
 
     @classmethod
@@ -165,7 +263,29 @@ class Params:
         d = dict(d)
         d["size"] = tuple(d["size"])
         d["families"] = tuple(d["families"])
+        d["map_files"] = tuple(d.get("map_files", ()))
         return cls(**d)
+
+
+def map_params(source: MapFiles, maps_sha256: str, **kwargs: Any) -> Params:
+    """Parameters of a job on map files (``count`` and ``families`` follow from the files).
+
+    Args:
+        source: the maps (:func:`load_map_folder`).
+        maps_sha256: their content hash (:func:`load_map_folder`).
+        **kwargs: the other :class:`Params` fields (not ``count``, ``families``, ``map_files``).
+
+    Returns:
+        The parameters (not yet validated).
+    """
+    tpm = int(kwargs.get("tasks_per_map", Params.__dataclass_fields__["tasks_per_map"].default))
+    return Params(
+        count=max(1, len(source.files) * tpm),
+        families=source.families,
+        map_files=source.files,
+        maps_sha256=maps_sha256,
+        **kwargs,
+    )
 
 
 @dataclass(frozen=True)
@@ -200,25 +320,34 @@ def tasks_on_map(params: Params, map_id: int) -> int:
 
 
 def family_of(params: Params, map_id: int) -> str:
-    """Scene family of map ``map_id``."""
+    """Scene family of map ``map_id`` (a scene-family job; see :meth:`MapSource.family`)."""
     return params.families[map_id % len(params.families)]
 
 
-def plan_shards(params: Params) -> list[ShardSpec]:
+def plan_shards(params: Params, source: MapSource | None = None) -> list[ShardSpec]:
     """Split the job into shards (see the module docstring).
 
     Args:
         params: validated parameters.
+        source: the maps (None = :func:`datagen.sources.source_for` ``(params)``, which needs
+            no maps; the plan depends only on the number of maps).
 
     Returns:
         Shards in plan order.
     """
-    n_maps = math.ceil(params.count / params.tasks_per_map)
+    n_maps = (
+        source.n_maps()
+        if source is not None
+        else len(params.map_files) or math.ceil(params.count / params.tasks_per_map)
+    )
     n_shards = math.ceil(n_maps / params.maps_per_shard)
-    n_test = round(n_shards * params.test_fraction)
-    if params.test_fraction > 0 and n_shards >= 2:
-        n_test = max(1, n_test)
-    n_test = min(n_test, n_shards - 1)
+    if params.split == "test":
+        n_test = n_shards
+    else:
+        n_test = round(n_shards * params.test_fraction)
+        if params.test_fraction > 0 and n_shards >= 2:
+            n_test = max(1, n_test)
+        n_test = min(n_test, n_shards - 1)
     test = {int((i + 0.5) * n_shards / n_test) for i in range(n_test)} if n_test else set()
     out: list[ShardSpec] = []
     counters = {"train": 0, "test": 0}
@@ -232,11 +361,20 @@ def plan_shards(params: Params) -> list[ShardSpec]:
     return out
 
 
-def shard_family_counts(params: Params, spec: ShardSpec) -> dict[str, int]:
-    """Scenarios per family in a shard (known from the plan, without reading it)."""
-    counts = dict.fromkeys(FAMILIES, 0)
+def shard_family_counts(
+    params: Params, spec: ShardSpec, source: MapSource | None = None
+) -> dict[str, int]:
+    """Scenarios per family in a shard (known from the plan, without reading it).
+
+    Args:
+        params: the parameters.
+        spec: the shard.
+        source: the maps (None = scene families of ``params``).
+    """
+    source = source if source is not None else SceneFamilies(params)
+    counts = dict.fromkeys(source.families, 0)
     for j in range(spec.first_map, spec.first_map + spec.n_maps):
-        counts[family_of(params, j)] += tasks_on_map(params, j)
+        counts[source.family(j)] += tasks_on_map(params, j)
     return counts
 
 
@@ -265,35 +403,41 @@ class ShardStats:
             setattr(self, k, getattr(self, k) + getattr(other, k))
 
 
-def make_map_records(params: Params, map_id: int, stats: ShardStats | None = None) -> np.ndarray:
+def make_map_records(
+    params: Params,
+    map_id: int,
+    stats: ShardStats | None = None,
+    source: MapSource | None = None,
+) -> np.ndarray:
     """All scenarios of one map.
 
     Args:
         params: the parameters.
         map_id: global map id.
         stats: optional counters to update.
+        source: the maps (None = scene families of ``params``).
 
     Returns:
         ``(tasks_on_map,)`` records of :func:`nets.shards.scenario_dtype`.
 
     Raises:
         DatagenError: if no map of this id yields enough solvable tasks in
-            :data:`MAX_MAP_ATTEMPTS` attempts.
+            ``source.max_attempts`` attempts.
     """
     from .groundtruth import ground_truth  # imports OMPL; keep it out of plain imports
 
     stats = stats if stats is not None else ShardStats()
+    source = source if source is not None else SceneFamilies(params)
     h, w = params.size
-    family = family_of(params, map_id)
-    fam_idx = FAMILIES.index(family)
+    fam_idx = source.family_index(map_id)
     n_tasks = tasks_on_map(params, map_id)
     min_dist = params.resolved_min_distance
-    for attempt in range(MAX_MAP_ATTEMPTS):
+    for attempt in range(source.max_attempts):
         stats.map_attempts += 1
         rng = np.random.default_rng(
             np.random.SeedSequence(params.seed, spawn_key=(map_id, attempt))
         )
-        free = generate_map(family, (h, w), rng)
+        free = source.draw(map_id, attempt, rng)
         sampler = TaskSampler(free, min_dist)
         recs = fmt.empty_records(n_tasks, h, w)
         k = 0
@@ -334,21 +478,53 @@ def make_map_records(params: Params, map_id: int, stats: ShardStats | None = Non
             k += 1
         if k == n_tasks:
             return recs
+    if isinstance(source, SceneFamilies):
+        raise DatagenError(
+            f"{source.describe(map_id)}: no map with {n_tasks} solvable tasks in "
+            f"{source.max_attempts} attempts; lower --min-distance or raise --max-iterations"
+        )
     raise DatagenError(
-        f"map {map_id} ({family}): no map with {n_tasks} solvable tasks in {MAX_MAP_ATTEMPTS} "
-        f"attempts; lower --min-distance or raise --max-iterations"
+        f"{source.describe(map_id)}: no {n_tasks} tasks whose RRT runs mostly succeed in "
+        f"{source.max_attempts * (3 * n_tasks + 2)} tries; lower --min-distance or "
+        f"--tasks-per-map, raise --max-iterations, or remove the map"
     )
+
+
+def check_maps(params: Params, source: MapSource) -> None:
+    """Refuse map files on which no task can be drawn, before anything is written.
+
+    A file map is fixed, so a map without two free cells in one free component at least
+    ``min_distance`` apart (after resizing) can never give a task (:meth:`TaskSampler.has_task`).
+    Scene families are redrawn instead and need no check.
+
+    Raises:
+        DatagenError: naming the first such file.
+    """
+    if not isinstance(source, MapFiles):
+        return
+    d = params.resolved_min_distance
+    for j in range(source.n_maps()):
+        if not TaskSampler(source.draw(j, 0, np.random.default_rng(0)), d).has_task():
+            h, w = params.size
+            raise DatagenError(
+                f"{source.describe(j)}: no solvable task: no two free cells in one free "
+                f"component at least {d:g} cells apart once the map is resized to {h}x{w}; "
+                f"lower --min-distance or remove the map"
+            )
 
 
 _SHARD_LOCK = threading.Lock()  # OMPL's seed generator is process-global: one shard at a time
 
 
-def make_shard(params: Params, spec: ShardSpec) -> tuple[np.ndarray, ShardStats]:
+def make_shard(
+    params: Params, spec: ShardSpec, source: MapSource | None = None
+) -> tuple[np.ndarray, ShardStats]:
     """Make the records of one shard (deterministic; see the module docstring).
 
     Args:
         params: the parameters.
         spec: the shard.
+        source: the maps (None = scene families of ``params``).
 
     Returns:
         ``(records, stats)``: ``(spec.n_scenarios,)`` records and what they took.
@@ -357,7 +533,7 @@ def make_shard(params: Params, spec: ShardSpec) -> tuple[np.ndarray, ShardStats]
         t0 = time.perf_counter()
         stats = ShardStats()
         parts = [
-            make_map_records(params, j, stats)
+            make_map_records(params, j, stats, source)
             for j in range(spec.first_map, spec.first_map + spec.n_maps)
         ]
         recs = np.concatenate(parts) if parts else fmt.empty_records(0, *params.size)
@@ -367,17 +543,18 @@ def make_shard(params: Params, spec: ShardSpec) -> tuple[np.ndarray, ShardStats]
 
 
 def _shard_task(
-    params_json: dict[str, Any], spec_json: dict[str, Any]
+    params_json: dict[str, Any], spec_json: dict[str, Any], payload: Any = None
 ) -> tuple[int, np.ndarray, dict[str, Any]]:
-    """Picklable entry point for process pools and Dask workers."""
+    """Picklable entry point for process pools and Dask workers (``payload``: the shard's
+    :meth:`MapSource.payload`)."""
     params = Params.from_json(params_json)
     spec = ShardSpec(**spec_json)
-    recs, stats = make_shard(params, spec)
+    recs, stats = make_shard(params, spec, source_for(params, spec, payload))
     return spec.index, recs, asdict(stats)
 
 
 def _shard_task_star(
-    args: tuple[dict[str, Any], dict[str, Any]],
+    args: tuple[dict[str, Any], dict[str, Any], Any],
 ) -> tuple[int, np.ndarray, dict[str, Any]]:
     return _shard_task(*args)
 
@@ -419,10 +596,36 @@ def _dataset_files(out: Path) -> list[Path]:
     return [f for f in files if f.exists()]
 
 
+def _short(value: Any) -> str:
+    if isinstance(value, list) and len(repr(value)) > 60:
+        return f"<{len(value)} items>"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:24] + "..."
+
+
 def _diff_params(old: dict[str, Any], new: dict[str, Any]) -> str:
     keys = sorted(set(old) | set(new))
     diff = [k for k in keys if old.get(k) != new.get(k)]
-    return ", ".join(f"{k} {old.get(k)!r} -> {new.get(k)!r}" for k in diff[:4])
+    parts = []
+    for k in diff[:4]:
+        a, b = old.get(k), new.get(k)
+        if k == "map_files" and isinstance(a, list) and isinstance(b, list):
+            gone = [f for f in a if f not in b]
+            added = [f for f in b if f not in a]
+            what = ", ".join(
+                x
+                for x in (
+                    f"{len(gone)} removed (e.g. {gone[0]})" if gone else "",
+                    f"{len(added)} added (e.g. {added[0]})" if added else "",
+                )
+                if x
+            )
+            parts.append(f"map_files: {what or 'order changed'}")
+        elif k == "maps_sha256":
+            parts.append("map contents changed (maps_sha256)")
+        else:
+            parts.append(f"{k} {_short(a)} -> {_short(b)}")
+    return ", ".join(parts)
 
 
 @contextlib.contextmanager
@@ -495,14 +698,16 @@ def prepare_output(out: Path, params: Params, force: bool, wipe: bool = True) ->
             f.unlink()
 
 
-def _manifest(params: Params, plan: list[ShardSpec], done: set[int]) -> dict[str, Any]:
+def _manifest(
+    params: Params, plan: list[ShardSpec], done: set[int], source: MapSource
+) -> dict[str, Any]:
     order = sorted(
         (s for s in plan if s.index in done),
         key=lambda s: (fmt.SPLITS.index(s.split), s.split_index),
     )
-    counts = {split: dict.fromkeys(FAMILIES, 0) for split in fmt.SPLITS}
+    counts = {split: dict.fromkeys(source.families, 0) for split in fmt.SPLITS}
     for s in order:
-        for fam, n in shard_family_counts(params, s).items():
+        for fam, n in shard_family_counts(params, s, source).items():
             counts[s.split][fam] += n
     planned = {split: sum(s.n_scenarios for s in plan if s.split == split) for split in fmt.SPLITS}
     return {
@@ -512,11 +717,12 @@ def _manifest(params: Params, plan: list[ShardSpec], done: set[int]) -> dict[str
         "params": params.to_json(),
         "size": [int(params.size[0]), int(params.size[1])],
         "runs": params.runs,
-        "families": list(FAMILIES),
+        "families": list(source.families),
         "shards": [{"file": s.file, "split": s.split, "count": s.n_scenarios} for s in order],
         "counts": counts,
         "complete": len(done) == len(plan),
         "planned": {"shards": len(plan), "scenarios": params.count, **planned},
+        **source.manifest_extra(),
     }
 
 
@@ -568,10 +774,10 @@ class JobResult:
 
 
 def _iter_local(
-    params: Params, specs: list[ShardSpec], workers: int
+    params: Params, specs: list[ShardSpec], workers: int, source: MapSource
 ) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
     pj = params.to_json()
-    jobs = [(pj, asdict(s)) for s in specs]
+    jobs = [(pj, asdict(s), source.payload(s)) for s in specs]
     if workers <= 1 or len(specs) <= 1:
         for job in jobs:
             yield _shard_task(*job)
@@ -620,7 +826,7 @@ def connect_dask(scheduler: Any) -> tuple[Any, bool]:
 
 
 def _iter_dask(
-    params: Params, specs: list[ShardSpec], client: Any
+    params: Params, specs: list[ShardSpec], client: Any, source: MapSource
 ) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
     from distributed import as_completed
 
@@ -630,6 +836,7 @@ def _iter_dask(
             _shard_task,
             pj,
             asdict(s),
+            source.payload(s),
             pure=False,
             key=f"datagen-shard-{s.index}-{os.getpid()}-{time.time_ns()}",
         )
@@ -652,6 +859,7 @@ def run_job(
     force: bool = False,
     progress: bool = True,
     on_shard: Callable[[ShardSpec], None] | None = None,
+    source: MapSource | None = None,
 ) -> JobResult:
     """Make (or finish) a dataset.
 
@@ -663,21 +871,33 @@ def run_job(
         force: replace a dataset made with other parameters in ``out``.
         progress: show a tqdm progress bar on stderr.
         on_shard: called after each shard is written (tests use it to interrupt a job).
+        source: the maps; needed (a :class:`MapFiles` from :func:`load_map_folder`) when
+            ``params.map_files`` is set, else None = the scene families.
 
     Returns:
         A :class:`JobResult`.
 
     Raises:
-        DatagenError: bad parameters or an unusable output directory (nothing is written).
+        DatagenError: bad parameters, a map file without a possible task, or an unusable
+            output directory (nothing is written); or, later, a map on which no task's RRT
+            runs mostly succeed (the finished shards are kept).
     """
     params.validate()
     if workers < 1:
         raise DatagenError(f"--workers must be at least 1, got {workers}")
+    if params.map_files:
+        if not isinstance(source, MapFiles) or source.files != params.map_files:
+            raise DatagenError("params.map_files need source=load_map_folder(...) of those files")
+        if source.grids.shape[1:] != tuple(params.size) or source.first_map != 0:
+            raise DatagenError(f"the maps are not all {params.size[0]}x{params.size[1]} grids")
+    else:
+        source = source if source is not None else SceneFamilies(params)
+    check_maps(params, source)
     outp = Path(out)
     prepare_output(outp, params, force, wipe=False)  # refuse before anything is written
     client, owned = connect_dask(scheduler) if scheduler is not None else (None, False)
     try:
-        return _run_locked(outp, params, workers, client, force, progress, on_shard)
+        return _run_locked(outp, params, workers, client, force, progress, on_shard, source)
     finally:
         if owned:
             client.close()
@@ -691,10 +911,11 @@ def _run_locked(
     force: bool,
     progress: bool,
     on_shard: Callable[[ShardSpec], None] | None,
+    source: MapSource,
 ) -> JobResult:
     with _locked(outp):
         prepare_output(outp, params, force)  # again, now that no one else can write
-        plan = plan_shards(params)
+        plan = plan_shards(params, source)
         job = {"generator_version": GENERATOR_VERSION, "params": params.to_json()}
         _atomic_write_text(outp / JOB_FILE, json.dumps(job, indent=2, sort_keys=True) + "\n")
         sd = outp / "shards"
@@ -703,7 +924,7 @@ def _run_locked(
             with contextlib.suppress(OSError):
                 tmp.unlink()
         done = {s.index for s in plan if _shard_ok(outp, params, s)}
-        fmt.write_manifest(outp, _manifest(params, plan, done))
+        fmt.write_manifest(outp, _manifest(params, plan, done, source))
         pending = [s for s in plan if s.index not in done]
         result = JobResult(outp, len(plan), len(done), 0, 0, 0.0)
         if not pending:
@@ -722,16 +943,16 @@ def _run_locked(
         )
         t0 = time.perf_counter()
         it = (
-            _iter_dask(params, pending, client)
+            _iter_dask(params, pending, client, source)
             if client is not None
-            else _iter_local(params, pending, workers)
+            else _iter_local(params, pending, workers, source)
         )
         try:
             for index, recs, stats in it:
                 spec = by_index[index]
                 fmt.write_shard(outp / spec.file, recs)
                 done.add(index)
-                fmt.write_manifest(outp, _manifest(params, plan, done))
+                fmt.write_manifest(outp, _manifest(params, plan, done, source))
                 result.shards_made += 1
                 result.scenarios_made += spec.n_scenarios
                 result.stats.add(ShardStats(**stats))

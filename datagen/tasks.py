@@ -57,6 +57,29 @@ class TaskSampler:
         self._cols = cols
         self._lab = self.labels[rows, cols]
 
+    def has_task(self) -> bool:
+        """Whether any task exists: two start/goal candidates in one free component at least
+        ``min_distance`` apart (exact, from each component's convex hull; no randomness).
+
+        Returns:
+            True when :meth:`sample` can succeed.
+        """
+        if len(self._rows) < 2:
+            return False
+        d2 = self.min_distance**2
+        order = np.argsort(self._lab, kind="stable")
+        lab = self._lab[order]
+        pts = np.stack([self._cols[order], self._rows[order]], axis=1).astype(np.int32)
+        bounds = np.flatnonzero(np.diff(lab)) + 1
+        for group in np.split(pts, bounds):
+            if len(group) < 2:
+                continue
+            hull = cv2.convexHull(group).reshape(-1, 2).astype(np.int64)
+            diff = hull[:, None, :] - hull[None, :, :]
+            if int((diff**2).sum(axis=2).max()) >= d2:
+                return True
+        return False
+
     def sample(self, rng: np.random.Generator, tries: int = 32) -> Task | None:
         """One task, or None when no pair at least ``min_distance`` apart was found.
 

@@ -69,7 +69,22 @@ def load_model(checkpoint: str | Path | None = None, device: str = "cpu"):
     return _load(str(path.resolve()), device)
 
 
-def _to_network(grid: OccupancyGrid, size: int) -> tuple[np.ndarray, float, float, int, int]:
+def to_network_grid(grid: OccupancyGrid, size: int) -> tuple[np.ndarray, float, float, int, int]:
+    """Bring a map to the network's ``size`` x ``size`` input (see the module docstring).
+
+    The longer side is scaled to ``size`` with the aspect ratio kept; shrinking averages areas
+    (a network cell is free when at least half of what it covers is free), enlarging takes the
+    nearest cell; the canvas right of and below the map is obstacle. The dataset generator
+    (``lwplan-datagen --maps``) uses this same function, so training maps look like runtime ones.
+
+    Args:
+        grid: the map (any size).
+        size: side of the square network input, cells.
+
+    Returns:
+        ``(canvas, sx, sy, nh, nw)``: (size, size) bool, True = free; the x and y scale factors
+        from grid cells to canvas cells; the rows and columns the map occupies at the top left.
+    """
     h, w = grid.shape
     s = size / max(h, w)
     nh, nw = max(1, round(h * s)), max(1, round(w * s))
@@ -79,6 +94,9 @@ def _to_network(grid: OccupancyGrid, size: int) -> tuple[np.ndarray, float, floa
     canvas = np.zeros((size, size), dtype=bool)  # padding = obstacle
     canvas[:nh, :nw] = small
     return canvas, nw / w, nh / h, nh, nw
+
+
+_to_network = to_network_grid  # the former private name
 
 
 def predict_guidance(
@@ -110,7 +128,7 @@ def predict_guidance(
     from nets.encoding import encode_single_image, encode_task
 
     t0 = time.perf_counter()
-    canvas, sx, sy, nh, nw = _to_network(grid, input_size)
+    canvas, sx, sy, nh, nw = to_network_grid(grid, input_size)
     fs = grid.world_to_cells_float(*start)
     fg = grid.world_to_cells_float(*goal)
     s_xy = (fs[0] * sx, fs[1] * sy)

@@ -65,58 +65,122 @@ def build_parser() -> argparse.ArgumentParser:
         "3 runs, 1 s), about 1-2 minutes on 2 cores. Re-running the same command into the same "
         "folder resumes it (tasks whose log exists are kept).",
     )
-    p.add_argument("--suite", default="quick",
-                   help=f"task suite: {' or '.join(SUITES)} (default quick; ignored with --maps). "
-                   "quick: maps shipped in benchmarks/suites/quick; paper: the test split of a "
-                   "datagen dataset (--dataset), all five families")
-    p.add_argument("--maps", metavar="DIR",
-                   help="benchmark every map in DIR instead of a suite (PNG/JPG/PGM/BMP/TIF images, "
-                   "MP dataset images, ROS .yaml, Moving AI .map, .npy)")
-    p.add_argument("--tasks", metavar="K|FILE",
-                   help="with --maps: K random solvable tasks per map (seeded by --seed; default 3) "
-                   "or a JSON tasks file (map paths relative to DIR); with --suite paper: K tasks "
-                   "per family (default 2)")
-    p.add_argument("--dataset", metavar="DIR", default=os.environ.get("LWPLAN_DATASET", "data/dataset"),
-                   help="dataset folder of the paper suite, made by lwplan-datagen (default "
-                   "$LWPLAN_DATASET or data/dataset)")
-    p.add_argument("--planners", nargs="+", default=list(L.PLANNERS), metavar="NAME",
-                   help=f"planners to run (default all: {' '.join(L.PLANNERS)}); each also runs "
-                   "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)")
-    p.add_argument("--runs", type=_integer, default=None,
-                   help="runs per planner and task, >= 1 (default: quick 3, paper 50, --maps 10)")
-    p.add_argument("--time", type=_number, default=None,
-                   help="time limit per run in seconds, > 0 (default: quick 1, paper 4, --maps 2). "
-                   "RRT and PRM stop at their first solution; the RRT* family uses all of it")
+    p.add_argument(
+        "--suite",
+        default="quick",
+        help=f"task suite: {' or '.join(SUITES)} (default quick; ignored with --maps). "
+        "quick: maps shipped in benchmarks/suites/quick; paper: the test split of a "
+        "datagen dataset (--dataset), all five families",
+    )
+    p.add_argument(
+        "--maps",
+        metavar="DIR",
+        help="benchmark every map in DIR instead of a suite (PNG/JPG/PGM/BMP/TIF images, "
+        "MP dataset images, ROS .yaml, Moving AI .map, .npy)",
+    )
+    p.add_argument(
+        "--tasks",
+        metavar="K|FILE",
+        help="with --maps: K random solvable tasks per map (seeded by --seed; default 3) "
+        "or a JSON tasks file (map paths relative to DIR); with --suite paper: K tasks "
+        "per family (default 2)",
+    )
+    p.add_argument(
+        "--dataset",
+        metavar="DIR",
+        default=os.environ.get("LWPLAN_DATASET", "data/dataset"),
+        help="dataset folder of the paper suite, made by lwplan-datagen (default "
+        "$LWPLAN_DATASET or data/dataset)",
+    )
+    p.add_argument(
+        "--planners",
+        nargs="+",
+        default=list(L.PLANNERS),
+        metavar="NAME",
+        help=f"planners to run (default all: {' '.join(L.PLANNERS)}); each also runs "
+        "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)",
+    )
+    p.add_argument(
+        "--runs",
+        type=_integer,
+        default=None,
+        help="runs per planner and task, >= 1 (default: quick 3, paper 50, --maps 10)",
+    )
+    p.add_argument(
+        "--time",
+        type=_number,
+        default=None,
+        help="time limit per run in seconds, > 0 (default: quick 1, paper 4, --maps 2). "
+        "RRT and PRM stop at their first solution; the RRT* family uses all of it",
+    )
     p.add_argument("--seed", type=_integer, default=0, help="master random seed, >= 0 (default 0)")
-    p.add_argument("--bias", type=_number, nargs="+", default=[0.9], metavar="B",
-                   help="bias factor(s) of the guided planners: probability of drawing a sample from "
-                   "the guidance map, in [0, 1] (default 0.9); several values sweep it "
-                   "(planners are then named e.g. Guided-RRT-b0.5)")
+    p.add_argument(
+        "--bias",
+        type=_number,
+        nargs="+",
+        default=[0.9],
+        metavar="B",
+        help="bias factor(s) of the guided planners: probability of drawing a sample from "
+        "the guidance map, in [0, 1] (default 0.9); several values sweep it "
+        "(planners are then named e.g. Guided-RRT-b0.5)",
+    )
     p.add_argument("--no-oracle", action="store_true", help="leave out the Oracle-* planners")
     m = p.add_mutually_exclusive_group()
-    m.add_argument("--no-model", action="store_true",
-                   help="never use the network even if one is installed (no Guided-* planners)")
-    m.add_argument("--model", metavar="CKPT", default=None,
-                   help="guide the Guided-* planners with this checkpoint (made by lwplan-train) "
-                   "instead of the shipped default model")
-    p.add_argument("--inference-threads", type=_integer, default=1,
-                   help="CPU threads of the network's forward pass, >= 1 (default 1: steadiest "
-                   "timings when cores are shared)")
-    p.add_argument("--workers", type=_integer, default=1,
-                   help="tasks run in parallel processes, >= 1 (default 1; timings are fairest with 1 "
-                   "worker per free core)")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="output folder (default bench_out/<suite>)")
-    p.add_argument("--force", action="store_true",
-                   help="replace results of a different configuration in --out (they are deleted)")
-    p.add_argument("--pictures", type=_integer, default=2,
-                   help="number of tasks (the first ones) drawn as guided-vs-unguided sampling "
-                   "pictures (default 2)")
-    p.add_argument("--range", type=_number, default=2.0, dest="range_cells",
-                   help="step size of the tree planners in cells, > 0 (default 2, the paper's)")
-    p.add_argument("--tolerance", type=_number, default=1.05,
-                   help="'near optimal' means a path at most this factor longer than the task's "
-                   "near-optimal length, >= 1 (default 1.05)")
+    m.add_argument(
+        "--no-model",
+        action="store_true",
+        help="never use the network even if one is installed (no Guided-* planners)",
+    )
+    m.add_argument(
+        "--model",
+        metavar="CKPT",
+        default=None,
+        help="guide the Guided-* planners with this checkpoint (made by lwplan-train) "
+        "instead of the shipped default model",
+    )
+    p.add_argument(
+        "--inference-threads",
+        type=_integer,
+        default=1,
+        help="CPU threads of the network's forward pass, >= 1 (default 1: steadiest "
+        "timings when cores are shared)",
+    )
+    p.add_argument(
+        "--workers",
+        type=_integer,
+        default=1,
+        help="tasks run in parallel processes, >= 1 (default 1; timings are fairest with 1 "
+        "worker per free core)",
+    )
+    p.add_argument(
+        "--out", metavar="DIR", default=None, help="output folder (default bench_out/<suite>)"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace results of a different configuration in --out (they are deleted)",
+    )
+    p.add_argument(
+        "--pictures",
+        type=_integer,
+        default=2,
+        help="number of tasks (the first ones) drawn as guided-vs-unguided sampling "
+        "pictures (default 2)",
+    )
+    p.add_argument(
+        "--range",
+        type=_number,
+        default=2.0,
+        dest="range_cells",
+        help="step size of the tree planners in cells, > 0 (default 2, the paper's)",
+    )
+    p.add_argument(
+        "--tolerance",
+        type=_number,
+        default=1.05,
+        help="'near optimal' means a path at most this factor longer than the task's "
+        "near-optimal length, >= 1 (default 1.05)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -125,7 +189,9 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
     """Validate numbers and names; returns (suite key, runs, time)."""
     key = "maps" if args.maps else args.suite
     if not args.maps and args.suite not in SUITES:
-        raise L.LwplanError(f"unknown suite {args.suite!r}; choose {' or '.join(SUITES)}, or use --maps DIR")
+        raise L.LwplanError(
+            f"unknown suite {args.suite!r}; choose {' or '.join(SUITES)}, or use --maps DIR"
+        )
     runs, t = SUITE_DEFAULTS[key]
     runs = runs if args.runs is None else args.runs
     t = t if args.time is None else args.time
@@ -179,7 +245,9 @@ def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
         k = 2
         if args.tasks is not None:
             if not args.tasks.strip().isdigit() or int(args.tasks) < 1:
-                raise L.LwplanError(f"--tasks with --suite paper must be a number of tasks per family >= 1, got {args.tasks!r}")
+                raise L.LwplanError(
+                    f"--tasks with --suite paper must be a number of tasks per family >= 1, got {args.tasks!r}"
+                )
             k = int(args.tasks)
         return paper_tasks(args.dataset, k, oracle=oracle)
     return quick_tasks(oracle=oracle)
@@ -189,10 +257,19 @@ def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
     return {
         "format": 1,
         "config": cfg.to_json(),
-        "tasks": [{"name": t.name, "map": t.map_name, "family": t.family, "start": list(t.start),
-                   "goal": list(t.goal), "shape": list(t.grid.shape),
-                   "near_optimal_length": round(float(t.optimal_length), 6),
-                   "oracle": t.oracle_source if t.oracle is not None else "none"} for t in tasks],
+        "tasks": [
+            {
+                "name": t.name,
+                "map": t.map_name,
+                "family": t.family,
+                "start": list(t.start),
+                "goal": list(t.goal),
+                "shape": list(t.grid.shape),
+                "near_optimal_length": round(float(t.optimal_length), 6),
+                "oracle": t.oracle_source if t.oracle is not None else "none",
+            }
+            for t in tasks
+        ],
     }
 
 
@@ -268,14 +345,22 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
         props = {n: v for n, _, v in e.properties}
         models.add(props.get("model", "none"))
         oracles.add(props.get("oracle", "none"))
-    meta = {"suite": cfg.suite, "tasks": len(tasks), "runs": cfg.runs, "time": cfg.time,
-            "bias": ",".join(f"{b:g}" for b in cfg.biases), "seed": cfg.seed,
-            "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
-            "model_note": cfg.model_note if "none" in models else "",
-            "oracle": ", ".join(sorted(oracles)), "wall_time_s": wall_time,
-            "benchmark_time_s": bench_time,
-            "host": f"{platform.node()} ({os.cpu_count()} CPUs)", "config": cfg.to_json(),
-            "task_names": [t.name for t in tasks]}
+    meta = {
+        "suite": cfg.suite,
+        "tasks": len(tasks),
+        "runs": cfg.runs,
+        "time": cfg.time,
+        "bias": ",".join(f"{b:g}" for b in cfg.biases),
+        "seed": cfg.seed,
+        "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
+        "model_note": cfg.model_note if "none" in models else "",
+        "oracle": ", ".join(sorted(oracles)),
+        "wall_time_s": wall_time,
+        "benchmark_time_s": bench_time,
+        "host": f"{platform.node()} ({os.cpu_count()} CPUs)",
+        "config": cfg.to_json(),
+        "task_names": [t.name for t in tasks],
+    }
     write_summary(db, out, meta)
 
 
@@ -289,20 +374,38 @@ def main(argv: list[str] | None = None) -> int:
         suite = f"maps:{Path(args.maps).name}" if key == "maps" else key
         if args.model is not None and not Path(args.model).is_file():
             raise L.LwplanError(f"--model {args.model}: no such file")
-        requested = "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
+        requested = (
+            "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
+        )
         model, note = resolve_model(requested, tasks[0])
-        cfg = BenchConfig(suite=suite, planners=tuple(args.planners), runs=runs, time=tlim,
-                          seed=args.seed, biases=tuple(args.bias), oracle=not args.no_oracle,
-                          model=model, model_note=note, tolerance=args.tolerance,
-                          range_cells=args.range_cells, pictures=args.pictures,
-                          inference_threads=args.inference_threads)
-        out = Path(args.out) if args.out else Path("bench_out") / (key if key != "maps" else Path(args.maps).name)
+        cfg = BenchConfig(
+            suite=suite,
+            planners=tuple(args.planners),
+            runs=runs,
+            time=tlim,
+            seed=args.seed,
+            biases=tuple(args.bias),
+            oracle=not args.no_oracle,
+            model=model,
+            model_note=note,
+            tolerance=args.tolerance,
+            range_cells=args.range_cells,
+            pictures=args.pictures,
+            inference_threads=args.inference_threads,
+        )
+        out = (
+            Path(args.out)
+            if args.out
+            else Path("bench_out") / (key if key != "maps" else Path(args.maps).name)
+        )
         done = prepare_out(out, _identity(cfg, tasks), args.force)
     except L.LwplanError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     try:
-        results = run_all(tasks, cfg, out, workers=args.workers, progress=not args.no_progress, skip=done)
+        results = run_all(
+            tasks, cfg, out, workers=args.workers, progress=not args.no_progress, skip=done
+        )
         finish(out, tasks, cfg, results, wall_time=time.perf_counter() - t0)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; run the same command again to resume", file=sys.stderr)
@@ -313,10 +416,15 @@ def main(argv: list[str] | None = None) -> int:
     except WorkerError as exc:
         msg = str(exc)
         (out / "error.txt").write_text(msg + "\n")
-        print(f"{PROG}: error: {msg.splitlines()[0]} (traceback in {out / 'error.txt'})", file=sys.stderr)
+        print(
+            f"{PROG}: error: {msg.splitlines()[0]} (traceback in {out / 'error.txt'})",
+            file=sys.stderr,
+        )
         return 1
-    print(f"{PROG}: {len(tasks)} tasks in {time.perf_counter() - t0:.1f} s; results in {out} "
-          f"(summary.md, benchmark.db, plots/)")
+    print(
+        f"{PROG}: {len(tasks)} tasks in {time.perf_counter() - t0:.1f} s; results in {out} "
+        f"(summary.md, benchmark.db, plots/)"
+    )
     return 0
 
 

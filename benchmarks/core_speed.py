@@ -68,7 +68,9 @@ def iterations_per_s(
     if sampler == "guided":
         L.use_guidance(ss, _guidance(grid), bias_factor=0.9, seed=seed, valid_sampler=False)
     elif sampler == "guided_flat":
-        L.use_guidance(ss, L.GuidanceMap.uniform(grid), bias_factor=0.9, seed=seed, valid_sampler=False)
+        L.use_guidance(
+            ss, L.GuidanceMap.uniform(grid), bias_factor=0.9, seed=seed, valid_sampler=False
+        )
     elif sampler == "hybrid0":
         L.use_guidance(ss, _guidance(grid), bias_factor=0.0, seed=seed, valid_sampler=False)
     p = L.make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
@@ -92,11 +94,16 @@ def _atomic_json(path: Path, obj: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Run both comparisons and write the JSON result; returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--map", default=str(DEFAULT_MAP), help="map file (default: shipped demo_rooms)")
+    ap.add_argument(
+        "--map", default=str(DEFAULT_MAP), help="map file (default: shipped demo_rooms)"
+    )
     ap.add_argument("--time", type=float, default=2.0, help="seconds per run (default 2)")
     ap.add_argument("--repeats", type=int, default=5, help="runs per configuration (default 5)")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "core_speed.json"),
-                    help="result JSON path")
+    ap.add_argument(
+        "--out",
+        default=str(ROOT / "benchmarks" / "results" / "core_speed.json"),
+        help="result JSON path",
+    )
     args = ap.parse_args(argv)
     if args.time <= 0 or args.repeats < 1:
         print("core_speed: error: --time must be > 0 and --repeats >= 1", file=sys.stderr)
@@ -118,21 +125,32 @@ def main(argv: list[str] | None = None) -> int:
     runs: dict[str, list[float]] = {k: [] for k in configs}
     for r in range(args.repeats):
         for name, (planner, sampler, motion) in configs.items():
-            runs[name].append(iterations_per_s(grid, planner, sampler, motion, args.time, seed=r + 1))
+            runs[name].append(
+                iterations_per_s(grid, planner, sampler, motion, args.time, seed=r + 1)
+            )
     med = {k: statistics.median(v) for k, v in runs.items()}
     result = {
-        "command": "python -m benchmarks.core_speed " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": "python -m benchmarks.core_speed "
+        + " ".join(argv if argv is not None else sys.argv[1:]),
         "map": Path(args.map).name,
         "seconds_per_run": args.time,
         "repeats": args.repeats,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+        },
         "iterations_per_s": runs,
         "median_iterations_per_s": med,
         "ratios": {
-            "rrtstar_guided_sampler_vs_ompl_sampler": med["rrtstar_guided_segment"] / med["rrtstar_ompl_segment"],
-            "rrtstar_guided_flat_map_vs_ompl_sampler": med["rrtstar_guided_flat_segment"] / med["rrtstar_ompl_segment"],
-            "rrtstar_hybrid_bias0_vs_ompl_sampler": med["rrtstar_hybrid0_segment"] / med["rrtstar_ompl_segment"],
-            "rrtstar_segment_vs_discrete": med["rrtstar_ompl_segment"] / med["rrtstar_ompl_discrete"],
+            "rrtstar_guided_sampler_vs_ompl_sampler": med["rrtstar_guided_segment"]
+            / med["rrtstar_ompl_segment"],
+            "rrtstar_guided_flat_map_vs_ompl_sampler": med["rrtstar_guided_flat_segment"]
+            / med["rrtstar_ompl_segment"],
+            "rrtstar_hybrid_bias0_vs_ompl_sampler": med["rrtstar_hybrid0_segment"]
+            / med["rrtstar_ompl_segment"],
+            "rrtstar_segment_vs_discrete": med["rrtstar_ompl_segment"]
+            / med["rrtstar_ompl_discrete"],
             "prm_segment_vs_discrete": med["prm_ompl_segment"] / med["prm_ompl_discrete"],
         },
         "targets": {"guided_sampler_vs_ompl_sampler": 0.9, "segment_validator_vs_discrete": 1.5},

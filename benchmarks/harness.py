@@ -154,7 +154,10 @@ def planner_specs(cfg: BenchConfig, have_model: bool, have_oracle: bool) -> list
     specs = []
     for canon in cfg.planners:
         specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
-        for kind, prefix, ok in (("guided", GUIDED_PREFIX, have_model), ("oracle", ORACLE_PREFIX, have_oracle)):
+        for kind, prefix, ok in (
+            ("guided", GUIDED_PREFIX, have_model),
+            ("oracle", ORACLE_PREFIX, have_oracle),
+        ):
             if not ok:
                 continue
             for b in cfg.biases:
@@ -241,9 +244,17 @@ def _atomic_path(path: Path) -> Path:
 class _Recorder:
     """State shared by the pre- and post-run events of one experiment."""
 
-    def __init__(self, task: Task, cfg: BenchConfig, ss, specs: list[PlannerSpec],
-                 guidance: dict[str, L.GuidanceMap], inference: float, rec_dir: Path | None,
-                 tick: Callable[[], None]) -> None:
+    def __init__(
+        self,
+        task: Task,
+        cfg: BenchConfig,
+        ss,
+        specs: list[PlannerSpec],
+        guidance: dict[str, L.GuidanceMap],
+        inference: float,
+        rec_dir: Path | None,
+        tick: Callable[[], None],
+    ) -> None:
         self.task, self.cfg, self.ss = task, cfg, ss
         self.by_name = {s.name: s for s in specs}
         self.guidance = guidance
@@ -279,20 +290,38 @@ class _Recorder:
         name = planner.getName()
         spec = self.by_name[name]
         k = self.run_index.get(name, 0)
-        record = (self.rec_dir is not None and k == 0 and spec.canon in PICTURE_PLANNERS)
+        record = self.rec_dir is not None and k == 0 and spec.canon in PICTURE_PLANNERS
         stats = None
         if spec.kind == "unguided":
             if spec.canon != "InformedRRTstar":
-                stats = L.use_guidance(self.ss, self.uniform, 0.0, seed=_seed_of(self.cfg.seed, self.task.name, name, k),
-                                       record=record)
+                stats = L.use_guidance(
+                    self.ss,
+                    self.uniform,
+                    0.0,
+                    seed=_seed_of(self.cfg.seed, self.task.name, name, k),
+                    record=record,
+                )
         else:
-            stats = L.use_guidance(self.ss, self.guidance[spec.kind], spec.bias,
-                                   seed=_seed_of(self.cfg.seed, self.task.name, name, k), record=record)
+            stats = L.use_guidance(
+                self.ss,
+                self.guidance[spec.kind],
+                spec.bias,
+                seed=_seed_of(self.cfg.seed, self.task.name, name, k),
+                record=record,
+            )
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
         self.pdef.setIntermediateSolutionCallback(self._callback)
-        self.cur = {"spec": spec, "stats": stats, "planner": planner, "first": None, "near": None,
-                    "first_stop": first_stop, "record": record, "t0": time.perf_counter()}
+        self.cur = {
+            "spec": spec,
+            "stats": stats,
+            "planner": planner,
+            "first": None,
+            "near": None,
+            "first_stop": first_stop,
+            "record": record,
+            "t0": time.perf_counter(),
+        }
 
     def _samples_now(self) -> int:
         c = self.cur
@@ -351,7 +380,9 @@ class _Recorder:
         c["posted"] = True
         self.tick()
 
-    def _save_recording(self, planner, spec: PlannerSpec, success: bool, first_samples: int | None) -> None:
+    def _save_recording(
+        self, planner, spec: PlannerSpec, success: bool, first_samples: int | None
+    ) -> None:
         from lwplan_ompl.plan import planner_graph_edges
 
         xy, guided = self.cur["stats"].points()
@@ -363,15 +394,28 @@ class _Recorder:
         if spec.kind != "unguided":
             extra["guidance"] = self.guidance[spec.kind].prob.astype(np.float16)
         with open(tmp, "wb") as f:
-            np.savez_compressed(f, samples=xy.astype(np.float32), guided=guided, tree=edges.astype(np.float32),
-                                path=path, planner=spec.name, task=self.task.name,
-                                first_samples=-1 if first_samples is None else int(first_samples), **extra)
+            np.savez_compressed(
+                f,
+                samples=xy.astype(np.float32),
+                guided=guided,
+                tree=edges.astype(np.float32),
+                path=path,
+                planner=spec.name,
+                task=self.task.name,
+                first_samples=-1 if first_samples is None else int(first_samples),
+                **extra,
+            )
         os.replace(tmp, out)
         self.recordings.append(str(out))
 
 
-def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
-             tick: Callable[[], None] | None = None) -> TaskResult:
+def run_task(
+    task: Task,
+    cfg: BenchConfig,
+    out_dir: str | Path,
+    index: int = 0,
+    tick: Callable[[], None] | None = None,
+) -> TaskResult:
     """Run one task's experiment and write ``<out_dir>/logs/<task>.log``.
 
     Must run in a fresh process (see the module docstring); :func:`run_all` does that.
@@ -409,19 +453,28 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
         inference = float(gm.info.inference_time_s)
         model_name = gm.info.source
     if cfg.oracle and task.oracle is not None:
-        guidance["oracle"] = L.GuidanceMap(task.oracle, task.grid,
-                                           info=L.InferenceInfo(source=f"oracle:{task.oracle_source}"))
+        guidance["oracle"] = L.GuidanceMap(
+            task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
+        )
     specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance)
     if tick is not None and cfg.model != "off" and "guided" not in guidance:
         # the parent counted Guided-* runs for this task that will not happen
-        tick(cfg.runs * len(planner_specs(cfg, True, False)) - cfg.runs * len(planner_specs(cfg, False, False)))
+        tick(
+            cfg.runs * len(planner_specs(cfg, True, False))
+            - cfg.runs * len(planner_specs(cfg, False, False))
+        )
     ss = L.make_setup(task.grid, task.start, task.goal)
     si = ss.getSpaceInformation()
     bench = L.ot.Benchmark(ss, task.name)
     planners = []
     for s in specs:
-        p = L.make_planner(s.canon, si, guided=s.kind != "unguided", range_cells=cfg.range_cells,
-                           resolution=task.grid.resolution)
+        p = L.make_planner(
+            s.canon,
+            si,
+            guided=s.kind != "unguided",
+            range_cells=cfg.range_cells,
+            resolution=task.grid.resolution,
+        )
         p.setName(s.name)
         planners.append(p)
         bench.addPlanner(p)
@@ -460,15 +513,23 @@ def run_task(task: Task, cfg: BenchConfig, out_dir: str | Path, index: int = 0,
     bench.benchmark(req)
     rec.settle()
     # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
-    bench.addExperimentParameter("lost_runs", "TEXT",
-                                 ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none")
+    bench.addExperimentParameter(
+        "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
+    )
     log = out_dir / "logs" / f"{task.name}.log"
     tmp = _atomic_path(log)
     bench.saveResultsToFile(str(tmp))
     os.replace(tmp, log)
-    return TaskResult(task=task.name, log=str(log), model=model_name, model_note=note,
-                      inference_time=inference, optimal_length=float(task.optimal_length),
-                      recordings=rec.recordings, wall_time=time.perf_counter() - t_start)
+    return TaskResult(
+        task=task.name,
+        log=str(log),
+        model=model_name,
+        model_note=note,
+        inference_time=inference,
+        optimal_length=float(task.optimal_length),
+        recordings=rec.recordings,
+        wall_time=time.perf_counter() - t_start,
+    )
 
 
 # ------------------------------------------------------------------ process pool
@@ -500,7 +561,9 @@ def _worker(args) -> TaskResult:
     except Exception as exc:  # OMPL's Boost.Python errors cannot be pickled back
         import traceback
 
-        raise WorkerError(f"task {task.name}: {type(exc).__name__}: {exc}\n{traceback.format_exc()}") from None
+        raise WorkerError(
+            f"task {task.name}: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+        ) from None
 
 
 def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool) -> int:
@@ -512,8 +575,14 @@ def _advance(bar, n: int) -> None:
     bar.update(n)
 
 
-def run_all(tasks: Sequence[Task], cfg: BenchConfig, out_dir: str | Path, workers: int = 1,
-            progress: bool = True, skip: set[str] | None = None) -> list[TaskResult]:
+def run_all(
+    tasks: Sequence[Task],
+    cfg: BenchConfig,
+    out_dir: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    skip: set[str] | None = None,
+) -> list[TaskResult]:
     """Run every task in its own fresh (spawned) process, ``workers`` at a time.
 
     Args:
@@ -537,12 +606,22 @@ def run_all(tasks: Sequence[Task], cfg: BenchConfig, out_dir: str | Path, worker
     ctx = mp.get_context("spawn")
     manager = ctx.Manager()
     q = manager.Queue()
-    bar = tqdm(total=total, unit="run", desc="benchmark", disable=not progress, file=sys.stderr,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        unit="run",
+        desc="benchmark",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     results: list[TaskResult] = []
     try:
-        with ctx.Pool(processes=max(1, workers), initializer=_init_worker, initargs=(q, cfg.inference_threads),
-                      maxtasksperchild=1) as pool:
+        with ctx.Pool(
+            processes=max(1, workers),
+            initializer=_init_worker,
+            initargs=(q, cfg.inference_threads),
+            maxtasksperchild=1,
+        ) as pool:
             pending = pool.map_async(_worker, todo, chunksize=1)
             while True:
                 try:

@@ -41,8 +41,14 @@ from pathlib import Path
 
 import lwplan_ompl as L
 
-_SQL_TYPES = {"INTEGER": "INTEGER", "REAL": "REAL", "BOOLEAN": "BOOLEAN", "ENUM": "INTEGER",
-              "TEXT": "TEXT", "STRING": "TEXT"}
+_SQL_TYPES = {
+    "INTEGER": "INTEGER",
+    "REAL": "REAL",
+    "BOOLEAN": "BOOLEAN",
+    "ENUM": "INTEGER",
+    "TEXT": "TEXT",
+    "STRING": "TEXT",
+}
 
 
 class LogFormatError(L.LwplanError):
@@ -187,7 +193,7 @@ def parse_log_text(text: str, source: str = "<log>") -> ExperimentLog:
     if not line.startswith("Experiment "):
         f.i -= 1
         raise f.error(f"expected 'Experiment <name>', got {line!r}")
-    name = line[len("Experiment "):].strip()
+    name = line[len("Experiment ") :].strip()
     props: list[tuple[str, str, str]] = []
     n = f.optional_count("experiment properties")
     for _ in range(n or 0):
@@ -202,12 +208,12 @@ def parse_log_text(text: str, source: str = "<log>") -> ExperimentLog:
     if not line.startswith("Running on "):
         f.i -= 1
         raise f.error(f"expected 'Running on <host>', got {line!r}")
-    hostname = line[len("Running on "):].strip()
+    hostname = line[len("Running on ") :].strip()
     line = f.next("'Starting at <date>'")
     if not line.startswith("Starting at "):
         f.i -= 1
         raise f.error(f"expected 'Starting at <date>', got {line!r}")
-    date = line[len("Starting at "):].strip()
+    date = line[len("Starting at ") :].strip()
     setup = f.block("setup") or ""
     cpuinfo = f.block("CPU information", optional=True)
     seed = f.value("is the random seed", "seed")
@@ -232,8 +238,22 @@ def parse_log_text(text: str, source: str = "<log>") -> ExperimentLog:
         enums.append((parts[0], parts[1:]))
     n_planners = f.count("planners", "the planner count")
     planners = [_parse_planner(f) for _ in range(n_planners)]
-    return ExperimentLog(name, version, props, hostname, date, setup, cpuinfo, seed, timelimit,
-                         memorylimit, -1 if runcount is None else runcount, totaltime, enums, planners)
+    return ExperimentLog(
+        name,
+        version,
+        props,
+        hostname,
+        date,
+        setup,
+        cpuinfo,
+        seed,
+        timelimit,
+        memorylimit,
+        -1 if runcount is None else runcount,
+        totaltime,
+        enums,
+        planners,
+    )
 
 
 def _parse_planner(f: _Lines) -> PlannerLog:
@@ -297,7 +317,13 @@ def convert_value(raw: str, typ: str):
         if t in ("INTEGER", "ENUM"):
             return int(s) if s.lstrip("-").isdigit() else int(float(s))
         if t == "BOOLEAN":
-            return 1 if s.lower() in ("1", "true") else 0 if s.lower() in ("0", "false") else int(float(s))
+            return (
+                1
+                if s.lower() in ("1", "true")
+                else 0
+                if s.lower() in ("0", "false")
+                else int(float(s))
+            )
         if t == "REAL":
             return float(s)
     except ValueError:
@@ -329,36 +355,69 @@ def _ensure_columns(c: sqlite3.Cursor, table: str, cols: Iterable[tuple[str, str
     have = {row[1] for row in c.execute(f"PRAGMA table_info({table})")}
     for name, typ in cols:
         if name not in have:
-            c.execute(f"ALTER TABLE {table} ADD COLUMN {_q(name)} {_SQL_TYPES.get(typ.upper(), typ)}")
+            c.execute(
+                f"ALTER TABLE {table} ADD COLUMN {_q(name)} {_SQL_TYPES.get(typ.upper(), typ)}"
+            )
             have.add(name)
 
 
 def _insert_experiment(c: sqlite3.Cursor, e: ExperimentLog) -> None:
     _ensure_columns(c, "experiments", [(column_name(n), t) for n, t, _ in e.properties])
-    cols = ["name", "totaltime", "timelimit", "memorylimit", "runcount", "version", "hostname",
-            "cpuinfo", "date", "seed", "setup"]
-    vals = [e.name, e.totaltime, e.timelimit, e.memorylimit, e.runcount, e.version, e.hostname,
-            e.cpuinfo, e.date, e.seed, e.setup]
+    cols = [
+        "name",
+        "totaltime",
+        "timelimit",
+        "memorylimit",
+        "runcount",
+        "version",
+        "hostname",
+        "cpuinfo",
+        "date",
+        "seed",
+        "setup",
+    ]
+    vals = [
+        e.name,
+        e.totaltime,
+        e.timelimit,
+        e.memorylimit,
+        e.runcount,
+        e.version,
+        e.hostname,
+        e.cpuinfo,
+        e.date,
+        e.seed,
+        e.setup,
+    ]
     for n, t, v in e.properties:
         cols.append(column_name(n))
         vals.append(convert_value(v, t))
-    c.execute(f"INSERT INTO experiments ({','.join(map(_q, cols))}) VALUES ({','.join('?' * len(vals))})", vals)
+    c.execute(
+        f"INSERT INTO experiments ({','.join(map(_q, cols))}) VALUES ({','.join('?' * len(vals))})",
+        vals,
+    )
     exp_id = c.lastrowid
     for ename, values in e.enums:
         for k, desc in enumerate(values):
             c.execute("INSERT OR IGNORE INTO enums VALUES (?,?,?)", (ename, k, desc))
     for p in e.planners:
         settings = "".join(s + "\n;" for s in p.settings)
-        row = c.execute("SELECT id FROM plannerConfigs WHERE name=? AND settings=?", (p.name, settings)).fetchone()
+        row = c.execute(
+            "SELECT id FROM plannerConfigs WHERE name=? AND settings=?", (p.name, settings)
+        ).fetchone()
         if row is None:
-            c.execute("INSERT INTO plannerConfigs (name, settings) VALUES (?,?)", (p.name, settings))
+            c.execute(
+                "INSERT INTO plannerConfigs (name, settings) VALUES (?,?)", (p.name, settings)
+            )
             pid = c.lastrowid
         else:
             pid = row[0]
         pcols = [column_name(n) for n, _ in p.properties]
         _ensure_columns(c, "runs", zip(pcols, (t for _, t in p.properties), strict=True))
-        sql = (f"INSERT INTO runs (experimentid, plannerid, {','.join(map(_q, pcols))}) "
-               f"VALUES ({','.join('?' * (len(pcols) + 2))})")
+        sql = (
+            f"INSERT INTO runs (experimentid, plannerid, {','.join(map(_q, pcols))}) "
+            f"VALUES ({','.join('?' * (len(pcols) + 2))})"
+        )
         run_ids = []
         for values in p.runs:
             conv = [convert_value(v, t) for v, (_, t) in zip(values, p.properties, strict=True)]
@@ -366,13 +425,25 @@ def _insert_experiment(c: sqlite3.Cursor, e: ExperimentLog) -> None:
             run_ids.append(c.lastrowid)
         if p.progress_properties:
             gcols = [column_name(n) for n, _ in p.progress_properties]
-            _ensure_columns(c, "progress", [(g, t) for g, (_, t) in zip(gcols, p.progress_properties, strict=True)
-                                            if g != "time"])
-            psql = (f"INSERT OR IGNORE INTO progress (runid, {','.join(map(_q, gcols))}) "
-                    f"VALUES ({','.join('?' * (len(gcols) + 1))})")
+            _ensure_columns(
+                c,
+                "progress",
+                [
+                    (g, t)
+                    for g, (_, t) in zip(gcols, p.progress_properties, strict=True)
+                    if g != "time"
+                ],
+            )
+            psql = (
+                f"INSERT OR IGNORE INTO progress (runid, {','.join(map(_q, gcols))}) "
+                f"VALUES ({','.join('?' * (len(gcols) + 1))})"
+            )
             for rid, samples in zip(run_ids, p.progress, strict=False):
                 for vals in samples:
-                    conv = [convert_value(v, t) for v, (_, t) in zip(vals, p.progress_properties, strict=True)]
+                    conv = [
+                        convert_value(v, t)
+                        for v, (_, t) in zip(vals, p.progress_properties, strict=True)
+                    ]
                     c.execute(psql, [rid, *conv])
 
 
@@ -415,16 +486,31 @@ def read_runs(db_path: str | Path) -> list[dict]:
     conn = sqlite3.connect(str(db_path))
     conn.row_factory = sqlite3.Row
     try:
-        base = {"id", "name", "totaltime", "timelimit", "memorylimit", "runcount", "version",
-                "hostname", "cpuinfo", "date", "seed", "setup"}
-        exp_cols = [r[1] for r in conn.execute("PRAGMA table_info(experiments)") if r[1] not in base]
+        base = {
+            "id",
+            "name",
+            "totaltime",
+            "timelimit",
+            "memorylimit",
+            "runcount",
+            "version",
+            "hostname",
+            "cpuinfo",
+            "date",
+            "seed",
+            "setup",
+        }
+        exp_cols = [
+            r[1] for r in conn.execute("PRAGMA table_info(experiments)") if r[1] not in base
+        ]
         sel = ", ".join(f"e.{_q(c)} AS {_q('exp_' + c)}" for c in exp_cols)
         rows = conn.execute(
             "SELECT r.*, e.name AS experiment, e.timelimit AS exp_timelimit, e.runcount AS exp_runcount, "
             "p.name AS planner"
             + (", " + sel if sel else "")
             + " FROM runs r JOIN experiments e ON r.experimentid = e.id "
-            "JOIN plannerConfigs p ON r.plannerid = p.id ORDER BY r.id").fetchall()
+            "JOIN plannerConfigs p ON r.plannerid = p.id ORDER BY r.id"
+        ).fetchall()
         return [dict(r) for r in rows]
     finally:
         conn.close()
@@ -438,7 +524,8 @@ def read_progress(db_path: str | Path) -> list[dict]:
         rows = conn.execute(
             "SELECT g.*, p.name AS planner, e.name AS experiment FROM progress g "
             "JOIN runs r ON g.runid = r.id JOIN plannerConfigs p ON r.plannerid = p.id "
-            "JOIN experiments e ON r.experimentid = e.id ORDER BY g.runid, g.time").fetchall()
+            "JOIN experiments e ON r.experimentid = e.id ORDER BY g.runid, g.time"
+        ).fetchall()
         return [dict(r) for r in rows]
     finally:
         conn.close()
@@ -449,11 +536,15 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
     import sys
 
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.logdb",
-                                 description="Convert OMPL benchmark .log files into a Planner Arena "
-                                 "SQLite database (replaces the database).")
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.logdb",
+        description="Convert OMPL benchmark .log files into a Planner Arena "
+        "SQLite database (replaces the database).",
+    )
     ap.add_argument("logs", nargs="+", help="OMPL benchmark .log files")
-    ap.add_argument("-d", "--database", default="benchmark.db", help="output database (default benchmark.db)")
+    ap.add_argument(
+        "-d", "--database", default="benchmark.db", help="output database (default benchmark.db)"
+    )
     args = ap.parse_args(argv)
     try:
         out = Path(args.database)

@@ -46,8 +46,12 @@ DEFAULT_BAND = 6.0
 #: Candidate pairs above which the band stops growing (bounds the time on huge maps).
 MAX_PAIRS = 4_000_000
 
-_MOVES = [(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3)
-          if (dr, dc) != (0, 0) and math.gcd(abs(dr), abs(dc)) == 1]
+_MOVES = [
+    (dr, dc)
+    for dr in range(-2, 3)
+    for dc in range(-2, 3)
+    if (dr, dc) != (0, 0) and math.gcd(abs(dr), abs(dc)) == 1
+]
 
 
 @dataclass(frozen=True)
@@ -103,7 +107,9 @@ def _shifted(free: np.ndarray, dr: int, dc: int) -> np.ndarray:
     return out
 
 
-def grid_path(free: np.ndarray, start_cell: tuple[int, int], goal_cell: tuple[int, int]) -> tuple[float, list[tuple[int, int]]]:
+def grid_path(
+    free: np.ndarray, start_cell: tuple[int, int], goal_cell: tuple[int, int]
+) -> tuple[float, list[tuple[int, int]]]:
     """16-connected Dijkstra over free cells.
 
     Args:
@@ -124,8 +130,9 @@ def grid_path(free: np.ndarray, start_cell: tuple[int, int], goal_cell: tuple[in
         rows.append(src)
         cols.append(src + dr * w + dc)
         wts.append(np.full(src.size, math.hypot(dr, dc)))
-    graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(h * w, h * w)).tocsr()
+    graph = coo_matrix(
+        (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w)
+    ).tocsr()
     s = start_cell[0] * w + start_cell[1]
     g = goal_cell[0] * w + goal_cell[1]
     dist, pred = dijkstra(graph, indices=s, return_predecessors=True)
@@ -164,8 +171,9 @@ def reflex_corners(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(pts).astype(float), np.concatenate(quads)
 
 
-def _visibility_path(checker: L.SegmentChecker, pts: np.ndarray, quads: np.ndarray,
-                     to_world) -> tuple[float, list[int]]:
+def _visibility_path(
+    checker: L.SegmentChecker, pts: np.ndarray, quads: np.ndarray, to_world
+) -> tuple[float, list[int]]:
     """Shortest path from vertex 0 (start) to vertex 1 (goal) in the visibility graph.
 
     ``pts`` are cell coordinates; ``quads`` is (0, 0) for start and goal (no tangent rule)."""
@@ -180,12 +188,18 @@ def _visibility_path(checker: L.SegmentChecker, pts: np.ndarray, quads: np.ndarr
     wx, wy = to_world(pts[:, 0], pts[:, 1])
     first_hit = checker.first_hit
     ok = np.fromiter(
-        (first_hit(wx[a], wy[a], wx[b], wy[b]) is None for a, b in zip(i.tolist(), j.tolist(), strict=True)),
-        dtype=bool, count=i.size)
+        (
+            first_hit(wx[a], wy[a], wx[b], wy[b]) is None
+            for a, b in zip(i.tolist(), j.tolist(), strict=True)
+        ),
+        dtype=bool,
+        count=i.size,
+    )
     i, j = i[ok], j[ok]
     wts = np.hypot(*(pts[j] - pts[i]).T)
-    graph = coo_matrix((np.concatenate([wts, wts]), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                       shape=(n, n)).tocsr()
+    graph = coo_matrix(
+        (np.concatenate([wts, wts]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)
+    ).tocsr()
     dist, pred = dijkstra(graph, indices=0, return_predecessors=True)
     if not np.isfinite(dist[1]):
         return math.inf, []
@@ -196,8 +210,13 @@ def _visibility_path(checker: L.SegmentChecker, pts: np.ndarray, quads: np.ndarr
     return float(dist[1]), path
 
 
-def near_optimal_path(grid: L.OccupancyGrid, start: tuple[float, float], goal: tuple[float, float],
-                      band: float = DEFAULT_BAND, all_corners: bool = False) -> OptimalPath:
+def near_optimal_path(
+    grid: L.OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    band: float = DEFAULT_BAND,
+    all_corners: bool = False,
+) -> OptimalPath:
     """Near-optimal path of one task (method and accuracy: see the module docstring).
 
     Args:
@@ -228,8 +247,11 @@ def near_optimal_path(grid: L.OccupancyGrid, start: tuple[float, float], goal: t
     glen, cells = grid_path(grid.free, sc, gc)
     if not cells:
         return OptimalPath(math.inf, np.zeros((0, 2)), math.inf, 0, 0.0)
-    grid_len = (glen + math.hypot(sx - sc[1] - 0.5, sy - sc[0] - 0.5)
-                + math.hypot(gx - gc[1] - 0.5, gy - gc[0] - 0.5)) * res
+    grid_len = (
+        glen
+        + math.hypot(sx - sc[1] - 0.5, sy - sc[0] - 0.5)
+        + math.hypot(gx - gc[1] - 0.5, gy - gc[0] - 0.5)
+    ) * res
     corners, quads = reflex_corners(grid.free)
     # distance (cells) from every grid point to the grid path's cells
     on_path = np.ones(grid.shape, np.uint8)
@@ -266,7 +288,7 @@ def near_optimal_path(grid: L.OccupancyGrid, start: tuple[float, float], goal: t
 
 
 def oracle_band(grid: L.OccupancyGrid, path: np.ndarray, radius_cells: float = 3.0) -> np.ndarray:
-    """"Perfect guidance": 1.0 on free cells whose centre lies within ``radius_cells`` of the
+    """ "Perfect guidance": 1.0 on free cells whose centre lies within ``radius_cells`` of the
     polyline ``path`` (world metres), 0 elsewhere.
 
     Returns:

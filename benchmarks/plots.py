@@ -61,8 +61,12 @@ def _by_planner(runs: list[dict]) -> dict[str, list[dict]]:
 def _legend(ax, kinds) -> None:
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(facecolor=COLOURS[k], alpha=0.6, label=KIND_NAMES[k]) for k in kinds],
-              loc="upper right", fontsize=8, framealpha=0.9)
+    ax.legend(
+        handles=[Patch(facecolor=COLOURS[k], alpha=0.6, label=KIND_NAMES[k]) for k in kinds],
+        loc="upper right",
+        fontsize=8,
+        framealpha=0.9,
+    )
 
 
 def _boxes(ax, labels, data, kinds, log=False) -> None:
@@ -70,13 +74,20 @@ def _boxes(ax, labels, data, kinds, log=False) -> None:
     if not keep:
         ax.text(0.5, 0.5, "no successful runs", ha="center", va="center", transform=ax.transAxes)
         return
-    bp = ax.boxplot([data[i] for i in keep], patch_artist=True, widths=0.6, showfliers=True,
-                    medianprops={"color": "black", "linewidth": 1.5},
-                    flierprops={"marker": ".", "markersize": 4, "alpha": 0.5})
+    bp = ax.boxplot(
+        [data[i] for i in keep],
+        patch_artist=True,
+        widths=0.6,
+        showfliers=True,
+        medianprops={"color": "black", "linewidth": 1.5},
+        flierprops={"marker": ".", "markersize": 4, "alpha": 0.5},
+    )
     for patch, i in zip(bp["boxes"], keep, strict=True):
         patch.set_facecolor(COLOURS[kinds[i]])
         patch.set_alpha(0.6)
-    ax.set_xticks(range(1, len(keep) + 1), [labels[i] for i in keep], rotation=35, ha="right", fontsize=8)
+    ax.set_xticks(
+        range(1, len(keep) + 1), [labels[i] for i in keep], rotation=35, ha="right", fontsize=8
+    )
     if log:
         ax.set_yscale("log")
     ax.grid(axis="y", alpha=0.3)
@@ -88,7 +99,10 @@ def plot_lengths(runs: list[dict], path: Path, title: str = "") -> Path:
     labels = list(bp)
     kinds = [split_label(lab)[0] for lab in labels]
     fig, axes = plt.subplots(1, 2, figsize=(max(8, 0.75 * len(labels) + 4), 4.2), sharey=True)
-    for ax, key, name in ((axes[0], "first_length", "at the first solution"), (axes[1], "final_length", "at the end of the run")):
+    for ax, key, name in (
+        (axes[0], "first_length", "at the first solution"),
+        (axes[1], "final_length", "at the end of the run"),
+    ):
         data = [[f[key] for f in bp[lab] if math.isfinite(f[key])] for lab in labels]
         _boxes(ax, labels, data, kinds)
         ax.axhline(1.0, color="black", linewidth=0.8, linestyle=":")
@@ -105,7 +119,10 @@ def plot_samples(runs: list[dict], path: Path, title: str = "") -> Path:
     labels = list(bp)
     kinds = [split_label(lab)[0] for lab in labels]
     fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(labels) + 3), 4.2))
-    data = [[f["samples_vs_bound"] for f in bp[lab] if math.isfinite(f["samples_vs_bound"])] for lab in labels]
+    data = [
+        [f["samples_vs_bound"] for f in bp[lab] if math.isfinite(f["samples_vs_bound"])]
+        for lab in labels
+    ]
     _boxes(ax, labels, data, kinds, log=True)
     ax.axhline(1.0, color="black", linewidth=0.8, linestyle=":")
     ax.text(0.01, 1.0, " lower bound", transform=ax.get_yaxis_transform(), va="bottom", fontsize=8)
@@ -115,7 +132,9 @@ def plot_samples(runs: list[dict], path: Path, title: str = "") -> Path:
     return _save(fig, path)
 
 
-def convergence_curves(runs: list[dict], progress: list[dict], grid_t: np.ndarray) -> dict[str, np.ndarray]:
+def convergence_curves(
+    runs: list[dict], progress: list[dict], grid_t: np.ndarray
+) -> dict[str, np.ndarray]:
     """Per RRT*-family planner: (runs, len(grid_t)) best cost / near-optimal length, the best
     cost known at each time (inf before the first solution; guided curves shifted by the
     inference time)."""
@@ -142,8 +161,9 @@ def convergence_curves(runs: list[dict], progress: list[dict], grid_t: np.ndarra
     return {k: np.array(v) for k, v in sorted(curves.items(), key=lambda kv: _order(kv[0]))}
 
 
-def plot_convergence(runs: list[dict], progress: list[dict], path: Path, time_limit: float,
-                     tolerance: float = 1.05) -> Path:
+def plot_convergence(
+    runs: list[dict], progress: list[dict], path: Path, time_limit: float, tolerance: float = 1.05
+) -> Path:
     """Best cost over time for the RRT* family (median and IQR band)."""
     grid_t = np.linspace(0.0, time_limit, 200)
     curves = convergence_curves(runs, progress, grid_t)
@@ -158,13 +178,27 @@ def plot_convergence(runs: list[dict], progress: list[dict], path: Path, time_li
         ok = np.isfinite(med)
         if not ok.any():
             continue
-        ax.plot(grid_t[ok], med[ok], styles.get(base, "-"), color=col, linewidth=2, label=f"{label} (n={len(arr)})")
+        ax.plot(
+            grid_t[ok],
+            med[ok],
+            styles.get(base, "-"),
+            color=col,
+            linewidth=2,
+            label=f"{label} (n={len(arr)})",
+        )
         band = np.isfinite(q1) & np.isfinite(q3)
         ax.fill_between(grid_t[band], q1[band], q3[band], color=col, alpha=0.12)
         top = max(top, float(np.nanmax(np.where(np.isfinite(med), med, np.nan))))
     ax.axhline(tolerance, color="black", linewidth=0.8, linestyle=":")
-    ax.text(0.99, tolerance, f"{tolerance:g} x near-optimal", transform=ax.get_yaxis_transform(),
-            ha="right", va="bottom", fontsize=8)
+    ax.text(
+        0.99,
+        tolerance,
+        f"{tolerance:g} x near-optimal",
+        transform=ax.get_yaxis_transform(),
+        ha="right",
+        va="bottom",
+        fontsize=8,
+    )
     ax.set_ylim(0.98, min(top, 2.0) * 1.02 + 0.02)
     ax.set_xlim(0, time_limit)
     ax.set_xlabel("time (s; guided planners include the inference time)")
@@ -195,7 +229,9 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
 
     rows = []
     for base in ("RRT", "RRTstar"):
-        guided = next((lab for lab in (f"Guided-{base}", f"Oracle-{base}") if lab in recordings), None)
+        guided = next(
+            (lab for lab in (f"Guided-{base}", f"Oracle-{base}") if lab in recordings), None
+        )
         if base in recordings and guided:
             rows.append((base, guided))
     if not rows:
@@ -209,42 +245,75 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
                 gm = L.GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
             n_all = len(d["samples"])
             n = n_all
-            if base_of(label) != "RRT" and "first_samples" in d.files and 0 < int(d["first_samples"]) < n_all:
+            if (
+                base_of(label) != "RRT"
+                and "first_samples" in d.files
+                and 0 < int(d["first_samples"]) < n_all
+            ):
                 n = int(d["first_samples"])  # RRT*: the samples up to its first solution
-            img = render_plan(task.grid, task.start, task.goal, d["path"], gm, d["tree"],
-                              d["samples"][:n], d["guided"][:n])
+            img = render_plan(
+                task.grid,
+                task.start,
+                task.goal,
+                d["path"],
+                gm,
+                d["tree"],
+                d["samples"][:n],
+                d["guided"][:n],
+            )
             ax = axes[i][j]
             ax.imshow(img[:, :, ::-1], interpolation="nearest")
             ax.set_xticks([])
             ax.set_yticks([])
             ng = int(d["guided"][:n].sum())
-            plen = float(np.hypot(*np.diff(d["path"], axis=0).T).sum()) if len(d["path"]) > 1 else math.nan
+            plen = (
+                float(np.hypot(*np.diff(d["path"], axis=0).T).sum())
+                if len(d["path"]) > 1
+                else math.nan
+            )
             ratio = plen / task.optimal_length if math.isfinite(plen) else math.nan
             txt = f"{label}: {n} samples" + (f" ({ng} guided)" if ng else "")
             if n < n_all:
                 txt += f" to the first solution, {n_all} in all"
-            txt += (f"\nfinal path {plen:.1f} = {ratio:.3f} x near-optimal" if math.isfinite(plen)
-                    else "\nno path")
+            txt += (
+                f"\nfinal path {plen:.1f} = {ratio:.3f} x near-optimal"
+                if math.isfinite(plen)
+                else "\nno path"
+            )
             ax.set_title(txt, fontsize=9)
-    fig.suptitle(f"{task.name}, run 0: orange = guided samples, blue-grey = uniform samples, grey = tree "
-                 "at the end, magenta = final path, blue = start, red = goal", fontsize=9)
+    fig.suptitle(
+        f"{task.name}, run 0: orange = guided samples, blue-grey = uniform samples, grey = tree "
+        "at the end, magenta = final path, blue = start, red = goal",
+        fontsize=9,
+    )
     fig.tight_layout()
     return _save(fig, path)
 
 
-def make_plots(db_path: str | Path, out_dir: str | Path, tasks, time_limit: float,
-               tolerance: float = 1.05, recordings_dir: str | Path | None = None) -> list[Path]:
+def make_plots(
+    db_path: str | Path,
+    out_dir: str | Path,
+    tasks,
+    time_limit: float,
+    tolerance: float = 1.05,
+    recordings_dir: str | Path | None = None,
+) -> list[Path]:
     """All pictures of a benchmark; returns the written paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = read_runs(db_path)
     progress = read_progress(db_path)
-    written = [plot_lengths(runs, out_dir / "lengths.png"),
-               plot_samples(runs, out_dir / "samples.png"),
-               plot_convergence(runs, progress, out_dir / "convergence.png", time_limit, tolerance)]
+    written = [
+        plot_lengths(runs, out_dir / "lengths.png"),
+        plot_samples(runs, out_dir / "samples.png"),
+        plot_convergence(runs, progress, out_dir / "convergence.png", time_limit, tolerance),
+    ]
     if recordings_dir is not None and Path(recordings_dir).is_dir():
         for task in tasks:
-            recs = {p.stem.split("__", 1)[1]: p for p in Path(recordings_dir).glob(f"{task.name}__*.npz")}
+            recs = {
+                p.stem.split("__", 1)[1]: p
+                for p in Path(recordings_dir).glob(f"{task.name}__*.npz")
+            }
             if not recs:
                 continue
             p = plot_sampling(task, recs, out_dir / f"sampling_{task.name}.png")

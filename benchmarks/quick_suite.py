@@ -38,9 +38,27 @@ def generate_dataset(folder: Path, seed: int = SEED, size: int = SIZE) -> None:
     """Make a five-scenario dataset (one map per family, one task per map) with ``lwplan-datagen``."""
     from datagen.cli import main as datagen_main
 
-    rc = datagen_main(["--out", str(folder), "--count", "5", "--size", str(size),
-                       "--tasks-per-map", "1", "--maps-per-shard", "1", "--test-fraction", "0",
-                       "--workers", "1", "--seed", str(seed), "--quiet"])
+    rc = datagen_main(
+        [
+            "--out",
+            str(folder),
+            "--count",
+            "5",
+            "--size",
+            str(size),
+            "--tasks-per-map",
+            "1",
+            "--maps-per-shard",
+            "1",
+            "--test-fraction",
+            "0",
+            "--workers",
+            "1",
+            "--seed",
+            str(seed),
+            "--quiet",
+        ]
+    )
     if rc != 0:
         raise RuntimeError(f"lwplan-datagen failed with exit code {rc}")
 
@@ -81,22 +99,40 @@ def build(folder: Path = QUICK_DIR, seed: int = SEED) -> dict:
         name = f"{family}-0"
         free = np.asarray(rec["map"]) != 0
         _write_png(folder / f"{family}.png", np.where(free, 255, 0).astype(np.uint8))
-        _write_png(folder / f"{name}_oracle.png", np.where(np.asarray(rec["mask"]) != 0, 255, 0).astype(np.uint8))
+        _write_png(
+            folder / f"{name}_oracle.png",
+            np.where(np.asarray(rec["mask"]) != 0, 255, 0).astype(np.uint8),
+        )
         grid = L.load_map(folder / f"{family}.png")
         start = tuple(float(v) for v in rec["start"])
         goal = tuple(float(v) for v in rec["goal"])
         L.validate_task(grid, start, goal)
         opt = near_optimal_path(grid, start, goal)
-        entries.append({"name": name, "map": f"{family}.png", "family": family,
-                        "start": list(start), "goal": list(goal),
-                        "oracle": f"{name}_oracle.png", "oracle_kind": "dataset-mask",
-                        "optimal_length": round(opt.length, 6)})
-        print(f"{name}: {grid.height}x{grid.width}, near-optimal length {opt.length:.3f}", file=sys.stderr)
-    doc = {"suite": "quick",
-           "note": (f"built by python -m benchmarks.quick_suite from lwplan-datagen (seed {seed}, "
-                    f"{SIZE}x{SIZE}, one map per family); start/goal in cells (x = column, y = row); "
-                    "oracle = the generator's ground-truth mask (union of 50 RRT paths)"),
-           "tasks": entries}
+        entries.append(
+            {
+                "name": name,
+                "map": f"{family}.png",
+                "family": family,
+                "start": list(start),
+                "goal": list(goal),
+                "oracle": f"{name}_oracle.png",
+                "oracle_kind": "dataset-mask",
+                "optimal_length": round(opt.length, 6),
+            }
+        )
+        print(
+            f"{name}: {grid.height}x{grid.width}, near-optimal length {opt.length:.3f}",
+            file=sys.stderr,
+        )
+    doc = {
+        "suite": "quick",
+        "note": (
+            f"built by python -m benchmarks.quick_suite from lwplan-datagen (seed {seed}, "
+            f"{SIZE}x{SIZE}, one map per family); start/goal in cells (x = column, y = row); "
+            "oracle = the generator's ground-truth mask (union of 50 RRT paths)"
+        ),
+        "tasks": entries,
+    }
     fd, tmp = tempfile.mkstemp(prefix=".tasks.json.", suffix=".tmp", dir=folder)
     with os.fdopen(fd, "w") as f:
         json.dump(doc, f, indent=1)

@@ -55,7 +55,7 @@ def split_label(label: str) -> tuple[str, str, str]:
     kind = "unguided"
     for prefix, k in (("Guided-", "guided"), ("Oracle-", "oracle")):
         if label.startswith(prefix):
-            kind, label = k, label[len(prefix):]
+            kind, label = k, label[len(prefix) :]
     base, sep, b = label.partition("-b")
     return kind, base, (sep + b) if sep else ""
 
@@ -122,8 +122,10 @@ def _experiments(db_path) -> dict[str, tuple[str, str]]:
         cols = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
         lost = "lost_runs" if "lost_runs" in cols else "'none'"
         fam = "family" if "family" in cols else "'other'"
-        return {n: (lr or "none", f or "other")
-                for n, lr, f in con.execute(f"SELECT name, {lost}, {fam} FROM experiments")}
+        return {
+            n: (lr or "none", f or "other")
+            for n, lr, f in con.execute(f"SELECT name, {lost}, {fam} FROM experiments")
+        }
     finally:
         con.close()
 
@@ -142,7 +144,7 @@ def summarise(db_path: str | Path) -> dict:
     # count as failures
     lost: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
     for text, fam in exp_info.values():
-        for item in ([] if text == "none" else str(text).split(",")):
+        for item in [] if text == "none" else str(text).split(","):
             lab, _, k = item.rpartition(":")
             for g in ("all", f"family:{fam}"):
                 lost[g][lab] += int(k)
@@ -152,8 +154,11 @@ def summarise(db_path: str | Path) -> dict:
         out = {}
         for label, figs in by_planner.items():
             n_lost = lost[g][label]
-            entry = {"runs": len(figs), "lost_runs": n_lost,
-                     "success_rate": sum(f["success"] for f in figs) / max(1, len(figs) + n_lost)}
+            entry = {
+                "runs": len(figs),
+                "lost_runs": n_lost,
+                "success_rate": sum(f["success"] for f in figs) / max(1, len(figs) + n_lost),
+            }
             for key, _, _ in FIGURES:
                 entry[key] = _stats([f[key] for f in figs])
             out[label] = entry
@@ -178,7 +183,12 @@ def summarise(db_path: str | Path) -> dict:
 def _order(label: str) -> tuple:
     kind, base, suffix = split_label(label)
     bases = ("RRT", "RRTstar", "InformedRRTstar", "PRM")
-    return (bases.index(base) if base in bases else 9, base, ("unguided", "guided", "oracle").index(kind), suffix)
+    return (
+        bases.index(base) if base in bases else 9,
+        base,
+        ("unguided", "guided", "oracle").index(kind),
+        suffix,
+    )
 
 
 def check_targets(all_group: dict) -> list[dict]:
@@ -195,9 +205,17 @@ def check_targets(all_group: dict) -> list[dict]:
     out = []
 
     def add(name, value, limit, ok, note=""):
-        out.append({"target": name, "value": value, "limit": limit,
-                    "pass": None if ok is None else bool(ok), "planner_kind": prefix.rstrip("-"),
-                    "stand_in": prefix == "Oracle-", "note": note})
+        out.append(
+            {
+                "target": name,
+                "value": value,
+                "limit": limit,
+                "pass": None if ok is None else bool(ok),
+                "planner_kind": prefix.rstrip("-"),
+                "stand_in": prefix == "Oracle-",
+                "note": note,
+            }
+        )
 
     def ratio(a, b):
         return a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
@@ -205,31 +223,69 @@ def check_targets(all_group: dict) -> list[dict]:
     def verdict(x, lim):
         return None if math.isnan(x) else x <= lim
 
-    t_g, t_r, t_i = med(g_rrts, "near_time"), med("RRTstar", "near_time"), med("InformedRRTstar", "near_time")
+    t_g, t_r, t_i = (
+        med(g_rrts, "near_time"),
+        med("RRTstar", "near_time"),
+        med("InformedRRTstar", "near_time"),
+    )
     if math.isinf(t_g):
-        add(f"{g_rrts} time to near-opt <= 0.2x RRTstar's", math.inf, 0.2, False, "median never reached")
+        add(
+            f"{g_rrts} time to near-opt <= 0.2x RRTstar's",
+            math.inf,
+            0.2,
+            False,
+            "median never reached",
+        )
     else:
         r = 0.0 if math.isinf(t_r) else ratio(t_g, t_r)
-        add(f"{g_rrts} time to near-opt <= 0.2x RRTstar's", r, 0.2, verdict(r, 0.2),
-            "RRTstar never reached it (median)" if math.isinf(t_r) else "")
+        add(
+            f"{g_rrts} time to near-opt <= 0.2x RRTstar's",
+            r,
+            0.2,
+            verdict(r, 0.2),
+            "RRTstar never reached it (median)" if math.isinf(t_r) else "",
+        )
         r = 0.0 if math.isinf(t_i) else ratio(t_g, t_i)
-        add(f"{g_rrts} time to near-opt <= 0.5x InformedRRTstar's", r, 0.5, verdict(r, 0.5),
-            "InformedRRTstar never reached it (median)" if math.isinf(t_i) else "")
+        add(
+            f"{g_rrts} time to near-opt <= 0.5x InformedRRTstar's",
+            r,
+            0.5,
+            verdict(r, 0.5),
+            "InformedRRTstar never reached it (median)" if math.isinf(t_i) else "",
+        )
     lg = med(g_rrts, "final_length")
     lr, li = med("RRTstar", "final_length"), med("InformedRRTstar", "final_length")
-    add(f"{g_rrts} median final length below RRTstar's and InformedRRTstar's", lg, min(lr, li),
-        None if math.isnan(lg) else lg < min(lr, li))
+    add(
+        f"{g_rrts} median final length below RRTstar's and InformedRRTstar's",
+        lg,
+        min(lr, li),
+        None if math.isnan(lg) else lg < min(lr, li),
+    )
     lgi = med(g_irrts, "final_length")
-    add(f"{g_irrts} final length <= {g_rrts}'s and < InformedRRTstar's", lgi, min(lg, li),
-        None if math.isnan(lgi) else (lgi <= lg and lgi < li))
+    add(
+        f"{g_irrts} final length <= {g_rrts}'s and < InformedRRTstar's",
+        lgi,
+        min(lg, li),
+        None if math.isnan(lgi) else (lgi <= lg and lgi < li),
+    )
     s_g, s_r = med(g_rrt, "first_samples"), med("RRT", "first_samples")
     r = ratio(s_g, s_r)
     add(f"{g_rrt} median first-solution samples <= 0.5x RRT's", r, 0.5, verdict(r, 0.5))
     sg = all_group.get(g_rrt, {}).get("success_rate", math.nan)
     sr = all_group.get("RRT", {}).get("success_rate", math.nan)
-    add(f"{g_rrt} success rate >= RRT's", sg, sr, None if math.isnan(sg) or math.isnan(sr) else sg >= sr)
+    add(
+        f"{g_rrt} success rate >= RRT's",
+        sg,
+        sr,
+        None if math.isnan(sg) or math.isnan(sr) else sg >= sr,
+    )
     tg, tr = med(g_rrt, "first_time"), med("RRT", "first_time")
-    add(f"{g_rrt} first-solution time incl. inference vs RRT's (reported, no target)", ratio(tg, tr), None, None)
+    add(
+        f"{g_rrt} first-solution time incl. inference vs RRT's (reported, no target)",
+        ratio(tg, tr),
+        None,
+        None,
+    )
     return out
 
 
@@ -261,21 +317,28 @@ def to_markdown(doc: dict, meta: dict) -> str:
         f"{meta.get('time', '?')} s per run, bias {meta.get('bias', '?')}, seed {meta.get('seed', '?')}; "
         f"guidance model: {meta.get('model') or 'none'}; oracle: {meta.get('oracle', 'none')}; "
         f"OMPL benchmark time {meta.get('benchmark_time_s', 0):.0f} s (sum over tasks), this "
-        f"invocation {meta.get('wall_time_s', 0):.0f} s wall, on {meta.get('host', '?')}.")
+        f"invocation {meta.get('wall_time_s', 0):.0f} s wall, on {meta.get('host', '?')}."
+    )
     if meta.get("model_note"):
         lines.append(f"No Guided-* rows: {meta['model_note']}. Oracle-* rows use perfect guidance.")
-    lines += ["", "Medians with [25 %, 75 %] over all runs. Lengths are ratios to the task's near-optimal "
-              "length; samples / lower bound divides first-solution samples by near-optimal length / "
-              "step size. 'never': the median run did not get within the tolerance of the "
-              "near-optimal length. RRT and PRM stop at their first solution. 'lost': runs that "
-              "OMPL's Benchmark dropped from the log (it does when extracting a run's results fails, "
-              "seen with PRM timing out); they count as failures in the success rate.", ""]
+    lines += [
+        "",
+        "Medians with [25 %, 75 %] over all runs. Lengths are ratios to the task's near-optimal "
+        "length; samples / lower bound divides first-solution samples by near-optimal length / "
+        "step size. 'never': the median run did not get within the tolerance of the "
+        "near-optimal length. RRT and PRM stop at their first solution. 'lost': runs that "
+        "OMPL's Benchmark dropped from the log (it does when extracting a run's results fails, "
+        "seen with PRM timing out); they count as failures in the success rate.",
+        "",
+    ]
     groups = doc["groups"]
     order = ["all"] + sorted(k for k in groups if k != "all")
     for g in order:
         title = "All tasks" if g == "all" else f"Family {g.split(':', 1)[1]}"
         lines += [f"## {title}", ""]
-        head = ["planner", "runs", "success"] + [lab + (f" ({u})" if u == "s" else "") for _, lab, u in FIGURES[:-2]]
+        head = ["planner", "runs", "success"] + [
+            lab + (f" ({u})" if u == "s" else "") for _, lab, u in FIGURES[:-2]
+        ]
         lines.append("| " + " | ".join(head) + " |")
         lines.append("|" + "---|" * len(head))
         for label, e in groups[g].items():
@@ -285,13 +348,21 @@ def to_markdown(doc: dict, meta: dict) -> str:
             lines.append("| " + " | ".join(row) + " |")
         ratios = doc["ratios"].get(g, {})
         if ratios:
-            lines += ["", "Guided / unguided (ratio of medians; success: difference in points):", ""]
-            lines.append("| planner | first-solution samples | first-solution time incl. inference | "
-                         "final length | time to near-opt incl. inference | success |")
+            lines += [
+                "",
+                "Guided / unguided (ratio of medians; success: difference in points):",
+                "",
+            ]
+            lines.append(
+                "| planner | first-solution samples | first-solution time incl. inference | "
+                "final length | time to near-opt incl. inference | success |"
+            )
             lines.append("|---|---|---|---|---|---|")
             for label, r in ratios.items():
                 cells = [_fmt(r[k], "x") for k in RATIO_FIGURES]
-                lines.append(f"| {label} | " + " | ".join(cells) + f" | {100 * r['success_rate']:+.0f} |")
+                lines.append(
+                    f"| {label} | " + " | ".join(cells) + f" | {100 * r['success_rate']:+.0f} |"
+                )
         lines.append("")
     lines += ["## Targets (issue 5)", ""]
     for t in doc.get("targets", []):

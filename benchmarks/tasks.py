@@ -43,7 +43,19 @@ from benchmarks.optimal import near_optimal_path, oracle_band
 SUITES = ("quick", "paper")
 QUICK_DIR = Path(__file__).resolve().parent / "suites" / "quick"
 QUICK_TASKS = QUICK_DIR / "tasks.json"
-MAP_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".tif", ".tiff", ".yaml", ".yml", ".map", ".npy")
+MAP_SUFFIXES = (
+    ".png",
+    ".jpg",
+    ".jpeg",
+    ".bmp",
+    ".pgm",
+    ".tif",
+    ".tiff",
+    ".yaml",
+    ".yml",
+    ".map",
+    ".npy",
+)
 #: Oracle band half-width in cells around the near-optimal path (maps without a mask).
 ORACLE_RADIUS = 3.0
 
@@ -114,7 +126,9 @@ def _point(value, what: str, where: str) -> tuple[float, float]:
     return x, y
 
 
-def load_tasks_file(path: str | Path, base: str | Path | None = None, oracle: bool = True) -> list[Task]:
+def load_tasks_file(
+    path: str | Path, base: str | Path | None = None, oracle: bool = True
+) -> list[Task]:
     """Tasks of a tasks file (format in the module docstring).
 
     Args:
@@ -132,10 +146,12 @@ def load_tasks_file(path: str | Path, base: str | Path | None = None, oracle: bo
     except OSError as exc:
         raise L.LwplanError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
-        raise L.LwplanError(f"tasks file {path} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+        raise L.LwplanError(
+            f"tasks file {path} is not valid JSON: {exc.msg} (line {exc.lineno})"
+        ) from None
     entries = doc.get("tasks") if isinstance(doc, dict) else doc
     if not isinstance(entries, list) or not entries:
-        raise L.LwplanError(f"tasks file {path} has no tasks (expected {{\"tasks\": [...]}})")
+        raise L.LwplanError(f'tasks file {path} has no tasks (expected {{"tasks": [...]}})')
     tasks: list[Task] = []
     grids: dict[tuple[str, float | None], L.OccupancyGrid] = {}
     seen: set[str] = set()
@@ -152,9 +168,15 @@ def load_tasks_file(path: str | Path, base: str | Path | None = None, oracle: bo
         if name in seen:
             raise L.LwplanError(f"{where}: duplicate task name {name!r}")
         seen.add(name)
-        t = Task(name=name, grid=grid, start=_point(e["start"], "start", where),
-                 goal=_point(e["goal"], "goal", where), family=str(e.get("family", "other")),
-                 map_name=grid.name, optimal_length=float(e.get("optimal_length", math.nan)))
+        t = Task(
+            name=name,
+            grid=grid,
+            start=_point(e["start"], "start", where),
+            goal=_point(e["goal"], "goal", where),
+            family=str(e.get("family", "other")),
+            map_name=grid.name,
+            optimal_length=float(e.get("optimal_length", math.nan)),
+        )
         if oracle and e.get("oracle"):
             gm = L.GuidanceMap.from_file(base / str(e["oracle"]), grid)
             t.oracle = gm.prob
@@ -164,7 +186,9 @@ def load_tasks_file(path: str | Path, base: str | Path | None = None, oracle: bo
 
 
 # ------------------------------------------------------------------ random tasks
-def random_tasks(grid: L.OccupancyGrid, k: int, rng: np.random.Generator, attempts: int = 200) -> list[tuple]:
+def random_tasks(
+    grid: L.OccupancyGrid, k: int, rng: np.random.Generator, attempts: int = 200
+) -> list[tuple]:
     """``k`` random solvable (start, goal) pairs on a map.
 
     Starts and goals are centres of free cells that do not touch an obstacle (when the map has
@@ -221,8 +245,13 @@ def _map_files(folder: Path) -> list[Path]:
     return [p for p in files if p.resolve() not in referenced]
 
 
-def folder_tasks(folder: str | Path, k: int | None = 3, tasks_file: str | Path | None = None,
-                 seed: int = 0, oracle: bool = True) -> list[Task]:
+def folder_tasks(
+    folder: str | Path,
+    k: int | None = 3,
+    tasks_file: str | Path | None = None,
+    seed: int = 0,
+    oracle: bool = True,
+) -> list[Task]:
     """Tasks on every map of a folder.
 
     Args:
@@ -246,9 +275,18 @@ def folder_tasks(folder: str | Path, k: int | None = 3, tasks_file: str | Path |
     tasks = []
     for i, p in enumerate(files):
         grid = L.load_map(p)
-        for j, (s, g, opt) in enumerate(random_tasks(grid, k or 1, np.random.default_rng([seed, i]))):
-            t = Task(name=safe_name(f"{p.stem}-{j}"), grid=grid, start=s, goal=g,
-                     map_name=grid.name, optimal_length=opt.length, optimal_path=opt.path)
+        for j, (s, g, opt) in enumerate(
+            random_tasks(grid, k or 1, np.random.default_rng([seed, i]))
+        ):
+            t = Task(
+                name=safe_name(f"{p.stem}-{j}"),
+                grid=grid,
+                start=s,
+                goal=g,
+                map_name=grid.name,
+                optimal_length=opt.length,
+                optimal_path=opt.path,
+            )
             tasks.append(finish_task(t, oracle))
     return tasks
 
@@ -271,13 +309,17 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
     folder = Path(dataset)
     man_path = folder / "manifest.json"
     if not man_path.is_file():
-        raise L.LwplanError(f"no dataset at {folder}: {man_path.name} is missing (make one with datagen)")
+        raise L.LwplanError(
+            f"no dataset at {folder}: {man_path.name} is missing (make one with datagen)"
+        )
     try:
         manifest = json.loads(man_path.read_text())
         families = list(manifest["families"])
         shards = [s for s in manifest["shards"] if s.get("split") == "test"]
     except (OSError, ValueError, KeyError, TypeError):
-        raise L.LwplanError(f"dataset manifest {man_path} is unreadable or lacks 'families'/'shards'") from None
+        raise L.LwplanError(
+            f"dataset manifest {man_path} is unreadable or lacks 'families'/'shards'"
+        ) from None
     if not shards:
         raise L.LwplanError(f"dataset {folder} has no test split")
     picked: dict[int, list] = {i: [] for i in range(len(families))}
@@ -296,17 +338,25 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
     if len(missing) == len(families):
         raise L.LwplanError(f"dataset {folder}: its test split holds no scenarios")
     if missing:
-        print(f"lwplan-bench: warning: dataset {folder} has no test scenarios of "
-              f"{', '.join(missing)}", file=sys.stderr)
+        print(
+            f"lwplan-bench: warning: dataset {folder} has no test scenarios of "
+            f"{', '.join(missing)}",
+            file=sys.stderr,
+        )
     tasks = []
     for fam, recs in picked.items():
         for rec in recs:
             fname = families[fam]
             mname = f"{fname}-{int(rec['map_id'])}"
             grid = L.OccupancyGrid(np.asarray(rec["map"]) != 0, name=mname)
-            t = Task(name=safe_name(f"{mname}-{int(rec['task_id'])}"), grid=grid,
-                     start=tuple(float(v) for v in rec["start"]),
-                     goal=tuple(float(v) for v in rec["goal"]), family=fname, map_name=mname)
+            t = Task(
+                name=safe_name(f"{mname}-{int(rec['task_id'])}"),
+                grid=grid,
+                start=tuple(float(v) for v in rec["start"]),
+                goal=tuple(float(v) for v in rec["goal"]),
+                family=fname,
+                map_name=mname,
+            )
             if oracle:
                 t.oracle = (np.asarray(rec["mask"]) != 0).astype(np.float32)
                 t.oracle_source = "dataset-mask"

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 import lwplan_ompl
-from lwplan_ompl import ob, og, ou
+from lwplan_ompl import ob, og
 
 #: Sub-cell precision (bits) used when rasterising paths with cv2.
 _SHIFT = 4
@@ -116,67 +116,27 @@ def rasterise_path(
     return img
 
 
-def _fast_realvector_space(grid: lwplan_ompl.OccupancyGrid) -> ob.StateSpace:
-    """A 2-D RealVectorStateSpace over the grid that OMPL allocated itself.
-
-    A space constructed from Python (``ob.RealVectorStateSpace(2)``) is a boost.python wrapper:
-    every ``distance`` call from C++ first looks for a Python override, which made RRT's
-    nearest-neighbour search about 5x slower (measured: 29 us vs 5.7 us per iteration on an
-    empty 128 x 128 map). The position component of an ``SE2StateSpace`` is a plain C++
-    ``RealVectorStateSpace(2)``; it behaves identically otherwise.
-    """
-    space = ob.SE2StateSpace().getSubspace(0)
-    x0, x1, y0, y1 = grid.bounds
-    b = ob.RealVectorBounds(2)
-    b.setLow(0, x0)
-    b.setHigh(0, x1)
-    b.setLow(1, y0)
-    b.setHigh(1, y1)
-    space.setBounds(b)
-    return space
-
-
-def _seed_ompl(seed: int) -> None:
-    """Seed OMPL (and numpy/random) without OMPL's "changing seed" error message on stderr."""
-    level = ou.getLogLevel()
-    ou.setLogLevel(ou.LOG_NONE)
-    try:
-        lwplan_ompl.seed_everything(int(seed))
-    finally:
-        ou.setLogLevel(level)
-
-
 def make_rrt_setup(
     grid: lwplan_ompl.OccupancyGrid,
     start: tuple[float, float],
     goal: tuple[float, float],
     range_cells: float = 2.0,
-    fast_space: bool = True,
 ) -> og.SimpleSetup:
     """A SimpleSetup with the project's validity checking and an RRT planner.
+
+    The space, checker and motion validator are :func:`lwplan_ompl.make_setup`'s (its R^2 space
+    is OMPL-allocated, so nearest-neighbour distances never call back into Python).
 
     Args:
         grid: the map.
         start: (x, y) in world units (cells for the generator's unit grids).
         goal: (x, y) in world units.
         range_cells: RRT step size in cells.
-        fast_space: use an OMPL-allocated state space (see :func:`_fast_realvector_space`);
-            False uses :func:`lwplan_ompl.make_setup` unchanged.
 
     Returns:
         The set-up ``og.SimpleSetup`` with its RRT planner installed.
     """
-    if fast_space:
-        space = _fast_realvector_space(grid)
-        ss = og.SimpleSetup(space)
-        si = ss.getSpaceInformation()
-        lwplan_ompl.install_validity(si, grid)
-        ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
-        ss.setStartAndGoalStates(
-            lwplan_ompl.make_state(space, *start), lwplan_ompl.make_state(space, *goal)
-        )
-    else:
-        ss = lwplan_ompl.make_setup(grid, start, goal, check=False)
+    ss = lwplan_ompl.make_setup(grid, start, goal, check=False)
     planner = lwplan_ompl.make_planner(
         "RRT", ss.getSpaceInformation(), range_cells=range_cells, resolution=grid.resolution
     )
@@ -197,7 +157,6 @@ def ground_truth(
     max_iterations: int = 20000,
     min_successes: int = 25,
     give_up_after: int | None = None,
-    fast_space: bool = True,
 ) -> GroundTruth:
     """Run RRT ``runs`` times on one task and stack the found paths.
 
@@ -218,15 +177,14 @@ def ground_truth(
             row is very unlikely to succeed in half of its runs (a task with a success rate of
             one half passes this test 97 % of the time), and hopeless tasks would otherwise
             cost ``runs - min_successes + 1`` runs of ``max_iterations`` each.
-        fast_space: see :func:`make_rrt_setup`.
 
     Returns:
         A :class:`GroundTruth`; check ``kept``.
     """
     free = np.asarray(free, dtype=bool)
     grid = lwplan_ompl.OccupancyGrid(free)
-    _seed_ompl(seed)
-    ss = make_rrt_setup(grid, start, goal, range_cells, fast_space)
+    lwplan_ompl.seed_everything(seed)
+    ss = make_rrt_setup(grid, start, goal, range_cells)
     h, w = free.shape
     counts = np.zeros((h, w), np.uint16)
     buf = np.zeros((h, w), np.uint8)

@@ -203,7 +203,9 @@ class Params:
         if h < 1 or w < 1:
             raise DatagenError(f"--size must be positive, got {h}x{w}")
         if self.split not in SPLIT_MODES:
-            raise DatagenError(f"--split must be one of {', '.join(SPLIT_MODES)}, got {self.split!r}")
+            raise DatagenError(
+                f"--split must be one of {', '.join(SPLIT_MODES)}, got {self.split!r}"
+            )
         if not 1 <= self.runs <= 255:
             raise DatagenError(
                 f"--runs must be in 1..255 (counts are stored as uint8), got {self.runs}"

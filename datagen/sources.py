@@ -216,7 +216,9 @@ def source_for(params: Params, spec: ShardSpec | None = None, payload: Any = Non
     if not params.map_files:
         return SceneFamilies(params)
     if spec is None or payload is None:
-        raise DatagenError("a --maps job needs its maps (run_job(..., source=load_map_folder(...)))")
+        raise DatagenError(
+            "a --maps job needs its maps (run_job(..., source=load_map_folder(...)))"
+        )
     return MapFiles(params.map_files, payload, first_map=spec.first_map)
 
 
@@ -287,9 +289,7 @@ def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, 
         raise DatagenError(f"--maps {rootp} is not a directory")
     files = list_map_files(rootp)
     if not files:
-        raise DatagenError(
-            f"--maps {rootp} holds no map files ({', '.join(sorted(MAP_SUFFIXES))})"
-        )
+        raise DatagenError(f"--maps {rootp} holds no map files ({', '.join(sorted(MAP_SUFFIXES))})")
     digest = hashlib.sha256()
     grids = np.zeros((len(files), size, size), dtype=bool)
     shapes: list[tuple[int, int]] = []

@@ -33,47 +33,99 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan from --start to --goal on MAP with an OMPL planner, guided by a "
         "guidance map: the shipped default model unless --guidance, --model or --no-guidance.",
     )
-    q.add_argument("map", help="map file: PNG/JPG/PGM image (white free, black obstacle), ROS "
-                   "map_server .yaml, Moving AI .map, or .npy (non-zero = free)")
-    q.add_argument("--start", nargs=2, type=float, required=True, metavar=("X", "Y"),
-                   help="start position in world units (metres; cells for images, x = column, "
-                   "y = row)")
-    q.add_argument("--goal", nargs=2, type=float, required=True, metavar=("X", "Y"),
-                   help="goal position in world units")
-    q.add_argument("--planner", default="RRTstar",
-                   help="RRT, RRTstar, InformedRRTstar or PRM (default RRTstar)")
+    q.add_argument(
+        "map",
+        help="map file: PNG/JPG/PGM image (white free, black obstacle), ROS "
+        "map_server .yaml, Moving AI .map, or .npy (non-zero = free)",
+    )
+    q.add_argument(
+        "--start",
+        nargs=2,
+        type=float,
+        required=True,
+        metavar=("X", "Y"),
+        help="start position in world units (metres; cells for images, x = column, y = row)",
+    )
+    q.add_argument(
+        "--goal",
+        nargs=2,
+        type=float,
+        required=True,
+        metavar=("X", "Y"),
+        help="goal position in world units",
+    )
+    q.add_argument(
+        "--planner",
+        default="RRTstar",
+        help="RRT, RRTstar, InformedRRTstar or PRM (default RRTstar)",
+    )
     g = q.add_mutually_exclusive_group()
-    g.add_argument("--guidance", metavar="FILE",
-                   help="guidance map: .npy of the map's shape, or an image (paper format: "
-                   "green = guidance; grayscale: value/255)")
-    g.add_argument("--model", metavar="CKPT",
-                   help="guidance from this generator checkpoint (made by lwplan-train) instead "
-                   "of the shipped default model")
-    g.add_argument("--no-guidance", action="store_true",
-                   help="plan unguided (uniform sampling, counted by the same Python sampler)")
-    q.add_argument("--bias", type=float, default=0.9,
-                   help="BiasFactor: probability of drawing from the guidance map, in [0, 1] "
-                   "(default 0.9)")
-    q.add_argument("--time", type=_positive_float, default=1.0,
-                   help="planning time limit in seconds (> 0, default 1.0); RRT stops at its "
-                   "first solution")
+    g.add_argument(
+        "--guidance",
+        metavar="FILE",
+        help="guidance map: .npy of the map's shape, or an image (paper format: "
+        "green = guidance; grayscale: value/255)",
+    )
+    g.add_argument(
+        "--model",
+        metavar="CKPT",
+        help="guidance from this generator checkpoint (made by lwplan-train) instead "
+        "of the shipped default model",
+    )
+    g.add_argument(
+        "--no-guidance",
+        action="store_true",
+        help="plan unguided (uniform sampling, counted by the same Python sampler)",
+    )
+    q.add_argument(
+        "--bias",
+        type=float,
+        default=0.9,
+        help="BiasFactor: probability of drawing from the guidance map, in [0, 1] (default 0.9)",
+    )
+    q.add_argument(
+        "--time",
+        type=_positive_float,
+        default=1.0,
+        help="planning time limit in seconds (> 0, default 1.0); RRT stops at its first solution",
+    )
     q.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    q.add_argument("--space", default="realvector",
-                   help="state space: realvector, se2, dubins or reedsshepp (default realvector)")
-    q.add_argument("--range", type=float, default=2.0, dest="range_cells",
-                   help="tree planners' step size in cells (default 2, the paper's)")
-    q.add_argument("--resolution", type=float, default=None,
-                   help="metres per cell for maps that carry none (images, .map, .npy; "
-                   "default 1)")
-    q.add_argument("--robot-radius", type=float, default=0.0,
-                   help="inflate obstacles by this radius in metres (default 0)")
-    q.add_argument("--device", default="cpu",
-                   help="where the guidance network runs: cpu or cuda (default cpu)")
-    q.add_argument("--out", metavar="PNG",
-                   help="write a picture: map, guidance, samples, tree and path")
-    q.add_argument("--json", action="store_true",
-                   help="print one JSON object (solved, path_length, path, samples, "
-                   "guided_samples, planning_time_s, ...)")
+    q.add_argument(
+        "--space",
+        default="realvector",
+        help="state space: realvector, se2, dubins or reedsshepp (default realvector)",
+    )
+    q.add_argument(
+        "--range",
+        type=float,
+        default=2.0,
+        dest="range_cells",
+        help="tree planners' step size in cells (default 2, the paper's)",
+    )
+    q.add_argument(
+        "--resolution",
+        type=float,
+        default=None,
+        help="metres per cell for maps that carry none (images, .map, .npy; default 1)",
+    )
+    q.add_argument(
+        "--robot-radius",
+        type=float,
+        default=0.0,
+        help="inflate obstacles by this radius in metres (default 0)",
+    )
+    q.add_argument(
+        "--device", default="cpu", help="where the guidance network runs: cpu or cuda (default cpu)"
+    )
+    q.add_argument(
+        "--out", metavar="PNG", help="write a picture: map, guidance, samples, tree and path"
+    )
+    q.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (solved, path_length, path, samples, "
+        "guided_samples, planning_time_s, ...)",
+    )
     return p
 
 
@@ -89,8 +141,9 @@ def _load_guidance(args, grid):
     if args.model is None and not model.DEFAULT_MODEL.is_file():
         print("lwplan: no default model is installed; planning unguided", file=sys.stderr)
         return None
-    return GuidanceMap.from_model(grid, tuple(args.start), tuple(args.goal), checkpoint=args.model,
-                                  device=args.device)
+    return GuidanceMap.from_model(
+        grid, tuple(args.start), tuple(args.goal), checkpoint=args.model, device=args.device
+    )
 
 
 def _cmd_plan(args) -> int:
@@ -112,15 +165,34 @@ def _cmd_plan(args) -> int:
     check_bias_factor(args.bias)
     validate_task(grid, tuple(args.start), tuple(args.goal))
     guidance = _load_guidance(args, grid)
-    res = plan(grid, tuple(args.start), tuple(args.goal), planner=args.planner, guidance=guidance,
-               bias_factor=args.bias, time_limit=args.time, seed=args.seed, space=args.space,
-               range_cells=args.range_cells, record=out is not None)
+    res = plan(
+        grid,
+        tuple(args.start),
+        tuple(args.goal),
+        planner=args.planner,
+        guidance=guidance,
+        bias_factor=args.bias,
+        time_limit=args.time,
+        seed=args.seed,
+        space=args.space,
+        range_cells=args.range_cells,
+        record=out is not None,
+    )
     if out is not None:
         share = f"{100 * res.guided_samples / res.samples:.0f}% guided" if res.samples else ""
         length = f"{res.path_length:.1f}" if res.solved else "no path"
         title = f"{res.planner}  length {length}  samples {res.samples} {share}"
-        img = render_plan(grid, tuple(args.start), tuple(args.goal), res.path, guidance,
-                          res.tree, res.sample_points, res.sample_guided, title)
+        img = render_plan(
+            grid,
+            tuple(args.start),
+            tuple(args.goal),
+            res.path,
+            guidance,
+            res.tree,
+            res.sample_points,
+            res.sample_guided,
+            title,
+        )
         write_image_atomic(out, img)
     if args.json:
         d = res.to_json()
@@ -128,10 +200,14 @@ def _cmd_plan(args) -> int:
         d["guidance"] = guidance.info.source if guidance is not None else None
         print(json.dumps(d))
     else:
-        status = "solved" if res.solved else ("approximate only" if res.approximate else "not solved")
-        print(f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
-              f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
-              f"guidance inference {res.inference_time_s * 1000:.1f} ms")
+        status = (
+            "solved" if res.solved else ("approximate only" if res.approximate else "not solved")
+        )
+        print(
+            f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
+            f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
+            f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+        )
         if out is not None:
             print(f"picture: {out}")
     return 0 if res.solved else 1

@@ -49,7 +49,9 @@ class OccupancyGrid:
         if free.ndim != 2:
             raise LwplanError(f"map must be a 2-D array of cells, got shape {free.shape}")
         if free.shape[0] < 2 or free.shape[1] < 2:
-            raise LwplanError(f"map is too small: {free.shape[0]}x{free.shape[1]} cells (need >= 2x2)")
+            raise LwplanError(
+                f"map is too small: {free.shape[0]}x{free.shape[1]} cells (need >= 2x2)"
+            )
         self.free = np.ascontiguousarray(free.astype(bool))
         res = float(self.resolution)
         if not np.isfinite(res) or res <= 0:
@@ -152,11 +154,15 @@ class OccupancyGrid:
         if radius < 0 or not np.isfinite(radius):
             raise LwplanError(f"robot radius must be >= 0 metres, got {radius}")
         if radius == 0:
-            return OccupancyGrid(self.free.copy(), self.resolution, self.origin, self.name, self.y_up)
+            return OccupancyGrid(
+                self.free.copy(), self.resolution, self.origin, self.name, self.y_up
+            )
         if self.free.all():
             free = self.free.copy()
         else:
-            dist = cv2.distanceTransform(self.free.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+            dist = cv2.distanceTransform(
+                self.free.astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+            )
             free = dist * self.resolution > radius
         return OccupancyGrid(free, self.resolution, self.origin, self.name, self.y_up)
 

@@ -98,7 +98,9 @@ def load_ros_map(path: str | Path) -> OccupancyGrid:
     p = v / 255.0 if negate else (255.0 - v) / 255.0
     free = p < free_t
     free &= ~(p > occ_t)
-    return OccupancyGrid(free[::-1].copy(), resolution, (origin[0], origin[1]), path.stem, y_up=True)
+    return OccupancyGrid(
+        free[::-1].copy(), resolution, (origin[0], origin[1]), path.stem, y_up=True
+    )
 
 
 def load_movingai_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
@@ -123,7 +125,9 @@ def load_movingai_map(path: str | Path, resolution: float = 1.0) -> OccupancyGri
         raise LwplanError(f"Moving AI map {path}: missing or bad 'height'/'width' header") from None
     rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + h]]
     if len(rows) != h or any(len(r) < w for r in rows):
-        raise LwplanError(f"Moving AI map {path}: expected {h} rows of {w} cells, file is truncated")
+        raise LwplanError(
+            f"Moving AI map {path}: expected {h} rows of {w} cells, file is truncated"
+        )
     chars = np.array([list(r[:w]) for r in rows])
     unknown = set(np.unique(chars)) - _MOVINGAI_FREE - _MOVINGAI_BLOCKED
     if unknown:

@@ -52,7 +52,9 @@ def planner_label(name: str, guided: bool) -> str:
     return GUIDED_PREFIX + canon if guided else canon
 
 
-def make_planner(name: str, si, guided: bool = False, range_cells: float = 2.0, resolution: float = 1.0):
+def make_planner(
+    name: str, si, guided: bool = False, range_cells: float = 2.0, resolution: float = 1.0
+):
     """Build an OMPL planner.
 
     Args:

@@ -18,7 +18,9 @@ from .validity import install_validity
 SPACES = ("realvector", "se2", "dubins", "reedsshepp")
 
 
-def validate_task(grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]) -> None:
+def validate_task(
+    grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]
+) -> None:
     """Check that start and goal (world metres) are inside the map, in free cells, and in one
     8-connected free component.
 

@@ -84,12 +84,16 @@ def render_plan(
             cv2.line(img, tuple(int(v) for v in p), tuple(int(v) for v in q), _TREE, 1, cv2.LINE_AA)
     if samples is not None and len(samples):
         pts = px(samples)
-        flags = np.zeros(len(pts), bool) if sample_guided is None else np.asarray(sample_guided, bool)
+        flags = (
+            np.zeros(len(pts), bool) if sample_guided is None else np.asarray(sample_guided, bool)
+        )
         r = max(1, s // 3)
         for p, g in zip(pts, flags, strict=True):
             cv2.circle(img, (int(p[0]), int(p[1])), r, _GUIDED if g else _UNIFORM, -1)
     if path is not None and len(path) > 1:
-        cv2.polylines(img, [px(path).reshape(-1, 1, 2)], False, _PATH, max(2, s // 2 + 1), cv2.LINE_AA)
+        cv2.polylines(
+            img, [px(path).reshape(-1, 1, 2)], False, _PATH, max(2, s // 2 + 1), cv2.LINE_AA
+        )
     rad = max(4, int(1.5 * s))
     for p, col in ((start, _START), (goal, _GOAL)):
         c = px(np.array([p]))[0]

@@ -109,8 +109,10 @@ class SamplerStats:
 
     def __repr__(self) -> str:
         n, g = self._totals()
-        return (f"SamplerStats(samples={n - self._zero[0]}, guided_samples={g - self._zero[1]}, "
-                f"near_samples={self.near_samples}, allocations={self.allocations})")
+        return (
+            f"SamplerStats(samples={n - self._zero[0]}, guided_samples={g - self._zero[1]}, "
+            f"near_samples={self.near_samples}, allocations={self.allocations})"
+        )
 
 
 def check_bias_factor(bias_factor: float) -> float:
@@ -390,7 +392,11 @@ def use_guidance(
         LwplanError: bias factor outside [0, 1] or NaN.
     """
     bias = check_bias_factor(bias_factor)
-    si = simple_setup.getSpaceInformation() if hasattr(simple_setup, "getSpaceInformation") else simple_setup
+    si = (
+        simple_setup.getSpaceInformation()
+        if hasattr(simple_setup, "getSpaceInformation")
+        else simple_setup
+    )
     space = si.getStateSpace()
     _space_bounds(space)  # fail now on an unsupported space, not inside OMPL
     stats = SamplerStats(record=record)

@@ -70,7 +70,9 @@ def _one_line(exc: BaseException, limit: int = 200) -> str:
         return type(exc).__name__
     if lines[0].startswith("Weights only load failed"):
         # The useful part is the line naming the refused global / instruction.
-        detail = [ln for ln in lines[1:] if not ln.startswith(("Check the documentation", "Re-running"))]
+        detail = [
+            ln for ln in lines[1:] if not ln.startswith(("Check the documentation", "Re-running"))
+        ]
         msg = "refused by the weights-only unpickler" + (f": {detail[0]}" if detail else "")
     else:
         msg = " ".join(lines[:2])
@@ -197,7 +199,9 @@ def load_generator(
     try:
         model = build_generator(data)
     except (ValueError, TypeError) as exc:
-        raise CheckpointError(f"checkpoint {name}: bad model description ({_one_line(exc)})") from None
+        raise CheckpointError(
+            f"checkpoint {name}: bad model description ({_one_line(exc)})"
+        ) from None
     try:
         model.load_state_dict(data["state_dict"], strict=True)
     except (RuntimeError, KeyError, TypeError, ValueError) as exc:

@@ -183,23 +183,50 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help=f"generator checkpoint (.pt); default: the shipped model {DEFAULT_MODEL}",
     )
-    p.add_argument("--data", default=None, help="dataset directory (manifest.json + shards/); "
-                   "without it only size and latency are reported")
-    p.add_argument("--split", default="test", choices=("train", "test"),
-                   help="dataset split to score (default: test)")
-    p.add_argument("--max", type=int, default=None, metavar="N",
-                   help="score only the first N scenarios of the split")
-    p.add_argument("--batch-size", type=int, default=16,
-                   help="batch size for the accuracy pass (default: 16)")
-    p.add_argument("--repeats", type=int, default=30,
-                   help="timed runs per latency figure; the median is reported (default: 30)")
-    p.add_argument("--warmup", type=int, default=5,
-                   help="untimed warm-up runs before timing (default: 5)")
-    p.add_argument("--threads", type=int, default=min(2, os.cpu_count() or 1),
-                   help="torch CPU threads for the CPU latency (default: min(2, CPUs))")
-    p.add_argument("--baseline", default=None, metavar="CKPT",
-                   help="UNet baseline checkpoint; adds its accuracy (latency, params and "
-                   "FLOPs of a default UNet are always reported)")
+    p.add_argument(
+        "--data",
+        default=None,
+        help="dataset directory (manifest.json + shards/); "
+        "without it only size and latency are reported",
+    )
+    p.add_argument(
+        "--split",
+        default="test",
+        choices=("train", "test"),
+        help="dataset split to score (default: test)",
+    )
+    p.add_argument(
+        "--max",
+        type=int,
+        default=None,
+        metavar="N",
+        help="score only the first N scenarios of the split",
+    )
+    p.add_argument(
+        "--batch-size", type=int, default=16, help="batch size for the accuracy pass (default: 16)"
+    )
+    p.add_argument(
+        "--repeats",
+        type=int,
+        default=30,
+        help="timed runs per latency figure; the median is reported (default: 30)",
+    )
+    p.add_argument(
+        "--warmup", type=int, default=5, help="untimed warm-up runs before timing (default: 5)"
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="torch CPU threads for the CPU latency (default: min(2, CPUs))",
+    )
+    p.add_argument(
+        "--baseline",
+        default=None,
+        metavar="CKPT",
+        help="UNet baseline checkpoint; adds its accuracy (latency, params and "
+        "FLOPs of a default UNet are always reported)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
@@ -211,10 +238,19 @@ def _fmt(v: Any, spec: str) -> str:
 
 
 def _table(result: dict[str, Any]) -> str:
-    rows = [("lwnet" if result["model"] == "lwnet" else result["model"], result),
-            ("baseline " + result["baseline"]["model"], result["baseline"])]
-    cols = [("miou", ".3f"), ("mdice", ".3f"), ("connectivity", ".3f"), ("params", ",d"),
-            ("gflops_128", ".3f"), ("cpu_ms_128", ".1f"), ("cpu_ms_256", ".1f")]
+    rows = [
+        ("lwnet" if result["model"] == "lwnet" else result["model"], result),
+        ("baseline " + result["baseline"]["model"], result["baseline"]),
+    ]
+    cols = [
+        ("miou", ".3f"),
+        ("mdice", ".3f"),
+        ("connectivity", ".3f"),
+        ("params", ",d"),
+        ("gflops_128", ".3f"),
+        ("cpu_ms_128", ".1f"),
+        ("cpu_ms_256", ".1f"),
+    ]
     if "cuda_ms_128" in result:
         cols += [("cuda_ms_128", ".2f"), ("cuda_ms_256", ".2f")]
     head = f"{'model':<16}" + "".join(f"{c:>14}" for c, _ in cols)
@@ -266,10 +302,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(args.threads)
     kw = {"repeats": args.repeats, "warmup": args.warmup, "batch_size": args.batch_size}
     result = profile_model(model, dataset, **kw)
-    result.update({"checkpoint": str(ckpt), "epoch": info.get("epoch"),
-                   "split": args.split, "cpu_threads": torch.get_num_threads(),
-                   "repeats": args.repeats,
-                   "device_name": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None})
+    result.update(
+        {
+            "checkpoint": str(ckpt),
+            "epoch": info.get("epoch"),
+            "split": args.split,
+            "cpu_threads": torch.get_num_threads(),
+            "repeats": args.repeats,
+            "device_name": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+        }
+    )
     base = profile_model(baseline, dataset, with_accuracy=baseline_info is not None, **kw)
     base["checkpoint"] = baseline_info["path"] if baseline_info else None
     base["model_config"] = baseline.config.to_dict()

@@ -173,6 +173,7 @@ class MetricAccumulator:
 
     def compute(self) -> dict[str, float]:
         """``{"miou", "mdice", "connectivity", "n"}``; NaN where nothing was seen."""
+
         def mean(parts: list[np.ndarray]) -> float:
             return float(np.concatenate(parts).mean()) if parts else float("nan")
 

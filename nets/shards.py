@@ -205,9 +205,7 @@ def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> None:
     _atomic_write_bytes(Path(path), lambda fh: np.save(fh, records, allow_pickle=False))
 
 
-def read_shard(
-    path: str | os.PathLike[str], size: Sequence[int] | None = None
-) -> np.ndarray:
+def read_shard(path: str | os.PathLike[str], size: Sequence[int] | None = None) -> np.ndarray:
     """Open a shard read-only (memory-mapped) and validate its layout.
 
     Args:

@@ -79,7 +79,9 @@ def make_synthetic_dataset(
                 s, g = cells[rng.choice(len(cells), size=2, replace=False)]
                 start = np.array([s[1] + 0.5, s[0] + 0.5], dtype=np.float32)
                 goal = np.array([g[1] + 0.5, g[0] + 0.5], dtype=np.float32)
-                mask = (_segment_mask(size, size, start, goal, line_radius) & (free > 0)).astype(np.uint8)
+                mask = (_segment_mask(size, size, start, goal, line_radius) & (free > 0)).astype(
+                    np.uint8
+                )
                 mask[s[0], s[1]] = mask[g[0], g[1]] = 1
                 rec[i]["map"] = free
                 rec[i]["start"] = start

@@ -107,50 +107,124 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train a guidance-map generator (pix2pix-style GAN with L1 + Dice) on "
         "a dataset written by the lwplan dataset generator.",
     )
-    p.add_argument("--data", required=True, metavar="DIR",
-                   help="dataset directory holding manifest.json and shards/")
-    p.add_argument("--out", required=True, metavar="RUNDIR",
-                   help="run directory for log.csv, curves.png, best.pt, last.pt, config.json")
-    p.add_argument("--model", default="lwnet", help="generator: lwnet (the paper's lightweight "
-                   "dual-input net, default) or unet (original UNet baseline)")
-    p.add_argument("--epochs", type=int, default=25, help="number of epochs (default: 25, as in "
-                   "the paper); may be raised when resuming")
+    p.add_argument(
+        "--data",
+        required=True,
+        metavar="DIR",
+        help="dataset directory holding manifest.json and shards/",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="RUNDIR",
+        help="run directory for log.csv, curves.png, best.pt, last.pt, config.json",
+    )
+    p.add_argument(
+        "--model",
+        default="lwnet",
+        help="generator: lwnet (the paper's lightweight "
+        "dual-input net, default) or unet (original UNet baseline)",
+    )
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=25,
+        help="number of epochs (default: 25, as in the paper); may be raised when resuming",
+    )
     p.add_argument("--batch-size", type=int, default=16, help="batch size (default: 16)")
-    p.add_argument("--lr-g", type=float, default=0.005,
-                   help="generator Adam learning rate (default: 0.005, the paper's)")
-    p.add_argument("--lr-d", type=float, default=0.001,
-                   help="discriminator Adam learning rate (default: 0.001, the paper's)")
-    p.add_argument("--beta1", type=float, default=0.5,
-                   help="Adam beta1 for both networks (default: 0.5, as in pix2pix)")
-    p.add_argument("--lambda-gan", type=float, default=LossWeights.gan,
-                   help=f"weight of the adversarial loss (default: {LossWeights.gan}); "
-                   "0 trains without a discriminator")
-    p.add_argument("--lambda-l1", type=float, default=LossWeights.l1,
-                   help=f"weight of the L1 loss (default: {LossWeights.l1}, as in pix2pix)")
-    p.add_argument("--augment", action=argparse.BooleanOptionalAction, default=True,
-                   help="random rotations by quarter turns and flips of each batch (map, points "
-                   "and target together; default on)")
-    p.add_argument("--lambda-dice", type=float, default=LossWeights.dice,
-                   help=f"weight of the soft Dice loss (default: {LossWeights.dice})")
-    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
-                   help="where to train: auto = cuda if available, else cpu (default: auto)")
+    p.add_argument(
+        "--lr-g",
+        type=float,
+        default=0.005,
+        help="generator Adam learning rate (default: 0.005, the paper's)",
+    )
+    p.add_argument(
+        "--lr-d",
+        type=float,
+        default=0.001,
+        help="discriminator Adam learning rate (default: 0.001, the paper's)",
+    )
+    p.add_argument(
+        "--beta1",
+        type=float,
+        default=0.5,
+        help="Adam beta1 for both networks (default: 0.5, as in pix2pix)",
+    )
+    p.add_argument(
+        "--lambda-gan",
+        type=float,
+        default=LossWeights.gan,
+        help=f"weight of the adversarial loss (default: {LossWeights.gan}); "
+        "0 trains without a discriminator",
+    )
+    p.add_argument(
+        "--lambda-l1",
+        type=float,
+        default=LossWeights.l1,
+        help=f"weight of the L1 loss (default: {LossWeights.l1}, as in pix2pix)",
+    )
+    p.add_argument(
+        "--augment",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="random rotations by quarter turns and flips of each batch (map, points "
+        "and target together; default on)",
+    )
+    p.add_argument(
+        "--lambda-dice",
+        type=float,
+        default=LossWeights.dice,
+        help=f"weight of the soft Dice loss (default: {LossWeights.dice})",
+    )
+    p.add_argument(
+        "--device",
+        default="auto",
+        choices=("auto", "cpu", "cuda"),
+        help="where to train: auto = cuda if available, else cpu (default: auto)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    p.add_argument("--max-train", type=int, default=None, metavar="N",
-                   help="use only the first N training scenarios")
-    p.add_argument("--max-test", type=int, default=None, metavar="N",
-                   help="validate on only the first N test scenarios")
-    p.add_argument("--workers", type=int, default=0,
-                   help="DataLoader worker processes (default: 0 = load in the main process)")
-    p.add_argument("--threads", type=int, default=0,
-                   help="torch CPU threads (default: 0 = torch's default)")
-    p.add_argument("--resume", action=argparse.BooleanOptionalAction, default=True,
-                   help="continue the run in RUNDIR from last.pt if there is one (default); "
-                   "--no-resume refuses to touch an existing run unless --force")
-    p.add_argument("--force", action="store_true",
-                   help="discard an existing run in RUNDIR (even with a different "
-                   "configuration) and start over")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="show a tqdm progress bar (default: only on a terminal)")
+    p.add_argument(
+        "--max-train",
+        type=int,
+        default=None,
+        metavar="N",
+        help="use only the first N training scenarios",
+    )
+    p.add_argument(
+        "--max-test",
+        type=int,
+        default=None,
+        metavar="N",
+        help="validate on only the first N test scenarios",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="DataLoader worker processes (default: 0 = load in the main process)",
+    )
+    p.add_argument(
+        "--threads", type=int, default=0, help="torch CPU threads (default: 0 = torch's default)"
+    )
+    p.add_argument(
+        "--resume",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="continue the run in RUNDIR from last.pt if there is one (default); "
+        "--no-resume refuses to touch an existing run unless --force",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="discard an existing run in RUNDIR (even with a different "
+        "configuration) and start over",
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="show a tqdm progress bar (default: only on a terminal)",
+    )
     return p
 
 
@@ -196,15 +270,23 @@ def plot_curves(path: Path, history: list[dict[str, float]]) -> None:
 
     ep = [r["epoch"] for r in history]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
-    for key, label in (("loss_g", "G total"), ("loss_d", "D"), ("loss_gan", "G GAN"),
-                       ("loss_l1", "L1"), ("loss_dice", "Dice")):
+    for key, label in (
+        ("loss_g", "G total"),
+        ("loss_d", "D"),
+        ("loss_gan", "G GAN"),
+        ("loss_l1", "L1"),
+        ("loss_dice", "Dice"),
+    ):
         ax1.plot(ep, [r[key] for r in history], marker="o", label=label)
     ax1.set_yscale("symlog", linthresh=1e-2)
     ax1.set_xlabel("epoch")
     ax1.set_title("training losses (epoch means)")
     ax1.legend()
-    for key, label in (("val_miou", "mIoU"), ("val_mdice", "mDice"),
-                       ("val_connectivity", "connectivity")):
+    for key, label in (
+        ("val_miou", "mIoU"),
+        ("val_mdice", "mDice"),
+        ("val_connectivity", "connectivity"),
+    ):
         ax2.plot(ep, [r[key] for r in history], marker="o", label=label)
     ax2.set_ylim(0, 1)
     ax2.set_xlabel("epoch")
@@ -239,8 +321,13 @@ def _set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
     n = state["numpy"]
     np.random.set_state(
-        (n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
-         n["cached_gaussian"])
+        (
+            n["name"],
+            n["keys"].numpy().astype(np.uint32),
+            n["pos"],
+            n["has_gauss"],
+            n["cached_gaussian"],
+        )
     )
     torch.set_rng_state(state["torch"])
     if "cuda" in state and torch.cuda.is_available():
@@ -394,18 +481,23 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
     has_run = out.is_dir() and any((out / f).exists() for f in RUN_FILES)
     if has_run and not args.force:
         if not args.resume:
-            raise UsageError(f"{out} already holds a run; use --resume to continue it or "
-                             "--force to discard it")
+            raise UsageError(
+                f"{out} already holds a run; use --resume to continue it or --force to discard it"
+            )
         old_path = out / "config.json"
         if old_path.is_file():
             try:
                 old = json.loads(old_path.read_text(encoding="utf-8"))
             except (OSError, json.JSONDecodeError) as exc:
-                raise UsageError(f"{old_path}: unreadable ({exc}); use --force to start over") from None
+                raise UsageError(
+                    f"{old_path}: unreadable ({exc}); use --force to start over"
+                ) from None
             diff = _diff(_identity(old), _identity(config))
             if diff:
-                raise UsageError(f"{out} holds a run with a different configuration "
-                                 f"({', '.join(diff)}); use --force to discard it")
+                raise UsageError(
+                    f"{out} holds a run with a different configuration "
+                    f"({', '.join(diff)}); use --force to discard it"
+                )
         last = out / "last.pt"
         if last.is_file():
             try:
@@ -415,16 +507,27 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
             stored = resume_state.get("train_config") or {}
             diff = _diff(_identity(stored), _identity(config))
             if diff:
-                raise UsageError(f"{last} was trained with a different configuration "
-                                 f"({', '.join(diff)}); use --force to discard it")
+                raise UsageError(
+                    f"{last} was trained with a different configuration "
+                    f"({', '.join(diff)}); use --force to discard it"
+                )
             extra = resume_state.get("extra") or {}
             for key in ("disc_state_dict", "opt_g", "opt_d", "rng", "history"):
                 if key not in extra:
-                    raise UsageError(f"{last}: not a resumable checkpoint (no {key}); "
-                                     "use --force to start over")
-    return {"config": config, "G": G, "D": D, "train_set": train_set, "test_set": test_set,
-            "device": device, "out": out, "resume": resume_state,
-            "discard": has_run and args.force}
+                    raise UsageError(
+                        f"{last}: not a resumable checkpoint (no {key}); use --force to start over"
+                    )
+    return {
+        "config": config,
+        "G": G,
+        "D": D,
+        "train_set": train_set,
+        "test_set": test_set,
+        "device": device,
+        "out": out,
+        "resume": resume_state,
+        "discard": has_run and args.force,
+    }
 
 
 def train(args: argparse.Namespace) -> dict[str, Any]:
@@ -466,8 +569,10 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             opt_g.load_state_dict(extra["opt_g"])
             opt_d.load_state_dict(extra["opt_d"])
         except (RuntimeError, ValueError, KeyError) as exc:
-            raise UsageError(f"{out / 'last.pt'}: does not fit this configuration "
-                             f"({str(exc).splitlines()[0]}); use --force") from None
+            raise UsageError(
+                f"{out / 'last.pt'}: does not fit this configuration "
+                f"({str(exc).splitlines()[0]}); use --force"
+            ) from None
         _set_rng_state(extra["rng"])
         history = list(extra["history"])
         best_miou = float(extra.get("best_miou", -math.inf))
@@ -481,8 +586,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     train_set: ScenarioDataset = ctx["train_set"]
     order = _EpochOrder(len(train_set), args.seed)
-    loader = DataLoader(train_set, batch_size=args.batch_size, sampler=order,
-                        num_workers=args.workers, drop_last=False)
+    loader = DataLoader(
+        train_set,
+        batch_size=args.batch_size,
+        sampler=order,
+        num_workers=args.workers,
+        drop_last=False,
+    )
     progress = args.progress if args.progress is not None else None
 
     if start_epoch >= args.epochs:
@@ -495,8 +605,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         sums = dict.fromkeys(("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice"), 0.0)
         iters = 0
         t0 = time.perf_counter()
-        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{args.epochs}", leave=False,
-                   disable=None if progress is None else not progress, file=sys.stderr)
+        bar = tqdm(
+            loader,
+            desc=f"epoch {epoch + 1}/{args.epochs}",
+            leave=False,
+            disable=None if progress is None else not progress,
+            file=sys.stderr,
+        )
         for x, y in bar:
             if args.augment:
                 x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
@@ -525,7 +640,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             if not (math.isfinite(parts["total"]) and math.isfinite(loss_d)):
                 raise TrainingError(
                     f"training diverged (non-finite loss) in epoch {epoch + 1}; last.pt keeps "
-                    f"epoch {epoch}; try a lower --lr-g")
+                    f"epoch {epoch}; try a lower --lr-g"
+                )
             sums["loss_d"] += loss_d
             sums["loss_g"] += parts["total"]
             sums["loss_gan"] += parts["gan"]
@@ -539,17 +655,27 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         val = evaluate_accuracy(G, ctx["test_set"], device, args.batch_size, args.workers)
         row: dict[str, float] = {"epoch": epoch + 1}
         row.update({k: v / max(iters, 1) for k, v in sums.items()})
-        row.update({"val_miou": val["miou"], "val_mdice": val["mdice"],
-                    "val_connectivity": val["connectivity"],
-                    "seconds": time.perf_counter() - t0,
-                    "sec_per_iter": train_seconds / max(iters, 1)})
+        row.update(
+            {
+                "val_miou": val["miou"],
+                "val_mdice": val["mdice"],
+                "val_connectivity": val["connectivity"],
+                "seconds": time.perf_counter() - t0,
+                "sec_per_iter": train_seconds / max(iters, 1),
+            }
+        )
         history.append(row)
-        metrics = {"miou": val["miou"], "mdice": val["mdice"],
-                   "connectivity": val["connectivity"], "n": int(val["n"])}
+        metrics = {
+            "miou": val["miou"],
+            "mdice": val["mdice"],
+            "connectivity": val["connectivity"],
+            "n": int(val["n"]),
+        }
         if val["miou"] > best_miou:
             best_miou, best_epoch = val["miou"], epoch + 1
-            save_checkpoint(out / "best.pt", G, train_config=config, metrics=metrics,
-                            epoch=epoch + 1)
+            save_checkpoint(
+                out / "best.pt", G, train_config=config, metrics=metrics, epoch=epoch + 1
+            )
         extra = {
             "disc_state_dict": {k: v.detach().cpu() for k, v in D.state_dict().items()},
             "opt_g": opt_g.state_dict(),
@@ -559,19 +685,25 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             "best_miou": best_miou,
             "best_epoch": best_epoch,
         }
-        save_checkpoint(out / "last.pt", G, train_config=config, metrics=metrics,
-                        epoch=epoch + 1, extra=extra)
+        save_checkpoint(
+            out / "last.pt", G, train_config=config, metrics=metrics, epoch=epoch + 1, extra=extra
+        )
         write_log(out / "log.csv", history)
         plot_curves(out / "curves.png", history)
-        print(f"epoch {epoch + 1}/{args.epochs}  G {row['loss_g']:.4f}  D {row['loss_d']:.4f}  "
-              f"val mIoU {val['miou']:.4f}  mDice {val['mdice']:.4f}  "
-              f"conn {val['connectivity']:.3f}  {row['sec_per_iter']:.2f} s/it", flush=True)
+        print(
+            f"epoch {epoch + 1}/{args.epochs}  G {row['loss_g']:.4f}  D {row['loss_d']:.4f}  "
+            f"val mIoU {val['miou']:.4f}  mDice {val['mdice']:.4f}  "
+            f"conn {val['connectivity']:.3f}  {row['sec_per_iter']:.2f} s/it",
+            flush=True,
+        )
 
     if history and not (out / "curves.png").exists():
         plot_curves(out / "curves.png", history)
-    config["result"] = {"completed_epochs": max(start_epoch, len(history)),
-                        "best_epoch": best_epoch,
-                        "best_val_miou": best_miou if math.isfinite(best_miou) else None}
+    config["result"] = {
+        "completed_epochs": max(start_epoch, len(history)),
+        "best_epoch": best_epoch,
+        "best_val_miou": best_miou if math.isfinite(best_miou) else None,
+    }
     write_json(out / "config.json", config)
     return config
 
@@ -595,8 +727,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; rerun the same command to resume from "
-              f"{Path(args.out) / 'last.pt'}", file=sys.stderr)
+        print(
+            f"{PROG}: interrupted; rerun the same command to resume from "
+            f"{Path(args.out) / 'last.pt'}",
+            file=sys.stderr,
+        )
         return 130
     return 0
 

@@ -35,9 +35,24 @@ def tiny(tmp_path_factory):
         shutil.copy(QUICK_DIR / e["oracle"], maps / e["oracle"])
     (maps / "tasks.json").write_text(json.dumps({"tasks": entries}))
     out = base / "out"
-    rc = cli.main(["--maps", str(maps), "--tasks", str(maps / "tasks.json"), "--runs", "2",
-                   "--time", "0.25", "--out", str(out), "--no-progress", "--pictures", "1",
-                   "--no-model"])
+    rc = cli.main(
+        [
+            "--maps",
+            str(maps),
+            "--tasks",
+            str(maps / "tasks.json"),
+            "--runs",
+            "2",
+            "--time",
+            "0.25",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--pictures",
+            "1",
+            "--no-model",
+        ]
+    )
     assert rc == 0
     return out
 
@@ -54,8 +69,16 @@ def test_tiny_run_outputs(tiny):
     for table in ("experiments", "plannerConfigs", "enums", "runs", "progress"):
         assert con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0] > 0, table
     cols = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
-    for c in ("samples_drawn", "guided_samples", "first_solution_samples", "first_solution_time",
-              "first_solution_length", "inference_time", "time_incl_inference", "best_cost"):
+    for c in (
+        "samples_drawn",
+        "guided_samples",
+        "first_solution_samples",
+        "first_solution_time",
+        "first_solution_length",
+        "inference_time",
+        "time_incl_inference",
+        "best_cost",
+    ):
         assert c in cols
     exp_cols = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
     assert {"bias_factor", "model", "map_name", "family", "near_optimal_length"} <= exp_cols
@@ -107,16 +130,21 @@ def test_converter_round_trip(tiny, tmp_path):
             assert row[name] == convert_value(value, typ)
         for p in e.planners:
             pid = con.execute("SELECT id FROM plannerConfigs WHERE name=?", (p.name,)).fetchone()[0]
-            runs = con.execute("SELECT * FROM runs WHERE experimentid=? AND plannerid=? ORDER BY id",
-                               (exp_id, pid)).fetchall()
+            runs = con.execute(
+                "SELECT * FROM runs WHERE experimentid=? AND plannerid=? ORDER BY id", (exp_id, pid)
+            ).fetchall()
             assert len(runs) == len(p.runs)
             for raw, db_row in zip(p.runs, runs, strict=True):
                 for (prop, typ), v in zip(p.properties, raw, strict=True):
                     assert db_row["_".join(prop.split())] == convert_value(v, typ), prop
             assert len(p.progress) in (0, len(runs))
             for samples, db_row in zip(p.progress, runs, strict=False):
-                got = con.execute("SELECT * FROM progress WHERE runid=? ORDER BY time", (db_row["id"],)).fetchall()
-                assert len(got) == len({s[[n for n, _ in p.progress_properties].index("time")] for s in samples})
+                got = con.execute(
+                    "SELECT * FROM progress WHERE runid=? ORDER BY time", (db_row["id"],)
+                ).fetchall()
+                assert len(got) == len(
+                    {s[[n for n, _ in p.progress_properties].index("time")] for s in samples}
+                )
 
 
 SYNTHETIC = """OMPL version 1.7.0
@@ -168,13 +196,17 @@ def test_converter_synthetic(tmp_path):
     assert e.enums == [("status", ["Unknown status", "Exact solution"])]
     db = logs_to_db([log], tmp_path / "demo.db")
     con = sqlite3.connect(db)
-    assert con.execute("SELECT samples_drawn, solution_length, status FROM runs ORDER BY id").fetchall() == [
-        (10, 5.5, 1), (None, None, 0)]
-    assert con.execute("SELECT runid, time, best_cost FROM progress ORDER BY runid, time").fetchall() == [
-        (1, 0.1, None), (1, 0.2, 7.5), (2, 0.1, None)]
+    assert con.execute(
+        "SELECT samples_drawn, solution_length, status FROM runs ORDER BY id"
+    ).fetchall() == [(10, 5.5, 1), (None, None, 0)]
+    assert con.execute(
+        "SELECT runid, time, best_cost FROM progress ORDER BY runid, time"
+    ).fetchall() == [(1, 0.1, None), (1, 0.2, 7.5), (2, 0.1, None)]
     assert con.execute("SELECT bias_factor, cpuinfo FROM experiments").fetchone() == (0.9, "cpu\n")
     assert con.execute("SELECT * FROM enums ORDER BY value").fetchall() == [
-        ("status", 0, "Unknown status"), ("status", 1, "Exact solution")]
+        ("status", 0, "Unknown status"),
+        ("status", 1, "Exact solution"),
+    ]
     with pytest.raises(ValueError, match="line 29"):
         parse_log_text(SYNTHETIC.replace("10; 5.5; 1; ", "10; 5.5; "), "bad.log")
 
@@ -196,7 +228,13 @@ def test_near_optimal_matches_brute_force():
 def test_planner_specs_sweep():
     cfg = BenchConfig(planners=("RRT",), biases=(0.1, 0.5))
     names = [s.name for s in planner_specs(cfg, have_model=True, have_oracle=True)]
-    assert names == ["RRT", "Guided-RRT-b0.1", "Guided-RRT-b0.5", "Oracle-RRT-b0.1", "Oracle-RRT-b0.5"]
+    assert names == [
+        "RRT",
+        "Guided-RRT-b0.1",
+        "Guided-RRT-b0.5",
+        "Oracle-RRT-b0.1",
+        "Oracle-RRT-b0.5",
+    ]
 
 
 # ------------------------------------------------------------------ bad input
@@ -248,7 +286,26 @@ def test_help_explains_every_option(capsys):
         cli.main(["--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    for opt in ("--suite", "--maps", "--tasks", "--dataset", "--planners", "--runs", "--time", "--seed",
-                "--bias", "--no-oracle", "--no-model", "--workers", "--out", "--force", "--pictures",
-                "--range", "--tolerance", "--no-progress", "--model", "--inference-threads"):
+    for opt in (
+        "--suite",
+        "--maps",
+        "--tasks",
+        "--dataset",
+        "--planners",
+        "--runs",
+        "--time",
+        "--seed",
+        "--bias",
+        "--no-oracle",
+        "--no-model",
+        "--workers",
+        "--out",
+        "--force",
+        "--pictures",
+        "--range",
+        "--tolerance",
+        "--no-progress",
+        "--model",
+        "--inference-threads",
+    ):
         assert opt in text

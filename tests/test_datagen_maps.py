@@ -70,8 +70,9 @@ def maps(tmp_path_factory) -> Path:
 def ref(maps: Path, tmp_path_factory) -> Path:
     """Four maps, one shard each (so one of them in the test split), one process."""
     out = tmp_path_factory.mktemp("ref") / "ds"
-    rc = cli.main(["--out", str(out), "--maps", str(maps), "--maps-per-shard", "1",
-                   "--workers", "1", *ARGS])
+    rc = cli.main(
+        ["--out", str(out), "--maps", str(maps), "--maps-per-shard", "1", "--workers", "1", *ARGS]
+    )
     assert rc == 0
     return out
 
@@ -122,16 +123,30 @@ def test_maps_resized_like_the_runtime(ref: Path, maps: Path) -> None:
 
 def test_same_bytes_with_two_workers(ref: Path, maps: Path, tmp_path: Path) -> None:
     out = tmp_path / "ds2"
-    rc = cli.main(["--out", str(out), "--maps", str(maps), "--maps-per-shard", "1",
-                   "--workers", "2", *ARGS])
+    rc = cli.main(
+        ["--out", str(out), "--maps", str(maps), "--maps-per-shard", "1", "--workers", "2", *ARGS]
+    )
     assert rc == 0
     assert _bytes(out) == _bytes(ref)
 
 
 def test_split_test_is_an_evaluation_set(ref: Path, maps: Path, tmp_path: Path) -> None:
     out = tmp_path / "eval"
-    rc = cli.main(["--out", str(out), "--maps", str(maps), "--split", "test",
-                   "--maps-per-shard", "3", "--workers", "1", *ARGS])
+    rc = cli.main(
+        [
+            "--out",
+            str(out),
+            "--maps",
+            str(maps),
+            "--split",
+            "test",
+            "--maps-per-shard",
+            "3",
+            "--workers",
+            "1",
+            *ARGS,
+        ]
+    )
     assert rc == 0
     m, recs = _records(out)
     assert [s["split"] for s in m["shards"]] == ["test", "test"]
@@ -140,7 +155,9 @@ def test_split_test_is_an_evaluation_set(ref: Path, maps: Path, tmp_path: Path) 
     order = np.argsort(ref_recs["map_id"])
     assert recs.tobytes() == ref_recs[order].tobytes()
     folder = tmp_path / "scen"
-    assert cli.main(["export", str(out), "--index", "3", "--split", "test", "--out", str(folder)]) == 0
+    assert (
+        cli.main(["export", str(out), "--index", "3", "--split", "test", "--out", str(folder)]) == 0
+    )
     meta = json.loads((folder / "scenario.json").read_text())
     assert meta["map_file"] == "wide/wide.png" and meta["family"] == "wide"
 
@@ -207,7 +224,9 @@ def test_bad_input_one_line_exit_2_nothing_written(
 ) -> None:
     folder = maps if kind == "ok" else _bad_folder(tmp_path, kind, maps)
     out = tmp_path / "out"
-    assert cli.main(["--out", str(out), "--maps", str(folder), "--workers", "1", *ARGS, *extra]) == 2
+    assert (
+        cli.main(["--out", str(out), "--maps", str(folder), "--workers", "1", *ARGS, *extra]) == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
     assert not out.exists()
@@ -231,8 +250,23 @@ def test_mp_validation_maps(shared_data: Path, tmp_path: Path) -> None:
         (root / p.parent.name).mkdir(parents=True)
         shutil.copy(p, root / p.parent.name / p.name)
     out = tmp_path / "ds"
-    rc = cli.main(["--out", str(out), "--maps", str(root), "--size", "48", "--runs", "3",
-                   "--tasks-per-map", "1", "--workers", "1", "--quiet"])
+    rc = cli.main(
+        [
+            "--out",
+            str(out),
+            "--maps",
+            str(root),
+            "--size",
+            "48",
+            "--runs",
+            "3",
+            "--tasks-per-map",
+            "1",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     assert rc == 0
     m, recs = _records(out)
     assert m["families"] == ["forest", "mazes"]

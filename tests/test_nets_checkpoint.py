@@ -32,8 +32,14 @@ def test_round_trip_same_outputs(tmp_path, name: str) -> None:
     x = torch.rand(2, g.in_channels, 32, 32)
     with torch.no_grad():
         ref = g(x)
-    path = save_checkpoint(tmp_path / "g.pt", g, train_config={"lr_g": 0.005},
-                           metrics={"miou": 0.25}, epoch=7, extra={"note": [1, 2]})
+    path = save_checkpoint(
+        tmp_path / "g.pt",
+        g,
+        train_config={"lr_g": 0.005},
+        metrics={"miou": 0.25},
+        epoch=7,
+        extra={"note": [1, 2]},
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt"]  # no temp file left
     model, info = load_generator(path)
     assert not model.training
@@ -127,6 +133,11 @@ def test_load_generator_imports_no_training_code() -> None:
         "'nets.metrics', 'cv2', 'ompl', 'lwplan_ompl') "
         "if m in sys.modules]; print(bad)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=os.path.dirname(os.path.dirname(__file__)),
+    )
     assert out.stdout.strip() == "[]"

@@ -26,13 +26,25 @@ def _one_thread():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
-    return make_synthetic_dataset(tmp_path_factory.mktemp("data") / "ds", n_train=16, n_test=4,
-                                  size=32, shard_size=8)
+    return make_synthetic_dataset(
+        tmp_path_factory.mktemp("data") / "ds", n_train=16, n_test=4, size=32, shard_size=8
+    )
 
 
 def _args(data: Path, out: Path, *extra: str) -> list[str]:
-    return ["--data", str(data), "--out", str(out), "--batch-size", "8", "--threads", "1",
-            "--device", "cpu", *extra]
+    return [
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--batch-size",
+        "8",
+        "--threads",
+        "1",
+        "--device",
+        "cpu",
+        *extra,
+    ]
 
 
 def _one_line_error(capsys) -> str:
@@ -86,14 +98,44 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
 
 def test_train_without_discriminator_and_unet(dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "nod"
-    assert train.main(_args(dataset, out, "--epochs", "1", "--lambda-gan", "0",
-                            "--max-train", "8", "--max-test", "2")) == 0
+    assert (
+        train.main(
+            _args(
+                dataset,
+                out,
+                "--epochs",
+                "1",
+                "--lambda-gan",
+                "0",
+                "--max-train",
+                "8",
+                "--max-test",
+                "2",
+            )
+        )
+        == 0
+    )
     row = next(csv.DictReader((out / "log.csv").open()))
     assert float(row["loss_d"]) == 0.0 and float(row["loss_gan"]) == 0.0
     # UNet baseline (single input) through the same loop, tiny width via a direct call.
     out2 = tmp_path / "unet"
-    assert train.main(_args(dataset, out2, "--epochs", "1", "--model", "unet",
-                            "--max-train", "8", "--max-test", "2")) == 0
+    assert (
+        train.main(
+            _args(
+                dataset,
+                out2,
+                "--epochs",
+                "1",
+                "--model",
+                "unet",
+                "--max-train",
+                "8",
+                "--max-test",
+                "2",
+            )
+        )
+        == 0
+    )
     assert load_generator(out2 / "best.pt")[1]["input_kind"] == "single"
 
 
@@ -133,17 +175,47 @@ def test_train_bad_inputs(dataset: Path, tmp_path: Path, capsys) -> None:
 def test_train_help(capsys) -> None:
     assert train.main(["--help"]) == 0
     text = capsys.readouterr().out
-    for opt in ("--data", "--out", "--model", "--epochs", "--batch-size", "--lr-g", "--lr-d",
-                "--lambda-gan", "--lambda-l1", "--lambda-dice", "--device", "--seed",
-                "--max-train", "--max-test", "--workers", "--resume", "--force"):
+    for opt in (
+        "--data",
+        "--out",
+        "--model",
+        "--epochs",
+        "--batch-size",
+        "--lr-g",
+        "--lr-d",
+        "--lambda-gan",
+        "--lambda-l1",
+        "--lambda-dice",
+        "--device",
+        "--seed",
+        "--max-train",
+        "--max-test",
+        "--workers",
+        "--resume",
+        "--force",
+    ):
         assert opt in text, opt
 
 
 def test_eval_json(tmp_path: Path, dataset: Path, capsys) -> None:
     ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"), epoch=1)
     base = save_checkpoint(tmp_path / "u.pt", define_G("unet", base_channels=4), epoch=1)
-    argv = [str(ckpt), "--data", str(dataset), "--json", "--repeats", "1", "--warmup", "0",
-            "--threads", "1", "--max", "3", "--baseline", str(base)]
+    argv = [
+        str(ckpt),
+        "--data",
+        str(dataset),
+        "--json",
+        "--repeats",
+        "1",
+        "--warmup",
+        "0",
+        "--threads",
+        "1",
+        "--max",
+        "3",
+        "--baseline",
+        str(base),
+    ]
     assert evaluate.main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     keys = ("miou", "mdice", "connectivity", "params", "gflops_128", "cpu_ms_128", "cpu_ms_256")

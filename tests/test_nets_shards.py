@@ -40,8 +40,17 @@ def _records(n: int = 3, h: int = 16, w: int = 24) -> np.ndarray:
 
 def test_dtype_fields() -> None:
     dt = scenario_dtype(16, 24)
-    assert dt.names == ("map", "start", "goal", "mask", "counts", "family", "map_id",
-                        "task_id", "successes")
+    assert dt.names == (
+        "map",
+        "start",
+        "goal",
+        "mask",
+        "counts",
+        "family",
+        "map_id",
+        "task_id",
+        "successes",
+    )
     assert dt["map"].shape == (16, 24) and dt["map"].base == np.uint8
     assert dt["start"].shape == (2,) and dt["start"].base == np.float32
     assert dt["map_id"] == np.int64
@@ -100,8 +109,17 @@ def test_manifest_round_trip_and_errors(tmp_path) -> None:
     with pytest.raises(ValueError, match="missing keys"):
         write_manifest(tmp_path, {"format_version": 1})
     manifest = {k: None for k in MANIFEST_KEYS}
-    manifest.update(format_version=1, generator_version="t", seed=1, params={}, size=[16, 24],
-                    runs=7, families=list(FAMILIES), shards=[], counts={})
+    manifest.update(
+        format_version=1,
+        generator_version="t",
+        seed=1,
+        params={},
+        size=[16, 24],
+        runs=7,
+        families=list(FAMILIES),
+        shards=[],
+        counts={},
+    )
     write_manifest(tmp_path, manifest)
     assert read_manifest(tmp_path) == manifest
     (tmp_path / "manifest.json").write_text("{not json")
@@ -114,8 +132,9 @@ def test_manifest_round_trip_and_errors(tmp_path) -> None:
 
 
 def test_dataset_items(tmp_path) -> None:
-    data = make_synthetic_dataset(tmp_path / "d", n_train=10, n_test=3, size=32, runs=4,
-                                  shard_size=4)
+    data = make_synthetic_dataset(
+        tmp_path / "d", n_train=10, n_test=3, size=32, runs=4, shard_size=4
+    )
     manifest = read_manifest(data)
     assert [s["count"] for s in manifest["shards"] if s["split"] == "train"] == [4, 4, 2]
     assert sum(manifest["counts"]["train"].values()) == 10

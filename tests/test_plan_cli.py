@@ -37,8 +37,26 @@ def test_paths_on_a_maze_are_collision_free_by_a_dense_check(shared_data, planne
 
 def test_cli_json_output(capsys, tmp_path):
     out = tmp_path / "plan.png"
-    rc = main(["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--planner", "RRT",
-               "--no-guidance", "--time", "2", "--json", "--out", str(out)])
+    rc = main(
+        [
+            "plan",
+            str(DEMO),
+            "--start",
+            "10",
+            "10",
+            "--goal",
+            "30",
+            "110",
+            "--planner",
+            "RRT",
+            "--no-guidance",
+            "--time",
+            "2",
+            "--json",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     for key in ("solved", "path_length", "path", "samples", "guided_samples", "planning_time_s"):
@@ -54,8 +72,25 @@ def test_cli_with_guidance_file(capsys, tmp_path):
     prob = np.zeros(grid.shape, np.float32)
     prob[5:20, 5:40] = 1
     np.save(tmp_path / "g.npy", prob)
-    rc = main(["plan", str(DEMO), "--start", "10", "10", "--goal", "35", "12", "--planner", "RRT",
-               "--guidance", str(tmp_path / "g.npy"), "--bias", "0.8", "--json"])
+    rc = main(
+        [
+            "plan",
+            str(DEMO),
+            "--start",
+            "10",
+            "10",
+            "--goal",
+            "35",
+            "12",
+            "--planner",
+            "RRT",
+            "--guidance",
+            str(tmp_path / "g.npy"),
+            "--bias",
+            "0.8",
+            "--json",
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["guided_samples"] > 0.6 * d["samples"]
@@ -65,11 +100,19 @@ BAD = [
     (["plan", "nope.png", "--start", "1", "1", "--goal", "2", "2"], "no such file"),
     (["plan", str(DEMO), "--start", "-5", "10", "--goal", "30", "110"], "start .* outside the map"),
     (["plan", str(DEMO), "--start", "10", "10", "--goal", "1", "1"], "goal .* inside an obstacle"),
-    (["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--bias", "1.5"], "bias factor"),
-    (["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--bias", "nan"], "bias factor"),
+    (
+        ["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--bias", "1.5"],
+        "bias factor",
+    ),
+    (
+        ["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--bias", "nan"],
+        "bias factor",
+    ),
     (["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--time", "-1"], "--time"),
-    (["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--planner", "AStar"],
-     "unknown planner"),
+    (
+        ["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--planner", "AStar"],
+        "unknown planner",
+    ),
 ]
 
 
@@ -93,14 +136,43 @@ def test_cli_bad_files(capsys, tmp_path):
     cv2.imwrite(str(tmp_path / "split.png"), free)
     np.save(tmp_path / "g.npy", np.ones((5, 5), np.float32))
     cases = [
-        ([str(tmp_path / "bad.png"), "--start", "1", "1", "--goal", "2", "2"], "not a readable image"),
+        (
+            [str(tmp_path / "bad.png"), "--start", "1", "1", "--goal", "2", "2"],
+            "not a readable image",
+        ),
         ([str(tmp_path / "px.png"), "--start", "0", "0", "--goal", "0", "0"], "too small"),
-        ([str(tmp_path / "split.png"), "--start", "2", "2", "--goal", "15", "2"],
-         "different free components"),
-        ([str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--guidance",
-          str(tmp_path / "g.npy")], "does not match"),
-        ([str(DEMO), "--start", "10", "10", "--goal", "30", "110", "--out",
-          str(tmp_path / "no" / "dir.png")], "does not exist"),
+        (
+            [str(tmp_path / "split.png"), "--start", "2", "2", "--goal", "15", "2"],
+            "different free components",
+        ),
+        (
+            [
+                str(DEMO),
+                "--start",
+                "10",
+                "10",
+                "--goal",
+                "30",
+                "110",
+                "--guidance",
+                str(tmp_path / "g.npy"),
+            ],
+            "does not match",
+        ),
+        (
+            [
+                str(DEMO),
+                "--start",
+                "10",
+                "10",
+                "--goal",
+                "30",
+                "110",
+                "--out",
+                str(tmp_path / "no" / "dir.png"),
+            ],
+            "does not exist",
+        ),
     ]
     import time
 
@@ -116,6 +188,20 @@ def test_cli_help_explains_every_option(capsys):
     with pytest.raises(SystemExit):
         main(["plan", "--help"])
     text = capsys.readouterr().out
-    for opt in ("--start", "--goal", "--planner", "--guidance", "--no-guidance", "--bias", "--time",
-                "--seed", "--out", "--json", "--space", "--range", "--resolution", "--robot-radius"):
+    for opt in (
+        "--start",
+        "--goal",
+        "--planner",
+        "--guidance",
+        "--no-guidance",
+        "--bias",
+        "--time",
+        "--seed",
+        "--out",
+        "--json",
+        "--space",
+        "--range",
+        "--resolution",
+        "--robot-radius",
+    ):
         assert opt in text

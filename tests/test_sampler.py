@@ -111,13 +111,27 @@ def test_planning_in_se2_like_spaces_uses_the_sampler(wall_grid, space):
 
 def test_seeded_runs_are_reproducible(wall_grid):
     def once():
-        r = L.plan(wall_grid, (5, 30), (55, 30), planner="RRT", guidance=_band_guidance(wall_grid),
-                   seed=7, time_limit=2.0)
+        r = L.plan(
+            wall_grid,
+            (5, 30),
+            (55, 30),
+            planner="RRT",
+            guidance=_band_guidance(wall_grid),
+            seed=7,
+            time_limit=2.0,
+        )
         return r.samples, r.guided_samples, r.path.round(9).tolist()
 
     assert once() == once()
-    r2 = L.plan(wall_grid, (5, 30), (55, 30), planner="RRT", guidance=_band_guidance(wall_grid),
-                seed=8, time_limit=2.0)
+    r2 = L.plan(
+        wall_grid,
+        (5, 30),
+        (55, 30),
+        planner="RRT",
+        guidance=_band_guidance(wall_grid),
+        seed=8,
+        time_limit=2.0,
+    )
     assert r2.path.round(9).tolist() != once()[2]
 
 

@@ -266,7 +266,12 @@ class LWNet(nn.Module):
         super().__init__()
         cfg = config or LWNetConfig()
         self.config = cfg
-        t, e, n, d = cfg.task_channels, cfg.encoder_channels, cfg.encoder_blocks, cfg.decoder_channels
+        t, e, n, d = (
+            cfg.task_channels,
+            cfg.encoder_channels,
+            cfg.encoder_blocks,
+            cfg.decoder_channels,
+        )
 
         self.fusion = FusionModule(1, cfg.fusion_channels, cfg.dilations)
         task: list[nn.Module] = []

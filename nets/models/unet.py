@@ -119,7 +119,9 @@ class UNet(nn.Module):
         widths = [cfg.base_channels * 2**i for i in range(cfg.depth)]
         self.inc = DoubleConv(1, widths[0])
         self.pool = nn.MaxPool2d(2)
-        self.downs = nn.ModuleList(DoubleConv(widths[i], widths[i + 1]) for i in range(cfg.depth - 1))
+        self.downs = nn.ModuleList(
+            DoubleConv(widths[i], widths[i + 1]) for i in range(cfg.depth - 1)
+        )
         self.ups = nn.ModuleList(
             Up(widths[i + 1], widths[i]) for i in reversed(range(cfg.depth - 1))
         )

@@ -216,9 +216,7 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
             raise L.LwplanError(f"--bias must be in [0, 1], got {b:g}")
     if len(set(args.bias)) != len(args.bias):
         raise L.LwplanError("--bias lists a value twice")
-    from lwplan_ompl.planners import canonical_planner_name
-
-    names = [canonical_planner_name(n) for n in args.planners]
+    names = [L.canonical_planner_name(n) for n in args.planners]
     if len(set(names)) != len(names):
         raise L.LwplanError("--planners lists a planner twice")
     args.planners = names

@@ -383,10 +383,8 @@ class _Recorder:
     def _save_recording(
         self, planner, spec: PlannerSpec, success: bool, first_samples: int | None
     ) -> None:
-        from lwplan_ompl.plan import planner_graph_edges
-
         xy, guided = self.cur["stats"].points()
-        edges = planner_graph_edges(planner, self.si)
+        edges = L.planner_graph_edges(planner, self.si)
         path = L.path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
         out = self.rec_dir / f"{self.task.name}__{spec.name}.npz"
         tmp = _atomic_path(out.with_suffix(".npz.tmp"))

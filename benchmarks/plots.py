@@ -225,8 +225,6 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
         recordings: planner label -> ``.npz`` recording of that planner's run 0 on this task
             (with the guidance values of guided runs, drawn as the green overlay).
     """
-    from lwplan_ompl.render import render_plan
-
     rows = []
     for base in ("RRT", "RRTstar"):
         guided = next(
@@ -251,7 +249,7 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
                 and 0 < int(d["first_samples"]) < n_all
             ):
                 n = int(d["first_samples"])  # RRT*: the samples up to its first solution
-            img = render_plan(
+            img = L.render_plan(
                 task.grid,
                 task.start,
                 task.goal,

@@ -21,8 +21,9 @@ from .grid import OccupancyGrid
 from .guidance import GuidanceMap, InferenceInfo
 from .maps import load_map
 from .plan import PlanResult, plan, planner_graph_edges
-from .planners import PLANNERS, make_planner, planner_label
+from .planners import PLANNERS, canonical_planner_name, make_planner, planner_label
 from .problem import make_setup, make_space, make_state, path_xy, validate_task
+from .render import render_plan
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
 from .seeding import seed_everything
 from .segments import SegmentChecker
@@ -43,6 +44,7 @@ __all__ = [
     "SamplerStats",
     "SegmentChecker",
     "SegmentMotionValidator",
+    "canonical_planner_name",
     "install_validity",
     "load_map",
     "make_planner",
@@ -57,6 +59,7 @@ __all__ = [
     "plan",
     "planner_graph_edges",
     "planner_label",
+    "render_plan",
     "seed_everything",
     "use_guidance",
     "validate_task",

@@ -361,21 +361,25 @@ def _ensure_columns(c: sqlite3.Cursor, table: str, cols: Iterable[tuple[str, str
             have.add(name)
 
 
+#: The fixed columns of the ``experiments`` table (besides ``id``), in OMPL's order.
+EXPERIMENT_COLUMNS = (
+    "name",
+    "totaltime",
+    "timelimit",
+    "memorylimit",
+    "runcount",
+    "version",
+    "hostname",
+    "cpuinfo",
+    "date",
+    "seed",
+    "setup",
+)
+
+
 def _insert_experiment(c: sqlite3.Cursor, e: ExperimentLog) -> None:
     _ensure_columns(c, "experiments", [(column_name(n), t) for n, t, _ in e.properties])
-    cols = [
-        "name",
-        "totaltime",
-        "timelimit",
-        "memorylimit",
-        "runcount",
-        "version",
-        "hostname",
-        "cpuinfo",
-        "date",
-        "seed",
-        "setup",
-    ]
+    cols = list(EXPERIMENT_COLUMNS)
     vals = [
         e.name,
         e.totaltime,
@@ -486,20 +490,7 @@ def read_runs(db_path: str | Path) -> list[dict]:
     conn = sqlite3.connect(str(db_path))
     conn.row_factory = sqlite3.Row
     try:
-        base = {
-            "id",
-            "name",
-            "totaltime",
-            "timelimit",
-            "memorylimit",
-            "runcount",
-            "version",
-            "hostname",
-            "cpuinfo",
-            "date",
-            "seed",
-            "setup",
-        }
+        base = {"id", *EXPERIMENT_COLUMNS}
         exp_cols = [
             r[1] for r in conn.execute("PRAGMA table_info(experiments)") if r[1] not in base
         ]

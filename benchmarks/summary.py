@@ -15,6 +15,8 @@ that tasks of different size mix):
 * ``time to near optimal incl inference`` (s): first time the best path was within the
   tolerance (1.05) of the near-optimal length; runs that never got there count as +inf, so a
   median of ``inf`` means fewer than half of the runs got there;
+* ``inference time`` (s): the network's forward pass for the task (0 for unguided and
+  Oracle-* planners), the figure added to the two "incl. inference" times;
 * ``samples drawn`` (all samples of the run).
 """
 
@@ -39,6 +41,7 @@ FIGURES = (
     ("first_length", "first-solution length / opt", "x"),
     ("final_length", "final length / opt", "x"),
     ("near_time", "time to near-opt incl. inference", "s"),
+    ("inference", "inference time", "s"),
     ("samples", "samples drawn", ""),
     ("time_incl", "time incl. inference", "s"),
 )
@@ -81,6 +84,7 @@ def run_figures(r: dict) -> dict:
         "first_length": val("first_solution_length") / opt,
         "final_length": val("solution_length") / opt if ok else math.nan,
         "near_time": math.inf if near is None else float(near),
+        "inference": float(inf_t),
         "samples": val("samples_drawn"),
         "time_incl": val("time_incl_inference"),
     }

@@ -91,6 +91,26 @@ def test_tiny_run_outputs(tiny):
     assert (tiny / "summary.md").read_text().startswith("# Benchmark summary")
 
 
+def test_guided_run_with_the_shipped_model(tmp_path):
+    """The default model guides Guided-RRT; its inference time is recorded and summarised."""
+    out = tmp_path / "out"
+    argv = ["--planners", "RRT", "--runs", "2", "--time", "1", "--no-oracle", "--pictures", "0"]
+    argv += ["--out", str(out), "--no-progress"]
+    assert cli.main(argv) == 0
+    runs = read_runs(out / "benchmark.db")
+    guided = [r for r in runs if r["planner"].endswith("Guided-RRT")]
+    plain = [r for r in runs if r["planner"].endswith("_RRT")]
+    assert len(guided) == len(plain) == 2 * 5  # 5 quick tasks x 2 runs
+    assert all(r["guided_samples"] > 0 and r["inference_time"] > 0 for r in guided)
+    assert all(r["guided_samples"] == 0 and not r["inference_time"] for r in plain)
+    share = sum(r["guided_samples"] for r in guided) / sum(r["samples_drawn"] for r in guided)
+    assert abs(share - BIAS) < 0.03
+    groups = json.loads((out / "summary.json").read_text())["groups"]["all"]
+    assert groups["Guided-RRT"]["inference"]["median"] > 0
+    assert groups["RRT"]["inference"]["median"] == 0
+    assert "inference time (s)" in (out / "summary.md").read_text()
+
+
 def test_guided_share_matches_bias(tiny):
     rows = read_runs(tiny / "benchmark.db")
     by = {}

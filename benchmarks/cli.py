@@ -19,12 +19,21 @@ import time
 from pathlib import Path
 
 import lwplan_ompl as L
-from benchmarks.harness import BenchConfig, WorkerError, resolve_model, run_all
-from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks
+from benchmarks.harness import (
+    BenchConfig,
+    WorkerError,
+    job_name,
+    range_cells_of,
+    resolve_model,
+    run_all,
+)
+from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
-SUITE_DEFAULTS = {"quick": (3, 1.0), "paper": (50, 4.0), "maps": (10, 2.0)}
+SUITE_DEFAULTS = {"quick": (3, 1.0), "paper": (50, 4.0), "maps": (10, 2.0), "real": (3, 1.0)}
+#: Parts of the real suite (``--part``).
+REAL_PARTS = ("default", "hard", "all")
 CONFIG_NAME = "config.json"
 #: What this program writes into an output folder (and may delete with --force).
 OUTPUTS = ("logs", "recordings", "plots", "benchmark.db", "summary.md", "summary.json", CONFIG_NAME)
@@ -70,7 +79,16 @@ def build_parser() -> argparse.ArgumentParser:
         default="quick",
         help=f"task suite: {' or '.join(SUITES)} (default quick; ignored with --maps). "
         "quick: maps shipped in benchmarks/suites/quick; paper: the test split of a "
-        "datagen dataset (--dataset), all five families",
+        "datagen dataset (--dataset), all five families; real: real maps shipped in "
+        "benchmarks/suites/real (MP dataset and Moving AI maps, see --part)",
+    )
+    p.add_argument(
+        "--part",
+        default="default",
+        choices=REAL_PARTS,
+        help="with --suite real: default (real maps of 200-512 cells and the large "
+        "high-resolution map), hard (narrow-passage mazes of 512 cells and more, the large map, "
+        "SE(2) / Dubins / Reeds-Shepp tasks) or all (default: default)",
     )
     p.add_argument(
         "--maps",
@@ -104,14 +122,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--runs",
         type=_integer,
         default=None,
-        help="runs per planner and task, >= 1 (default: quick 3, paper 50, --maps 10)",
+        help="runs per planner and task, >= 1 (default: quick 3, paper 50, real 3, --maps 10)",
     )
     p.add_argument(
         "--time",
         type=_number,
         default=None,
-        help="time limit per run in seconds, > 0 (default: quick 1, paper 4, --maps 2). "
-        "RRT and PRM stop at their first solution; the RRT* family uses all of it",
+        help="time limit per run in seconds, > 0 (default: quick 1, paper 4, real 1, --maps 2); "
+        "the real suite scales it per task with the map's size (its tasks.json's time_factor). "
+        "RRT and PRM stop at their first solution; the RRT* and BIT* families use all of it",
     )
     p.add_argument("--seed", type=_integer, default=0, help="master random seed, >= 0 (default 0)")
     p.add_argument(
@@ -169,10 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--range",
-        type=_number,
-        default=2.0,
-        dest="range_cells",
-        help="step size of the tree planners in cells, > 0 (default 2, the paper's)",
+        nargs="+",
+        default=["default", "paper"],
+        dest="ranges",
+        metavar="R",
+        help="range settings of the tree planners (RRT, RRT*, Informed RRT*), each run as its "
+        "own experiment: 'default' (left to OMPL's self-configuration, a fifth of the map's "
+        "extent: what OMPL users run), 'paper' (the paper's 2-cell step) or a number of cells "
+        "> 0 (default: default paper). The first is the headline setting; settings other than "
+        "'default' run only the planners that have a step size",
     )
     p.add_argument(
         "--tolerance",
@@ -207,8 +231,17 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
         raise L.LwplanError(f"--seed must be >= 0, got {args.seed}")
     if args.pictures < 0:
         raise L.LwplanError(f"--pictures must be >= 0, got {args.pictures}")
-    if not (math.isfinite(args.range_cells) and args.range_cells > 0):
-        raise L.LwplanError(f"--range must be > 0 cells, got {args.range_cells:g}")
+    for r in args.ranges:
+        try:
+            range_cells_of(r)
+        except L.LwplanError:
+            raise L.LwplanError(
+                f"--range {r}: use 'default', 'paper' or a number of cells > 0"
+            ) from None
+    if len(set(args.ranges)) != len(args.ranges):
+        raise L.LwplanError("--range lists a setting twice")
+    if args.part != "default" and (args.maps or args.suite != "real"):
+        raise L.LwplanError("--part applies to --suite real only")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 1):
         raise L.LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
     for b in args.bias:
@@ -237,8 +270,10 @@ def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
                 if not file.is_file():
                     raise L.LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
         return folder_tasks(args.maps, k, file, seed=args.seed, oracle=oracle)
-    if args.tasks is not None and key == "quick":
-        raise L.LwplanError("--tasks applies to --maps and --suite paper, not to the quick suite")
+    if args.tasks is not None and key in ("quick", "real"):
+        raise L.LwplanError(f"--tasks applies to --maps and --suite paper, not to the {key} suite")
+    if key == "real":
+        return real_tasks(oracle=oracle, part=args.part)
     if key == "paper":
         k = 2
         if args.tasks is not None:
@@ -265,6 +300,8 @@ def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
                 "shape": list(t.grid.shape),
                 "near_optimal_length": round(float(t.optimal_length), 6),
                 "oracle": t.oracle_source if t.oracle is not None else "none",
+                "space": t.space,
+                "time_factor": t.time_factor,
             }
             for t in tasks
         ],
@@ -320,6 +357,18 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
     return {p.stem for p in logs.glob("*.log")} if logs.is_dir() else set()
 
 
+def job_logs(out: Path, tasks: list[Task], cfg: BenchConfig) -> list[Path]:
+    """The log files a finished run has, one per task and range setting that has planners."""
+    from benchmarks.harness import planner_specs
+
+    return [
+        out / "logs" / f"{job_name(t, st)}.log"
+        for st in cfg.ranges
+        if planner_specs(cfg, True, True, st)
+        for t in tasks
+    ]
+
+
 def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_time: float) -> None:
     """After the runs: logs -> ``benchmark.db``, pictures, ``summary.md``/``.json``."""
     import platform
@@ -328,12 +377,15 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
     from benchmarks.plots import make_plots
     from benchmarks.summary import write_summary
 
-    logs = [out / "logs" / f"{t.name}.log" for t in tasks]
+    logs = job_logs(out, tasks, cfg)
     missing = [p.name for p in logs if not p.is_file()]
     if missing:
         raise L.LwplanError(f"logs missing after the run: {', '.join(missing)}")
     db = logs_to_db(logs, out / "benchmark.db")
-    make_plots(db, out / "plots", tasks, cfg.time, cfg.tolerance, out / "recordings")
+    t_max = cfg.time * max(t.time_factor for t in tasks)
+    make_plots(
+        db, out / "plots", tasks, t_max, cfg.tolerance, out / "recordings", setting=cfg.ranges[0]
+    )
     models = set()
     oracles = set()
     bench_time = 0.0
@@ -348,6 +400,7 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
         "tasks": len(tasks),
         "runs": cfg.runs,
         "time": cfg.time,
+        "ranges": list(cfg.ranges),
         "bias": ",".join(f"{b:g}" for b in cfg.biases),
         "seed": cfg.seed,
         "model": ", ".join(sorted(m for m in models if m != "none")) or "none",
@@ -370,6 +423,8 @@ def main(argv: list[str] | None = None) -> int:
         key, runs, tlim = _check_args(args)
         tasks = _load_tasks(args, key)
         suite = f"maps:{Path(args.maps).name}" if key == "maps" else key
+        if key == "real" and args.part != "default":
+            suite = f"real:{args.part}"
         if args.model is not None and not Path(args.model).is_file():
             raise L.LwplanError(f"--model {args.model}: no such file")
         requested = (
@@ -387,14 +442,15 @@ def main(argv: list[str] | None = None) -> int:
             model=model,
             model_note=note,
             tolerance=args.tolerance,
-            range_cells=args.range_cells,
+            ranges=tuple(args.ranges),
             pictures=args.pictures,
             inference_threads=args.inference_threads,
         )
         out = (
             Path(args.out)
             if args.out
-            else Path("bench_out") / (key if key != "maps" else Path(args.maps).name)
+            else Path("bench_out")
+            / (suite.replace(":", "-") if key != "maps" else Path(args.maps).name)
         )
         done = prepare_out(out, _identity(cfg, tasks), args.force)
     except L.LwplanError as exc:

@@ -15,6 +15,19 @@ For each task the experiment holds, for every planner P of the configuration:
 With several bias factors the guided planners are added once per factor and named
 ``Guided-P-b0.5`` etc.
 
+Range settings: every task runs once per setting of ``BenchConfig.ranges`` (default: OMPL's own
+range, then the paper's 2-cell step), each as its own experiment ``<task>@<setting>`` (log
+``logs/<task>@<setting>.log``; experiment parameters ``task`` and ``range_setting``). The
+default setting leaves the step size to OMPL's self-configuration (a fifth of the space's
+maximum extent); other settings run only the planners that have a step size (RRT, RRT*,
+Informed RRT*: the others would repeat the default setting's runs).
+
+Planners and samplers: RRT, RRT* and PRM (unguided) sample through the project's bias-0 sampler
+(counted); unguided Informed RRT*, BIT*, ABIT*, AIT*, EIT* keep OMPL's direct informed samplers
+(their "samples drawn" is OMPL's iteration count where the planner reports one, else empty).
+The guided BIT* family gets :func:`lwplan_ompl.set_objective`'s objective in the pre-run event
+(see :mod:`lwplan_ompl.planners`); every other run gets OMPL's path-length objective.
+
 PRM runs until its first solution (the objective's cost threshold is set to infinity in the
 pre-run event, for PRM only), like RRT; the RRT* family uses the whole time budget. The first
 solution of the RRT* family is taken from OMPL's intermediate-solution callback, the others'
@@ -25,10 +38,15 @@ Run properties added to OMPL's own in the post-run event (names are part of the 
 ``first solution time REAL``, ``first solution length REAL``, ``inference time REAL``,
 ``time incl inference REAL``, plus ``success BOOLEAN`` (exact solution), ``bias factor REAL``,
 ``time to near optimal REAL`` and ``time to near optimal incl inference REAL`` (first time the
-best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never).
+best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never),
+``cost trace STRING`` (every improved solution as ``time:cost`` pairs joined by commas, from
+OMPL's intermediate-solution callback; empty for planners that do not call it, AIT* in 1.7.0,
+whose trace the summary takes from OMPL's progress samples instead).
 Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``model``,
-``map_name``, ``family``, ``suite``, ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
-``step_size``, ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
+``map_name``, ``family``, ``suite``, ``task``, ``range_setting``, ``space``, ``reference``
+("grid": the near-optimal length; "best": the best cost any planner found, for SE(2), Dubins and
+Reeds-Shepp tasks), ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
+``step_size`` (metres; OMPL's self-configured range in the default setting), ``time_limit``, ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
 process's first, cold pass, not counted), ``lost_runs`` (runs OMPL dropped from the log, by planner:
 ``PRM:1,...`` or ``none``; the summary counts them as failures).
 
@@ -39,6 +57,7 @@ on its seed only, whether tasks run one after another or in parallel.
 
 from __future__ import annotations
 
+import atexit
 import math
 import multiprocessing as mp
 import os
@@ -55,6 +74,7 @@ import numpy as np
 
 import lwplan_ompl as L
 from benchmarks.tasks import Task
+from lwplan_ompl.planners import RANGED
 
 ORACLE_PREFIX = "Oracle-"
 GUIDED_PREFIX = "Guided-"
@@ -79,7 +99,8 @@ class BenchConfig:
             planners); :func:`resolve_model` turns the user's "auto" into one of these.
         model_note: why there is no model (when ``model`` is "off").
         tolerance: "near optimal" means within this factor of the near-optimal length.
-        range_cells: tree planners' step size in cells.
+        ranges: range settings, each "default" (OMPL's self-configured range), "paper"
+            (2 cells) or a number of cells; the first is the primary one (pictures).
         pictures: tasks (the first ones) whose run 0 is recorded for sampling pictures.
         update_interval: seconds between OMPL progress samples (best cost over time).
         max_mem: OMPL's memory limit per run, MB.
@@ -99,9 +120,9 @@ class BenchConfig:
     model: str = "off"
     model_note: str = ""
     tolerance: float = 1.05
-    range_cells: float = 2.0
+    ranges: tuple[str, ...] = ("default", "paper")
     pictures: int = 2
-    update_interval: float = 0.05
+    update_interval: float = 0.02
     max_mem: float = 4096.0
     inference_threads: int = 1
 
@@ -110,7 +131,38 @@ class BenchConfig:
         d = asdict(self)
         d["planners"] = list(self.planners)
         d["biases"] = list(self.biases)
+        d["ranges"] = list(self.ranges)
         return d
+
+
+#: Named range settings -> cells (None: OMPL's self-configuration).
+RANGE_SETTINGS: dict[str, float | None] = {"default": None, "paper": 2.0}
+#: Unguided planners that draw through the project's bias-0 sampler (the others keep OMPL's).
+COUNTED_UNGUIDED = ("RRT", "RRTstar", "PRM")
+
+
+def range_cells_of(setting: str) -> float | None:
+    """'default' -> None, 'paper' -> 2.0, '4' -> 4.0.
+
+    Raises:
+        LwplanError: neither a named setting nor a positive number of cells.
+    """
+    if setting in RANGE_SETTINGS:
+        return RANGE_SETTINGS[setting]
+    try:
+        v = float(setting)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise L.LwplanError(
+            f"range setting {setting!r}: use 'default', 'paper' or a number of cells > 0"
+        )
+    return v
+
+
+def job_name(task: Task, setting: str) -> str:
+    """Experiment and log name of a task at a range setting: ``rooms-0@default``."""
+    return f"{task.name}@{setting}"
 
 
 @dataclass
@@ -148,11 +200,16 @@ class PlannerSpec:
     bias: float
 
 
-def planner_specs(cfg: BenchConfig, have_model: bool, have_oracle: bool) -> list[PlannerSpec]:
-    """The planner rows of one experiment, in the order they run."""
+def planner_specs(
+    cfg: BenchConfig, have_model: bool, have_oracle: bool, setting: str = "default"
+) -> list[PlannerSpec]:
+    """The planner rows of one experiment, in the order they run (at a non-default range
+    setting only the planners with a step size)."""
     multi = len(cfg.biases) > 1
     specs = []
     for canon in cfg.planners:
+        if setting != "default" and canon not in RANGED:
+            continue
         specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
         for kind, prefix, ok in (
             ("guided", GUIDED_PREFIX, have_model),
@@ -254,8 +311,10 @@ class _Recorder:
         inference: float,
         rec_dir: Path | None,
         tick: Callable[[], None],
+        setting: str = "default",
     ) -> None:
         self.task, self.cfg, self.ss = task, cfg, ss
+        self.setting = setting
         self.by_name = {s.name: s for s in specs}
         self.guidance = guidance
         self.uniform = L.GuidanceMap.uniform(task.grid)
@@ -266,7 +325,7 @@ class _Recorder:
         self.objective = self.pdef.getOptimizationObjective()
         self.si = ss.getSpaceInformation()
         self.run_index: dict[str, int] = {}
-        self.near = cfg.tolerance * task.optimal_length
+        self.near = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
         self.recordings: list[str] = []
         self.lost: dict[str, int] = {}
         self.cur: dict = {}
@@ -292,8 +351,10 @@ class _Recorder:
         k = self.run_index.get(name, 0)
         record = self.rec_dir is not None and k == 0 and spec.canon in PICTURE_PLANNERS
         stats = None
+        # the guided BIT* family needs its own objective; every other run OMPL's path length
+        self.objective = L.set_objective(self.ss, spec.canon, spec.kind != "unguided")
         if spec.kind == "unguided":
-            if spec.canon != "InformedRRTstar":
+            if spec.canon in COUNTED_UNGUIDED:
                 stats = L.use_guidance(
                     self.ss,
                     self.uniform,
@@ -320,19 +381,30 @@ class _Recorder:
             "near": None,
             "first_stop": first_stop,
             "record": record,
+            "trace": [],
             "t0": time.perf_counter(),
         }
 
-    def _samples_now(self) -> int:
+    def _samples_now(self) -> int | None:
         c = self.cur
         if c["stats"] is not None:
             return int(c["stats"].samples)
-        return int(c["planner"].numIterations())
+        count = getattr(c["planner"], "numIterations", None)  # BIT* family: none
+        return None if count is None else int(count())
 
     def _on_solution(self, planner, states, cost) -> None:
+        # Called from OMPL's planner thread: an exception escaping here aborts the process
+        # ("terminate called without an active exception"), so none may.
+        try:
+            self._record_solution(cost)
+        except Exception as exc:  # pragma: no cover - kept for the post-run event to report
+            self.cur["error"] = f"{type(exc).__name__}: {exc}"
+
+    def _record_solution(self, cost) -> None:
         c = self.cur
         t = time.perf_counter() - c["t0"]
         v = float(cost.value())
+        c["trace"].append((t, v))
         if c["first"] is None:
             c["first"] = (t, self._samples_now(), v)
         if c["near"] is None and v <= self.near:
@@ -340,6 +412,8 @@ class _Recorder:
 
     def post(self, planner, run) -> None:
         c = self.cur
+        if c.get("error"):
+            raise RuntimeError(f"intermediate-solution callback failed: {c['error']}")
         spec: PlannerSpec = c["spec"]
         props = {e.key(): e.data() for e in run}
         status = int(float(props.get("status ENUM", "-1") or -1))
@@ -349,7 +423,8 @@ class _Recorder:
         if c["stats"] is not None:
             samples, guided = int(c["stats"].samples), int(c["stats"].guided_samples)
         else:
-            samples = int(float(props.get("iterations INTEGER", "0") or 0))
+            it = props.get("iterations INTEGER", "")
+            samples = int(float(it)) if it not in ("", None) else None
             guided = 0
         if c["first_stop"] or c["first"] is None:
             first = (run_time, samples, length) if success else (math.nan, None, math.nan)
@@ -372,6 +447,10 @@ class _Recorder:
             "time to near optimal REAL": near,
             "time to near optimal incl inference REAL": None if near is None else near + inf_t,
         }
+        trace = c["trace"] if not c["first_stop"] else []
+        if c["first_stop"] and success:
+            trace = [(run_time, length)]
+        run["cost trace STRING"] = ",".join(f"{t:.6g}:{v:.8g}" for t, v in trace)
         for k, v in vals.items():
             run[k] = _fmt(v)
         if c["record"]:
@@ -386,7 +465,7 @@ class _Recorder:
         xy, guided = self.cur["stats"].points()
         edges = L.planner_graph_edges(planner, self.si)
         path = L.path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
-        out = self.rec_dir / f"{self.task.name}__{spec.name}.npz"
+        out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"
         tmp = _atomic_path(out.with_suffix(".npz.tmp"))
         extra = {}
         if spec.kind != "unguided":
@@ -413,8 +492,10 @@ def run_task(
     out_dir: str | Path,
     index: int = 0,
     tick: Callable[[], None] | None = None,
+    setting: str = "default",
 ) -> TaskResult:
-    """Run one task's experiment and write ``<out_dir>/logs/<task>.log``.
+    """Run one task's experiment at one range setting; writes
+    ``<out_dir>/logs/<task>@<setting>.log``.
 
     Must run in a fresh process (see the module docstring); :func:`run_all` does that.
 
@@ -425,15 +506,18 @@ def run_task(
         index: the task's position in the suite (tasks with ``index < cfg.pictures`` record
             run 0 of RRT and RRT* for pictures).
         tick: ``tick(n)``: ``n`` runs done (progress).
+        setting: the range setting (see :func:`range_cells_of`).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
+    exp_name = job_name(task, setting)
+    range_cells = range_cells_of(setting)
     rec_dir = None
-    if index < cfg.pictures:
+    if index < cfg.pictures and setting == cfg.ranges[0]:
         rec_dir = out_dir / "recordings"
         rec_dir.mkdir(parents=True, exist_ok=True)
-    L.seed_everything(_seed_of(cfg.seed, task.name))
+    L.seed_everything(_seed_of(cfg.seed, task.name, setting))
     gm, note = model_guidance(task, cfg.model)
     note = note if cfg.model != "off" else cfg.model_note
     first_inference = math.nan
@@ -454,23 +538,31 @@ def run_task(
         guidance["oracle"] = L.GuidanceMap(
             task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
         )
-    specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance)
+    specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance, setting)
     if tick is not None and cfg.model != "off" and "guided" not in guidance:
         # the parent counted Guided-* runs for this task that will not happen
         tick(
-            cfg.runs * len(planner_specs(cfg, True, False))
-            - cfg.runs * len(planner_specs(cfg, False, False))
+            cfg.runs * len(planner_specs(cfg, True, False, setting))
+            - cfg.runs * len(planner_specs(cfg, False, False, setting))
         )
-    ss = L.make_setup(task.grid, task.start, task.goal)
+    ss = L.make_setup(
+        task.grid,
+        task.start,
+        task.goal,
+        space=task.space,
+        turning_radius=task.turning_radius,
+        start_yaw=task.start_yaw,
+        goal_yaw=task.goal_yaw,
+    )
     si = ss.getSpaceInformation()
-    bench = L.ot.Benchmark(ss, task.name)
+    bench = L.ot.Benchmark(ss, exp_name)
     planners = []
     for s in specs:
         p = L.make_planner(
             s.canon,
             si,
             guided=s.kind != "unguided",
-            range_cells=cfg.range_cells,
+            range_cells=range_cells,
             resolution=task.grid.resolution,
         )
         p.setName(s.name)
@@ -480,11 +572,15 @@ def run_task(
         ("suite", "TEXT", cfg.suite),
         ("map_name", "TEXT", task.map_name or task.grid.name),
         ("family", "TEXT", task.family),
+        ("task", "TEXT", task.name),
+        ("range_setting", "TEXT", setting),
+        ("space", "TEXT", task.space),
+        ("reference", "TEXT", task.reference),
+        ("time_limit", "REAL", repr(float(cfg.time * task.time_factor))),
         ("model", "TEXT", model_name or "none"),
         ("oracle", "TEXT", task.oracle_source if "oracle" in guidance else "none"),
         ("near_optimal_length", "REAL", repr(float(task.optimal_length))),
         ("near_optimal_tolerance", "REAL", repr(float(cfg.tolerance))),
-        ("step_size", "REAL", repr(float(cfg.range_cells * task.grid.resolution))),
         ("inference_time", "REAL", repr(inference)),
         ("inference_time_first", "REAL", repr(first_inference) if gm is not None else "0.0"),
         ("inference_threads", "INTEGER", str(int(cfg.inference_threads))),
@@ -495,11 +591,13 @@ def run_task(
         params.insert(0, ("bias_factor", "TEXT", ",".join(f"{b:g}" for b in cfg.biases)))
     for name, typ, value in params:
         bench.addExperimentParameter(name, typ, value)
-    rec = _Recorder(task, cfg, ss, specs, guidance, inference, rec_dir, tick or (lambda: None))
+    rec = _Recorder(
+        task, cfg, ss, specs, guidance, inference, rec_dir, tick or (lambda: None), setting
+    )
     bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
     bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))
     req = L.ot.Benchmark.Request()
-    req.maxTime = float(cfg.time)
+    req.maxTime = float(cfg.time * task.time_factor)
     req.maxMem = float(cfg.max_mem)
     req.runCount = int(cfg.runs)
     req.timeBetweenUpdates = float(cfg.update_interval)
@@ -510,16 +608,30 @@ def run_task(
     req.simplify = False
     bench.benchmark(req)
     rec.settle()
+    # the step size the tree planners ran with (OMPL's self-configured one in the default
+    # setting; planners are set up by now)
+    ranged = [p for p in planners if hasattr(p, "getRange")]
+    step = float(ranged[0].getRange()) if ranged else si.getMaximumExtent() / 5.0
+    bench.addExperimentParameter("step_size", "REAL", repr(step))
     # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
     bench.addExperimentParameter(
         "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
     )
-    log = out_dir / "logs" / f"{task.name}.log"
+    log = out_dir / "logs" / f"{exp_name}.log"
     tmp = _atomic_path(log)
     bench.saveResultsToFile(str(tmp))
     os.replace(tmp, log)
+    # Drop the planners' Python-side objects (guided objective, samplers) while the
+    # interpreter is alive: AIT* otherwise keeps them until static destruction at exit, where
+    # freeing them without the GIL aborts the process.
+    for p in planners:
+        p.clear()
+    bench.clearPlanners()
+    ss.clear()
+    L.set_objective(ss, "RRT", False)
+    del planners
     return TaskResult(
-        task=task.name,
+        task=exp_name,
         log=str(log),
         model=model_name,
         model_note=note,
@@ -537,6 +649,11 @@ _QUEUE = None
 def _init_worker(q, threads: int) -> None:
     global _QUEUE
     _QUEUE = q
+    # A worker's results are sent (synchronously) before it exits. Skip the interpreter's
+    # finalization: after AIT* runs with a Python objective or sampler (guided AIT*), OMPL 1.7.0
+    # frees leftover Python-side objects there without the GIL and aborts the process ("Fatal
+    # Python error: PyThreadState_Get"); the pool would survive it, the noise would not help.
+    atexit.register(os._exit, 0)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
 
@@ -551,9 +668,9 @@ class WorkerError(RuntimeError):
 
 
 def _worker(args) -> TaskResult:
-    task, cfg, out_dir, index = args
+    task, cfg, out_dir, index, setting = args
     try:
-        return run_task(task, cfg, out_dir, index, _tick)
+        return run_task(task, cfg, out_dir, index, _tick, setting)
     except L.LwplanError:
         raise
     except Exception as exc:  # OMPL's Boost.Python errors cannot be pickled back
@@ -564,9 +681,11 @@ def _worker(args) -> TaskResult:
         ) from None
 
 
-def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool) -> int:
-    """Runs one task makes (for progress bars)."""
-    return cfg.runs * len(planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None))
+def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool, setting: str = "default") -> int:
+    """Runs one task makes at one range setting (for progress bars)."""
+    return cfg.runs * len(
+        planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None, setting)
+    )
 
 
 def _advance(bar, n: int) -> None:
@@ -589,7 +708,7 @@ def run_all(
         out_dir: output folder.
         workers: parallel processes (>= 1).
         progress: show a tqdm progress bar on stderr (one step per run).
-        skip: names of tasks whose logs are already there (resumed folders).
+        skip: job names (``<task>@<setting>``) whose logs are already there (resumed folders).
 
     Returns:
         One :class:`TaskResult` per task that ran, in the suite's order.
@@ -597,10 +716,15 @@ def run_all(
     from tqdm import tqdm
 
     skip = skip or set()
-    todo = [(t, cfg, str(out_dir), i) for i, t in enumerate(tasks) if t.name not in skip]
+    todo = [
+        (t, cfg, str(out_dir), i, st)
+        for st in cfg.ranges
+        for i, t in enumerate(tasks)
+        if job_name(t, st) not in skip and planner_specs(cfg, True, True, st)
+    ]
     if not todo:
         return []
-    total = sum(runs_per_task(cfg, t[0], cfg.model != "off") for t in todo)
+    total = sum(runs_per_task(cfg, t[0], cfg.model != "off", t[4]) for t in todo)
     ctx = mp.get_context("spawn")
     manager = ctx.Manager()
     q = manager.Queue()

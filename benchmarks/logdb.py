@@ -44,6 +44,7 @@ import lwplan_ompl as L
 _SQL_TYPES = {
     "INTEGER": "INTEGER",
     "REAL": "REAL",
+    "DOUBLE": "REAL",  # BIT*-family properties ("best cost DOUBLE")
     "BOOLEAN": "BOOLEAN",
     "ENUM": "INTEGER",
     "TEXT": "TEXT",
@@ -308,7 +309,7 @@ def column_name(prop: str) -> str:
 
 def convert_value(raw: str, typ: str):
     """Raw log text -> SQLite value: NULL for empty/nan/inf, int for INTEGER/BOOLEAN/ENUM,
-    float for REAL, the text otherwise."""
+    float for REAL/DOUBLE, the text otherwise."""
     s = raw.strip()
     if s == "" or s.lower() in ("nan", "-nan", "inf", "-inf"):
         return None
@@ -324,7 +325,7 @@ def convert_value(raw: str, typ: str):
                 if s.lower() in ("0", "false")
                 else int(float(s))
             )
-        if t == "REAL":
+        if t in ("REAL", "DOUBLE"):
             return float(s)
     except ValueError:
         return s

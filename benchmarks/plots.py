@@ -32,8 +32,18 @@ import lwplan_ompl as L  # noqa: E402
 from benchmarks.logdb import read_progress, read_runs  # noqa: E402
 from benchmarks.summary import _order, planner_label, run_figures, split_label  # noqa: E402
 
-COLOURS = {"unguided": "#8c8c8c", "guided": "#1f77b4", "oracle": "#2ca02c"}
-KIND_NAMES = {"unguided": "unguided", "guided": "guided (network)", "oracle": "oracle guidance"}
+COLOURS = {
+    "unguided": "#8c8c8c",
+    "guided": "#1f77b4",
+    "guidedraw": "#9467bd",
+    "oracle": "#2ca02c",
+}
+KIND_NAMES = {
+    "unguided": "unguided",
+    "guided": "guided (network)",
+    "guidedraw": "guided (raw network, no repair)",
+    "oracle": "oracle guidance",
+}
 
 
 def _save(fig, path: Path) -> Path:
@@ -295,22 +305,29 @@ def make_plots(
     time_limit: float,
     tolerance: float = 1.05,
     recordings_dir: str | Path | None = None,
+    setting: str = "default",
 ) -> list[Path]:
-    """All pictures of a benchmark; returns the written paths."""
+    """All pictures of a benchmark at one range setting (the headline one); returns the
+    written paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    runs = read_runs(db_path)
-    progress = read_progress(db_path)
+    runs = [r for r in read_runs(db_path) if (r.get("exp_range_setting") or setting) == setting]
+    ids = {r["id"] for r in runs}
+    progress = [g for g in read_progress(db_path) if g["runid"] in ids]
     written = [
-        plot_lengths(runs, out_dir / "lengths.png"),
-        plot_samples(runs, out_dir / "samples.png"),
+        plot_lengths(
+            runs, out_dir / "lengths.png", f"Path length (successful runs; range {setting})"
+        ),
+        plot_samples(
+            runs, out_dir / "samples.png", f"Samples drawn to the first solution (range {setting})"
+        ),
         plot_convergence(runs, progress, out_dir / "convergence.png", time_limit, tolerance),
     ]
     if recordings_dir is not None and Path(recordings_dir).is_dir():
         for task in tasks:
             recs = {
                 p.stem.split("__", 1)[1]: p
-                for p in Path(recordings_dir).glob(f"{task.name}__*.npz")
+                for p in Path(recordings_dir).glob(f"{task.name}@{setting}__*.npz")
             }
             if not recs:
                 continue

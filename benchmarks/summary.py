@@ -27,11 +27,13 @@ import math
 import os
 import tempfile
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.logdb import read_runs
+import lwplan_ompl as L
+from benchmarks.logdb import read_progress, read_runs
 
 #: (key, label, unit) of every summarised figure, in table order.
 FIGURES = (
@@ -48,6 +50,11 @@ FIGURES = (
 RATIO_FIGURES = ("first_samples", "first_time", "final_length", "near_time")
 
 
+#: Row-name prefixes and their kinds (GuidedRaw- before Guided-).
+KIND_PREFIXES = (("GuidedRaw-", "guidedraw"), ("Guided-", "guided"), ("Oracle-", "oracle"))
+KINDS = ("unguided", "guided", "guidedraw", "oracle")
+
+
 def planner_label(db_name: str) -> str:
     """``geometric_Guided-RRTstar`` -> ``Guided-RRTstar``."""
     return db_name.split("_", 1)[1] if db_name.startswith("geometric_") else db_name
@@ -56,16 +63,45 @@ def planner_label(db_name: str) -> str:
 def split_label(label: str) -> tuple[str, str, str]:
     """``Guided-RRTstar-b0.5`` -> (kind "guided", base "RRTstar", bias suffix "-b0.5")."""
     kind = "unguided"
-    for prefix, k in (("Guided-", "guided"), ("Oracle-", "oracle")):
+    for prefix, k in KIND_PREFIXES:
         if label.startswith(prefix):
             kind, label = k, label[len(prefix) :]
+            break
     base, sep, b = label.partition("-b")
     return kind, base, (sep + b) if sep else ""
 
 
-def run_figures(r: dict) -> dict:
-    """The summary figures of one run (a row of :func:`benchmarks.logdb.read_runs`)."""
+def parse_trace(text) -> list[tuple[float, float]]:
+    """``cost trace STRING`` ("t:c,t:c") -> [(seconds, cost)]."""
+    out = []
+    for item in str(text or "").split(","):
+        t, sep, c = item.partition(":")
+        if sep:
+            try:
+                out.append((float(t), float(c)))
+            except ValueError:
+                continue
+    return out
+
+
+def run_figures(
+    r: dict,
+    ref: float | None = None,
+    tolerance: float | None = None,
+    trace: list[tuple[float, float]] | None = None,
+) -> dict:
+    """The summary figures of one run (a row of :func:`benchmarks.logdb.read_runs`).
+
+    Args:
+        r: the run.
+        ref: reference length (default: the experiment's near-optimal length).
+        tolerance: "near optimal" factor (default: the experiment's).
+        trace: (time, cost) of every improved solution (default: the run's cost trace); when
+            given or recorded, the time to near optimal is taken from it.
+    """
     opt = r.get("exp_near_optimal_length") or math.nan
+    if ref is not None and math.isfinite(ref):
+        opt = ref
     step = r.get("exp_step_size") or math.nan
     ok = bool(r.get("success"))
     inf_t = r.get("inference_time") or 0.0
@@ -76,11 +112,20 @@ def run_figures(r: dict) -> dict:
 
     first_s = val("first_solution_samples")
     near = r.get("time_to_near_optimal_incl_inference")
+    if trace is None:
+        trace = parse_trace(r.get("cost_trace")) if r.get("cost_trace") else None
+    tol = tolerance or r.get("exp_near_optimal_tolerance") or 1.05
+    first_t = val("first_solution_time")
+    if trace is not None:
+        hits = [t for t, c in trace if c <= tol * opt * (1 + 1e-12)]
+        near = hits[0] + inf_t if hits else None
+        if trace and math.isnan(first_t):
+            first_t = trace[0][0]
     return {
         "success": ok,
         "first_samples": first_s,
         "samples_vs_bound": first_s / (opt / step) if opt > 0 and step > 0 else math.nan,
-        "first_time": val("first_solution_time") + inf_t,
+        "first_time": first_t + inf_t,
         "first_length": val("first_solution_length") / opt,
         "final_length": val("solution_length") / opt if ok else math.nan,
         "near_time": math.inf if near is None else float(near),
@@ -117,80 +162,235 @@ def _num(x) -> float:
     return math.inf if x == "inf" else float(x)
 
 
-def _experiments(db_path) -> dict[str, tuple[str, str]]:
-    """experiment name -> (lost_runs parameter, family) read from the experiments table."""
+@dataclass(frozen=True)
+class ExperimentInfo:
+    """What the summary reads from the experiments table for one experiment."""
+
+    lost_runs: str
+    family: str
+    setting: str
+    task: str
+
+
+def _experiments(db_path) -> dict[str, ExperimentInfo]:
+    """experiment name -> :class:`ExperimentInfo` (older databases lack some columns)."""
     import sqlite3
 
     con = sqlite3.connect(str(db_path))
     try:
         cols = {r[1] for r in con.execute("PRAGMA table_info(experiments)")}
-        lost = "lost_runs" if "lost_runs" in cols else "'none'"
-        fam = "family" if "family" in cols else "'other'"
+
+        def col(c, default):
+            return c if c in cols else f"'{default}'"
+
+        sql = (
+            f"SELECT name, {col('lost_runs', 'none')}, {col('family', 'other')}, "
+            f"{col('range_setting', '')}, {col('task', '')} FROM experiments"
+        )
         return {
-            n: (lr or "none", f or "other")
-            for n, lr, f in con.execute(f"SELECT name, {lost}, {fam} FROM experiments")
+            n: ExperimentInfo(lr or "none", f or "other", st or DEFAULT_SETTING, t or n)
+            for n, lr, f, st, t in con.execute(sql)
         }
     finally:
         con.close()
 
 
+#: Range setting of runs whose database does not record one (before issue 10 every run used
+#: the paper's 2-cell step).
+DEFAULT_SETTING = "paper"
+#: Planners that stop at their first solution.
+FIRST_STOP = ("RRT", "PRM")
+
+
+def _run_trace(r: dict, progress: dict[int, list[tuple[float, float]]]):
+    """(time, cost) of a run's improved solutions: its cost trace, else (a planner that does
+    not report intermediate solutions, AIT*) OMPL's progress samples; None for databases
+    without cost traces."""
+    if "cost_trace" not in r:
+        return None
+    if r.get("cost_trace"):
+        return parse_trace(r["cost_trace"])
+    base = split_label(planner_label(r["planner"]))[1]
+    if base in FIRST_STOP or not r.get("success"):
+        return []
+    return progress.get(r["id"], [])
+
+
+def _progress_costs(db_path) -> dict[int, list[tuple[float, float]]]:
+    out: dict[int, list[tuple[float, float]]] = defaultdict(list)
+    best: dict[int, float] = {}
+    for g in read_progress(db_path):
+        c = g.get("best_cost")
+        if c is None or not math.isfinite(float(c)):
+            continue
+        rid = g["runid"]
+        if float(c) < best.get(rid, math.inf):
+            best[rid] = float(c)
+            out[rid].append((float(g["time"]), float(c)))
+    return out
+
+
 def summarise(db_path: str | Path) -> dict:
-    """The summary document (what ``summary.json`` holds, less the run metadata)."""
+    """The summary document (what ``summary.json`` holds, less the run metadata).
+
+    Per range setting: pooled groups (all tasks, per family), guided / unguided ratios of the
+    pooled medians, per-task medians, and the per-task headline aggregates of
+    :mod:`benchmarks.aggregate`; then the issue's targets (:mod:`benchmarks.targets`).
+    ``groups`` and ``ratios`` at the top level are those of the first (headline) setting.
+    """
+    from benchmarks import aggregate as A
+    from benchmarks.targets import check_targets_issue10
+
     runs = read_runs(db_path)
-    groups: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    progress = _progress_costs(db_path)
     exp_info = _experiments(db_path)
+    traces = {r["id"]: _run_trace(r, progress) for r in runs}
+    # reference length per experiment: the near-optimal length, or the best cost found
+    refs: dict[str, float] = {}
     for r in runs:
+        e = r["experiment"]
+        if (r.get("exp_reference") or "grid") != "best":
+            refs[e] = r.get("exp_near_optimal_length") or math.nan
+            continue
+        costs = [c for _, c in traces[r["id"]] or []]
+        if r.get("success") and r.get("solution_length") is not None:
+            costs.append(float(r["solution_length"]))
+        refs[e] = min([refs.get(e, math.inf), *costs])
+    settings: dict[str, dict] = {}
+    order: list[str] = []
+    pooled: dict[str, dict[str, dict[str, list[dict]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    task_rows: dict[str, list] = defaultdict(list)
+    task_family: dict[str, str] = {}
+    for r in runs:
+        info = exp_info.get(r["experiment"], ExperimentInfo("none", "other", DEFAULT_SETTING, ""))
+        st = r.get("exp_range_setting") or info.setting
+        if st not in order:
+            order.append(st)
+        ref = refs.get(r["experiment"], math.nan)
+        f = run_figures(r, ref if math.isfinite(ref) else None, None, traces[r["id"]])
         label = planner_label(r["planner"])
-        f = run_figures(r)
-        groups["all"][label].append(f)
-        groups[f"family:{r.get('exp_family') or 'other'}"][label].append(f)
+        fam = r.get("exp_family") or "other"
+        pooled[st]["all"][label].append(f)
+        pooled[st][f"family:{fam}"][label].append(f)
+        task = r.get("exp_task") or info.task or r["experiment"]
+        task_rows[st].append((task, label, f))
+        task_family[task] = fam
     # runs OMPL dropped from a log (experiment parameter lost_runs, see benchmarks.harness)
     # count as failures
-    lost: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-    for text, fam in exp_info.values():
-        for item in [] if text == "none" else str(text).split(","):
+    lost: dict[str, dict[str, dict[str, int]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(int))
+    )
+    lost_task: dict[str, dict[str, dict[str, int]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(int))
+    )
+    for info in exp_info.values():
+        for item in [] if info.lost_runs == "none" else str(info.lost_runs).split(","):
             lab, _, k = item.rpartition(":")
-            for g in ("all", f"family:{fam}"):
-                lost[g][lab] += int(k)
-                groups[g].setdefault(lab, [])
-    doc: dict = {"groups": {}, "ratios": {}}
-    for g, by_planner in groups.items():
-        out = {}
-        for label, figs in by_planner.items():
-            n_lost = lost[g][label]
-            entry = {
-                "runs": len(figs),
-                "lost_runs": n_lost,
-                "success_rate": sum(f["success"] for f in figs) / max(1, len(figs) + n_lost),
-            }
-            for key, _, _ in FIGURES:
-                entry[key] = _stats([f[key] for f in figs])
-            out[label] = entry
-        doc["groups"][g] = dict(sorted(out.items(), key=lambda kv: _order(kv[0])))
-        ratios = {}
-        for label, entry in out.items():
-            kind, base, suffix = split_label(label)
-            if kind == "unguided" or base not in out:
-                continue
-            ref = out[base]
-            rr = {}
-            for key in RATIO_FIGURES:
-                a, b = _num(entry[key]["median"]), _num(ref[key]["median"])
-                rr[key] = None if not (math.isfinite(a) and math.isfinite(b) and b > 0) else a / b
-            rr["success_rate"] = entry["success_rate"] - ref["success_rate"]
-            ratios[label] = rr
-        doc["ratios"][g] = ratios
-    doc["targets"] = check_targets(doc["groups"].get("all", {}))
+            for g in ("all", f"family:{info.family}"):
+                lost[info.setting][g][lab] += int(k)
+                pooled[info.setting][g].setdefault(lab, [])
+            lost_task[info.setting][info.task][lab] += int(k)
+    for st in order:
+        groups_doc, ratios_doc = {}, {}
+        for g, by_planner in pooled[st].items():
+            groups_doc[g], ratios_doc[g] = _group(by_planner, lost[st][g])
+        per_task = A.per_task_medians(task_rows[st])
+        A.add_lost(per_task, lost_task[st])
+        settings[st] = {
+            "groups": dict(sorted(groups_doc.items(), key=lambda kv: (kv[0] != "all", kv[0]))),
+            "ratios": ratios_doc,
+            "per_task": {
+                t: dict(sorted(by.items(), key=lambda kv: _order(kv[0])))
+                for t, by in sorted(per_task.items())
+            },
+            "task_family": {t: task_family[t] for t in sorted(per_task)},
+            "headlines": _headlines(per_task, groups_doc.get("all", {})),
+        }
+    first = order[0] if order else DEFAULT_SETTING
+    doc: dict = {
+        "settings_order": order,
+        "settings": settings,
+        "groups": settings.get(first, {}).get("groups", {}),
+        "ratios": settings.get(first, {}).get("ratios", {}),
+    }
+    paper = settings.get("paper", settings.get(first, {}))
+    doc["targets_issue5"] = check_targets(paper.get("groups", {}).get("all", {}))
+    suites = sorted({str(r.get("exp_suite") or "") for r in runs})
+    doc["targets"] = check_targets_issue10(settings, suites[0] if len(suites) == 1 else "")
     return doc
+
+
+def _group(by_planner: dict[str, list[dict]], lost: dict[str, int]) -> tuple[dict, dict]:
+    """Pooled entries (success, median/IQR of every figure) and guided / unguided ratios."""
+    out = {}
+    for label, figs in by_planner.items():
+        n_lost = lost.get(label, 0)
+        entry = {
+            "runs": len(figs),
+            "lost_runs": n_lost,
+            "success_rate": sum(f["success"] for f in figs) / max(1, len(figs) + n_lost),
+        }
+        for key, _, _ in FIGURES:
+            entry[key] = _stats([f[key] for f in figs])
+        out[label] = entry
+    ratios = {}
+    for label, entry in out.items():
+        kind, base, suffix = split_label(label)
+        if kind == "unguided" or base not in out:
+            continue
+        ref = out[base]
+        rr = {}
+        for key in RATIO_FIGURES:
+            a, b = _num(entry[key]["median"]), _num(ref[key]["median"])
+            rr[key] = None if not (math.isfinite(a) and math.isfinite(b) and b > 0) else a / b
+        rr["success_rate"] = entry["success_rate"] - ref["success_rate"]
+        ratios[label] = rr
+    return dict(sorted(out.items(), key=lambda kv: _order(kv[0]))), ratios
+
+
+def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
+    """Per guided-like planner: per-task headline of each figure vs its unguided twin, and
+    of the time to near optimal vs the best baseline; plus the best guided planner."""
+    from benchmarks import aggregate as A
+
+    labels = sorted({p for by in per_task.values() for p in by}, key=_order)
+    out: dict = {"vs_unguided": {}, "vs_best_baseline": {}, "best_guided": {}}
+    for lab in labels:
+        kind, base, _ = split_label(lab)
+        if kind == "unguided":
+            continue
+        figs = {}
+        for key, _ in A.TASK_FIGURES:
+            per = A.guided_vs_unguided(per_task, lab, base, key)
+            if not per:
+                continue
+            a = _num(pooled_all.get(lab, {}).get(key, {}).get("median"))
+            b = _num(pooled_all.get(base, {}).get(key, {}).get("median"))
+            figs[key] = A.headline(per, A.ratio_inf(a, b)).to_json()
+        if figs:
+            out["vs_unguided"][lab] = figs
+        out["vs_best_baseline"][lab] = A.headline(A.versus_best_baseline(per_task, lab)).to_json()
+    for kind in ("guided", "guidedraw", "oracle"):
+        cands = [lab for lab in labels if split_label(lab)[0] == kind]
+        name, h = A.best_guided(per_task, cands)
+        if h is not None:
+            out["best_guided"][kind] = {"planner": name, **h.to_json()}
+    out["baseline_per_task"] = {
+        t: dict(zip(("planner", "median"), A.best_baseline(by), strict=True))
+        for t, by in per_task.items()
+    }
+    return out
 
 
 def _order(label: str) -> tuple:
     kind, base, suffix = split_label(label)
-    bases = ("RRT", "RRTstar", "InformedRRTstar", "PRM")
+    bases = L.PLANNERS
     return (
-        bases.index(base) if base in bases else 9,
+        bases.index(base) if base in bases else 99,
         base,
-        ("unguided", "guided", "oracle").index(kind),
+        KINDS.index(kind),
         suffix,
     )
 
@@ -294,92 +494,6 @@ def check_targets(all_group: dict) -> list[dict]:
 
 
 # ------------------------------------------------------------------ writing
-def _fmt(x, unit: str = "") -> str:
-    x = _num(x)
-    if math.isnan(x):
-        return "-"
-    if math.isinf(x):
-        return "never"
-    if unit == "s":
-        return f"{x * 1000:.0f} ms" if x < 1 else f"{x:.2f} s"
-    if unit == "x":
-        return f"{x:.3f}"
-    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
-
-
-def _cell(st: dict, unit: str) -> str:
-    if st["n"] == 0:
-        return "-"
-    return f"{_fmt(st['median'], unit)} [{_fmt(st['q1'], unit)}, {_fmt(st['q3'], unit)}]"
-
-
-def to_markdown(doc: dict, meta: dict) -> str:
-    """The human-readable summary."""
-    lines = [f"# Benchmark summary: {meta.get('suite', '')}", ""]
-    lines.append(
-        f"{meta.get('tasks', '?')} tasks, {meta.get('runs', '?')} runs per planner, "
-        f"{meta.get('time', '?')} s per run, bias {meta.get('bias', '?')}, seed {meta.get('seed', '?')}; "
-        f"guidance model: {meta.get('model') or 'none'}; oracle: {meta.get('oracle', 'none')}; "
-        f"OMPL benchmark time {meta.get('benchmark_time_s', 0):.0f} s (sum over tasks), this "
-        f"invocation {meta.get('wall_time_s', 0):.0f} s wall, on {meta.get('host', '?')}."
-    )
-    if meta.get("model_note"):
-        lines.append(f"No Guided-* rows: {meta['model_note']}. Oracle-* rows use perfect guidance.")
-    lines += [
-        "",
-        "Medians with [25 %, 75 %] over all runs. Lengths are ratios to the task's near-optimal "
-        "length; samples / lower bound divides first-solution samples by near-optimal length / "
-        "step size. 'never': the median run did not get within the tolerance of the "
-        "near-optimal length. RRT and PRM stop at their first solution. 'lost': runs that "
-        "OMPL's Benchmark dropped from the log (it does when extracting a run's results fails, "
-        "seen with PRM timing out); they count as failures in the success rate.",
-        "",
-    ]
-    groups = doc["groups"]
-    order = ["all"] + sorted(k for k in groups if k != "all")
-    for g in order:
-        title = "All tasks" if g == "all" else f"Family {g.split(':', 1)[1]}"
-        lines += [f"## {title}", ""]
-        head = ["planner", "runs", "success"] + [
-            lab + (f" ({u})" if u == "s" else "") for _, lab, u in FIGURES[:-2]
-        ]
-        lines.append("| " + " | ".join(head) + " |")
-        lines.append("|" + "---|" * len(head))
-        for label, e in groups[g].items():
-            runs_txt = str(e["runs"]) + (f" (+{e['lost_runs']} lost)" if e.get("lost_runs") else "")
-            row = [label, runs_txt, f"{100 * e['success_rate']:.0f} %"]
-            row += [_cell(e[k], u) for k, _, u in FIGURES[:-2]]
-            lines.append("| " + " | ".join(row) + " |")
-        ratios = doc["ratios"].get(g, {})
-        if ratios:
-            lines += [
-                "",
-                "Guided / unguided (ratio of medians; success: difference in points):",
-                "",
-            ]
-            lines.append(
-                "| planner | first-solution samples | first-solution time incl. inference | "
-                "final length | time to near-opt incl. inference | success |"
-            )
-            lines.append("|---|---|---|---|---|---|")
-            for label, r in ratios.items():
-                cells = [_fmt(r[k], "x") for k in RATIO_FIGURES]
-                lines.append(
-                    f"| {label} | " + " | ".join(cells) + f" | {100 * r['success_rate']:+.0f} |"
-                )
-        lines.append("")
-    lines += ["## Targets (issue 5)", ""]
-    for t in doc.get("targets", []):
-        mark = {True: "PASS", False: "FAIL", None: "n/a"}[t["pass"]]
-        lim = "" if t["limit"] is None else f" (limit {_fmt(t['limit'], 'x')})"
-        note = f"; {t['note']}" if t["note"] else ""
-        lines.append(f"- {mark}: {t['target']}: {_fmt(t['value'], 'x')}{lim}{note}")
-    if any(t["stand_in"] for t in doc.get("targets", [])):
-        lines.append("- (Oracle-* planners stand in for Guided-* ones: no network was installed.)")
-    lines.append("")
-    return "\n".join(lines)
-
-
 def _atomic_text(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     with os.fdopen(fd, "w") as f:
@@ -404,5 +518,7 @@ def write_summary(db_path: str | Path, out_dir: str | Path, meta: dict) -> dict:
     doc = summarise(db_path)
     full = _json_safe({"meta": meta, **doc})
     _atomic_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
+    from benchmarks.report import to_markdown
+
     _atomic_text(out_dir / "summary.md", to_markdown(doc, meta))
     return full

@@ -23,7 +23,11 @@ Tasks file (JSON; map paths relative to the file's folder, or to ``--maps DIR`` 
                 "oracle_kind": "dataset-mask", "optimal_length": 165.59, "resolution": 1.0}]}
 
 Only ``map``, ``start`` and ``goal`` are required; start and goal are world (x, y) in metres
-(cells for images, x = column, y = row).
+(cells for images, x = column, y = row). Optional: ``upscale`` (an integer: the map is
+enlarged that many times per axis, each cell becoming ``upscale x upscale`` cells of
+``resolution / upscale`` metres, as a fine ROS map of the same place would be), ``space``,
+``start_yaw``, ``goal_yaw``, ``turning_radius``, ``time_factor`` and ``reference`` (see
+:class:`Task`; ``reference`` defaults to "grid" for ``realvector`` and "best" otherwise).
 """
 
 from __future__ import annotations
@@ -40,9 +44,11 @@ import numpy as np
 import lwplan_ompl as L
 from benchmarks.optimal import near_optimal_path, oracle_band
 
-SUITES = ("quick", "paper")
+SUITES = ("quick", "paper", "real")
 QUICK_DIR = Path(__file__).resolve().parent / "suites" / "quick"
 QUICK_TASKS = QUICK_DIR / "tasks.json"
+REAL_DIR = Path(__file__).resolve().parent / "suites" / "real"
+REAL_TASKS = REAL_DIR / "tasks.json"
 MAP_SUFFIXES = (
     ".png",
     ".jpg",
@@ -74,6 +80,14 @@ class Task:
         optimal_path: (N, 2) world waypoints of that path.
         oracle: (H, W) float32 perfect guidance, or None.
         oracle_source: where ``oracle`` came from ("dataset-mask", "file:<name>", "band-3").
+        space: the state space (``lwplan_ompl.make_space``: "realvector", "se2", "dubins",
+            "reedsshepp").
+        start_yaw, goal_yaw: radians (SE(2)-like spaces).
+        turning_radius: metres (Dubins, Reeds-Shepp).
+        time_factor: the run's time limit is the suite's times this (larger maps get more).
+        reference: what "near optimal" refers to: "grid" (the near-optimal length of
+            :mod:`benchmarks.optimal`) or "best" (the best cost any planner found on the task,
+            for spaces whose cost is not the planar length).
     """
 
     name: str
@@ -86,6 +100,12 @@ class Task:
     optimal_path: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     oracle: np.ndarray | None = None
     oracle_source: str = ""
+    space: str = "realvector"
+    start_yaw: float = 0.0
+    goal_yaw: float = 0.0
+    turning_radius: float = 2.0
+    time_factor: float = 1.0
+    reference: str = "grid"
 
 
 def safe_name(text: str) -> str:
@@ -160,10 +180,15 @@ def load_tasks_file(
         if not isinstance(e, dict) or "map" not in e or "start" not in e or "goal" not in e:
             raise L.LwplanError(f"{where}: needs 'map', 'start' and 'goal'")
         res = e.get("resolution")
-        key = (str(e["map"]), res)
+        up = e.get("upscale", 1)
+        if not isinstance(up, int) or up < 1:
+            raise L.LwplanError(f"{where}: upscale must be an integer >= 1, got {up!r}")
+        key = (str(e["map"]), res, up)
         if key not in grids:
-            grids[key] = L.load_map(base / str(e["map"]), resolution=res)
+            g = L.load_map(base / str(e["map"]), resolution=res)
+            grids[key] = upscale_grid(g, up) if up > 1 else g
         grid = grids[key]
+        space = str(e.get("space", "realvector"))
         name = safe_name(str(e.get("name") or f"{grid.name}-{i}"))
         if name in seen:
             raise L.LwplanError(f"{where}: duplicate task name {name!r}")
@@ -176,13 +201,35 @@ def load_tasks_file(
             family=str(e.get("family", "other")),
             map_name=grid.name,
             optimal_length=float(e.get("optimal_length", math.nan)),
+            space=space,
+            start_yaw=float(e.get("start_yaw", 0.0)),
+            goal_yaw=float(e.get("goal_yaw", 0.0)),
+            turning_radius=float(e.get("turning_radius", 2.0)),
+            time_factor=float(e.get("time_factor", 1.0)),
+            reference=str(e.get("reference", "grid" if space == "realvector" else "best")),
         )
+        if t.reference not in ("grid", "best") or not t.time_factor > 0:
+            raise L.LwplanError(f"{where}: reference must be grid or best, time_factor > 0")
         if oracle and e.get("oracle"):
             gm = L.GuidanceMap.from_file(base / str(e["oracle"]), grid)
             t.oracle = gm.prob
             t.oracle_source = str(e.get("oracle_kind") or f"file:{e['oracle']}")
         tasks.append(finish_task(t, oracle))
     return tasks
+
+
+def upscale_grid(grid: L.OccupancyGrid, factor: int) -> L.OccupancyGrid:
+    """The same map at ``factor`` times the resolution (each cell -> factor x factor cells).
+
+    World coordinates are kept: the new cells are ``resolution / factor`` metres.
+    """
+    free = np.repeat(np.repeat(grid.free, factor, axis=0), factor, axis=1)
+    return L.OccupancyGrid(
+        free,
+        resolution=grid.resolution / factor,
+        origin=grid.origin,
+        name=f"{grid.name}-x{factor}",
+    )
 
 
 # ------------------------------------------------------------------ random tasks
@@ -295,6 +342,22 @@ def folder_tasks(
 def quick_tasks(oracle: bool = True) -> list[Task]:
     """The shipped quick suite."""
     return load_tasks_file(QUICK_TASKS, oracle=oracle)
+
+
+def real_tasks(oracle: bool = True, part: str = "default") -> list[Task]:
+    """The shipped real suite (``benchmarks/suites/real/tasks.json``).
+
+    Args:
+        oracle: fill in oracle guidance.
+        part: "default" (the real maps and the large map), "hard" (narrow-passage mazes, the
+            large map, SE(2) / Dubins / Reeds-Shepp tasks) or "all".
+    """
+    tasks = load_tasks_file(REAL_TASKS, oracle=oracle)
+    doc = json.loads(REAL_TASKS.read_text())
+    parts = {safe_name(str(e["name"])): set(e.get("parts", ["default"])) for e in doc["tasks"]}
+    if part == "all":
+        return tasks
+    return [t for t in tasks if part in parts.get(t.name, {"default"})]
 
 
 def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -> list[Task]:

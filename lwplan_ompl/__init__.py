@@ -21,7 +21,14 @@ from .grid import OccupancyGrid
 from .guidance import GuidanceMap, InferenceInfo
 from .maps import load_map
 from .plan import PlanResult, plan, planner_graph_edges
-from .planners import PLANNERS, canonical_planner_name, make_planner, planner_label
+from .planners import (
+    PLANNERS,
+    canonical_planner_name,
+    guided_objective,
+    make_planner,
+    planner_label,
+    set_objective,
+)
 from .problem import make_setup, make_space, make_state, path_xy, validate_task
 from .render import render_plan
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
@@ -45,6 +52,7 @@ __all__ = [
     "SegmentChecker",
     "SegmentMotionValidator",
     "canonical_planner_name",
+    "guided_objective",
     "install_validity",
     "load_map",
     "make_planner",
@@ -61,6 +69,7 @@ __all__ = [
     "planner_label",
     "render_plan",
     "seed_everything",
+    "set_objective",
     "use_guidance",
     "validate_task",
 ]

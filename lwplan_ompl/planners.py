@@ -1,28 +1,66 @@
-"""A small factory for the planners the project benchmarks: RRT, RRT*, Informed RRT*, PRM.
+"""A small factory for the planners the project benchmarks.
 
-Defaults follow the paper: the step size (``range``) is 2 cells, i.e. ``2 * grid.resolution``
-metres. Guided planners are named ``Guided-<name>`` (``Guided-RRTstar``, ...) so OMPL's logs and
-the Planner Arena database keep them apart from their unguided twins.
+Planners: RRT, RRT*, Informed RRT*, PRM, and OMPL's strongest asymptotically optimal planners of
+the 1.7.0 wheel: BIT*, ABIT*, AIT*, EIT*.
 
-Informed RRT* with a path-length objective normally uses OMPL's ``PathLengthDirectInfSampler``,
-which takes the space's *default* sampler and so never sees a custom one. The guided variant
-switches to rejection sampling (``setInformedSampling(False)``, ``setSampleRejection(True)``):
-OMPL's ``RejectionInfSampler`` draws from ``space.allocStateSampler()``, i.e. our hybrid sampler,
-and rejects draws outside the informed ellipse. The unguided Informed RRT* keeps OMPL's direct
-informed sampler: it is the strongest unguided baseline.
+Range (step size): ``range_cells=None`` leaves it to OMPL's self-configuration (a fifth of the
+space's maximum extent for RRT, RRT* and Informed RRT*), the setting OMPL users run; a number
+sets that many cells (the paper: 2). PRM and the BIT* family have no step size; the argument
+does not apply to them. Guided planners are named ``Guided-<name>`` (``Guided-RRTstar``, ...) so
+OMPL's logs and the Planner Arena database keep them apart from their unguided twins.
+
+How guided sampling reaches each planner:
+
+* RRT, RRT*, PRM draw from ``space.allocStateSampler()``, i.e. the hybrid sampler that
+  :func:`lwplan_ompl.use_guidance` installs.
+* Informed RRT* with a path-length objective normally uses OMPL's
+  ``PathLengthDirectInfSampler``, which takes the space's *default* sampler and so never sees
+  a custom one. The guided variant switches to rejection sampling
+  (``setInformedSampling(False)``, ``setSampleRejection(True)``): OMPL's ``RejectionInfSampler``
+  draws from ``space.allocStateSampler()`` and rejects draws outside the informed ellipse.
+* BIT*, ABIT*, AIT*, EIT* take their informed sampler from the objective
+  (``allocInformedStateSampler``). The path-length objective gives the direct sampler; an
+  objective that does not override it gives ``RejectionInfSampler`` over
+  ``space.allocStateSampler()``. :func:`guided_objective` is such an objective: a
+  ``MultiOptimizationObjective`` holding the path-length objective alone (weight 1, so costs
+  are path lengths), with the path-length heuristics put back (cost-to-go: distance to the
+  goal region; motion-cost heuristic: the space's distance, one Python call each). Without
+  them the BIT* family loses its informed ordering and the rejection sampler cannot reject
+  (measured on the quick rooms task, 0.5 s: guided BIT* drew 632 samples without, 1,601 with).
+  :func:`set_objective` installs the right objective on a setup before a run.
+
+The unguided Informed RRT* and BIT* family keep OMPL's direct informed samplers: they are the
+strongest unguided baselines.
 
 RRT* and Informed RRT* use the r-disc rewiring neighbourhood (``setKNearest(False)``) instead of
 OMPL's default k-nearest one: asymptotic optimality holds for both, and on these maps the
 k-nearest search made the C++ planner itself about 10x slower per iteration (measured: 1.8k vs
-18k iterations/s on the 128 x 128 demo map with an all-valid C++ checker).
+18k iterations/s on the 128 x 128 demo map with an all-valid C++ checker). BIT* and ABIT* are
+built as their r-disc versions (``setUseKNearest(False)``; OMPL's constructors default to
+k-nearest): OMPL reserves the names "BITstar" and "ABITstar" for the r-disc versions and
+renames a k-nearest one to "kBITstar" / "kABITstar" at set-up, which would break the names the
+benchmark keys its rows by. Every other BIT*-family setting is OMPL's default.
 """
 
 from __future__ import annotations
 
-from ._ompl import og
+from ._ompl import ob, og
 from .errors import LwplanError
 
-PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM")
+PLANNERS = (
+    "RRT",
+    "RRTstar",
+    "InformedRRTstar",
+    "PRM",
+    "BITstar",
+    "ABITstar",
+    "AITstar",
+    "EITstar",
+)
+#: Planners whose guided variant needs :func:`guided_objective` on the problem definition.
+OBJECTIVE_GUIDED = ("BITstar", "ABITstar", "AITstar", "EITstar")
+#: Planners with a step size (``setRange``).
+RANGED = ("RRT", "RRTstar", "InformedRRTstar")
 _ALIASES = {
     "rrt": "RRT",
     "rrtstar": "RRTstar",
@@ -31,12 +69,20 @@ _ALIASES = {
     "informedrrt*": "InformedRRTstar",
     "informed-rrt*": "InformedRRTstar",
     "prm": "PRM",
+    "bitstar": "BITstar",
+    "bit*": "BITstar",
+    "abitstar": "ABITstar",
+    "abit*": "ABITstar",
+    "aitstar": "AITstar",
+    "ait*": "AITstar",
+    "eitstar": "EITstar",
+    "eit*": "EITstar",
 }
 GUIDED_PREFIX = "Guided-"
 
 
 def canonical_planner_name(name: str) -> str:
-    """'rrt*', 'RRTstar', 'Guided-RRTstar' -> 'RRTstar' (raises LwplanError if unknown)."""
+    """'rrt*', 'RRTstar', 'Guided-RRTstar', 'bit*' -> canonical name (LwplanError if unknown)."""
     key = name.strip()
     if key.startswith(GUIDED_PREFIX):
         key = key[len(GUIDED_PREFIX) :]
@@ -52,41 +98,108 @@ def planner_label(name: str, guided: bool) -> str:
     return GUIDED_PREFIX + canon if guided else canon
 
 
+class _GuidedObjective(ob.MultiOptimizationObjective):
+    """Path length as a ``MultiOptimizationObjective`` (see the module docstring)."""
+
+    def __init__(self, si) -> None:
+        super().__init__(si)
+        self._si = si
+        self.addObjective(ob.PathLengthOptimizationObjective(si), 1.0)
+        self.setCostToGoHeuristic(ob.CostToGoHeuristic(ob.goalRegionCostToGo))
+
+    def motionCostHeuristic(self, s1, s2):  # noqa: N802 (OMPL's name)
+        return ob.Cost(self._si.distance(s1, s2))
+
+
+def guided_objective(si) -> ob.OptimizationObjective:
+    """A path-length objective that makes the BIT* family sample through the space's sampler.
+
+    Args:
+        si: the ``ob.SpaceInformation``.
+
+    Returns:
+        An ``ob.MultiOptimizationObjective`` (costs equal path lengths in metres).
+    """
+    return _GuidedObjective(si)
+
+
+def set_objective(simple_setup, name: str, guided: bool) -> ob.OptimizationObjective:
+    """Install the objective a planner needs on a setup: :func:`guided_objective` for the
+    guided BIT* family, OMPL's path-length objective otherwise.
+
+    Args:
+        simple_setup: an ``og.SimpleSetup`` (or an ``ob.ProblemDefinition``).
+        name: the planner (any accepted spelling).
+        guided: whether the planner samples through the guided sampler.
+
+    Returns:
+        The objective now installed.
+    """
+    canon = canonical_planner_name(name)
+    pdef = (
+        simple_setup.getProblemDefinition()
+        if hasattr(simple_setup, "getProblemDefinition")
+        else simple_setup
+    )
+    si = pdef.getSpaceInformation()
+    obj = (
+        guided_objective(si)
+        if guided and canon in OBJECTIVE_GUIDED
+        else ob.PathLengthOptimizationObjective(si)
+    )
+    pdef.setOptimizationObjective(obj)
+    return obj
+
+
 def make_planner(
-    name: str, si, guided: bool = False, range_cells: float = 2.0, resolution: float = 1.0
+    name: str,
+    si,
+    guided: bool = False,
+    range_cells: float | None = 2.0,
+    resolution: float = 1.0,
 ):
     """Build an OMPL planner.
 
     Args:
-        name: one of :data:`PLANNERS` (case-insensitive; 'rrt*' etc. accepted).
+        name: one of :data:`PLANNERS` (case-insensitive; 'rrt*', 'bit*' etc. accepted).
         si: the ``ob.SpaceInformation`` to plan in.
         guided: name it ``Guided-...``; for Informed RRT* also route its informed sampling
-            through the space's (guided) state sampler.
-        range_cells: step size in cells for the tree planners (paper: 2).
+            through the space's (guided) state sampler. The guided BIT* family also needs
+            :func:`set_objective` (or :func:`guided_objective`) on the problem definition.
+        range_cells: step size in cells of RRT, RRT* and Informed RRT* (paper: 2); ``None``
+            leaves it to OMPL's self-configuration. Not used by the other planners.
         resolution: metres per cell, to turn ``range_cells`` into metres.
 
     Returns:
         An ``og.Planner`` (not yet set up).
+
+    Raises:
+        LwplanError: unknown planner, or a range that is not a positive number.
     """
     canon = canonical_planner_name(name)
-    if not range_cells > 0:
+    if range_cells is not None and not range_cells > 0:
         raise LwplanError(f"planner range must be > 0 cells, got {range_cells}")
-    step = float(range_cells) * float(resolution)
+    step = None if range_cells is None else float(range_cells) * float(resolution)
     if canon == "RRT":
         planner = og.RRT(si)
-        planner.setRange(step)
     elif canon == "RRTstar":
         planner = og.RRTstar(si)
-        planner.setRange(step)
         planner.setKNearest(False)
     elif canon == "InformedRRTstar":
         planner = og.InformedRRTstar(si)
-        planner.setRange(step)
         planner.setKNearest(False)
         if guided:
             planner.setInformedSampling(False)
             planner.setSampleRejection(True)
-    else:
+    elif canon == "PRM":
         planner = og.PRM(si)
+    elif canon in ("BITstar", "ABITstar"):
+        planner = getattr(og, canon)(si)
+        planner.setName(planner_label(canon, guided))  # before: no renaming warning
+        planner.setUseKNearest(False)
+    else:
+        planner = getattr(og, canon)(si)
+    if step is not None and canon in RANGED:
+        planner.setRange(step)
     planner.setName(planner_label(canon, guided))
     return planner

@@ -17,14 +17,17 @@ from benchmarks.logdb import convert_value, logs_to_db, parse_log, parse_log_tex
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import QUICK_DIR, quick_tasks
 
-PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM")
+PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM", "BITstar")
+#: Planners with a step size: the only ones of the 'paper' range setting.
+RANGED = ("RRT", "RRTstar", "InformedRRTstar")
 TINY_TASKS = ("maze-0", "corridor-0")
 BIAS = 0.9
 
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """2 tasks x 2 runs x 8 planners (4 unguided + 4 oracle), 0.25 s per run."""
+    """2 tasks x 2 runs x (10 planners at OMPL's default range: 5 unguided + 5 oracle; 6 at the
+    paper's step), 0.25 s per run."""
     base = tmp_path_factory.mktemp("tiny")
     maps = base / "maps"
     maps.mkdir()
@@ -51,6 +54,8 @@ def tiny(tmp_path_factory):
             "--pictures",
             "1",
             "--no-model",
+            "--planners",
+            *PLANNERS,
         ]
     )
     assert rc == 0
@@ -59,13 +64,26 @@ def tiny(tmp_path_factory):
 
 def test_tiny_run_outputs(tiny):
     logs = sorted(p.stem for p in (tiny / "logs").glob("*.log"))
-    assert logs == sorted(TINY_TASKS)
+    assert logs == sorted(f"{t}@{s}" for t in TINY_TASKS for s in ("default", "paper"))
     con = sqlite3.connect(tiny / "benchmark.db")
     names = {r[0] for r in con.execute("SELECT name FROM plannerConfigs")}
     expected = {f"geometric_{p}" for p in PLANNERS} | {f"geometric_Oracle-{p}" for p in PLANNERS}
     assert names == expected
-    assert con.execute("SELECT COUNT(*) FROM experiments").fetchone()[0] == 2
-    assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2 * 2 * len(expected)
+    assert con.execute("SELECT COUNT(*) FROM experiments").fetchone()[0] == 4
+    n_rows = 2 * len(PLANNERS) + 2 * len(RANGED)
+    assert con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2 * 2 * n_rows
+    # OMPL's own range in the default setting (a fifth of the 64-cell map's extent), the
+    # paper's 2 cells in the other; both recorded
+    steps = dict(con.execute("SELECT range_setting, step_size FROM experiments"))
+    assert steps["paper"] == 2.0 and 10.0 < steps["default"] < 20.0
+    ranges = {
+        (e, p): r
+        for e, p, r in con.execute(
+            "SELECT e.range_setting, p.name, p.settings FROM plannerConfigs p JOIN runs r ON "
+            "r.plannerid = p.id JOIN experiments e ON r.experimentid = e.id"
+        )
+    }
+    assert ("paper", "geometric_BITstar") not in ranges
     for table in ("experiments", "plannerConfigs", "enums", "runs", "progress"):
         assert con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0] > 0, table
     cols = {r[1] for r in con.execute("PRAGMA table_info(runs)")}
@@ -88,6 +106,11 @@ def test_tiny_run_outputs(tiny):
     summary = json.loads((tiny / "summary.json").read_text())
     assert set(summary["groups"]["all"]) == {n.split("_", 1)[1] for n in expected}
     assert "Oracle-RRTstar" in summary["ratios"]["all"]
+    assert summary["settings_order"] == ["default", "paper"]
+    per_task = summary["settings"]["default"]["per_task"]
+    assert set(per_task) == set(TINY_TASKS)
+    assert set(per_task["maze-0"]) == {n.split("_", 1)[1] for n in expected}
+    assert any(t["target"].startswith("range default") for t in summary["targets"])
     assert (tiny / "summary.md").read_text().startswith("# Benchmark summary")
 
 
@@ -95,6 +118,7 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     """The default model guides Guided-RRT; its inference time is recorded and summarised."""
     out = tmp_path / "out"
     argv = ["--planners", "RRT", "--runs", "2", "--time", "1", "--no-oracle", "--pictures", "0"]
+    argv += ["--range", "default"]
     argv += ["--out", str(out), "--no-progress"]
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
@@ -118,7 +142,10 @@ def test_guided_share_matches_bias(tiny):
         by.setdefault(r["planner"].split("_", 1)[1], []).append(r)
     for p in PLANNERS:
         unguided = by[p]
-        assert all(r["guided_samples"] == 0 and r["samples_drawn"] > 0 for r in unguided), p
+        assert all(r["guided_samples"] == 0 for r in unguided), p
+        if p != "BITstar":  # OMPL's own sampler, no iteration count
+            assert all(r["samples_drawn"] > 0 for r in unguided), p
+        # guided BIT* draws through our sampler (the guided objective), with the bias's share
         guided = by[f"Oracle-{p}"]
         n = sum(r["samples_drawn"] for r in guided)
         g = sum(r["guided_samples"] for r in guided)
@@ -131,7 +158,9 @@ def test_guided_share_matches_bias(tiny):
             assert abs(g - n * BIAS) <= 5 * sigma, (p, g, n)
     for r in rows:
         if r["success"]:
-            assert r["first_solution_samples"] > 0 and r["first_solution_time"] > 0
+            assert r["first_solution_time"] > 0
+            if r["first_solution_samples"] is not None:
+                assert r["first_solution_samples"] > 0
             assert r["first_solution_length"] >= r["exp_near_optimal_length"] * (1 - 1e-6)
             assert r["solution_length"] <= r["first_solution_length"] * (1 + 1e-6)
 
@@ -149,7 +178,10 @@ def test_converter_round_trip(tiny, tmp_path):
         for name, typ, value in e.properties:
             assert row[name] == convert_value(value, typ)
         for p in e.planners:
-            pid = con.execute("SELECT id FROM plannerConfigs WHERE name=?", (p.name,)).fetchone()[0]
+            settings = "".join(x + "\n;" for x in p.settings)
+            pid = con.execute(
+                "SELECT id FROM plannerConfigs WHERE name=? AND settings=?", (p.name, settings)
+            ).fetchone()[0]
             runs = con.execute(
                 "SELECT * FROM runs WHERE experimentid=? AND plannerid=? ORDER BY id", (exp_id, pid)
             ).fetchall()
@@ -280,6 +312,10 @@ def test_bad_inputs(tmp_path, capsys):
         (["--maps", str(empty)], "no map files"),
         (["--maps", str(blocked)], "no solvable task"),
         (["--planners", "RRT", "FOO"], "unknown planner"),
+        (["--planners", "BITstar", "FOOstar"], "unknown planner"),
+        (["--range", "0"], "--range"),
+        (["--range", "default", "default"], "--range"),
+        (["--part", "hard"], "--part"),
         (["--suite", "nope"], "unknown suite"),
         (["--runs", "0"], "--runs"),
         (["--time", "0"], "--time"),
@@ -323,6 +359,7 @@ def test_help_explains_every_option(capsys):
         "--force",
         "--pictures",
         "--range",
+        "--part",
         "--tolerance",
         "--no-progress",
         "--model",

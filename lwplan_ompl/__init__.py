@@ -18,12 +18,13 @@ from __future__ import annotations
 from ._ompl import ob, og, ot, ou
 from .errors import LwplanError
 from .grid import OccupancyGrid
-from .guidance import GuidanceMap, InferenceInfo
+from .guidance import GuidanceFuture, GuidanceMap, InferenceInfo
 from .maps import load_map
 from .plan import PlanResult, plan, planner_graph_edges
 from .planners import PLANNERS, canonical_planner_name, make_planner, planner_label
 from .problem import make_setup, make_space, make_state, path_xy, validate_task
 from .render import render_plan
+from .repair import RepairConfig
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
 from .seeding import seed_everything
 from .segments import SegmentChecker
@@ -34,6 +35,7 @@ __version__ = "0.1.0"
 __all__ = [
     "PLANNERS",
     "GridValidityChecker",
+    "GuidanceFuture",
     "GuidanceMap",
     "GuidedValidStateSampler",
     "HybridStateSampler",
@@ -41,6 +43,7 @@ __all__ = [
     "LwplanError",
     "OccupancyGrid",
     "PlanResult",
+    "RepairConfig",
     "SamplerStats",
     "SegmentChecker",
     "SegmentMotionValidator",

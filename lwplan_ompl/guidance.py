@@ -12,8 +12,11 @@ warning.
 
 from __future__ import annotations
 
+import threading
+import time
 import warnings
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -21,6 +24,7 @@ import numpy as np
 
 from .errors import LwplanError
 from .grid import OccupancyGrid
+from .repair import RepairConfig, connect
 
 DEFAULT_THRESHOLD = 0.1
 
@@ -31,12 +35,18 @@ class InferenceInfo:
 
     Attributes:
         source: "array", a file path, "model:<path>", "oracle", ...
-        inference_time_s: seconds spent making the map (network forward pass incl. resizing);
-            0 for maps read from files.
+        inference_time_s: seconds spent making the map: the network's forward pass incl.
+            resizing, plus the connectivity check and repair (``repair_time_s``); for maps read
+            from files only the latter.
+        repaired: a route band was added to join start and goal (:mod:`lwplan_ompl.repair`).
+        repair_time_s: seconds the connectivity check and the repair took (part of
+            ``inference_time_s``).
     """
 
     source: str = "array"
     inference_time_s: float = 0.0
+    repaired: bool = False
+    repair_time_s: float = 0.0
 
 
 class GuidanceMap:
@@ -47,6 +57,10 @@ class GuidanceMap:
         grid: the map the values belong to.
         threshold: values below it get zero weight (see the module docstring).
         info: provenance and inference time.
+        band: optional (H, W) bool route band (:meth:`connected` sets it): a share
+            ``route_share`` of the draws lands uniformly on its cells, the rest follows the
+            thresholded values.
+        route_share: the band's share of the draws, in (0, 1].
 
     Raises:
         LwplanError: shape differs from the grid, or threshold outside [0, 1].
@@ -58,14 +72,16 @@ class GuidanceMap:
         grid: OccupancyGrid,
         threshold: float = DEFAULT_THRESHOLD,
         info: InferenceInfo | None = None,
+        band: np.ndarray | None = None,
+        route_share: float = 0.5,
     ) -> None:
         arr = np.asarray(prob, dtype=np.float32)
         if arr.ndim == 3 and arr.shape[0] == 1:
             arr = arr[0]
         if arr.shape != grid.shape:
+            shape = "x".join(str(d) for d in arr.shape) or "scalar"
             raise LwplanError(
-                f"guidance map shape {arr.shape[0] if arr.ndim else ''}"
-                f"{'x' + str(arr.shape[1]) if arr.ndim >= 2 else ''} does not match the map's "
+                f"guidance map shape {shape} does not match the map's "
                 f"{grid.height}x{grid.width} cells"
             )
         if not (0.0 <= threshold <= 1.0):
@@ -74,29 +90,100 @@ class GuidanceMap:
         self.prob = np.clip(np.nan_to_num(arr, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
         self.threshold = float(threshold)
         self.info = info or InferenceInfo()
+        self.band = None if band is None else (np.asarray(band, dtype=bool) & grid.free)
+        self.route_share = float(route_share)
+        self._connected: dict = {}
         weights = np.where(self.prob >= self.threshold, self.prob, 0.0).astype(np.float64)
         weights[~grid.free] = 0.0
         if threshold == 0.0:
             weights[self.prob <= 0.0] = 0.0
         total = float(weights.sum())
+        if self.band is not None and self.band.any():
+            share = self.route_share if total > 0.0 else 1.0
+            mixed = self.band / float(self.band.sum()) * share
+            if total > 0.0:
+                mixed += weights / total * (1.0 - share)
+            weights, total = mixed, 1.0
         self.is_uniform = not (total > 0.0 and np.isfinite(total))
-        if self.is_uniform:
-            warnings.warn(
-                f"guidance map ({self.info.source}) has no mass on free cells; "
-                "falling back to uniform sampling",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            self._cdf = None
-        else:
-            self._cdf = np.cumsum(weights.ravel())
+        self._warned = False  # the uniform fallback warns once, when it is first sampled
+        self._cdf = None if self.is_uniform else np.cumsum(weights.ravel())
         self.support = weights > 0.0
+
+    # ------------------------------------------------------------------ connectivity
+    def connected(
+        self,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        config: RepairConfig | None = None,
+    ) -> GuidanceMap:
+        """This map, made to join ``start`` and ``goal`` (see :mod:`lwplan_ompl.repair`).
+
+        If the support (the cells that get guided draws) already holds start and goal in one
+        8-connected component, and has no mass where the start cannot reach, the map itself is
+        returned; otherwise a new map with a route band and without that stray mass
+        (``info.repaired`` True, the check's and repair's time in ``info.repair_time_s`` and
+        added to ``info.inference_time_s``). Results are cached per (start, goal, config).
+
+        Args:
+            start, goal: world (x, y), metres.
+            config: repair settings (default :class:`~lwplan_ompl.repair.RepairConfig`).
+
+        Raises:
+            LwplanError: start or goal not free, or not connected in free space.
+        """
+        cfg = config or RepairConfig()
+        key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), cfg)
+        hit = self._connected.get(key)
+        if hit is not None:
+            return hit
+        rep = connect(self.prob, self.support, self.grid, start, goal, cfg)
+        # mass in free space the start cannot reach (a closed room) is dropped as well
+        labels = self.grid.component_labels
+        reach = labels == labels[self.grid.world_to_cell(*start)]
+        stray = bool((self.support & ~reach).any())
+        if not rep.repaired and not stray:
+            out = self
+        else:
+            band = rep.band if self.band is None else (rep.band | self.band)
+            info = replace(
+                self.info,
+                repaired=True,
+                repair_time_s=self.info.repair_time_s + rep.time_s,
+                inference_time_s=self.info.inference_time_s + rep.time_s,
+            )
+            out = GuidanceMap(
+                np.where(reach, np.maximum(self.prob, band.astype(np.float32)), 0.0),
+                self.grid,
+                threshold=self.threshold,
+                info=info,
+                band=band,
+                route_share=cfg.route_share,
+            )
+            out._connected[key] = out
+        self._connected[key] = out
+        return out
+
+    def _finish(self, start, goal, repair: bool | RepairConfig) -> GuidanceMap:
+        """``connected(start, goal)`` when asked for and both points are given."""
+        if repair is False or start is None or goal is None:
+            return self
+        return self.connected(start, goal, repair if isinstance(repair, RepairConfig) else None)
 
     # ------------------------------------------------------------------ sources
     @classmethod
-    def from_array(cls, prob: np.ndarray, grid: OccupancyGrid, **kw) -> GuidanceMap:
-        """From an (H, W) array of the grid's shape."""
-        return cls(prob, grid, **kw)
+    def from_array(
+        cls,
+        prob: np.ndarray,
+        grid: OccupancyGrid,
+        start: tuple[float, float] | None = None,
+        goal: tuple[float, float] | None = None,
+        repair: bool | RepairConfig = True,
+        **kw,
+    ) -> GuidanceMap:
+        """From an (H, W) array of the grid's shape (rows as the grid's: row 0 is ``y`` =
+        origin). With ``start`` and ``goal``, made connected unless ``repair`` is False (see
+        :meth:`connected`; ``use_guidance`` does the same with the setup's start and goal)."""
+        return cls(prob, grid, **kw)._finish(start, goal, repair)
 
     @classmethod
     def from_image(cls, path: str | Path, grid: OccupancyGrid, **kw) -> GuidanceMap:
@@ -134,14 +221,23 @@ class GuidanceMap:
         return cls(arr, grid, **kw)
 
     @classmethod
-    def from_file(cls, path: str | Path, grid: OccupancyGrid, **kw) -> GuidanceMap:
-        """From ``.npy`` or any image file (picked by suffix)."""
+    def from_file(
+        cls,
+        path: str | Path,
+        grid: OccupancyGrid,
+        start: tuple[float, float] | None = None,
+        goal: tuple[float, float] | None = None,
+        repair: bool | RepairConfig = True,
+        **kw,
+    ) -> GuidanceMap:
+        """From ``.npy`` or any image file (picked by suffix). With ``start`` and ``goal``,
+        made connected unless ``repair`` is False (see :meth:`connected`)."""
         path = Path(path)
         if not path.is_file():
             raise LwplanError(f"cannot read guidance file {path}: no such file")
         if path.suffix.lower() == ".npy":
-            return cls.from_npy(path, grid, **kw)
-        return cls.from_image(path, grid, **kw)
+            return cls.from_npy(path, grid, **kw)._finish(start, goal, repair)
+        return cls.from_image(path, grid, **kw)._finish(start, goal, repair)
 
     @classmethod
     def from_model(
@@ -151,6 +247,7 @@ class GuidanceMap:
         goal: tuple[float, float],
         checkpoint: str | Path | None = None,
         device: str = "cpu",
+        repair: bool | RepairConfig = True,
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
 
@@ -160,13 +257,37 @@ class GuidanceMap:
             start, goal: world (x, y) in metres.
             checkpoint: a ``.pt`` file made by ``lwplan-train``; None = the shipped default.
             device: "cpu" or "cuda".
+            repair: make the map join start and goal (:meth:`connected`; default on), or a
+                :class:`~lwplan_ompl.repair.RepairConfig`; False = the network's raw map.
 
         Returns:
-            The predicted map; ``info.inference_time_s`` is what the prediction cost.
+            The predicted map; ``info.inference_time_s`` is what the prediction (and the
+            repair) cost.
         """
         from .model import predict_guidance
 
-        return predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+        gm = predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+        return gm._finish(start, goal, repair)
+
+    @classmethod
+    def from_model_async(
+        cls,
+        grid: OccupancyGrid,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        **kw,
+    ) -> GuidanceFuture:
+        """Start :meth:`from_model` in a background thread and return at once.
+
+        Hand the result to :func:`lwplan_ompl.use_guidance`: the planner starts at once with
+        uniform sampling and switches to the guidance map at its next sample batch after the
+        map is ready (see :class:`GuidanceFuture`). Same arguments as :meth:`from_model`.
+        """
+        # load (and check) the model here, so that a bad checkpoint fails in the caller
+        from .model import load_model
+
+        load_model(kw.get("checkpoint"), kw.get("device", "cpu"))
+        return GuidanceFuture(lambda: cls.from_model(grid, start, goal, **kw), grid)
 
     @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:
@@ -174,6 +295,17 @@ class GuidanceMap:
         return cls(grid.free.astype(np.float32), grid, threshold=0.0, info=InferenceInfo("uniform"))
 
     # ------------------------------------------------------------------ sampling
+    def warn_if_uniform(self) -> None:
+        """Warn once (at its first use) that this map has no mass and sampling is uniform."""
+        if self.is_uniform and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"guidance map ({self.info.source}) has no mass on free cells; "
+                "falling back to uniform sampling (its draws count as uniform)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Draw ``n`` world points.
 
@@ -186,6 +318,7 @@ class GuidanceMap:
         """
         g = self.grid
         if self._cdf is None:
+            self.warn_if_uniform()
             x0, x1, y0, y1 = g.bounds
             return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)])
         u = rng.random(n) * self._cdf[-1]
@@ -205,3 +338,76 @@ class GuidanceMap:
         out = np.zeros(np.shape(rows), dtype=bool)
         out[inside] = self.support[rows[inside], cols[inside]]
         return out
+
+
+class GuidanceFuture:
+    """A guidance map being made in a background thread (overlapped inference).
+
+    With OMPL's default range, unguided planners often reach a good path on a small map in less
+    time than one forward pass of the network; a planner that waits for its guidance can then
+    only lose. :func:`lwplan_ompl.use_guidance` accepts a future: its samplers draw uniformly
+    (in short batches, counted as uniform) until the map is ready, then switch to it at their
+    next batch, so guidance never costs waiting time; a run that ends before the map arrives
+    simply never used it. The per-sample path of the samplers does not change.
+
+    ONNX Runtime and PyTorch release the GIL while they compute, so the network runs on the
+    second core while the planner works. Results depend on when the map arrives, so runs are
+    reproducible only in the "infer first" mode (pass the finished map instead).
+
+    Args:
+        make: the function that makes the map (runs in the thread).
+        grid: the map the guidance will be on (the samplers need it before the guidance).
+
+    Attributes:
+        grid: the map.
+        started_at: ``time.perf_counter()`` when the thread started.
+        ready_at: ``time.perf_counter()`` when the map (or an error) was ready; None before.
+    """
+
+    def __init__(self, make: Callable[[], GuidanceMap], grid: OccupancyGrid) -> None:
+        self.grid = grid
+        self.ready_at: float | None = None
+        self._map: GuidanceMap | None = None
+        self._error: BaseException | None = None
+        self._event = threading.Event()
+        self.started_at = time.perf_counter()
+        self._thread = threading.Thread(
+            target=self._run, args=(make,), name="lwplan-guidance", daemon=True
+        )
+        self._thread.start()
+
+    def _run(self, make: Callable[[], GuidanceMap]) -> None:
+        try:
+            self._map = make()
+        except BaseException as exc:  # handed to result()
+            self._error = exc
+        finally:
+            self.ready_at = time.perf_counter()
+            self._event.set()
+
+    def done(self) -> bool:
+        """True once the map (or an error) is ready."""
+        return self._event.is_set()
+
+    def result(self, timeout: float | None = None) -> GuidanceMap:
+        """Wait for the map (at most ``timeout`` seconds) and return it.
+
+        Raises:
+            TimeoutError: not ready within ``timeout``.
+            LwplanError: (or any error) raised while making the map.
+        """
+        if not self._event.wait(timeout):
+            raise TimeoutError(f"guidance not ready within {timeout} s")
+        if self._error is not None:
+            raise self._error
+        assert self._map is not None
+        return self._map
+
+    @property
+    def error(self) -> BaseException | None:
+        """The error raised while making the map, if any (None before it is ready)."""
+        return self._error
+
+    def __repr__(self) -> str:
+        state = "ready" if self.done() else "pending"
+        return f"GuidanceFuture({state}, grid={self.grid.height}x{self.grid.width})"

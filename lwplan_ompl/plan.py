@@ -103,6 +103,7 @@ def plan(
     space: str = "realvector",
     range_cells: float = 2.0,
     record: bool = False,
+    repair: bool = True,
 ) -> PlanResult:
     """Plan from ``start`` to ``goal`` (world metres) on ``grid``.
 
@@ -119,6 +120,8 @@ def plan(
         space: "realvector", "se2", "dubins" or "reedsshepp".
         range_cells: tree step size in cells (paper: 2).
         record: keep the tree and every sample for pictures.
+        repair: make the guidance join start and goal first (see
+            :meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`).
 
     Raises:
         LwplanError: bad start/goal, bias, time limit or planner name.
@@ -139,7 +142,8 @@ def plan(
     guided = guidance is not None
     stats = None
     if guided:
-        stats = use_guidance(ss, guidance, bias, seed=seed, record=record)
+        stats = use_guidance(ss, guidance, bias, seed=seed, record=record, repair=repair)
+        guidance = stats.guidance
     elif canon != "InformedRRTstar":
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
     p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)

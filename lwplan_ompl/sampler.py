@@ -23,15 +23,22 @@ check is made in numpy on the whole batch).
 from __future__ import annotations
 
 import math
+import time
+import warnings
 import weakref
 
 import numpy as np
 
 from ._ompl import ob
 from .errors import LwplanError
-from .guidance import GuidanceMap
+from .guidance import GuidanceFuture, GuidanceMap
+from .repair import RepairConfig
+from .validity import position_getter
 
 BATCH = 4096
+#: Batch length while the guidance map is still being made: short, so that the samplers switch
+#: to the map within a few dozen samples of its arrival.
+PENDING_BATCH = 64
 
 
 class SamplerStats:
@@ -48,12 +55,18 @@ class SamplerStats:
         near_samples: ``sampleUniformNear`` and ``sampleGaussian`` calls (not in ``samples``).
         allocations: samplers allocated so far (OMPL allocates one per planner setup).
         record: keep every served (x, y) for :meth:`points` (pictures).
+        guidance: the guidance map the samplers use (after the repair; for a
+            :class:`~lwplan_ompl.guidance.GuidanceFuture`, None until it has arrived).
+        guidance_ready_at: ``time.perf_counter()`` when a sampler first switched to a map that
+            arrived from a future (None before, and for maps given ready).
     """
 
     def __init__(self, record: bool = False) -> None:
         self.record = record
         self.near_samples = 0
         self.allocations = 0
+        self.guidance: GuidanceMap | None = None
+        self.guidance_ready_at: float | None = None
         self._done = 0  # served by samplers that are gone or batches that are used up
         self._done_guided = 0
         self._live: weakref.WeakSet = weakref.WeakSet()
@@ -150,7 +163,9 @@ class _BatchedHybrid:
     """
 
     def _init_batches(self, space, guidance, bias_factor, rng, stats, valid_only=None) -> None:
-        self._guidance = guidance
+        pending = isinstance(guidance, GuidanceFuture)
+        self._pending: GuidanceFuture | None = guidance if pending else None
+        self._guidance: GuidanceMap | None = None if pending else guidance
         self._bias = check_bias_factor(bias_factor)
         self._low, self._high = _space_bounds(space)
         self._rng = rng
@@ -175,14 +190,19 @@ class _BatchedHybrid:
             st._done_guided += int(self._gcum[-1])
             if self._batch_rec is not None:
                 self._batch_rec[2] = self._n
+        gm = self._guidance if self._pending is None else self._arrived()
         while True:
             rng = self._rng
-            n = BATCH
+            n = BATCH if self._pending is None else PENDING_BATCH
             guided = rng.random(n) < self._bias
+            if gm is None or gm.is_uniform:
+                guided[:] = False  # no map yet, or one without mass: these draws are uniform
+                if gm is not None:
+                    gm.warn_if_uniform()
             xy = np.empty((n, 2))
             ng = int(guided.sum())
             if ng:
-                xy[guided] = self._guidance.sample(ng, rng)
+                xy[guided] = gm.sample(ng, rng)
             if n - ng:
                 xy[~guided] = rng.uniform(self._low[:2], self._high[:2], size=(n - ng, 2))
             yaw = rng.uniform(-math.pi, math.pi, n)
@@ -215,6 +235,28 @@ class _BatchedHybrid:
             self._batch_rec = rec
             rec[2] = served
             st._batches.append(rec)
+
+    def _arrived(self) -> GuidanceMap | None:
+        """The future's map once it is ready (then used from the next batch on), else None.
+        A future that failed leaves the sampler uniform, with one warning."""
+        fut = self._pending
+        if not fut.done():
+            return None
+        self._pending = None
+        if fut.error is not None:
+            warnings.warn(
+                f"guidance could not be made ({fut.error}); sampling stays uniform",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        gm = fut.result()
+        self._guidance = gm
+        st = self._stats
+        if st.guidance_ready_at is None:
+            st.guidance_ready_at = time.perf_counter()
+            st.guidance = gm
+        return gm
 
     def _write(self, state, i: int) -> None:
         if self._se2:
@@ -256,7 +298,8 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
 
     Args:
         space: the OMPL state space (passed in by the allocator).
-        guidance: the guidance map (world coordinates must match the space's x, y).
+        guidance: the guidance map (world coordinates must match the space's x, y), or a
+            :class:`~lwplan_ompl.guidance.GuidanceFuture` (uniform draws until it is ready).
         bias_factor: probability of drawing from the guidance map, in [0, 1].
         rng: numpy Generator; the only randomness of ``sampleUniform``.
         stats: shared counters.
@@ -265,7 +308,7 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
     def __init__(
         self,
         space: ob.StateSpace,
-        guidance: GuidanceMap,
+        guidance: GuidanceMap | GuidanceFuture,
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
@@ -313,7 +356,7 @@ class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
     def __init__(
         self,
         si: ob.SpaceInformation,
-        guidance: GuidanceMap,
+        guidance: GuidanceMap | GuidanceFuture,
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
@@ -355,13 +398,27 @@ class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
         return False
 
 
+def setup_task(simple_setup) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """World (x, y) of the first start state and of the goal state of a ``SimpleSetup``, or
+    None when it has no start or its goal is not a single state (a goal region)."""
+    if not hasattr(simple_setup, "getProblemDefinition"):
+        return None
+    pdef = simple_setup.getProblemDefinition()
+    goal = pdef.getGoal()
+    if pdef.getStartStateCount() < 1 or goal is None or not hasattr(goal, "getState"):
+        return None
+    pos = position_getter(simple_setup.getSpaceInformation().getStateSpace())
+    return pos(pdef.getStartState(0)), pos(goal.getState())
+
+
 def use_guidance(
     simple_setup,
-    guidance: GuidanceMap,
+    guidance: GuidanceMap | GuidanceFuture,
     bias_factor: float = 0.9,
     seed: int = 0,
     valid_sampler: bool = True,
     record: bool = False,
+    repair: bool | RepairConfig = True,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -370,26 +427,39 @@ def use_guidance(
     ``valid_sampler``, a :class:`GuidedValidStateSampler` allocator on the SpaceInformation
     (used by PRM, PRM*, SPARS, EST, ...). Nothing else in the setup changes.
 
+    Connected guidance: with ``repair`` (default), a map whose sampled region does not join
+    the setup's start and goal gets a route band first
+    (:meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`; its time is
+    added to ``stats.guidance.info.inference_time_s``). A
+    :class:`~lwplan_ompl.guidance.GuidanceFuture` is used as it arrives (repair it in the
+    function that makes it: :meth:`GuidanceMap.from_model_async` does).
+
     Reproducibility: allocation k (OMPL allocates a new sampler each time a planner is set up
     or cleared) gets numpy seed ``(seed, k)``. Seed OMPL's own RNG (goal bias, nearest-neighbour
-    ties) with :func:`lwplan_ompl.seed_everything` before creating the planner.
+    ties) with :func:`lwplan_ompl.seed_everything` before creating the planner. With a future,
+    when the map arrives depends on timing, so runs are not reproducible sample for sample.
 
     Informed RRT* uses its own direct informed sampler and ignores this; build it with
     :func:`lwplan_ompl.make_planner` (``guided=True``) to route it through the guided sampler.
 
     Args:
         simple_setup: an ``og.SimpleSetup`` (or anything with ``getSpaceInformation()``).
-        guidance: the guidance map, on the same world coordinates as the space's (x, y).
+        guidance: the guidance map, on the same world coordinates as the space's (x, y), or a
+            future of one (overlapped inference).
         bias_factor: probability of drawing from the guidance map, in [0, 1] (default 0.9).
         seed: seed of the samplers' numpy generators.
         valid_sampler: also install the valid-state sampler for PRM-family planners.
         record: keep every served sample for pictures (``stats.points()``).
+        repair: make a ready map join start and goal (True, or a
+            :class:`~lwplan_ompl.repair.RepairConfig`); False uses it as it is.
 
     Returns:
-        The live counters of all samplers this call installs.
+        The live counters of all samplers this call installs (``stats.guidance`` is the map
+        they use).
 
     Raises:
-        LwplanError: bias factor outside [0, 1] or NaN.
+        LwplanError: bias factor outside [0, 1] or NaN; with ``repair``, start and goal not
+            connected in free space.
     """
     bias = check_bias_factor(bias_factor)
     si = (
@@ -399,7 +469,14 @@ def use_guidance(
     )
     space = si.getStateSpace()
     _space_bounds(space)  # fail now on an unsupported space, not inside OMPL
+    if isinstance(guidance, GuidanceMap) and repair is not False:
+        task = setup_task(simple_setup)
+        if task is not None:
+            cfg = repair if isinstance(repair, RepairConfig) else None
+            guidance = guidance.connected(task[0], task[1], cfg)
     stats = SamplerStats(record=record)
+    if isinstance(guidance, GuidanceMap):
+        stats.guidance = guidance
 
     def next_rng() -> np.random.Generator:
         k = stats.allocations

@@ -1,0 +1,245 @@
+"""Connected guidance: make the sampled region join start and goal.
+
+A guidance map helps a planner only if the region it samples (the *support*: cells whose value
+is at least the map's threshold, on free cells of the map the planner sees) leads from start to
+goal. A network that is unsure draws one blob at the start and one at the goal, or a region
+inside a trap, and a planner biased towards it is then worse than one that samples uniformly.
+:func:`connect` checks whether start and goal lie in one 8-connected component of the support
+and, if not, adds a *route band* joining them.
+
+The route is the least-cost path over free cells from the start's cell to the goal's
+(scikit-image's ``MCP_Geometric``: Dijkstra with diagonal moves costed by their length), with
+the per-cell cost ``1 + cost_weight * (1 - p)`` for guidance value ``p``. The constant 1 keeps
+the route short where the network says nothing, and the weight (default 20) makes a cell the
+network is sure of 21 times cheaper than an empty one, so the route follows the network's
+region wherever it has one and crosses unguided space only to join its pieces. (``-log p``
+would make a confident region free to wander in, and give no length term there.)
+
+The band (``band_cells`` wide, value 1) is a share of the map's guided draws: with
+``route_share`` q, a guided draw lands on the band with probability q and follows the network's
+own weights otherwise. A thin band joined to the raw map by ``max`` gets few draws next to the
+network's blobs (measured: still 2.3x uniform's samples on a gaps map), so the share is fixed
+instead. The defaults were chosen by ``python -m benchmarks.repair_options`` on real maps
+(``benchmarks/results/repair_options.json``).
+
+Large maps: the search runs on a coarse grid first (longer side at most ``coarse_cells``, a
+coarse cell free when any of its cells is) and then on the full grid inside a corridor around
+the coarse route; only if the corridor does not hold a path (a wall thinner than a coarse cell)
+the full grid is searched. The band is always painted on free cells of the full grid, never on
+obstacles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import LwplanError
+from .grid import OccupancyGrid
+
+
+@dataclass(frozen=True)
+class RepairConfig:
+    """How guidance is made connected.
+
+    Attributes:
+        cost_weight: ``a`` in the per-cell route cost ``1 + a * (1 - p)`` (>= 0).
+        band_cells: width of the route band, cells (>= 1).
+        route_share: share of guided draws that land on the route band, in (0, 1].
+        always: add the route band also when the support already joins start and goal.
+        coarse_cells: longer side of the coarse search grid, cells; maps no larger than this
+            are searched at full resolution in one pass.
+    """
+
+    cost_weight: float = 20.0
+    band_cells: float = 3.0
+    route_share: float = 0.5
+    always: bool = False
+    coarse_cells: int = 96
+
+    def __post_init__(self) -> None:
+        if not (self.cost_weight >= 0 and math.isfinite(self.cost_weight)):
+            raise LwplanError(f"repair cost weight must be >= 0, got {self.cost_weight}")
+        if not (self.band_cells >= 1 and math.isfinite(self.band_cells)):
+            raise LwplanError(f"repair band width must be >= 1 cell, got {self.band_cells}")
+        if not (0.0 < self.route_share <= 1.0):
+            raise LwplanError(f"repair route share must be in (0, 1], got {self.route_share}")
+        if self.coarse_cells < 16:
+            raise LwplanError(f"repair coarse grid must be >= 16 cells, got {self.coarse_cells}")
+
+
+@dataclass(frozen=True)
+class Repair:
+    """The outcome of :func:`connect`.
+
+    Attributes:
+        connected_before: the support already joined start and goal.
+        repaired: a route band was added.
+        band: (H, W) bool, the band's cells (all False when not repaired).
+        route: (N, 2) int (row, col) cells of the route, start to goal (empty when not repaired).
+        time_s: seconds the check and the repair took.
+    """
+
+    connected_before: bool
+    repaired: bool
+    band: np.ndarray
+    route: np.ndarray
+    time_s: float
+
+
+def task_cells(
+    grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]
+) -> tuple[tuple[int, int], tuple[int, int]]:
+    """The (row, col) cells of start and goal, checked to be free and mutually reachable.
+
+    Raises:
+        LwplanError: a point off the map or in an obstacle, or the two in different free
+            components (no path exists).
+    """
+    cells = []
+    for label, p in (("start", start), ("goal", goal)):
+        try:
+            x, y = float(p[0]), float(p[1])
+        except (TypeError, ValueError, IndexError):
+            raise LwplanError(f"{label} must be a world point (x, y), got {p!r}") from None
+        if not grid.is_free(x, y):
+            where = "outside the map" if not grid.contains(x, y) else "inside an obstacle"
+            raise LwplanError(f"{label} ({x:g}, {y:g}) is {where}")
+        cells.append(grid.world_to_cell(x, y))
+    (rs, cs), (rg, cg) = cells
+    labels = grid.component_labels
+    if labels[rs, cs] != labels[rg, cg]:
+        raise LwplanError(
+            f"start ({start[0]:g}, {start[1]:g}) and goal ({goal[0]:g}, {goal[1]:g}) are in "
+            "different free components: no path exists"
+        )
+    return (rs, cs), (rg, cg)
+
+
+def support_connects(support: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> bool:
+    """True when cells ``s`` and ``g`` lie in one 8-connected component of ``support``
+    (both cells count as part of it: the planner's tree starts there anyway)."""
+    sup = support.astype(np.uint8)
+    sup[s] = 1
+    sup[g] = 1
+    _, labels = cv2.connectedComponents(sup, connectivity=8)
+    return bool(labels[s] == labels[g])
+
+
+def _mcp_route(cost: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> np.ndarray | None:
+    """Least-cost 8-connected route over finite-cost cells, or None if there is none."""
+    from skimage.graph import MCP_Geometric
+
+    mcp = MCP_Geometric(cost, fully_connected=True)
+    cum, _ = mcp.find_costs([s], [g])
+    if not np.isfinite(cum[g]):
+        return None
+    return np.asarray(mcp.traceback(g), dtype=np.int64)
+
+
+def _coarse_route(
+    cost: np.ndarray, free: np.ndarray, s: tuple[int, int], g: tuple[int, int], f: int
+) -> np.ndarray | None:
+    """Route on a grid ``f`` times coarser (a coarse cell is free if any of its cells is; its
+    cost is the mean of its free cells' costs), in coarse cells."""
+    h, w = free.shape
+    hh, ww = -(-h // f), -(-w // f)
+    pad_free = np.zeros((hh * f, ww * f), dtype=bool)
+    pad_free[:h, :w] = free
+    pad_cost = np.zeros((hh * f, ww * f), dtype=np.float64)
+    pad_cost[:h, :w] = np.where(free, cost, 0.0)
+    blocks_free = pad_free.reshape(hh, f, ww, f).sum(axis=(1, 3))
+    blocks_cost = pad_cost.reshape(hh, f, ww, f).sum(axis=(1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        coarse = np.where(blocks_free > 0, blocks_cost / np.maximum(blocks_free, 1), np.inf)
+    return _mcp_route(coarse, (s[0] // f, s[1] // f), (g[0] // f, g[1] // f))
+
+
+def find_route(
+    prob: np.ndarray,
+    free: np.ndarray,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    cfg: RepairConfig,
+) -> np.ndarray:
+    """The least-cost route from cell ``s`` to cell ``g`` (see the module docstring).
+
+    Args:
+        prob: (H, W) guidance values in [0, 1].
+        free: (H, W) bool, True = free.
+        s, g: (row, col) cells, free and in one free component.
+        cfg: the repair settings.
+
+    Returns:
+        (N, 2) int64 (row, col) cells, from ``s`` to ``g``, all free, 8-connected.
+
+    Raises:
+        LwplanError: no route exists (start and goal not connected in free space).
+    """
+    cost = np.where(free, 1.0 + cfg.cost_weight * (1.0 - prob.astype(np.float64)), np.inf)
+    h, w = free.shape
+    f = math.ceil(max(h, w) / cfg.coarse_cells)
+    route = None
+    if f > 1:
+        coarse = _coarse_route(cost, free, s, g, f)
+        if coarse is not None:
+            corridor = np.zeros(((h + f - 1) // f, (w + f - 1) // f), dtype=np.uint8)
+            corridor[coarse[:, 0], coarse[:, 1]] = 1
+            corridor = cv2.dilate(corridor, np.ones((3, 3), np.uint8))
+            mask = np.kron(corridor, np.ones((f, f), np.uint8))[:h, :w].astype(bool)
+            route = _mcp_route(np.where(mask, cost, np.inf), s, g)
+    if route is None:
+        route = _mcp_route(cost, s, g)
+    if route is None:
+        raise LwplanError("start and goal are not connected in free space: no route for guidance")
+    return route
+
+
+def paint_band(route: np.ndarray, free: np.ndarray, width: float) -> np.ndarray:
+    """(H, W) bool: the cells within ``width / 2`` cells of the route, free cells only."""
+    band = np.zeros(free.shape, dtype=np.uint8)
+    band[route[:, 0], route[:, 1]] = 1
+    r = int(round((width - 1) / 2))
+    if r > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        band = cv2.dilate(band, k)
+    return band.astype(bool) & free
+
+
+def connect(
+    prob: np.ndarray,
+    support: np.ndarray,
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    cfg: RepairConfig | None = None,
+) -> Repair:
+    """Check that the support joins start and goal, and find a route band if it does not.
+
+    Args:
+        prob: (H, W) float guidance values in [0, 1] on ``grid``.
+        support: (H, W) bool, the cells that get guided samples.
+        grid: the map the planner sees (robot radius already applied).
+        start, goal: world (x, y), metres.
+        cfg: settings (default :class:`RepairConfig`).
+
+    Returns:
+        A :class:`Repair`; the caller mixes the band into the map's sampling weights.
+
+    Raises:
+        LwplanError: start or goal not free, or not connected in free space.
+    """
+    cfg = cfg or RepairConfig()
+    t0 = time.perf_counter()
+    s, g = task_cells(grid, start, goal)
+    before = support_connects(support, s, g)
+    if before and not cfg.always:
+        empty = np.zeros(grid.shape, dtype=bool)
+        return Repair(True, False, empty, np.zeros((0, 2), np.int64), time.perf_counter() - t0)
+    route = find_route(prob, grid.free, s, g, cfg)
+    band = paint_band(route, grid.free, cfg.band_cells)
+    return Repair(before, True, band, route, time.perf_counter() - t0)

@@ -1,0 +1,241 @@
+"""Connected guidance (lwplan_ompl.repair, GuidanceMap.connected, use_guidance's repair)."""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+import lwplan_ompl as L
+from lwplan_ompl.repair import support_connects
+
+
+def _room_grid() -> L.OccupancyGrid:
+    """60 x 60, a wall at column 30 with a gap at rows 45-50."""
+    free = np.ones((60, 60), bool)
+    free[:, 30] = False
+    free[45:51, 30] = True
+    return L.OccupancyGrid(free)
+
+
+START, GOAL = (5.5, 10.5), (55.5, 10.5)
+
+
+def _blobs(grid: L.OccupancyGrid) -> np.ndarray:
+    """Two blobs, one around the start and one around the goal, not joined."""
+    prob = np.zeros(grid.shape, np.float32)
+    prob[2:20, 2:15] = 1.0
+    prob[2:20, 45:58] = 1.0
+    return prob
+
+
+def _connected(gm: L.GuidanceMap) -> bool:
+    s = gm.grid.world_to_cell(*START)
+    g = gm.grid.world_to_cell(*GOAL)
+    return support_connects(gm.support, s, g)
+
+
+def test_two_blobs_get_repaired_and_connected():
+    grid = _room_grid()
+    raw = L.GuidanceMap(_blobs(grid), grid)
+    assert not _connected(raw)
+    rep = raw.connected(START, GOAL)
+    assert rep is not raw and rep.info.repaired
+    assert _connected(rep)
+    assert rep.info.repair_time_s > 0
+    assert rep.info.inference_time_s == pytest.approx(
+        raw.info.inference_time_s + rep.info.repair_time_s
+    )
+    # the band goes through the wall's gap, the only way across
+    assert rep.band[45:51, 30].any()
+    # half of the draws go to the band (route_share 0.5; the blobs' draws add to its cells
+    # inside them), a good share of them between the blobs, where the raw map had nothing
+    xy = rep.sample(20000, np.random.default_rng(0))
+    r, c = grid.world_to_cell(xy[:, 0], xy[:, 1])
+    assert 0.5 < rep.band[r, c].mean() < 0.8
+    between = rep.band & (_blobs(grid) == 0)
+    assert between[r, c].mean() > 0.3
+    # no guided draw falls outside the support
+    assert rep.support[r, c].all()
+
+
+def test_connected_map_is_left_alone_and_cached():
+    grid = _room_grid()
+    prob = _blobs(grid)
+    prob[40:55, 2:58] = 1.0  # a region joining both blobs through the gap
+    prob[:40, 13:20] = 1.0
+    prob[:40, 43:50] = 1.0
+    raw = L.GuidanceMap(prob, grid)
+    assert _connected(raw)
+    assert raw.connected(START, GOAL) is raw
+    assert not raw.info.repaired
+    twice = L.GuidanceMap(_blobs(grid), grid)
+    assert twice.connected(START, GOAL) is twice.connected(START, GOAL)
+
+
+def test_repair_is_deterministic():
+    grid = _room_grid()
+    a = L.GuidanceMap(_blobs(grid), grid).connected(START, GOAL)
+    b = L.GuidanceMap(_blobs(grid), grid).connected(START, GOAL)
+    assert np.array_equal(a.band, b.band) and np.array_equal(a.prob, b.prob)
+
+
+@pytest.mark.parametrize("where", ["obstacles", "pocket", "nothing"])
+def test_mass_in_the_wrong_place_still_gives_a_connected_support(where):
+    free = np.ones((60, 60), bool)
+    free[:, 30] = False
+    free[45:51, 30] = True
+    free[5:15, 35:45] = False  # a closed box: its inside is an unreachable pocket
+    free[7:13, 37:43] = True
+    grid = L.OccupancyGrid(free)
+    prob = np.zeros(grid.shape, np.float32)
+    if where == "obstacles":
+        prob[~free] = 1.0
+    elif where == "pocket":
+        prob[7:13, 37:43] = 1.0
+    rep = L.GuidanceMap(prob, grid).connected(START, GOAL)
+    assert rep.info.repaired and not rep.is_uniform
+    assert _connected(rep)
+    xy = rep.sample(5000, np.random.default_rng(1))
+    r, c = grid.world_to_cell(xy[:, 0], xy[:, 1])
+    reachable = grid.component_labels == grid.component_labels[grid.world_to_cell(*START)]
+    assert reachable[r, c].all()  # nothing drawn in the pocket or on obstacles
+
+
+def test_repair_never_paints_obstacles():
+    rng = np.random.default_rng(3)
+    free = rng.random((80, 80)) > 0.25
+    free = cv2.morphologyEx(free.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)) > 0
+    grid = L.OccupancyGrid(free)
+    lab = grid.component_labels
+    big = np.bincount(lab.ravel())[1:].argmax() + 1
+    cells = np.argwhere(lab == big)
+    s, g = cells[0], cells[-1]
+    start, goal = grid.cell_to_world(*s), grid.cell_to_world(*g)
+    rep = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid).connected(
+        start, goal, L.RepairConfig(band_cells=5)
+    )
+    assert rep.info.repaired
+    assert not (rep.band & ~free).any()
+    assert not (rep.support & ~free).any()
+
+
+def test_start_and_goal_in_different_components_is_one_line_error():
+    free = np.ones((20, 20), bool)
+    free[:, 10] = False
+    grid = L.OccupancyGrid(free)
+    gm = L.GuidanceMap(np.ones(grid.shape, np.float32), grid)
+    with pytest.raises(L.LwplanError, match="different free components"):
+        gm.connected((2.5, 2.5), (17.5, 2.5))
+
+
+def test_large_map_route_uses_the_coarse_grid_and_stays_exact():
+    # 400 x 400 with thin (1-cell) walls: the coarse grid sees through them, the full-res
+    # corridor search must still find a valid route through the real gaps.
+    free = np.ones((400, 400), bool)
+    for col in (100, 200, 300):
+        free[:, col] = False
+        free[(col * 7) % 380 + 5, col] = True
+    grid = L.OccupancyGrid(free)
+    rep = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid).connected(
+        (5.5, 5.5), (395.5, 395.5)
+    )
+    assert rep.info.repaired
+    s, g = grid.world_to_cell(5.5, 5.5), grid.world_to_cell(395.5, 395.5)
+    assert support_connects(rep.support, s, g)
+    assert not (rep.band & ~free).any()
+
+
+def test_use_guidance_repairs_with_the_setups_start_and_goal():
+    grid = _room_grid()
+    raw = L.GuidanceMap(_blobs(grid), grid)
+    ss = L.make_setup(grid, START, GOAL)
+    stats = L.use_guidance(ss, raw, 0.9, seed=0)
+    assert stats.guidance is not raw and stats.guidance.info.repaired
+    stats_raw = L.use_guidance(ss, raw, 0.9, seed=0, repair=False)
+    assert stats_raw.guidance is raw
+
+
+def test_repair_lets_rrt_through_where_the_raw_map_traps_it():
+    grid = _room_grid()
+    raw = L.GuidanceMap(_blobs(grid), grid)
+    counts = {}
+    for repair in (False, True):
+        n = []
+        for seed in range(3):
+            res = L.plan(
+                grid,
+                START,
+                GOAL,
+                planner="RRT",
+                guidance=raw,
+                bias_factor=0.9,
+                time_limit=5.0,
+                seed=seed,
+                repair=repair,
+            )
+            assert res.solved
+            n.append(res.samples)
+        counts[repair] = float(np.median(n))
+    assert counts[True] < counts[False]
+
+
+def test_future_switches_the_sampler_when_ready():
+    grid = _room_grid()
+    release = __import__("threading").Event()
+
+    def make():
+        release.wait(10)
+        return L.GuidanceMap(_blobs(grid), grid).connected(START, GOAL)
+
+    fut = L.GuidanceFuture(make, grid)
+    ss = L.make_setup(grid, START, GOAL)
+    stats = L.use_guidance(ss, fut, 1.0, seed=0)
+    sampler = ss.getSpaceInformation().allocStateSampler()
+    state = L.ob.State(ss.getSpaceInformation().getStateSpace())
+    for _ in range(500):
+        sampler.sampleUniform(state())
+    assert stats.samples == 500 and stats.guided_samples == 0  # not ready: all uniform
+    release.set()
+    fut.result(10)
+    t0 = time.perf_counter()
+    for _ in range(1000):
+        sampler.sampleUniform(state())
+    assert stats.guidance_ready_at is not None and stats.guidance_ready_at >= t0 - 1
+    # after at most one short pending batch, every draw (bias 1) is guided
+    assert stats.guided_samples >= 1000 - 64
+    assert stats.guidance is fut.result()
+
+
+def test_failed_future_leaves_sampling_uniform_with_a_warning():
+    grid = _room_grid()
+
+    def make():
+        raise L.LwplanError("model broke")
+
+    fut = L.GuidanceFuture(make, grid)
+    with pytest.raises(L.LwplanError):
+        fut.result(5)
+    ss = L.make_setup(grid, START, GOAL)
+    stats = L.use_guidance(ss, fut, 0.9, seed=0)
+    sampler = ss.getSpaceInformation().allocStateSampler()
+    state = L.ob.State(ss.getSpaceInformation().getStateSpace())
+    with pytest.warns(RuntimeWarning, match="model broke"):
+        for _ in range(100):
+            sampler.sampleUniform(state())
+    assert stats.samples == 100 and stats.guided_samples == 0
+
+
+def test_uniform_fallback_draws_count_as_uniform():
+    grid = L.OccupancyGrid(np.ones((20, 20), bool))
+    empty = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid)
+    ss = L.make_setup(grid, (2.5, 2.5), (17.5, 17.5))
+    stats = L.use_guidance(ss, empty, 0.9, seed=0, repair=False)
+    sampler = ss.getSpaceInformation().allocStateSampler()
+    state = L.ob.State(ss.getSpaceInformation().getStateSpace())
+    with pytest.warns(RuntimeWarning, match="no mass"):
+        for _ in range(300):
+            sampler.sampleUniform(state())
+    assert stats.samples == 300 and stats.guided_samples == 0

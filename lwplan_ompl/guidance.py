@@ -12,6 +12,7 @@ warning.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 import warnings
@@ -351,12 +352,22 @@ class GuidanceFuture:
     simply never used it. The per-sample path of the samplers does not change.
 
     ONNX Runtime and PyTorch release the GIL while they compute, so the network runs on the
-    second core while the planner works. Results depend on when the map arrives, so runs are
-    reproducible only in the "infer first" mode (pass the finished map instead).
+    second core while the planner works. The Python steps around the forward pass (resizing,
+    encoding, the repair) need the GIL, which the planning thread (busy in Python callbacks)
+    hands over only every ``sys.getswitchinterval()`` (5 ms by default): each hand-over then
+    waits up to that long, and a 20 ms inference arrived after 50-90 ms in a probe. While a
+    future is pending the switch interval is therefore lowered to ``switch_interval``
+    (0.1 ms; the old value comes back when no future is pending), which brought the arrival
+    back to the stand-alone inference time in the same probe.
+
+    Results depend on when the map arrives, so runs are reproducible only in the "infer first"
+    mode (pass the finished map instead).
 
     Args:
         make: the function that makes the map (runs in the thread).
         grid: the map the guidance will be on (the samplers need it before the guidance).
+        switch_interval: the interpreter's thread switch interval while pending, seconds
+            (None = leave it alone).
 
     Attributes:
         grid: the map.
@@ -364,12 +375,28 @@ class GuidanceFuture:
         ready_at: ``time.perf_counter()`` when the map (or an error) was ready; None before.
     """
 
-    def __init__(self, make: Callable[[], GuidanceMap], grid: OccupancyGrid) -> None:
+    _lock = threading.Lock()
+    _pending = 0
+    _saved_interval = 0.0
+
+    def __init__(
+        self,
+        make: Callable[[], GuidanceMap],
+        grid: OccupancyGrid,
+        switch_interval: float | None = 1e-4,
+    ) -> None:
         self.grid = grid
         self.ready_at: float | None = None
         self._map: GuidanceMap | None = None
         self._error: BaseException | None = None
         self._event = threading.Event()
+        self._fast = switch_interval is not None
+        if self._fast:
+            with GuidanceFuture._lock:
+                if GuidanceFuture._pending == 0:
+                    GuidanceFuture._saved_interval = sys.getswitchinterval()
+                    sys.setswitchinterval(switch_interval)
+                GuidanceFuture._pending += 1
         self.started_at = time.perf_counter()
         self._thread = threading.Thread(
             target=self._run, args=(make,), name="lwplan-guidance", daemon=True
@@ -383,6 +410,11 @@ class GuidanceFuture:
             self._error = exc
         finally:
             self.ready_at = time.perf_counter()
+            if self._fast:
+                with GuidanceFuture._lock:
+                    GuidanceFuture._pending -= 1
+                    if GuidanceFuture._pending == 0:
+                        sys.setswitchinterval(GuidanceFuture._saved_interval)
             self._event.set()
 
     def done(self) -> bool:

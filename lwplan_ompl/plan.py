@@ -15,7 +15,7 @@ import numpy as np
 from ._ompl import ob, ou
 from .errors import LwplanError
 from .grid import OccupancyGrid
-from .guidance import GuidanceMap
+from .guidance import GuidanceFuture, GuidanceMap
 from .planners import canonical_planner_name, make_planner
 from .problem import make_setup, path_xy, validate_task
 from .sampler import check_bias_factor, use_guidance
@@ -36,7 +36,12 @@ class PlanResult:
             Informed RRT*, which keeps OMPL's own informed sampler).
         guided_samples: of those, drawn from the guidance map.
         planning_time_s: wall-clock seconds in ``solve``.
-        inference_time_s: seconds spent making the guidance map (0 if none or from a file).
+        inference_time_s: seconds spent making the guidance map, repair included (0 if none;
+            for overlapped inference, the time the map took, whether or not it arrived in time).
+        repaired: the guidance was repaired to join start and goal.
+        guidance_ready_s: overlapped inference: seconds after the start of ``solve`` when the
+            samplers switched to the map (None if it never arrived during the run, and for a
+            map that was ready before planning).
         bias_factor: probability of a guided draw (0 when unguided).
         seed: the run's seed.
         tree: (E, 2, 2) edges of the planner's graph in world coordinates (for pictures).
@@ -54,6 +59,8 @@ class PlanResult:
     inference_time_s: float
     bias_factor: float
     seed: int
+    repaired: bool = False
+    guidance_ready_s: float | None = None
     tree: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)), repr=False)
     sample_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
     sample_guided: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool), repr=False)
@@ -96,7 +103,7 @@ def plan(
     start: tuple[float, float],
     goal: tuple[float, float],
     planner: str = "RRTstar",
-    guidance: GuidanceMap | None = None,
+    guidance: GuidanceMap | GuidanceFuture | None = None,
     bias_factor: float = 0.9,
     time_limit: float = 1.0,
     seed: int = 0,
@@ -111,7 +118,9 @@ def plan(
         grid: the map.
         start, goal: world (x, y) in metres.
         planner: "RRT", "RRTstar", "InformedRRTstar" or "PRM".
-        guidance: a guidance map, or None to plan unguided (the hybrid sampler then runs with
+        guidance: a guidance map, a :class:`~lwplan_ompl.guidance.GuidanceFuture` (planning
+            starts at once, uniformly, and switches to the map when it arrives; see
+            :meth:`GuidanceMap.from_model_async`), or None to plan unguided (the hybrid sampler then runs with
             bias 0 so samples are still counted; unguided Informed RRT* keeps OMPL's direct
             informed sampler).
         bias_factor: probability of a guided draw, in [0, 1] (ignored without guidance).
@@ -143,7 +152,6 @@ def plan(
     stats = None
     if guided:
         stats = use_guidance(ss, guidance, bias, seed=seed, record=record, repair=repair)
-        guidance = stats.guidance
     elif canon != "InformedRRTstar":
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
     p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)
@@ -158,6 +166,15 @@ def plan(
         path, length = path_xy(sol), float(sol.length())
     else:
         path, length = np.zeros((0, 2)), math.nan
+    ready = None
+    used = None
+    if guided:
+        used = stats.guidance
+        if isinstance(guidance, GuidanceFuture):
+            if stats.guidance_ready_at is not None:
+                ready = stats.guidance_ready_at - t0
+            if used is None and guidance.error is None:
+                used = guidance.result()  # arrived too late to be used: report what it cost
     if stats is not None:
         samples, guided_n = stats.samples, stats.guided_samples
     else:
@@ -171,9 +188,11 @@ def plan(
         samples=int(samples),
         guided_samples=int(guided_n),
         planning_time_s=elapsed,
-        inference_time_s=guidance.info.inference_time_s if guided else 0.0,
+        inference_time_s=used.info.inference_time_s if used is not None else 0.0,
         bias_factor=bias if guided else 0.0,
         seed=seed,
+        repaired=bool(used is not None and used.info.repaired),
+        guidance_ready_s=ready,
     )
     if record:
         res.tree = planner_graph_edges(p, si)

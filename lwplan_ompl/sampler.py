@@ -316,17 +316,20 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         ob.StateSampler.__init__(self, space)
         self._init_batches(space, guidance, bias_factor, rng, stats)
         self._default = space.allocDefaultStateSampler()
-        if not self._se2 and self._dim == 2:
-            self.sampleUniform = self._sample_rv2  # the hot path, without a branch
 
-    def _sample_rv2(self, state) -> None:
-        i = self._i
-        if i >= self._n:
-            self._refill()
-            i = 0
-        self._i = i + 1
-        state[0] = self._x[i]
-        state[1] = self._y[i]
+    @staticmethod
+    def allocate(
+        space: ob.StateSpace,
+        guidance: GuidanceMap | GuidanceFuture,
+        bias_factor: float,
+        rng: np.random.Generator,
+        stats: SamplerStats,
+    ) -> HybridStateSampler:
+        """A sampler for ``space``: on ``RealVectorStateSpace(2)`` the subclass whose
+        ``sampleUniform`` writes x and y without a branch (the hot path)."""
+        plain = isinstance(space, ob.RealVectorStateSpace) and space.getDimension() == 2
+        cls = _HybridStateSampler2D if plain else HybridStateSampler
+        return cls(space, guidance, bias_factor, rng, stats)
 
     def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
         i = self._i
@@ -343,6 +346,24 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
     def sampleGaussian(self, state, mean, std_dev) -> None:  # noqa: N802
         self._stats.near_samples += 1
         self._default.sampleGaussian(state, mean, std_dev)
+
+
+class _HybridStateSampler2D(HybridStateSampler):
+    """:class:`HybridStateSampler` on ``RealVectorStateSpace(2)``: x and y only.
+
+    (A subclass rather than an instance attribute ``self.sampleUniform = ...``: a bound method
+    stored on the instance is a reference cycle that, with OMPL holding the sampler from C++,
+    kept every sampler and its batches alive after its planner was gone.)
+    """
+
+    def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
+        i = self._i
+        if i >= self._n:
+            self._refill()
+            i = 0
+        self._i = i + 1
+        state[0] = self._x[i]
+        state[1] = self._y[i]
 
 
 class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
@@ -484,7 +505,7 @@ def use_guidance(
         return np.random.default_rng([int(seed), k])
 
     def alloc_state(sp):
-        return HybridStateSampler(sp, guidance, bias, next_rng(), stats)
+        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats)
 
     space.setStateSamplerAllocator(ob.StateSamplerAllocator(alloc_state))
     if valid_sampler:

@@ -78,7 +78,10 @@ class SegmentMotionValidator(ob.MotionValidator):
 
     def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
         super().__init__(si)
-        self._si = si
+        # keep the space, not ``si``: ``si`` owns this validator, and a reference back to it
+        # from Python would be a cycle through C++ that the garbage collector cannot see (every
+        # setup would leak, 3-4 MB each on a 200 x 200 map)
+        self._space = si.getStateSpace()
         self._checker = SegmentChecker(grid)
         self._first_hit = self._checker.first_hit
         self._se2 = isinstance(si.getStateSpace(), ob.SE2StateSpace)
@@ -96,7 +99,7 @@ class SegmentMotionValidator(ob.MotionValidator):
         if last_valid is not None:
             t = max(0.0, hit - 1e-6)
             if last_valid.first is not None:
-                self._si.getStateSpace().interpolate(s1, s2, t, last_valid.first)
+                self._space.interpolate(s1, s2, t, last_valid.first)
             last_valid.second = t
         return False
 

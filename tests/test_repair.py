@@ -239,3 +239,17 @@ def test_uniform_fallback_draws_count_as_uniform():
         for _ in range(300):
             sampler.sampleUniform(state())
     assert stats.samples == 300 and stats.guided_samples == 0
+
+
+def test_future_lowers_the_switch_interval_only_while_pending():
+    import sys
+    import threading
+
+    grid = _room_grid()
+    before = sys.getswitchinterval()
+    go = threading.Event()
+    fut = L.GuidanceFuture(lambda: (go.wait(10), L.GuidanceMap.uniform(grid))[1], grid)
+    assert sys.getswitchinterval() < before
+    go.set()
+    fut.result(10)
+    assert sys.getswitchinterval() == pytest.approx(before)

@@ -176,3 +176,38 @@ def test_near_and_gaussian_sampling_behave_like_ompls(wall_grid):
     assert np.allclose(g.mean(axis=0), [20.0, 10.0], atol=0.15)
     assert np.allclose(g.std(axis=0), 2.0, rtol=0.1)
     assert stats.near_samples == 6000 and stats.samples == 0
+
+
+def test_repeated_planning_frees_its_samplers_and_setups():
+    """plan() in a loop (a robot replanning) must not keep samplers or setups alive: OMPL
+    holds them from C++, so a Python-side cycle (a bound method stored on the sampler, a
+    validator keeping its SpaceInformation) would leak every setup."""
+    import gc
+    from collections import Counter
+
+    import lwplan_ompl as L
+
+    grid = L.OccupancyGrid(np.ones((60, 60), bool))
+    names = ("GridValidityChecker", "SegmentMotionValidator", "SamplerStats", "GuidanceMap")
+
+    def alive() -> Counter:
+        gc.collect()
+        return Counter(
+            type(o).__name__
+            for o in gc.get_objects()
+            if type(o).__name__ in names or "StateSampler" in type(o).__name__
+        )
+
+    before = alive()
+    for i, planner in enumerate(["RRTstar", "PRM", "RRT"] * 3):
+        L.plan(
+            grid,
+            (2.5, 2.5),
+            (57.5, 57.5),
+            planner=planner,
+            time_limit=0.05,
+            seed=i,
+            guidance=L.GuidanceMap.uniform(grid) if i % 2 else None,
+        )
+    after = alive()
+    assert {k: after[k] - before[k] for k in after if after[k] > before[k]} == {}

@@ -253,3 +253,29 @@ def test_future_lowers_the_switch_interval_only_while_pending():
     go.set()
     fut.result(10)
     assert sys.getswitchinterval() == pytest.approx(before)
+
+
+@pytest.mark.parametrize("planner", ["RRT", "RRTstar", "PRM"])
+def test_guidance_in_an_unreachable_pocket_still_solves_every_run(planner):
+    """Issue 10's target: guidance placed in an unreachable pocket, bias 0.9, solves 100 %."""
+    free = np.ones((64, 64), bool)
+    free[:, 32] = False
+    free[50:56, 32] = True
+    free[5:17, 40:52] = False  # a closed box
+    free[7:15, 42:50] = True  # its unreachable inside
+    grid = L.OccupancyGrid(free)
+    prob = np.zeros(grid.shape, np.float32)
+    prob[7:15, 42:50] = 1.0  # all the guidance in the pocket
+    gm = L.GuidanceMap(prob, grid)
+    for seed in range(5):
+        res = L.plan(
+            grid,
+            (5.5, 10.5),
+            (60.5, 10.5),
+            planner=planner,
+            guidance=gm,
+            bias_factor=0.9,
+            time_limit=0.3,
+            seed=seed,
+        )
+        assert res.solved and res.repaired

@@ -26,6 +26,8 @@ import math
 import time
 import warnings
 import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -154,6 +156,77 @@ def _space_bounds(space: ob.StateSpace) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+#: Batch length for informed sampling: shorter, so that a better solution's smaller ellipse
+#: reaches the draws soon.
+INFORMED_BATCH = 1024
+
+
+@dataclass(frozen=True)
+class InformedSet:
+    """The informed set of a path-length problem in the plane: the ellipse of points ``x``
+    with ``|x - start| + |x - goal| <= c``, ``c`` the best solution's length so far.
+
+    The samplers of informed planners (Informed RRT* and the BIT* family, which reach a custom
+    sampler only through OMPL's rejection sampler) draw their *uniform* share directly inside
+    it and drop guided draws outside it, so that neither the guidance nor OMPL's rejection loop
+    wastes draws (and Python calls) on points that cannot improve the solution.
+
+    Attributes:
+        start, goal: world (x, y) of the foci, metres.
+        best_cost: returns the current best exact solution's length (inf before the first).
+    """
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    best_cost: Callable[[], float]
+
+    def sample(self, n: int, c: float, rng: np.random.Generator) -> np.ndarray:
+        """(n, 2) points uniform in the ellipse for length ``c``."""
+        s, g = np.asarray(self.start, float), np.asarray(self.goal, float)
+        d = float(np.hypot(*(g - s)))
+        c = max(c, d * (1.0 + 1e-9))
+        a, b = c / 2.0, math.sqrt(max(c * c - d * d, 0.0)) / 2.0
+        th = math.atan2(g[1] - s[1], g[0] - s[0])
+        r = np.sqrt(rng.random(n))
+        phi = rng.random(n) * (2.0 * math.pi)
+        u, v = a * r * np.cos(phi), b * r * np.sin(phi)
+        ct, st = math.cos(th), math.sin(th)
+        mid = (s + g) / 2.0
+        return np.column_stack([mid[0] + u * ct - v * st, mid[1] + u * st + v * ct])
+
+    def inside(self, xy: np.ndarray, c: float) -> np.ndarray:
+        """Bool mask of the points within the ellipse for length ``c``."""
+        s, g = self.start, self.goal
+        ds = np.hypot(xy[:, 0] - s[0], xy[:, 1] - s[1])
+        dg = np.hypot(xy[:, 0] - g[0], xy[:, 1] - g[1])
+        return ds + dg <= c
+
+
+def planner_best_cost(planner) -> Callable[[], float]:
+    """A function returning ``planner``'s best solution cost so far (inf before the first),
+    read from its "best cost" progress property (RRT*, Informed RRT*, BIT*, ABIT*, AIT*, EIT*
+    publish one; RRT* family planners add their solution to the problem definition only at the
+    end of ``solve``, so the problem definition cannot tell).
+
+    Raises:
+        LwplanError: the planner publishes no best cost.
+    """
+    props = planner.getPlannerProgressProperties()
+    key = next((k for k in props.keys() if k.startswith("best cost ")), None)  # noqa: SIM118 (a Boost.Python map)
+    if key is None:
+        raise LwplanError(f"planner {planner.getName()} does not report its best cost")
+    fn = props[key]
+
+    def best() -> float:
+        try:
+            v = float(fn())
+        except ValueError:
+            return math.inf
+        return v if v > 0.0 and math.isfinite(v) else math.inf
+
+    return best
+
+
 class _BatchedHybrid:
     """Mixin: pre-drawn batches of hybrid samples served by index.
 
@@ -162,7 +235,10 @@ class _BatchedHybrid:
     extra RealVector dimensions, ``_i`` is the next index and ``_n`` the batch length.
     """
 
-    def _init_batches(self, space, guidance, bias_factor, rng, stats, valid_only=None) -> None:
+    def _init_batches(
+        self, space, guidance, bias_factor, rng, stats, valid_only=None, informed=None
+    ) -> None:
+        self._informed: InformedSet | None = informed
         pending = isinstance(guidance, GuidanceFuture)
         self._pending: GuidanceFuture | None = guidance if pending else None
         self._guidance: GuidanceMap | None = None if pending else guidance
@@ -191,9 +267,12 @@ class _BatchedHybrid:
             if self._batch_rec is not None:
                 self._batch_rec[2] = self._n
         gm = self._guidance if self._pending is None else self._arrived()
+        cost = math.inf if self._informed is None else self._informed.best_cost()
         while True:
             rng = self._rng
             n = BATCH if self._pending is None else PENDING_BATCH
+            if math.isfinite(cost):
+                n = min(n, INFORMED_BATCH)
             guided = rng.random(n) < self._bias
             if gm is None or gm.is_uniform:
                 guided[:] = False  # no map yet, or one without mass: these draws are uniform
@@ -204,7 +283,11 @@ class _BatchedHybrid:
             if ng:
                 xy[guided] = gm.sample(ng, rng)
             if n - ng:
-                xy[~guided] = rng.uniform(self._low[:2], self._high[:2], size=(n - ng, 2))
+                xy[~guided] = self._uniform_xy(n - ng, cost, rng)
+            if math.isfinite(cost) and ng:
+                keep = ~guided | self._informed.inside(xy, cost)
+                xy, guided = xy[keep], guided[keep]
+                n = len(xy)
             yaw = rng.uniform(-math.pi, math.pi, n)
             extra = None
             if self._dim > 2:
@@ -235,6 +318,22 @@ class _BatchedHybrid:
             self._batch_rec = rec
             rec[2] = served
             st._batches.append(rec)
+
+    def _uniform_xy(self, n: int, cost: float, rng: np.random.Generator) -> np.ndarray:
+        """``n`` points uniform over the space's bounds, or over the part of the informed
+        ellipse inside them once a solution of length ``cost`` exists."""
+        low, high = self._low[:2], self._high[:2]
+        if not math.isfinite(cost):
+            return rng.uniform(low, high, size=(n, 2))
+        out = np.empty((0, 2))
+        for _ in range(8):  # the ellipse may stick out of the map: reject what lies outside
+            xy = self._informed.sample(max(n, 64), cost, rng)
+            ok = np.all((xy >= low) & (xy < high), axis=1)
+            out = np.concatenate([out, xy[ok]])
+            if len(out) >= n:
+                return out[:n]
+        rest = n - len(out)  # an ellipse mostly off the map: complete from the bounds
+        return np.concatenate([out, rng.uniform(low, high, size=(rest, 2))])
 
     def _arrived(self) -> GuidanceMap | None:
         """The future's map once it is ready (then used from the next batch on), else None.
@@ -303,6 +402,8 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         bias_factor: probability of drawing from the guidance map, in [0, 1].
         rng: numpy Generator; the only randomness of ``sampleUniform``.
         stats: shared counters.
+        informed: for informed planners on ``RealVectorStateSpace(2)``, the informed set:
+            uniform draws inside it, guided draws outside it dropped (see :class:`InformedSet`).
     """
 
     def __init__(
@@ -312,9 +413,10 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
+        informed: InformedSet | None = None,
     ) -> None:
         ob.StateSampler.__init__(self, space)
-        self._init_batches(space, guidance, bias_factor, rng, stats)
+        self._init_batches(space, guidance, bias_factor, rng, stats, informed=informed)
         self._default = space.allocDefaultStateSampler()
 
     @staticmethod
@@ -324,12 +426,15 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
+        informed: InformedSet | None = None,
     ) -> HybridStateSampler:
         """A sampler for ``space``: on ``RealVectorStateSpace(2)`` the subclass whose
-        ``sampleUniform`` writes x and y without a branch (the hot path)."""
+        ``sampleUniform`` writes x and y without a branch (the hot path); ``informed`` is used
+        on that space only."""
         plain = isinstance(space, ob.RealVectorStateSpace) and space.getDimension() == 2
-        cls = _HybridStateSampler2D if plain else HybridStateSampler
-        return cls(space, guidance, bias_factor, rng, stats)
+        if plain:
+            return _HybridStateSampler2D(space, guidance, bias_factor, rng, stats, informed)
+        return HybridStateSampler(space, guidance, bias_factor, rng, stats)
 
     def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
         i = self._i
@@ -440,6 +545,7 @@ def use_guidance(
     valid_sampler: bool = True,
     record: bool = False,
     repair: bool | RepairConfig = True,
+    informed=None,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -473,6 +579,12 @@ def use_guidance(
         record: keep every served sample for pictures (``stats.points()``).
         repair: make a ready map join start and goal (True, or a
             :class:`~lwplan_ompl.repair.RepairConfig`); False uses it as it is.
+        informed: the planner (an ``og.Planner``) when it samples the informed set of a
+            path-length objective (Informed RRT*, BIT*, ABIT*, AIT*, EIT* through OMPL's
+            rejection sampler), or a function returning the best cost so far: once a solution
+            exists, the uniform share is drawn inside the ellipse it defines and guided draws
+            outside it are dropped (:class:`InformedSet`; ``RealVectorStateSpace(2)`` only,
+            ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map
@@ -498,6 +610,16 @@ def use_guidance(
     stats = SamplerStats(record=record)
     if isinstance(guidance, GuidanceMap):
         stats.guidance = guidance
+    inf_set = None
+    if informed is not None:
+        task = setup_task(simple_setup)
+        if task is not None:
+            best = (
+                informed
+                if callable(informed) and not hasattr(informed, "getPlannerProgressProperties")
+                else planner_best_cost(informed)
+            )
+            inf_set = InformedSet(task[0], task[1], best)
 
     def next_rng() -> np.random.Generator:
         k = stats.allocations
@@ -505,7 +627,7 @@ def use_guidance(
         return np.random.default_rng([int(seed), k])
 
     def alloc_state(sp):
-        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats)
+        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats, inf_set)
 
     space.setStateSamplerAllocator(ob.StateSamplerAllocator(alloc_state))
     if valid_sampler:

@@ -211,3 +211,48 @@ def test_repeated_planning_frees_its_samplers_and_setups():
         )
     after = alive()
     assert {k: after[k] - before[k] for k in after if after[k] > before[k]} == {}
+
+
+def test_informed_set_draws_inside_its_ellipse_uniformly():
+    from lwplan_ompl.sampler import InformedSet
+
+    inf = InformedSet((10.0, 10.0), (30.0, 20.0), lambda: 30.0)
+    rng = np.random.default_rng(0)
+    xy = inf.sample(20000, 30.0, rng)
+    assert inf.inside(xy, 30.0 + 1e-9).all()
+    # uniform: the share in the half towards the goal is one half
+    mid = np.array([20.0, 15.0])
+    towards = (xy - mid) @ np.array([20.0, 10.0]) > 0
+    assert abs(towards.mean() - 0.5) < 0.02
+    # and it fills the ellipse: some points near its far ends
+    d = np.hypot(*(xy - mid).T)
+    assert d.max() > 0.95 * 15.0
+
+
+def test_informed_sampling_keeps_draws_in_the_ellipse_after_a_solution():
+    import lwplan_ompl as L
+
+    grid = L.OccupancyGrid(np.ones((80, 80), bool))
+    start, goal = (10.5, 40.5), (70.5, 40.5)
+    ss = L.make_setup(grid, start, goal)
+    prob = np.zeros(grid.shape, np.float32)
+    prob[:, :] = 1.0
+    gm = L.GuidanceMap(prob, grid)
+    planner = L.make_planner("InformedRRTstar", ss.getSpaceInformation(), guided=True)
+    stats = L.use_guidance(ss, gm, 0.5, seed=0, informed=planner, record=True)
+    ss.setPlanner(planner)
+    costs = []
+    ss.getProblemDefinition().setIntermediateSolutionCallback(
+        L.ob.ReportIntermediateSolutionFn(lambda p, states, cost: costs.append(cost.value()))
+    )
+    ss.solve(0.3)
+    assert ss.haveExactSolutionPath() and costs
+    first = costs[0]
+    assert first < 75.0  # the ellipse is then a narrow part of the map
+    # every batch drawn after the first solution lies within that solution's ellipse, so at
+    # the latest the last few hundred draws do (an unrestricted sampler: about half outside)
+    xy, _ = stats.points()
+    late = xy[-300:]
+    ds = np.hypot(late[:, 0] - start[0], late[:, 1] - start[1])
+    dg = np.hypot(late[:, 0] - goal[0], late[:, 1] - goal[1])
+    assert (ds + dg <= first).all()

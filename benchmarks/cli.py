@@ -139,6 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
         "instead of the shipped default model",
     )
     p.add_argument(
+        "--backend",
+        choices=("auto", "onnx", "torch"),
+        default="auto",
+        help="what runs the network of the Guided-* planners: onnx (ONNX Runtime), torch, or "
+        "auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
+    )
+    p.add_argument(
         "--inference-threads",
         type=_integer,
         default=1,
@@ -375,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         requested = (
             "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
         )
-        model, note = resolve_model(requested, tasks[0])
+        model, note = resolve_model(requested, tasks[0], args.backend)
         cfg = BenchConfig(
             suite=suite,
             planners=tuple(args.planners),
@@ -386,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
             oracle=not args.no_oracle,
             model=model,
             model_note=note,
+            backend=args.backend,
             tolerance=args.tolerance,
             range_cells=args.range_cells,
             pictures=args.pictures,

@@ -78,6 +78,8 @@ class BenchConfig:
         model: "default" (the shipped network), a checkpoint path, or "off" (no Guided-*
             planners); :func:`resolve_model` turns the user's "auto" into one of these.
         model_note: why there is no model (when ``model`` is "off").
+        backend: what runs the network: "auto" (ONNX Runtime when it and an ``.onnx`` model
+            are there, else PyTorch), "onnx" or "torch" (``GuidanceMap.from_model``).
         tolerance: "near optimal" means within this factor of the near-optimal length.
         range_cells: tree planners' step size in cells.
         pictures: tasks (the first ones) whose run 0 is recorded for sampling pictures.
@@ -98,6 +100,7 @@ class BenchConfig:
     oracle: bool = True
     model: str = "off"
     model_note: str = ""
+    backend: str = "auto"
     tolerance: float = 1.05
     range_cells: float = 2.0
     pictures: int = 2
@@ -166,7 +169,9 @@ def planner_specs(cfg: BenchConfig, have_model: bool, have_oracle: bool) -> list
     return specs
 
 
-def model_guidance(task: Task, mode: str = "default") -> tuple[L.GuidanceMap | None, str]:
+def model_guidance(
+    task: Task, mode: str = "default", backend: str = "auto"
+) -> tuple[L.GuidanceMap | None, str]:
     """The network's guidance for a task.
 
     Uses ``lwplan_ompl.GuidanceMap.from_model(grid, start, goal[, checkpoint=...])``, which
@@ -176,6 +181,7 @@ def model_guidance(task: Task, mode: str = "default") -> tuple[L.GuidanceMap | N
     Args:
         task: the task.
         mode: "default" (the shipped model), a checkpoint path, or "off".
+        backend: "auto", "onnx" or "torch".
 
     Returns:
         (guidance or None, a note on why there is none).
@@ -186,20 +192,23 @@ def model_guidance(task: Task, mode: str = "default") -> tuple[L.GuidanceMap | N
         return None, "lwplan_ompl has no GuidanceMap.from_model (no network support)"
     try:
         if mode == "default":
-            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal)
+            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal, backend=backend)
         else:
-            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal, checkpoint=mode)
+            gm = L.GuidanceMap.from_model(
+                task.grid, task.start, task.goal, checkpoint=mode, backend=backend
+            )
     except L.LwplanError as exc:
         return None, f"no model: {exc}"
     return gm, ""
 
 
-def resolve_model(requested: str, probe: Task) -> tuple[str, str]:
+def resolve_model(requested: str, probe: Task, backend: str = "auto") -> tuple[str, str]:
     """Decide once, in the parent process, which model the workers use.
 
     Args:
         requested: "auto" (the shipped model if there is one), "off", or a checkpoint path.
         probe: a task to try the model on (one inference).
+        backend: "auto", "onnx" or "torch"; an explicit one must work.
 
     Returns:
         (mode for :class:`BenchConfig`: "default", the checkpoint path or "off"; note).
@@ -210,10 +219,10 @@ def resolve_model(requested: str, probe: Task) -> tuple[str, str]:
     if requested == "off":
         return "off", "model disabled (--no-model)"
     mode = "default" if requested == "auto" else requested
-    gm, note = model_guidance(probe, mode)
+    gm, note = model_guidance(probe, mode, backend)
     if gm is None:
-        if requested != "auto":
-            raise L.LwplanError(f"--model {requested}: {note}")
+        if requested != "auto" or backend != "auto":
+            raise L.LwplanError(f"--model {requested} --backend {backend}: {note}")
         return "off", note
     return mode, ""
 
@@ -434,7 +443,7 @@ def run_task(
         rec_dir = out_dir / "recordings"
         rec_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(_seed_of(cfg.seed, task.name))
-    gm, note = model_guidance(task, cfg.model)
+    gm, note = model_guidance(task, cfg.model, cfg.backend)
     note = note if cfg.model != "off" else cfg.model_note
     first_inference = math.nan
     if gm is not None:
@@ -442,7 +451,7 @@ def run_task(
         # seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference
         # time is that of a second pass; the first one is kept as `inference_time_first`.
         first_inference = float(gm.info.inference_time_s)
-        gm, note = model_guidance(task, cfg.model)
+        gm, note = model_guidance(task, cfg.model, cfg.backend)
     guidance: dict[str, L.GuidanceMap] = {}
     inference = 0.0
     model_name = ""

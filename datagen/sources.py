@@ -7,7 +7,7 @@ ground truth, shards, determinism, resume, Dask) is the same for every source:
   drawn again on every attempt (``lwplan-datagen --count N [--families ...]``);
 * :class:`MapFiles` -- the user's own map files (``lwplan-datagen --maps MAPDIR``), loaded with
   :func:`lwplan_ompl.load_map` and brought to the dataset's size exactly as the runtime brings a
-  map to the network (:func:`lwplan_ompl.model.to_network_grid`). A file map is fixed: a new
+  map to the network (:func:`nets.resize.to_network_grid`). A file map is fixed: a new
   attempt only draws new tasks on it.
 
 A worker needs only the maps of its own shard: :meth:`MapSource.payload` is what travels with a
@@ -262,7 +262,7 @@ def list_map_files(root: str | os.PathLike[str]) -> list[str]:
 def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, str]:
     """Load every map file of a folder and bring it to the network's ``size`` x ``size``.
 
-    Each map is resized by :func:`lwplan_ompl.model.to_network_grid`, the function the runtime
+    Each map is resized by :func:`nets.resize.to_network_grid`, the function the runtime
     uses before the network sees a map (longer side to ``size``, aspect ratio kept, the rest
     obstacle).
 
@@ -280,7 +280,7 @@ def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, 
     """
     from lwplan_ompl.errors import LwplanError
     from lwplan_ompl.maps import MAP_SUFFIXES, load_map
-    from lwplan_ompl.model import to_network_grid
+    from nets.resize import to_network_grid
 
     rootp = Path(root)
     if not rootp.exists():
@@ -300,7 +300,7 @@ def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, 
             raise DatagenError(str(exc)) from None
         except (OSError, ValueError) as exc:  # pragma: no cover - load_map raises LwplanError
             raise DatagenError(f"map file {rel}: cannot read it ({exc})") from None
-        grids[i] = to_network_grid(grid, size)[0]
+        grids[i] = to_network_grid(grid.free, size)[0]
         shapes.append(grid.shape)
         digest.update(rel.encode("utf-8") + b"\0")
         digest.update(np.asarray(grid.shape, dtype="<i8").tobytes())

@@ -69,8 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--model",
         metavar="CKPT",
-        help="guidance from this generator checkpoint (made by lwplan-train) instead "
-        "of the shipped default model",
+        help="guidance from this generator checkpoint (.pt made by lwplan-train, or .onnx "
+        "made by lwplan-export-onnx) instead of the shipped default model",
     )
     g.add_argument(
         "--no-guidance",
@@ -118,6 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--device", default="cpu", help="where the guidance network runs: cpu or cuda (default cpu)"
     )
     q.add_argument(
+        "--backend",
+        choices=("auto", "onnx", "torch"),
+        default="auto",
+        help="what runs the guidance network: onnx (ONNX Runtime, no PyTorch needed), torch, "
+        "or auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
+    )
+    q.add_argument(
         "--out", metavar="PNG", help="write a picture: map, guidance, samples, tree and path"
     )
     q.add_argument(
@@ -142,7 +149,12 @@ def _load_guidance(args, grid):
         print("lwplan: no default model is installed; planning unguided", file=sys.stderr)
         return None
     return GuidanceMap.from_model(
-        grid, tuple(args.start), tuple(args.goal), checkpoint=args.model, device=args.device
+        grid,
+        tuple(args.start),
+        tuple(args.goal),
+        checkpoint=args.model,
+        device=args.device,
+        backend=args.backend,
     )
 
 

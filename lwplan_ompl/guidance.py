@@ -33,10 +33,12 @@ class InferenceInfo:
         source: "array", a file path, "model:<path>", "oracle", ...
         inference_time_s: seconds spent making the map (network forward pass incl. resizing);
             0 for maps read from files.
+        backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
     """
 
     source: str = "array"
     inference_time_s: float = 0.0
+    backend: str = ""
 
 
 class GuidanceMap:
@@ -151,6 +153,7 @@ class GuidanceMap:
         goal: tuple[float, float],
         checkpoint: str | Path | None = None,
         device: str = "cpu",
+        backend: str = "auto",
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
 
@@ -158,15 +161,20 @@ class GuidanceMap:
             grid: the map (any size: it is resized to the network's input, see
                 :mod:`lwplan_ompl.model`).
             start, goal: world (x, y) in metres.
-            checkpoint: a ``.pt`` file made by ``lwplan-train``; None = the shipped default.
+            checkpoint: a ``.pt`` file made by ``lwplan-train`` or an ``.onnx`` file made by
+                ``lwplan-export-onnx``; None = the shipped default.
             device: "cpu" or "cuda".
+            backend: "auto" (ONNX Runtime when it and an ``.onnx`` model are there, else
+                PyTorch), "onnx" or "torch"; see :mod:`lwplan_ompl.backends`.
 
         Returns:
             The predicted map; ``info.inference_time_s`` is what the prediction cost.
         """
         from .model import predict_guidance
 
-        return predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+        return predict_guidance(
+            grid, start, goal, checkpoint=checkpoint, device=device, backend=backend
+        )
 
     @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:

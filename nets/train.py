@@ -705,6 +705,10 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "best_val_miou": best_miou if math.isfinite(best_miou) else None,
     }
     write_json(out / "config.json", config)
+    if (out / "best.pt").is_file():  # the deployable model, for ONNX Runtime (no PyTorch)
+        from nets.export import export_beside
+
+        export_beside(out / "best.pt")
     return config
 
 

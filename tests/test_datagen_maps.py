@@ -15,8 +15,8 @@ from datagen import cli
 from datagen.sources import TOP_FAMILY, family_name, list_map_files
 from datagen.tasks import TaskSampler
 from lwplan_ompl import load_map
-from lwplan_ompl.model import to_network_grid
 from nets import shards as fmt
+from nets.resize import to_network_grid
 
 SIZE = 32
 ARGS = ["--size", str(SIZE), "--runs", "3", "--tasks-per-map", "1", "--quiet"]
@@ -105,7 +105,7 @@ def test_maps_resized_like_the_runtime(ref: Path, maps: Path) -> None:
     min_d = m["params"]["min_distance"]
     for rec in recs:
         grid = load_map(maps / m["map_files"][rec["map_id"]])
-        canvas, _, _, nh, nw = to_network_grid(grid, SIZE)
+        canvas, _, _, nh, nw = to_network_grid(grid.free, SIZE)
         free = rec["map"].astype(bool)
         assert np.array_equal(free, canvas)
         mask = rec["mask"].astype(bool)
@@ -273,7 +273,7 @@ def test_mp_validation_maps(shared_data: Path, tmp_path: Path) -> None:
     assert m["map_files"] == [f"{p.parent.name}/{p.name}" for p in picked]
     assert m["map_shapes"] == [list(load_map(p).shape) for p in picked]
     for rec in recs:
-        canvas = to_network_grid(load_map(root / m["map_files"][rec["map_id"]]), 48)[0]
+        canvas = to_network_grid(load_map(root / m["map_files"][rec["map_id"]]).free, 48)[0]
         assert np.array_equal(rec["map"].astype(bool), canvas)
         assert not (rec["mask"].astype(bool) & ~canvas).any()
         assert rec["successes"] >= 2

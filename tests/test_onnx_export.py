@@ -1,0 +1,65 @@
+"""lwplan-export-onnx and lwplan-train's best.onnx: real exports, checked in ONNX Runtime."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lwplan_ompl as L
+from nets import export, train
+from nets.synthetic import make_synthetic_dataset
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_export_refuses_bad_input_in_one_line(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint" * 10)
+    cases = [
+        ([str(tmp_path / "none.pt")], "file not found"),
+        ([str(bad)], "corrupt"),
+        ([str(bad), "--out", str(tmp_path / "no" / "m.onnx")], "does not exist"),
+        ([str(bad), "--out", str(tmp_path / "m.bin")], "must end in .onnx"),
+    ]
+    for argv, needle in cases:
+        assert export.main(argv) == 2, argv
+        assert needle in _one_line(capsys), argv
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.pt"]
+
+
+@pytest.mark.slow
+def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys) -> None:
+    data = make_synthetic_dataset(tmp_path / "ds", n_train=8, n_test=2, size=32, shard_size=8)
+    run = tmp_path / "run"
+    argv = ["--data", str(data), "--out", str(run), "--epochs", "1", "--batch-size", "8"]
+    assert train.main([*argv, "--threads", "1", "--device", "cpu"]) == 0
+    pt, onx = run / "best.pt", run / "best.onnx"
+    assert onx.is_file() and "wrote" in capsys.readouterr().out
+    assert (onx.stat().st_mode & 0o044) == 0o044  # readable like the other run files
+    grid = L.load_map(str(Path(L.__path__[0]) / "data" / "maps" / "demo_rooms.png"))
+    task = (grid, (10.0, 10.0), (118.0, 118.0))
+    auto = L.GuidanceMap.from_model(*task, checkpoint=pt)
+    torch_ = L.GuidanceMap.from_model(*task, checkpoint=pt, backend="torch")
+    direct = L.GuidanceMap.from_model(*task, checkpoint=onx)
+    assert (auto.info.backend, torch_.info.backend, direct.info.backend) == (
+        "onnx",
+        "torch",
+        "onnx",
+    )
+    assert np.abs(auto.prob - torch_.prob).max() <= 1e-4
+    assert np.array_equal(auto.prob, direct.prob)
+    # an export that disagrees beyond the tolerance is refused and leaves nothing behind
+    other = tmp_path / "strict.onnx"
+    assert export.main([str(pt), "--out", str(other), "--tolerance", "1e-30"]) == 2
+    assert "differs from PyTorch" in _one_line(capsys)
+    assert not other.exists() and not list(tmp_path.glob(".*"))
+    # export_beside leaves a matching export alone
+    before = onx.stat().st_mtime_ns
+    assert export.export_beside(pt) == onx and onx.stat().st_mtime_ns == before

@@ -257,9 +257,17 @@ def resolve(checkpoint: str | Path | None, backend: str, device: str) -> tuple[s
 
 
 def load_runner(
-    checkpoint: str | Path | None = None, backend: str = "auto", device: str = "cpu"
+    checkpoint: str | Path | None = None,
+    backend: str = "auto",
+    device: str = "cpu",
+    threads: int | None = None,
 ) -> Runner:
     """Resolve and load the network (cached per process; see the module docstring).
+
+    Args:
+        checkpoint, backend, device: see :func:`resolve`.
+        threads: ONNX Runtime's intra-op threads (None: ``OMP_NUM_THREADS``, unset = its
+            default); PyTorch's are process-wide (``torch.set_num_threads``).
 
     Raises:
         LwplanError: see :func:`resolve`; also a corrupt or foreign model file.
@@ -267,5 +275,5 @@ def load_runner(
     which, path = resolve(checkpoint, backend, device)
     path = path.resolve()
     if which == "onnx":
-        return _onnx_runner(path, device, _threads())
+        return _onnx_runner(path, device, _threads() if threads is None else int(threads))
     return _torch_runner(path, device)

@@ -51,13 +51,24 @@ def timed(fn, repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.repair_speed", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--maps-root", type=Path, default=DEFAULT_ROOT,
-                    help="folder with mp_validation/ and movingai/ (default ../shared/data)")
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.repair_speed",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--maps-root",
+        type=Path,
+        default=DEFAULT_ROOT,
+        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
+    )
     ap.add_argument("--repeats", type=int, default=9, help="timed repeats per map (default 9)")
-    ap.add_argument("--out", type=Path, default=Path("benchmarks/results/repair_speed.json"),
-                    help="result file (default benchmarks/results/repair_speed.json)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("benchmarks/results/repair_speed.json"),
+        help="result file (default benchmarks/results/repair_speed.json)",
+    )
     args = ap.parse_args(argv)
     if not (args.maps_root / "mp_validation").is_dir() or args.repeats < 1:
         print(f"repair_speed: error: no mp_validation/ under {args.maps_root}", file=sys.stderr)
@@ -66,39 +77,54 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for i, (size, path) in enumerate(maps(args.maps_root)):
         src = L.load_map(path)
-        free = cv2.resize(src.free.astype(np.uint8), (size, size),
-                          interpolation=cv2.INTER_NEAREST) > 0
+        free = (
+            cv2.resize(src.free.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
+        )
         grid = L.OccupancyGrid(free, name=path.stem)
-        (s, g, _), = random_tasks(grid, 1, np.random.default_rng([1, i]))
+        ((s, g, _),) = random_tasks(grid, 1, np.random.default_rng([1, i]))
         raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
 
         def check(raw=raw, s=s, g=g):
             return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig())
 
         def repair(raw=raw, s=s, g=g):
-            return L.GuidanceMap(raw.prob, raw.grid).connected(
-                s, g, L.RepairConfig(always=True))
+            return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig(always=True))
 
         base = timed(lambda raw=raw: L.GuidanceMap(raw.prob, raw.grid), args.repeats)
-        row = {"map": f"{path.parent.name}/{path.name}", "size": size,
-               "connected_raw": not check().info.repaired,
-               "check_ms": (timed(check, args.repeats) - base) * 1e3,
-               "repair_ms": (timed(repair, args.repeats) - base) * 1e3}
+        row = {
+            "map": f"{path.parent.name}/{path.name}",
+            "size": size,
+            "connected_raw": not check().info.repaired,
+            "check_ms": (timed(check, args.repeats) - base) * 1e3,
+            "repair_ms": (timed(repair, args.repeats) - base) * 1e3,
+        }
         rows.append(row)
-        print(f"{row['map']:36s} {size:4d}  check {row['check_ms']:6.1f} ms  "
-              f"repair {row['repair_ms']:6.1f} ms", flush=True)
+        print(
+            f"{row['map']:36s} {size:4d}  check {row['check_ms']:6.1f} ms  "
+            f"repair {row['repair_ms']:6.1f} ms",
+            flush=True,
+        )
     summary = {}
     for size, target in TARGET_MS.items():
         rep = [r["repair_ms"] for r in rows if r["size"] == size]
-        summary[str(size)] = {"median_repair_ms": float(np.median(rep)),
-                              "max_repair_ms": float(np.max(rep)), "target_ms": target,
-                              "met": bool(np.median(rep) <= target)}
-        print(f"{size}: median {np.median(rep):.1f} ms, max {np.max(rep):.1f} ms "
-              f"(target {target:g} ms)")
-    out = {"command": "python -m benchmarks.repair_speed " + " ".join(argv or sys.argv[1:]),
-           "cpu_count": os.cpu_count(), "load_avg": os.getloadavg(), "rows": rows,
-           "summary": summary,
-           "note": "times exclude building the GuidanceMap itself (measured and subtracted)"}
+        summary[str(size)] = {
+            "median_repair_ms": float(np.median(rep)),
+            "max_repair_ms": float(np.max(rep)),
+            "target_ms": target,
+            "met": bool(np.median(rep) <= target),
+        }
+        print(
+            f"{size}: median {np.median(rep):.1f} ms, max {np.max(rep):.1f} ms "
+            f"(target {target:g} ms)"
+        )
+    out = {
+        "command": "python -m benchmarks.repair_speed " + " ".join(argv or sys.argv[1:]),
+        "cpu_count": os.cpu_count(),
+        "load_avg": os.getloadavg(),
+        "rows": rows,
+        "summary": summary,
+        "note": "times exclude building the GuidanceMap itself (measured and subtracted)",
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
     with os.fdopen(fd, "w") as f:

@@ -42,12 +42,14 @@ class InferenceInfo:
         repaired: a route band was added to join start and goal (:mod:`lwplan_ompl.repair`).
         repair_time_s: seconds the connectivity check and the repair took (part of
             ``inference_time_s``).
+        backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
     """
 
     source: str = "array"
     inference_time_s: float = 0.0
     repaired: bool = False
     repair_time_s: float = 0.0
+    backend: str = ""
 
 
 class GuidanceMap:
@@ -248,6 +250,7 @@ class GuidanceMap:
         goal: tuple[float, float],
         checkpoint: str | Path | None = None,
         device: str = "cpu",
+        backend: str = "auto",
         repair: bool | RepairConfig = True,
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
@@ -256,8 +259,11 @@ class GuidanceMap:
             grid: the map (any size: it is resized to the network's input, see
                 :mod:`lwplan_ompl.model`).
             start, goal: world (x, y) in metres.
-            checkpoint: a ``.pt`` file made by ``lwplan-train``; None = the shipped default.
+            checkpoint: a ``.pt`` file made by ``lwplan-train`` or an ``.onnx`` file made by
+                ``lwplan-export-onnx``; None = the shipped default.
             device: "cpu" or "cuda".
+            backend: "auto" (ONNX Runtime when it and an ``.onnx`` model are there, else
+                PyTorch), "onnx" or "torch"; see :mod:`lwplan_ompl.backends`.
             repair: make the map join start and goal (:meth:`connected`; default on), or a
                 :class:`~lwplan_ompl.repair.RepairConfig`; False = the network's raw map.
 
@@ -267,7 +273,9 @@ class GuidanceMap:
         """
         from .model import predict_guidance
 
-        gm = predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+        gm = predict_guidance(
+            grid, start, goal, checkpoint=checkpoint, device=device, backend=backend
+        )
         return gm._finish(start, goal, repair)
 
     @classmethod
@@ -284,10 +292,10 @@ class GuidanceMap:
         uniform sampling and switches to the guidance map at its next sample batch after the
         map is ready (see :class:`GuidanceFuture`). Same arguments as :meth:`from_model`.
         """
-        # load (and check) the model here, so that a bad checkpoint fails in the caller
-        from .model import load_model
+        # load (and check) the model here, so that a bad model file fails in the caller
+        from .backends import load_runner
 
-        load_model(kw.get("checkpoint"), kw.get("device", "cpu"))
+        load_runner(kw.get("checkpoint"), kw.get("backend", "auto"), kw.get("device", "cpu"))
         return GuidanceFuture(lambda: cls.from_model(grid, start, goal, **kw), grid)
 
     @classmethod

@@ -52,12 +52,25 @@ class OccupancyGrid:
             raise LwplanError(
                 f"map is too small: {free.shape[0]}x{free.shape[1]} cells (need >= 2x2)"
             )
+        if free.dtype.kind not in "biuf":
+            raise LwplanError(f"map cells must be numbers or booleans, got dtype {free.dtype}")
         self.free = np.ascontiguousarray(free.astype(bool))
-        res = float(self.resolution)
+        try:
+            res = float(self.resolution)
+        except (TypeError, ValueError):
+            res = float("nan")
         if not np.isfinite(res) or res <= 0:
             raise LwplanError(f"map resolution must be a positive number, got {self.resolution}")
         self.resolution = res
-        self.origin = (float(self.origin[0]), float(self.origin[1]))
+        try:
+            ox, oy = (float(v) for v in self.origin)
+        except (TypeError, ValueError):
+            raise LwplanError(
+                f"map origin must be two numbers (x, y) in metres, got {self.origin!r}"
+            ) from None
+        if not (np.isfinite(ox) and np.isfinite(oy)):
+            raise LwplanError(f"map origin must be finite (x, y) in metres, got ({ox}, {oy})")
+        self.origin = (ox, oy)
 
     # ----------------------------------------------------------------- geometry
     @property

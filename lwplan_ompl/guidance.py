@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from .errors import LwplanError
@@ -190,18 +189,21 @@ class GuidanceMap:
         """From an image. Colour images follow the paper's convention (guidance painted green
         over a white/black map): the value is ``(G - max(R, B)) / 255`` clipped to [0, 1], so
         white, black, blue and red pixels give 0 and pure green gives 1. Grayscale images give
-        ``value / 255``."""
+        ``value / 255`` (16-bit images: ``/ 65535``).
+
+        An image is a picture of the map, top line first: on a ROS map (``grid.y_up``) it is
+        flipped like the map's own image, so it lands where :meth:`from_npy` puts the same
+        guidance given in array rows."""
+        from .maps import read_image_file
+
         path = Path(path)
-        data = np.fromfile(str(path), dtype=np.uint8) if path.is_file() else np.zeros(0, np.uint8)
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-        if img is None:
-            raise LwplanError(f"cannot read guidance file {path}: not a readable image")
-        img = img.astype(np.float32)
+        raw = read_image_file(path, "guidance file")
+        img = raw.astype(np.float32) / float(np.iinfo(raw.dtype).max)
         if img.ndim == 3 and img.shape[2] >= 3:
             b, g, r = img[:, :, 0], img[:, :, 1], img[:, :, 2]
-            prob = np.clip((g - np.maximum(r, b)) / 255.0, 0.0, 1.0)
+            prob = np.clip(g - np.maximum(r, b), 0.0, 1.0)
         elif img.ndim == 2:
-            prob = img / 255.0
+            prob = img
         else:
             raise LwplanError(f"guidance image {path} has unsupported shape {img.shape}")
         if grid.y_up:
@@ -211,12 +213,15 @@ class GuidanceMap:
 
     @classmethod
     def from_npy(cls, path: str | Path, grid: OccupancyGrid, **kw) -> GuidanceMap:
-        """From a ``.npy`` float array of the grid's shape (values in [0, 1])."""
+        """From a ``.npy`` float array of the grid's shape (values in [0, 1], NaN = 0).
+
+        Rows as :func:`~lwplan_ompl.load_map` returns them (the layout of ``grid.free`` and
+        ``GuidanceMap.prob``; on a ROS map row 0 is the bottom line of the map image, as in a
+        ``nav_msgs/OccupancyGrid``), so ``np.save(f, guidance.prob)`` reloads in place."""
+        from .maps import read_npy_array
+
         path = Path(path)
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise LwplanError(f"cannot read guidance file {path}: {exc}") from None
+        arr = read_npy_array(path, "guidance file", allow_nan=True, require_2d=False)
         kw.setdefault("info", InferenceInfo(source=str(path)))
         return cls(arr, grid, **kw)
 
@@ -230,9 +235,12 @@ class GuidanceMap:
         repair: bool | RepairConfig = True,
         **kw,
     ) -> GuidanceMap:
-        """From ``.npy`` or any image file (picked by suffix). With ``start`` and ``goal``,
-        made connected unless ``repair`` is False (see :meth:`connected`)."""
+        """From ``.npy`` (array rows, :meth:`from_npy`) or any image file (a picture,
+        :meth:`from_image`), picked by suffix. With ``start`` and ``goal``, made connected
+        unless ``repair`` is False (see :meth:`connected`)."""
         path = Path(path)
+        if path.is_dir():
+            raise LwplanError(f"cannot read guidance file {path}: it is a directory")
         if not path.is_file():
             raise LwplanError(f"cannot read guidance file {path}: no such file")
         if path.suffix.lower() == ".npy":

@@ -8,17 +8,24 @@ Pixel rules:
 * colour image in the paper's convention (white free, black obstacle, blue start, red goal,
   green guidance): a pixel is an obstacle when all of its channels are < 128, so the coloured
   marks of a task image count as free;
-* ROS ``map_server`` YAML: ``p = (255 - v) / 255`` (or ``v / 255`` with ``negate: 1``); occupied
-  when ``p > occupied_thresh``, free when ``p < free_thresh``, unknown otherwise. Unknown cells
-  are treated as occupied (a planner must not drive through unmapped space). Rows are flipped so
-  that world y points up, as in ROS;
+* ROS ``map_server`` YAML: read as nav2's ``map_server`` reads it (see :func:`ros_cell_values`),
+  ``mode`` ``trinary`` (default), ``scale`` or ``raw``. A cell whose value is 0 is free, 100 is
+  occupied; everything else (unknown, -1, and the graded values of ``scale``/``raw``) counts
+  as an obstacle unless ``unknown_free=True`` (a planner must not drive through unmapped
+  space). Rows are flipped so that world y points up, as in ROS;
 * Moving AI ``.map``: ``.``, ``G`` and ``S`` are passable, ``@``, ``O``, ``T`` and ``W`` are blocked;
-* ``.npy``: a 2-D array, non-zero = free.
+* ``.npy``: a 2-D array of numbers (bool, integer or finite float), non-zero = free.
+
+Arrays (``.npy`` maps and guidance, :attr:`OccupancyGrid.free`, ``GuidanceMap.from_array``) are
+always in the rows :func:`load_map` returns: row ``i`` covers ``y`` from ``origin_y + i * res``.
+For a ROS map that is the layout of a ``nav_msgs/OccupancyGrid`` (row 0 at the origin, the
+bottom line of the image); image files are pictures (top line first) and are flipped on load.
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -34,13 +41,39 @@ _MOVINGAI_FREE = set(".GS")
 _MOVINGAI_BLOCKED = set("@OTW")
 
 
-def _read_image(path: Path) -> np.ndarray:
-    data = np.fromfile(str(path), dtype=np.uint8) if path.is_file() else None
-    if data is None:
-        raise LwplanError(f"cannot read map file {path}: no such file")
+def read_image_file(path: Path, what: str = "map file") -> np.ndarray:
+    """Decode an image file as stored (maps and guidance images).
+
+    Args:
+        path: the file.
+        what: what the file is, for the messages ("map file", "guidance file", ...).
+
+    Returns:
+        (H, W) or (H, W, C) uint8 or uint16 array, channels B, G, R(, A) as OpenCV gives them.
+
+    Raises:
+        LwplanError: a directory, a missing file, or not a readable 8/16-bit image.
+    """
+    if path.is_dir():
+        raise LwplanError(f"cannot read {what} {path}: it is a directory")
+    if not path.is_file():
+        raise LwplanError(f"cannot read {what} {path}: no such file")
+    try:
+        data = np.fromfile(str(path), dtype=np.uint8)
+    except OSError as exc:
+        raise LwplanError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
     img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if img is None:
-        raise LwplanError(f"cannot read map file {path}: not a readable image")
+        raise LwplanError(f"cannot read {what} {path}: not a readable image")
+    if img.dtype not in (np.uint8, np.uint16) or img.ndim not in (2, 3):
+        raise LwplanError(
+            f"cannot read {what} {path}: unsupported image ({img.dtype}, shape {img.shape})"
+        )
+    return img
+
+
+def _read_image(path: Path) -> np.ndarray:
+    img = read_image_file(path)
     if img.dtype != np.uint8:  # 16-bit PNG etc.
         img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255).astype(np.uint8)
     return img
@@ -63,44 +96,172 @@ def load_image_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
     return OccupancyGrid(free, resolution, (0.0, 0.0), path.stem)
 
 
-def load_ros_map(path: str | Path) -> OccupancyGrid:
-    """ROS ``map_server`` YAML (with its PGM/PNG image) -> grid in ROS's world frame."""
+ROS_MODES = ("trinary", "scale", "raw")
+
+#: Cell values of a ``nav_msgs/OccupancyGrid``.
+ROS_FREE, ROS_OCCUPIED, ROS_UNKNOWN = 0, 100, -1
+
+
+@dataclass(frozen=True)
+class RosMapMeta:
+    """The fields of a ROS ``map_server`` YAML file.
+
+    Attributes:
+        image: path of the map image (relative paths resolved against the YAML's folder).
+        resolution: metres per cell.
+        origin: (x, y, yaw) of the lower-left pixel's corner, metres and radians.
+        mode: "trinary", "scale" or "raw".
+        negate: True when black means free.
+        occupied_thresh: occupancy above which a cell is occupied (0..1).
+        free_thresh: occupancy below which a cell is free (0..1).
+    """
+
+    image: Path
+    resolution: float
+    origin: tuple[float, float, float]
+    mode: str = "trinary"
+    negate: bool = False
+    occupied_thresh: float = 0.65
+    free_thresh: float = 0.196
+
+
+def _number(meta: dict, key: str, default: float | None, path: Path) -> float:
+    value = meta.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise LwplanError(f"ROS map {path}: '{key}' must be a number, got {value!r}")
+    value = float(value)
+    if not np.isfinite(value):
+        raise LwplanError(f"ROS map {path}: '{key}' must be a finite number, got {value}")
+    return value
+
+
+def read_ros_yaml(path: str | Path) -> RosMapMeta:
+    """Parse and check a ROS ``map_server`` YAML file.
+
+    ``image`` and ``resolution`` are required; ``origin`` defaults to [0, 0, 0], ``mode`` to
+    trinary, ``negate`` to 0, ``occupied_thresh`` to 0.65 and ``free_thresh`` to 0.196 (the
+    values of ROS's map_server documentation).
+
+    Raises:
+        LwplanError: unreadable, binary or non-UTF-8 file, invalid YAML, a missing key, a
+            non-numeric, NaN or out-of-range value, or an unknown ``mode``.
+    """
     import yaml
 
     path = Path(path)
     try:
-        meta = yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8-sig")
     except OSError as exc:
         raise LwplanError(f"cannot read map file {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise LwplanError(f"cannot read map file {path}: not a UTF-8 text YAML file") from None
+    try:
+        meta = yaml.safe_load(text)
     except yaml.YAMLError:
         raise LwplanError(f"cannot read map file {path}: not valid YAML") from None
     if not isinstance(meta, dict) or "image" not in meta or "resolution" not in meta:
         raise LwplanError(f"ROS map {path} needs the keys 'image' and 'resolution'")
-    try:
-        resolution = float(meta["resolution"])
-        origin = [float(v) for v in meta.get("origin", [0.0, 0.0, 0.0])]
-        negate = int(meta.get("negate", 0))
-        occ_t = float(meta.get("occupied_thresh", 0.65))
-        free_t = float(meta.get("free_thresh", 0.196))
-    except (TypeError, ValueError):
-        raise LwplanError(f"ROS map {path} has a non-numeric resolution/origin/threshold") from None
-    if len(origin) < 2:
-        raise LwplanError(f"ROS map {path}: origin must be [x, y, yaw]")
-    if len(origin) > 2 and abs(origin[2]) > 1e-9:
-        warnings.warn(f"ROS map {path}: origin yaw {origin[2]} is ignored", stacklevel=2)
-    image_path = Path(str(meta["image"]))
-    if not image_path.is_absolute():
-        image_path = path.parent / image_path
-    img = _read_image(image_path)
-    if img.ndim == 3:
-        img = img[:, :, :3].mean(axis=2)
-    v = img.astype(np.float64)
-    p = v / 255.0 if negate else (255.0 - v) / 255.0
-    free = p < free_t
-    free &= ~(p > occ_t)
-    return OccupancyGrid(
-        free[::-1].copy(), resolution, (origin[0], origin[1]), path.stem, y_up=True
+    if not isinstance(meta["image"], str) or not meta["image"].strip():
+        raise LwplanError(f"ROS map {path}: 'image' must be a file name, got {meta['image']!r}")
+    resolution = _number(meta, "resolution", None, path)
+    if resolution <= 0:
+        raise LwplanError(f"ROS map {path}: 'resolution' must be > 0 metres, got {resolution}")
+    origin = meta.get("origin", [0.0, 0.0, 0.0])
+    if not isinstance(origin, list) or len(origin) not in (2, 3):
+        raise LwplanError(f"ROS map {path}: 'origin' must be [x, y, yaw], got {origin!r}")
+    origin_xyz = [_number({"origin": v}, "origin", None, path) for v in origin] + [0.0]
+    mode = meta.get("mode", "trinary")
+    if not isinstance(mode, str) or mode.lower() not in ROS_MODES:
+        raise LwplanError(
+            f"ROS map {path}: unknown mode {mode!r}; use one of {', '.join(ROS_MODES)}"
+        )
+    negate = meta.get("negate", 0)
+    if not isinstance(negate, (bool, int)):
+        raise LwplanError(f"ROS map {path}: 'negate' must be 0 or 1, got {negate!r}")
+    thresholds = {}
+    for key, default in (("occupied_thresh", 0.65), ("free_thresh", 0.196)):
+        thresholds[key] = _number(meta, key, default, path)
+        if not 0.0 <= thresholds[key] <= 1.0:
+            raise LwplanError(f"ROS map {path}: '{key}' must be in [0, 1], got {thresholds[key]}")
+    image = Path(meta["image"])
+    return RosMapMeta(
+        image=image if image.is_absolute() else path.parent / image,
+        resolution=resolution,
+        origin=(origin_xyz[0], origin_xyz[1], origin_xyz[2]),
+        mode=mode.lower(),
+        negate=bool(negate),
+        **thresholds,
     )
+
+
+def ros_cell_values(img: np.ndarray, meta: RosMapMeta) -> np.ndarray:
+    """Image -> the int8 cell values nav2's ``map_server`` publishes, in image rows.
+
+    ``shade`` is the mean of the colour channels divided by the largest pixel value (in
+    trinary mode the alpha channel, opaque = largest, is averaged in as well, as nav2 does);
+    ``occ = shade`` with ``negate`` and ``1 - shade`` otherwise.
+
+    * trinary: 100 where ``occ > occupied_thresh``, 0 where ``occ < free_thresh``, else -1;
+    * scale: -1 where the pixel is not opaque, otherwise as trinary but the cells between the
+      thresholds get ``round(100 * (occ - free) / (occupied - free))``;
+    * raw: ``round(255 * shade)`` (negate does not apply) where it is 0..100, else -1.
+
+    Args:
+        img: (H, W) or (H, W, C) uint8/uint16 image as decoded (channels B, G, R(, A)).
+        meta: the YAML's fields.
+
+    Returns:
+        (H, W) int8 array, row 0 = top line of the image.
+    """
+    top = float(np.iinfo(img.dtype).max)
+    pix = img.astype(np.float64)
+    if pix.ndim == 2:
+        pix = pix[:, :, None]
+    n = pix.shape[2]
+    has_alpha = n in (2, 4)
+    colour = pix[:, :, : n - 1] if has_alpha else pix
+    if colour.shape[2] == 1:
+        colour = np.repeat(colour, 3, axis=2)
+    alpha = pix[:, :, n - 1] if has_alpha else np.full(pix.shape[:2], top)
+    if meta.mode == "trinary" and has_alpha:
+        shade = (colour.sum(axis=2) + alpha) / 4.0 / top
+    else:
+        shade = colour.mean(axis=2) / top
+    if meta.mode == "raw":
+        value = np.rint(shade * 255.0)
+        return np.where(value <= 100, value, ROS_UNKNOWN).astype(np.int8)
+    occ = shade if meta.negate else 1.0 - shade
+    out = np.full(occ.shape, ROS_UNKNOWN, np.int8)
+    if meta.mode == "scale":
+        span = meta.occupied_thresh - meta.free_thresh
+        graded = np.rint((occ - meta.free_thresh) / span * 100.0) if span > 0 else occ * 0
+        out[:] = np.clip(graded, 0, 100).astype(np.int8)
+    out[occ < meta.free_thresh] = ROS_FREE
+    out[occ > meta.occupied_thresh] = ROS_OCCUPIED
+    if meta.mode == "scale":
+        out[alpha < top] = ROS_UNKNOWN
+    return out
+
+
+def load_ros_map(path: str | Path, unknown_free: bool = False) -> OccupancyGrid:
+    """ROS ``map_server`` YAML (with its PGM/PNG image) -> grid in ROS's world frame.
+
+    Args:
+        path: the ``.yaml`` file.
+        unknown_free: treat cells that are neither free (0) nor occupied (100) as free
+            (default: as obstacles).
+
+    Returns:
+        The grid, rows flipped so that row 0 is the bottom line of the image (world y up) and
+        cell (0, 0)'s corner is ROS's ``origin``.
+    """
+    path = Path(path)
+    meta = read_ros_yaml(path)
+    if abs(meta.origin[2]) > 1e-9:
+        warnings.warn(f"ROS map {path}: origin yaw {meta.origin[2]} is ignored", stacklevel=2)
+    values = ros_cell_values(read_image_file(meta.image, "map image"), meta)
+    free = values != ROS_OCCUPIED if unknown_free else values == ROS_FREE
+    return OccupancyGrid(free[::-1].copy(), meta.resolution, meta.origin[:2], path.stem, y_up=True)
 
 
 def load_movingai_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
@@ -136,18 +297,54 @@ def load_movingai_map(path: str | Path, resolution: float = 1.0) -> OccupancyGri
     return OccupancyGrid(free, resolution, (0.0, 0.0), path.stem)
 
 
-def load_npy_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
-    """``.npy`` 2-D array (non-zero = free) -> grid."""
+def read_npy_array(
+    path: str | Path, what: str, allow_nan: bool = False, require_2d: bool = True
+) -> np.ndarray:
+    """An array of real numbers from a ``.npy`` file (no pickles).
+
+    Args:
+        path: the file.
+        what: "map file" or "guidance file", for the messages.
+        allow_nan: accept NaN values (a guidance map treats them as 0).
+        require_2d: refuse arrays that are not 2-D.
+
+    Raises:
+        LwplanError: unreadable file, pickled objects, text, complex numbers, NaN, or not 2-D.
+    """
     path = Path(path)
     try:
         arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise LwplanError(f"cannot read map file {path}: {exc}") from None
-    return OccupancyGrid(np.asarray(arr) != 0, resolution, (0.0, 0.0), path.stem)
+    except (OSError, ValueError, EOFError) as exc:
+        reason = "it holds pickled objects" if "pickle" in str(exc) else str(exc)
+        raise LwplanError(f"cannot read {what} {path}: {reason}") from None
+    if not isinstance(arr, np.ndarray):
+        raise LwplanError(f"cannot read {what} {path}: not a single .npy array")
+    if arr.dtype.kind not in "biuf":
+        raise LwplanError(
+            f"{what} {path} must hold numbers, got an array of dtype {arr.dtype} "
+            f"({'text' if arr.dtype.kind in 'US' else arr.dtype.kind})"
+        )
+    if require_2d and arr.ndim != 2:
+        raise LwplanError(f"{what} {path} must be a 2-D array, got shape {arr.shape}")
+    if not allow_nan and arr.dtype.kind == "f" and np.isnan(arr).any():
+        raise LwplanError(f"{what} {path} has {int(np.isnan(arr).sum())} NaN cells")
+    return arr
+
+
+def load_npy_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
+    """``.npy`` 2-D array (non-zero = free, rows as :func:`load_map` returns them) -> grid."""
+    path = Path(path)
+    arr = read_npy_array(path, "map file")
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise LwplanError(f"map file {path} has infinite cells")
+    return OccupancyGrid(arr != 0, resolution, (0.0, 0.0), path.stem)
 
 
 def load_map(
-    path: str | Path, resolution: float | None = None, robot_radius: float = 0.0
+    path: str | Path,
+    resolution: float | None = None,
+    robot_radius: float = 0.0,
+    unknown_free: bool = False,
 ) -> OccupancyGrid:
     """Load any supported map file, picking the loader by suffix.
 
@@ -156,6 +353,8 @@ def load_map(
         resolution: metres per cell for formats that carry none (images, ``.map``, ``.npy``);
             default 1.0. Ignored for ROS YAML, which states its own.
         robot_radius: obstacles are inflated by this many metres (0 = point robot).
+        unknown_free: ROS maps only: cells that are neither free nor occupied (unknown, or
+            graded in ``scale``/``raw`` mode) are free instead of obstacles.
 
     Raises:
         LwplanError: unreadable, truncated or unknown file, or a map smaller than 2x2 cells.
@@ -170,7 +369,7 @@ def load_map(
     if suffix in IMAGE_SUFFIXES:
         grid = load_image_map(path, res)
     elif suffix in (".yaml", ".yml"):
-        grid = load_ros_map(path)
+        grid = load_ros_map(path, unknown_free=unknown_free)
     elif suffix == ".map":
         grid = load_movingai_map(path, res)
     elif suffix == ".npy":

@@ -290,8 +290,9 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
         LwplanError: the folder holds results of another configuration (and not ``force``),
             or it is not a folder.
     """
-    if out.exists() and not out.is_dir():
-        raise L.LwplanError(f"--out {out} exists and is not a folder")
+    from lwplan_ompl.outputs import check_output_dir
+
+    check_output_dir(out, "--out")  # a file in the way, or a folder that takes no files
     cfg_path = out / CONFIG_NAME
     have_results = out.is_dir() and any((out / n).exists() for n in OUTPUTS)
     same = False

@@ -90,6 +90,10 @@ LOCK_FILE = ".datagen.lock"
 #: Dataset splits a job can make: ``auto`` (``test_fraction`` of the shards to test) or ``test``
 #: (everything in the test split: an evaluation set).
 SPLIT_MODES = ("auto", "test")
+#: Largest map side, cells: each scenario keeps several (H, W) arrays (map, counts, mask)
+#: in memory and on disk; beyond this a typo such as ``--size 100000`` would try to allocate
+#: tens of GB before failing.
+MAX_SIZE = 2048
 
 
 @dataclass(frozen=True)
@@ -202,6 +206,8 @@ class Params:
         h, w = self.size
         if h < 1 or w < 1:
             raise DatagenError(f"--size must be positive, got {h}x{w}")
+        if h > MAX_SIZE or w > MAX_SIZE:
+            raise DatagenError(f"--size {h}x{w} is too large (at most {MAX_SIZE} cells a side)")
         if self.split not in SPLIT_MODES:
             raise DatagenError(
                 f"--split must be one of {', '.join(SPLIT_MODES)}, got {self.split!r}"

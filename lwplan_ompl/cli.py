@@ -16,16 +16,46 @@ from pathlib import Path
 from .errors import LwplanError
 
 
+class _UsageError(Exception):
+    """A command-line error; :func:`main` prints it as one line and returns 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _UsageError(f"{self.prog}: error: {message} (see --help)")
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
     return v
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
+    p = _Parser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
     sub = p.add_subparsers(dest="command", required=True)
     q = sub.add_parser(
         "plan",
@@ -41,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--start",
         nargs=2,
-        type=float,
+        type=_number,
         required=True,
         metavar=("X", "Y"),
         help="start position in world units (metres; cells for images, x = column, y = row)",
@@ -49,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--goal",
         nargs=2,
-        type=float,
+        type=_number,
         required=True,
         metavar=("X", "Y"),
         help="goal position in world units",
@@ -79,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--bias",
-        type=float,
+        type=_number,
         default=0.9,
         help="BiasFactor: probability of drawing from the guidance map, in [0, 1] (default 0.9)",
     )
@@ -89,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="planning time limit in seconds (> 0, default 1.0); RRT stops at its first solution",
     )
-    q.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    q.add_argument("--seed", type=_seed, default=0, help="random seed, an integer >= 0 (default 0)")
     q.add_argument(
         "--space",
         default="realvector",
@@ -97,28 +127,41 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--range",
-        type=float,
+        type=_positive_float,
         default=2.0,
         dest="range_cells",
         help="tree planners' step size in cells (default 2, the paper's)",
     )
     q.add_argument(
         "--resolution",
-        type=float,
+        type=_positive_float,
         default=None,
         help="metres per cell for maps that carry none (images, .map, .npy; default 1)",
     )
     q.add_argument(
         "--robot-radius",
-        type=float,
+        type=_number,
         default=0.0,
         help="inflate obstacles by this radius in metres (default 0)",
     )
     q.add_argument(
-        "--device", default="cpu", help="where the guidance network runs: cpu or cuda (default cpu)"
+        "--unknown",
+        choices=("obstacle", "free"),
+        default="obstacle",
+        help="ROS maps: cells that are neither free nor occupied (unknown, or graded in scale/raw "
+        "mode) are obstacles (default) or free",
     )
     q.add_argument(
-        "--out", metavar="PNG", help="write a picture: map, guidance, samples, tree and path"
+        "--device",
+        default="cpu",
+        help="where the guidance network runs: cpu, cuda or cuda:N (default cpu); checked "
+        "before planning",
+    )
+    q.add_argument(
+        "--out",
+        metavar="PNG",
+        help="write a picture: map, guidance, samples, tree and path (.png, .jpg, .bmp, .tif or "
+        ".webp; its folder must exist; checked before planning)",
     )
     q.add_argument(
         "--json",
@@ -146,23 +189,54 @@ def _load_guidance(args, grid):
     )
 
 
+def _check_device(device: str) -> None:
+    """One-line error unless the guidance network can run on ``device`` here."""
+    if device == "cpu":
+        return
+    from nets.checkpoint import CheckpointError, check_device
+
+    try:
+        check_device(device)
+    except CheckpointError as exc:
+        raise LwplanError(f"--device: {exc}") from None
+
+
+def _check_args(args) -> Path | None:
+    """Every check that needs no map, before any work; returns the --out path."""
+    from .outputs import IMAGE_OUTPUT_SUFFIXES, check_output_file
+    from .planners import canonical_planner_name
+    from .problem import SPACES
+    from .sampler import check_bias_factor
+
+    out = check_output_file(args.out, "--out", IMAGE_OUTPUT_SUFFIXES) if args.out else None
+    if not math.isfinite(args.time) or args.time <= 0:
+        raise LwplanError(f"--time must be a positive number of seconds, got {args.time}")
+    canonical_planner_name(args.planner)
+    check_bias_factor(args.bias)
+    if args.space not in SPACES:
+        raise LwplanError(f"--space {args.space!r}: choose one of {', '.join(SPACES)}")
+    if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0):
+        raise LwplanError(f"--robot-radius must be >= 0 metres, got {args.robot_radius}")
+    if args.model is not None and not Path(args.model).is_file():
+        raise LwplanError(f"--model {args.model}: no such file")
+    if not (args.guidance or args.no_guidance):
+        _check_device(args.device)
+    return out
+
+
 def _cmd_plan(args) -> int:
     from .maps import load_map
     from .plan import plan
+    from .problem import validate_task
     from .render import render_plan, write_image_atomic
 
-    if not math.isfinite(args.time) or args.time <= 0:
-        raise LwplanError(f"--time must be a positive number of seconds, got {args.time}")
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.parent.exists():
-        raise LwplanError(f"cannot write {out}: folder {out.parent} does not exist")
-    grid = load_map(args.map, resolution=args.resolution, robot_radius=args.robot_radius)
-    from .planners import canonical_planner_name
-    from .problem import validate_task
-    from .sampler import check_bias_factor
-
-    canonical_planner_name(args.planner)
-    check_bias_factor(args.bias)
+    out = _check_args(args)
+    grid = load_map(
+        args.map,
+        resolution=args.resolution,
+        robot_radius=args.robot_radius,
+        unknown_free=args.unknown == "free",
+    )
     validate_task(grid, tuple(args.start), tuple(args.goal))
     guidance = _load_guidance(args, grid)
     res = plan(
@@ -216,11 +290,18 @@ def _cmd_plan(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``lwplan``; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     try:
         if args.command == "plan":
             return _cmd_plan(args)
     except LwplanError as exc:
+        print(f"lwplan: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled up while writing --out
         print(f"lwplan: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

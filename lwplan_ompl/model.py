@@ -122,6 +122,9 @@ def predict_guidance(
     """
     if input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
+    from .problem import check_point
+
+    start, goal = check_point(grid, "start", start), check_point(grid, "goal", goal)
     model, info = load_model(checkpoint, device)  # checks the file before importing torch
     import torch
 

@@ -17,7 +17,7 @@ from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceMap
 from .planners import canonical_planner_name, make_planner
-from .problem import make_setup, path_xy, validate_task
+from .problem import SPACES, make_setup, path_xy, validate_task
 from .sampler import check_bias_factor, use_guidance
 from .seeding import seed_everything
 
@@ -124,10 +124,18 @@ def plan(
             :meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`).
 
     Raises:
-        LwplanError: bad start/goal, bias, time limit or planner name.
+        LwplanError: bad start/goal, bias, seed, time limit or planner name.
     """
     canon = canonical_planner_name(planner)
     bias = check_bias_factor(bias_factor)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise LwplanError(f"seed must be an integer >= 0, got {seed!r}")
+    if space not in SPACES:
+        raise LwplanError(f"unknown state space {space!r}; choose one of {', '.join(SPACES)}")
+    if not (
+        isinstance(range_cells, (int, float)) and math.isfinite(range_cells) and range_cells > 0
+    ):
+        raise LwplanError(f"range must be a positive number of cells, got {range_cells}")
     if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
         raise LwplanError(f"time limit must be a positive number of seconds, got {time_limit}")
     validate_task(grid, start, goal)

@@ -18,6 +18,36 @@ from .validity import install_validity
 SPACES = ("realvector", "se2", "dubins", "reedsshepp")
 
 
+def check_point(grid: OccupancyGrid, label: str, p) -> tuple[float, float]:
+    """Check that ``p`` is a finite world (x, y) pair inside the map.
+
+    Args:
+        grid: the map.
+        label: "start" or "goal", for the message.
+        p: the point, any pair of numbers.
+
+    Returns:
+        ``(x, y)`` as floats.
+
+    Raises:
+        LwplanError: not a pair of numbers, not finite, or outside the map's bounds.
+    """
+    try:
+        x, y = (float(v) for v in p)
+    except (TypeError, ValueError):
+        raise LwplanError(
+            f"{label} must be a pair of numbers (x, y) in metres, got {p!r}"
+        ) from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise LwplanError(f"{label} ({x}, {y}) is not a finite point")
+    if not grid.contains(x, y):
+        x0, x1, y0, y1 = grid.bounds
+        raise LwplanError(
+            f"{label} ({x:g}, {y:g}) is outside the map (x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
+        )
+    return x, y
+
+
 def validate_task(
     grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]
 ) -> None:
@@ -27,20 +57,15 @@ def validate_task(
     Raises:
         LwplanError: naming which point is wrong and why.
     """
+    points = {}
     for label, p in (("start", start), ("goal", goal)):
-        x, y = float(p[0]), float(p[1])
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise LwplanError(f"{label} ({p[0]}, {p[1]}) is not a finite point")
-        if not grid.contains(x, y):
-            x0, x1, y0, y1 = grid.bounds
-            raise LwplanError(
-                f"{label} ({x:g}, {y:g}) is outside the map (x in [{x0:g}, {x1:g}), y in [{y0:g}, {y1:g}))"
-            )
+        x, y = points[label] = check_point(grid, label, p)
         if not grid.is_free(x, y):
             raise LwplanError(f"{label} ({x:g}, {y:g}) is inside an obstacle")
-    if not grid.same_component(start, goal):
+    if not grid.same_component(points["start"], points["goal"]):
+        (sx, sy), (gx, gy) = points["start"], points["goal"]
         raise LwplanError(
-            f"start ({start[0]:g}, {start[1]:g}) and goal ({goal[0]:g}, {goal[1]:g}) are in "
+            f"start ({sx:g}, {sy:g}) and goal ({gx:g}, {gy:g}) are in "
             "different free components: no path exists"
         )
 

@@ -24,6 +24,12 @@ code. Any problem -- missing, truncated or corrupt file, a pickle that is not
 weights-only, a wrong format, or weights that do not fit the stored architecture --
 raises :class:`CheckpointError` with a one-line message naming the file.
 
+Resources are bounded before anything is built: the stored ``model_config`` is checked against
+:data:`CONFIG_LIMITS`, the network is first laid out on PyTorch's ``meta`` device (shapes only,
+no memory) and must have at most :data:`MAX_PARAMETERS` parameters and exactly the shapes of the
+stored weights. Only then is it built for real, so a small file cannot make the loader allocate
+more than its own weights.
+
 :func:`load_generator` is what the run-time planner plugin calls; this module imports
 only torch and :mod:`nets.models` (no training code).
 """
@@ -45,7 +51,11 @@ from nets.models import build_generator, generator_spec
 __all__ = [
     "FORMAT_VERSION",
     "KIND",
+    "CONFIG_LIMITS",
+    "MAX_PARAMETERS",
     "CheckpointError",
+    "check_device",
+    "check_model_config",
     "load_checkpoint",
     "load_generator",
     "save_checkpoint",
@@ -57,6 +67,15 @@ FORMAT_VERSION: int = 1
 KIND: str = "lwplan-nets-checkpoint"
 
 _REQUIRED = ("kind", "format_version", "model_name", "model_config", "state_dict")
+
+#: Largest value of a ``model_config`` field, by the end of its name (widths, block counts,
+#: levels, dilation rates); the shipped lwnet uses at most 256 channels and 3 blocks, the UNet
+#: baseline 64 base channels and 5 levels.
+CONFIG_LIMITS: dict[str, int] = {"channels": 2048, "blocks": 16, "depth": 8, "dilations": 64}
+#: Longest list in a ``model_config`` (the lwnet has four stages).
+MAX_CONFIG_LIST = 8
+#: Largest network a checkpoint may describe (the UNet baseline has 31 M parameters).
+MAX_PARAMETERS: int = 64_000_000
 
 
 class CheckpointError(ValueError):
@@ -77,6 +96,100 @@ def _one_line(exc: BaseException, limit: int = 200) -> str:
     else:
         msg = " ".join(lines[:2])
     return msg if len(msg) <= limit else msg[: limit - 3] + "..."
+
+
+def check_model_config(name: str, config: dict[str, Any]) -> None:
+    """Refuse a ``model_config`` with values beyond :data:`CONFIG_LIMITS` before building.
+
+    Args:
+        name: the checkpoint's file name, for the message.
+        config: the stored ``model_config``.
+
+    Raises:
+        CheckpointError: a value that is not a non-negative integer (or a list of them), a list
+            longer than :data:`MAX_CONFIG_LIST`, or a value above its limit.
+    """
+    for key, value in config.items():
+        limit = next((v for k, v in CONFIG_LIMITS.items() if str(key).endswith(k)), 4096)
+        values = value if isinstance(value, (list, tuple)) else [value]
+        if len(values) > MAX_CONFIG_LIST:
+            raise CheckpointError(
+                f"checkpoint {name}: model_config {key} has {len(values)} entries "
+                f"(at most {MAX_CONFIG_LIST})"
+            )
+        for v in values:
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= limit:
+                raise CheckpointError(
+                    f"checkpoint {name}: model_config {key}={value!r} is outside the limits "
+                    f"(integers 0..{limit})"
+                )
+
+
+def check_device(device: str | torch.device) -> torch.device:
+    """The torch device for ``device`` if this machine can use it.
+
+    Args:
+        device: "cpu", "cuda" or "cuda:N".
+
+    Raises:
+        CheckpointError: an unknown device name, CUDA asked for on a PyTorch build without
+            CUDA or a machine without a visible GPU, or a GPU index that does not exist.
+    """
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise CheckpointError(f"unknown device {device!r}; use cpu or cuda (cuda:N)") from None
+    if dev.type == "cuda":
+        if torch.version.cuda is None:
+            raise CheckpointError(
+                f"device {device!r}: this PyTorch build has no CUDA support (use cpu)"
+            )
+        if not torch.cuda.is_available():
+            raise CheckpointError(f"device {device!r}: no CUDA GPU is visible (use cpu)")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise CheckpointError(
+                f"device {device!r}: only {torch.cuda.device_count()} CUDA GPU(s) are visible"
+            )
+    elif dev.type != "cpu":
+        raise CheckpointError(f"device {device!r} is not supported; use cpu or cuda")
+    return dev
+
+
+def _check_shapes(name: str, data: dict[str, Any]) -> None:
+    """Lay the network out on the meta device and compare it with the stored weights."""
+    try:
+        with torch.device("meta"):
+            skeleton = build_generator(data)
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(
+            f"checkpoint {name}: bad model description ({_one_line(exc)})"
+        ) from None
+    n_params = sum(p.numel() for p in skeleton.parameters())
+    if n_params > MAX_PARAMETERS:
+        raise CheckpointError(
+            f"checkpoint {name}: its model_config describes {n_params:,} parameters "
+            f"(at most {MAX_PARAMETERS:,})"
+        )
+    expected = {k: tuple(v.shape) for k, v in skeleton.state_dict().items()}
+    stored = data["state_dict"]
+    bad = [k for k, v in stored.items() if not isinstance(v, torch.Tensor)]
+    if bad:
+        raise CheckpointError(f"checkpoint {name}: state_dict entry {bad[0]!r} is not a tensor")
+    got = {k: tuple(v.shape) for k, v in stored.items()}
+    if got != expected:
+        missing = sorted(set(expected) - set(got))
+        wrong = sorted(k for k in set(expected) & set(got) if expected[k] != got[k])
+        unexpected = sorted(set(got) - set(expected))
+        if wrong:
+            detail = f"{wrong[0]} is {got[wrong[0]]}, the architecture needs {expected[wrong[0]]}"
+        elif missing:
+            detail = f"{len(missing)} tensors missing, e.g. {missing[0]}"
+        else:
+            detail = f"{len(unexpected)} unexpected tensors, e.g. {unexpected[0]}"
+        raise CheckpointError(
+            f"checkpoint {name}: weights do not match the {data['model_name']} architecture "
+            f"({detail})"
+        )
 
 
 def save_checkpoint(
@@ -192,10 +305,14 @@ def load_generator(
 
     Raises:
         CheckpointError: one-line message naming the file, also when the stored
-            weights do not match the stored architecture.
+            weights do not match the stored architecture, the architecture is beyond the
+            limits (checked before it is built), or ``device`` cannot be used.
     """
     name = os.fspath(path)
+    dev = check_device(device)
     data = load_checkpoint(name, map_location="cpu")
+    check_model_config(name, data["model_config"])
+    _check_shapes(name, data)
     try:
         model = build_generator(data)
     except (ValueError, TypeError) as exc:
@@ -210,7 +327,7 @@ def load_generator(
             f"({_one_line(exc)})"
         ) from None
     fmt = torch.channels_last if channels_last else torch.contiguous_format
-    model.to(device=device, memory_format=fmt).eval()
+    model.to(device=dev, memory_format=fmt).eval()
     info = {
         k: data.get(k)
         for k in ("model_name", "model_config", "input_kind", "train_config", "metrics", "epoch")

@@ -78,6 +78,9 @@ def predict_guidance(
     """
     if input_size <= 0 or input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
+    from .problem import check_point
+
+    start, goal = check_point(grid, "start", start), check_point(grid, "goal", goal)
     runner = load_runner(checkpoint, backend, device)  # checks the file first
     t0 = time.perf_counter()
     inp = prepare_input(

@@ -108,6 +108,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan unguided (uniform sampling, counted by the same Python sampler)",
     )
     q.add_argument(
+        "--no-repair",
+        action="store_true",
+        help="use the guidance as it is; by default a map whose sampled region does not join "
+        "start and goal gets a least-cost route band between them first (connected guidance)",
+    )
+    q.add_argument(
+        "--infer-first",
+        action="store_true",
+        help="wait for the network before planning; by default planning starts at once with "
+        "uniform sampling and switches to the guidance when the network (in a second thread) "
+        "is done, so guidance never costs waiting time (runs are then not reproducible sample "
+        "for sample: use this option for that)",
+    )
+    q.add_argument(
         "--bias",
         type=_number,
         default=0.9,
@@ -180,25 +194,35 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_guidance(args, grid):
+    """The guidance of the run: None (unguided), a ready map, or a future of the network's."""
     from .guidance import GuidanceMap
 
     if args.no_guidance:
         return None
+    start, goal = tuple(args.start), tuple(args.goal)
+    repair = not args.no_repair
     if args.guidance:
-        return GuidanceMap.from_file(args.guidance, grid)
+        gm = GuidanceMap.from_file(args.guidance, grid, start, goal, repair=repair)
+        if gm.is_uniform:
+            raise LwplanError(
+                f"--guidance {args.guidance} has no mass on free cells and --no-repair keeps it "
+                "that way: drop --no-repair (a route band is added) or plan with --no-guidance"
+            )
+        return gm
     from . import model
 
     if args.model is None and not model.DEFAULT_MODEL.is_file():
         print("lwplan: no default model is installed; planning unguided", file=sys.stderr)
         return None
-    return GuidanceMap.from_model(
-        grid,
-        tuple(args.start),
-        tuple(args.goal),
-        checkpoint=args.model,
-        device=args.device,
-        backend=args.backend,
-    )
+    kw = {
+        "checkpoint": args.model,
+        "device": args.device,
+        "backend": args.backend,
+        "repair": repair,
+    }
+    if args.infer_first:
+        return GuidanceMap.from_model(grid, start, goal, **kw)
+    return GuidanceMap.from_model_async(grid, start, goal, **kw)
 
 
 def _check_device(device: str) -> None:
@@ -233,10 +257,13 @@ def _check_args(args) -> Path | None:
         raise LwplanError(f"--model {args.model}: no such file")
     if not (args.guidance or args.no_guidance):
         _check_device(args.device)
+    if args.no_repair and args.no_guidance:
+        raise LwplanError("--no-repair needs guidance (it was given with --no-guidance)")
     return out
 
 
 def _cmd_plan(args) -> int:
+    from .guidance import GuidanceFuture
     from .maps import load_map
     from .plan import plan
     from .problem import validate_task
@@ -263,7 +290,12 @@ def _cmd_plan(args) -> int:
         space=args.space,
         range_cells=args.range_cells,
         record=out is not None,
+        repair=not args.no_repair,
     )
+    if isinstance(guidance, GuidanceFuture):
+        guidance = guidance.result()  # for the picture and the report
+    elif guidance is not None and not args.no_repair:
+        guidance = guidance.connected(tuple(args.start), tuple(args.goal))  # cached: the map used
     if out is not None:
         share = f"{100 * res.guided_samples / res.samples:.0f}% guided" if res.samples else ""
         length = f"{res.path_length:.1f}" if res.solved else "no path"
@@ -293,6 +325,12 @@ def _cmd_plan(args) -> int:
             f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
             f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
             f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+            + (" (repaired)" if res.repaired else "")
+            + (
+                f", in use after {res.guidance_ready_s * 1000:.1f} ms of planning"
+                if res.guidance_ready_s is not None
+                else ""
+            )
         )
         if out is not None:
             print(f"picture: {out}")

@@ -67,6 +67,7 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
     np.save(d / "text.npy", np.array([["a", "b"], ["c", "d"]]))
     np.save(d / "nan.npy", np.full((8, 8), np.nan))
     np.save(d / "small.npy", np.ones((5, 5), np.float32))
+    np.save(d / "zero.npy", np.zeros(L.load_map(DEMO).shape, np.float32))
     return {
         "ds": ds,
         "maps": maps,
@@ -79,6 +80,7 @@ def inputs(tmp_path_factory) -> dict[str, Path]:
         "text_npy": d / "text.npy",
         "nan_npy": d / "nan.npy",
         "small_npy": d / "small.npy",
+        "zero_npy": d / "zero.npy",
     }
 
 
@@ -136,6 +138,8 @@ CASES = [
     ("lwplan", _plan("--guidance", "{text_npy}", guided=True), "must hold numbers"),
     ("lwplan", _plan("--guidance", "{junk_png}", guided=True), "not a readable image"),
     ("lwplan", _plan("--guidance", "{small_npy}", "--no-guidance"), "not allowed with"),
+    ("lwplan", _plan("--no-repair"), "needs guidance"),
+    ("lwplan", _plan("--guidance", "{zero_npy}", "--no-repair", guided=True), "no mass"),
     ("lwplan", _plan("--model", "missing.pt", guided=True), "no such file"),
     ("lwplan", _plan("--model", "{junk_pt}", guided=True), "junk.pt"),
     ("lwplan", _plan("--model", "{inflated}", guided=True), "parameters"),

@@ -205,3 +205,44 @@ def test_cli_help_explains_every_option(capsys):
         "--robot-radius",
     ):
         assert opt in text
+
+
+def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
+    """lwplan plan starts planning at once and switches to the network's map when it is ready;
+    --infer-first waits for it (then no 'in use after' time); --no-repair keeps the raw map."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import DEMO_MAPS
+
+    base = [
+        sys.executable,
+        "-m",
+        "lwplan_ompl.cli",
+        "plan",
+        str(DEMO_MAPS / "demo_rooms.png"),
+        "--start",
+        "10",
+        "10",
+        "--goal",
+        "30",
+        "110",
+        "--planner",
+        "RRTstar",
+        "--json",
+    ]
+    runs = {}
+    for name, extra in (
+        ("overlap", ["--time", "1.0"]),
+        ("first", ["--infer-first", "--time", "0.3"]),
+        ("raw", ["--no-repair", "--infer-first", "--time", "0.3"]),
+    ):
+        out = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        runs[name] = json.loads(out.stdout)
+    ov = runs["overlap"]
+    assert ov["guidance_ready_s"] is not None and 0 <= ov["guidance_ready_s"] < 1.0
+    assert 0 < ov["guided_samples"] < ov["samples"]  # uniform until the map came, guided after
+    assert runs["first"]["guidance_ready_s"] is None
+    assert runs["raw"]["repaired"] is False

@@ -158,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
         "instead of the shipped default model",
     )
     p.add_argument(
+        "--backend",
+        choices=("auto", "onnx", "torch"),
+        default="auto",
+        help="what runs the network of the Guided-* planners: onnx (ONNX Runtime), torch, or "
+        "auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
+    )
+    p.add_argument(
         "--inference-threads",
         type=_integer,
         default=1,
@@ -327,8 +334,9 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
         LwplanError: the folder holds results of another configuration (and not ``force``),
             or it is not a folder.
     """
-    if out.exists() and not out.is_dir():
-        raise L.LwplanError(f"--out {out} exists and is not a folder")
+    from lwplan_ompl.outputs import check_output_dir
+
+    check_output_dir(out, "--out")  # a file in the way, or a folder that takes no files
     cfg_path = out / CONFIG_NAME
     have_results = out.is_dir() and any((out / n).exists() for n in OUTPUTS)
     same = False
@@ -430,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
         requested = (
             "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
         )
-        model, note = resolve_model(requested, tasks[0])
+        model, note = resolve_model(requested, tasks[0], args.backend)
         cfg = BenchConfig(
             suite=suite,
             planners=tuple(args.planners),
@@ -441,6 +449,7 @@ def main(argv: list[str] | None = None) -> int:
             oracle=not args.no_oracle,
             model=model,
             model_note=note,
+            backend=args.backend,
             tolerance=args.tolerance,
             ranges=tuple(args.ranges),
             pictures=args.pictures,

@@ -16,16 +16,46 @@ from pathlib import Path
 from .errors import LwplanError
 
 
+class _UsageError(Exception):
+    """A command-line error; :func:`main` prints it as one line and returns 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """Errors are one line (no usage block), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _UsageError(f"{self.prog}: error: {message} (see --help)")
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return v
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
     return v
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
+    p = _Parser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
     sub = p.add_subparsers(dest="command", required=True)
     q = sub.add_parser(
         "plan",
@@ -41,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--start",
         nargs=2,
-        type=float,
+        type=_number,
         required=True,
         metavar=("X", "Y"),
         help="start position in world units (metres; cells for images, x = column, y = row)",
@@ -49,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--goal",
         nargs=2,
-        type=float,
+        type=_number,
         required=True,
         metavar=("X", "Y"),
         help="goal position in world units",
@@ -69,8 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--model",
         metavar="CKPT",
-        help="guidance from this generator checkpoint (made by lwplan-train) instead "
-        "of the shipped default model",
+        help="guidance from this generator checkpoint (.pt made by lwplan-train, or .onnx "
+        "made by lwplan-export-onnx) instead of the shipped default model",
     )
     g.add_argument(
         "--no-guidance",
@@ -78,8 +108,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="plan unguided (uniform sampling, counted by the same Python sampler)",
     )
     q.add_argument(
+        "--no-repair",
+        action="store_true",
+        help="use the guidance as it is; by default a map whose sampled region does not join "
+        "start and goal gets a least-cost route band between them first (connected guidance)",
+    )
+    q.add_argument(
+        "--infer-first",
+        action="store_true",
+        help="wait for the network before planning; by default planning starts at once with "
+        "uniform sampling and switches to the guidance when the network (in a second thread) "
+        "is done, so guidance never costs waiting time (runs are then not reproducible sample "
+        "for sample: use this option for that)",
+    )
+    q.add_argument(
         "--bias",
-        type=float,
+        type=_number,
         default=0.9,
         help="BiasFactor: probability of drawing from the guidance map, in [0, 1] (default 0.9)",
     )
@@ -89,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="planning time limit in seconds (> 0, default 1.0); RRT stops at its first solution",
     )
-    q.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    q.add_argument("--seed", type=_seed, default=0, help="random seed, an integer >= 0 (default 0)")
     q.add_argument(
         "--space",
         default="realvector",
@@ -97,28 +141,48 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--range",
-        type=float,
+        type=_positive_float,
         default=2.0,
         dest="range_cells",
         help="tree planners' step size in cells (default 2, the paper's)",
     )
     q.add_argument(
         "--resolution",
-        type=float,
+        type=_positive_float,
         default=None,
         help="metres per cell for maps that carry none (images, .map, .npy; default 1)",
     )
     q.add_argument(
         "--robot-radius",
-        type=float,
+        type=_number,
         default=0.0,
         help="inflate obstacles by this radius in metres (default 0)",
     )
     q.add_argument(
-        "--device", default="cpu", help="where the guidance network runs: cpu or cuda (default cpu)"
+        "--unknown",
+        choices=("obstacle", "free"),
+        default="obstacle",
+        help="ROS maps: cells that are neither free nor occupied (unknown, or graded in scale/raw "
+        "mode) are obstacles (default) or free",
     )
     q.add_argument(
-        "--out", metavar="PNG", help="write a picture: map, guidance, samples, tree and path"
+        "--backend",
+        choices=("auto", "onnx", "torch"),
+        default="auto",
+        help="what runs the guidance network: onnx (ONNX Runtime, no PyTorch needed), torch, "
+        "or auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
+    )
+    q.add_argument(
+        "--device",
+        default="cpu",
+        help="where the guidance network runs: cpu, cuda or cuda:N (default cpu); checked "
+        "before planning",
+    )
+    q.add_argument(
+        "--out",
+        metavar="PNG",
+        help="write a picture: map, guidance, samples, tree and path (.png, .jpg, .bmp, .tif or "
+        ".webp; its folder must exist; checked before planning)",
     )
     q.add_argument(
         "--json",
@@ -130,39 +194,88 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load_guidance(args, grid):
+    """The guidance of the run: None (unguided), a ready map, or a future of the network's."""
     from .guidance import GuidanceMap
 
     if args.no_guidance:
         return None
+    start, goal = tuple(args.start), tuple(args.goal)
+    repair = not args.no_repair
     if args.guidance:
-        return GuidanceMap.from_file(args.guidance, grid)
+        gm = GuidanceMap.from_file(args.guidance, grid, start, goal, repair=repair)
+        if gm.is_uniform:
+            raise LwplanError(
+                f"--guidance {args.guidance} has no mass on free cells and --no-repair keeps it "
+                "that way: drop --no-repair (a route band is added) or plan with --no-guidance"
+            )
+        return gm
     from . import model
 
     if args.model is None and not model.DEFAULT_MODEL.is_file():
         print("lwplan: no default model is installed; planning unguided", file=sys.stderr)
         return None
-    return GuidanceMap.from_model(
-        grid, tuple(args.start), tuple(args.goal), checkpoint=args.model, device=args.device
-    )
+    kw = {
+        "checkpoint": args.model,
+        "device": args.device,
+        "backend": args.backend,
+        "repair": repair,
+    }
+    if args.infer_first:
+        return GuidanceMap.from_model(grid, start, goal, **kw)
+    return GuidanceMap.from_model_async(grid, start, goal, **kw)
+
+
+def _check_device(device: str) -> None:
+    """One-line error unless the guidance network can run on ``device`` here."""
+    if device == "cpu":
+        return
+    from nets.checkpoint import CheckpointError, check_device
+
+    try:
+        check_device(device)
+    except CheckpointError as exc:
+        raise LwplanError(f"--device: {exc}") from None
+
+
+def _check_args(args) -> Path | None:
+    """Every check that needs no map, before any work; returns the --out path."""
+    from .outputs import IMAGE_OUTPUT_SUFFIXES, check_output_file
+    from .planners import canonical_planner_name
+    from .problem import SPACES
+    from .sampler import check_bias_factor
+
+    out = check_output_file(args.out, "--out", IMAGE_OUTPUT_SUFFIXES) if args.out else None
+    if not math.isfinite(args.time) or args.time <= 0:
+        raise LwplanError(f"--time must be a positive number of seconds, got {args.time}")
+    canonical_planner_name(args.planner)
+    check_bias_factor(args.bias)
+    if args.space not in SPACES:
+        raise LwplanError(f"--space {args.space!r}: choose one of {', '.join(SPACES)}")
+    if not (math.isfinite(args.robot_radius) and args.robot_radius >= 0):
+        raise LwplanError(f"--robot-radius must be >= 0 metres, got {args.robot_radius}")
+    if args.model is not None and not Path(args.model).is_file():
+        raise LwplanError(f"--model {args.model}: no such file")
+    if not (args.guidance or args.no_guidance):
+        _check_device(args.device)
+    if args.no_repair and args.no_guidance:
+        raise LwplanError("--no-repair needs guidance (it was given with --no-guidance)")
+    return out
 
 
 def _cmd_plan(args) -> int:
+    from .guidance import GuidanceFuture
     from .maps import load_map
     from .plan import plan
+    from .problem import validate_task
     from .render import render_plan, write_image_atomic
 
-    if not math.isfinite(args.time) or args.time <= 0:
-        raise LwplanError(f"--time must be a positive number of seconds, got {args.time}")
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.parent.exists():
-        raise LwplanError(f"cannot write {out}: folder {out.parent} does not exist")
-    grid = load_map(args.map, resolution=args.resolution, robot_radius=args.robot_radius)
-    from .planners import canonical_planner_name
-    from .problem import validate_task
-    from .sampler import check_bias_factor
-
-    canonical_planner_name(args.planner)
-    check_bias_factor(args.bias)
+    out = _check_args(args)
+    grid = load_map(
+        args.map,
+        resolution=args.resolution,
+        robot_radius=args.robot_radius,
+        unknown_free=args.unknown == "free",
+    )
     validate_task(grid, tuple(args.start), tuple(args.goal))
     guidance = _load_guidance(args, grid)
     res = plan(
@@ -177,7 +290,12 @@ def _cmd_plan(args) -> int:
         space=args.space,
         range_cells=args.range_cells,
         record=out is not None,
+        repair=not args.no_repair,
     )
+    if isinstance(guidance, GuidanceFuture):
+        guidance = guidance.result()  # for the picture and the report
+    elif guidance is not None and not args.no_repair:
+        guidance = guidance.connected(tuple(args.start), tuple(args.goal))  # cached: the map used
     if out is not None:
         share = f"{100 * res.guided_samples / res.samples:.0f}% guided" if res.samples else ""
         length = f"{res.path_length:.1f}" if res.solved else "no path"
@@ -207,6 +325,12 @@ def _cmd_plan(args) -> int:
             f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
             f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
             f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+            + (" (repaired)" if res.repaired else "")
+            + (
+                f", in use after {res.guidance_ready_s * 1000:.1f} ms of planning"
+                if res.guidance_ready_s is not None
+                else ""
+            )
         )
         if out is not None:
             print(f"picture: {out}")
@@ -216,11 +340,18 @@ def _cmd_plan(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``lwplan``; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as exc:
+        print(exc, file=sys.stderr)
+        return 2
     try:
         if args.command == "plan":
             return _cmd_plan(args)
     except LwplanError as exc:
+        print(f"lwplan: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. the disk filled up while writing --out
         print(f"lwplan: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -23,15 +23,24 @@ check is made in numpy on the whole batch).
 from __future__ import annotations
 
 import math
+import time
+import warnings
 import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from ._ompl import ob
 from .errors import LwplanError
-from .guidance import GuidanceMap
+from .guidance import GuidanceFuture, GuidanceMap
+from .repair import RepairConfig
+from .validity import position_getter
 
 BATCH = 4096
+#: Batch length while the guidance map is still being made: short, so that the samplers switch
+#: to the map within a few dozen samples of its arrival.
+PENDING_BATCH = 64
 
 
 class SamplerStats:
@@ -48,12 +57,18 @@ class SamplerStats:
         near_samples: ``sampleUniformNear`` and ``sampleGaussian`` calls (not in ``samples``).
         allocations: samplers allocated so far (OMPL allocates one per planner setup).
         record: keep every served (x, y) for :meth:`points` (pictures).
+        guidance: the guidance map the samplers use (after the repair; for a
+            :class:`~lwplan_ompl.guidance.GuidanceFuture`, None until it has arrived).
+        guidance_ready_at: ``time.perf_counter()`` when a sampler first switched to a map that
+            arrived from a future (None before, and for maps given ready).
     """
 
     def __init__(self, record: bool = False) -> None:
         self.record = record
         self.near_samples = 0
         self.allocations = 0
+        self.guidance: GuidanceMap | None = None
+        self.guidance_ready_at: float | None = None
         self._done = 0  # served by samplers that are gone or batches that are used up
         self._done_guided = 0
         self._live: weakref.WeakSet = weakref.WeakSet()
@@ -141,6 +156,77 @@ def _space_bounds(space: ob.StateSpace) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+#: Batch length for informed sampling: shorter, so that a better solution's smaller ellipse
+#: reaches the draws soon.
+INFORMED_BATCH = 1024
+
+
+@dataclass(frozen=True)
+class InformedSet:
+    """The informed set of a path-length problem in the plane: the ellipse of points ``x``
+    with ``|x - start| + |x - goal| <= c``, ``c`` the best solution's length so far.
+
+    The samplers of informed planners (Informed RRT* and the BIT* family, which reach a custom
+    sampler only through OMPL's rejection sampler) draw their *uniform* share directly inside
+    it and drop guided draws outside it, so that neither the guidance nor OMPL's rejection loop
+    wastes draws (and Python calls) on points that cannot improve the solution.
+
+    Attributes:
+        start, goal: world (x, y) of the foci, metres.
+        best_cost: returns the current best exact solution's length (inf before the first).
+    """
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    best_cost: Callable[[], float]
+
+    def sample(self, n: int, c: float, rng: np.random.Generator) -> np.ndarray:
+        """(n, 2) points uniform in the ellipse for length ``c``."""
+        s, g = np.asarray(self.start, float), np.asarray(self.goal, float)
+        d = float(np.hypot(*(g - s)))
+        c = max(c, d * (1.0 + 1e-9))
+        a, b = c / 2.0, math.sqrt(max(c * c - d * d, 0.0)) / 2.0
+        th = math.atan2(g[1] - s[1], g[0] - s[0])
+        r = np.sqrt(rng.random(n))
+        phi = rng.random(n) * (2.0 * math.pi)
+        u, v = a * r * np.cos(phi), b * r * np.sin(phi)
+        ct, st = math.cos(th), math.sin(th)
+        mid = (s + g) / 2.0
+        return np.column_stack([mid[0] + u * ct - v * st, mid[1] + u * st + v * ct])
+
+    def inside(self, xy: np.ndarray, c: float) -> np.ndarray:
+        """Bool mask of the points within the ellipse for length ``c``."""
+        s, g = self.start, self.goal
+        ds = np.hypot(xy[:, 0] - s[0], xy[:, 1] - s[1])
+        dg = np.hypot(xy[:, 0] - g[0], xy[:, 1] - g[1])
+        return ds + dg <= c
+
+
+def planner_best_cost(planner) -> Callable[[], float]:
+    """A function returning ``planner``'s best solution cost so far (inf before the first),
+    read from its "best cost" progress property (RRT*, Informed RRT*, BIT*, ABIT*, AIT*, EIT*
+    publish one; RRT* family planners add their solution to the problem definition only at the
+    end of ``solve``, so the problem definition cannot tell).
+
+    Raises:
+        LwplanError: the planner publishes no best cost.
+    """
+    props = planner.getPlannerProgressProperties()
+    key = next((k for k in props.keys() if k.startswith("best cost ")), None)  # noqa: SIM118 (a Boost.Python map)
+    if key is None:
+        raise LwplanError(f"planner {planner.getName()} does not report its best cost")
+    fn = props[key]
+
+    def best() -> float:
+        try:
+            v = float(fn())
+        except ValueError:
+            return math.inf
+        return v if v > 0.0 and math.isfinite(v) else math.inf
+
+    return best
+
+
 class _BatchedHybrid:
     """Mixin: pre-drawn batches of hybrid samples served by index.
 
@@ -149,8 +235,13 @@ class _BatchedHybrid:
     extra RealVector dimensions, ``_i`` is the next index and ``_n`` the batch length.
     """
 
-    def _init_batches(self, space, guidance, bias_factor, rng, stats, valid_only=None) -> None:
-        self._guidance = guidance
+    def _init_batches(
+        self, space, guidance, bias_factor, rng, stats, valid_only=None, informed=None
+    ) -> None:
+        self._informed: InformedSet | None = informed
+        pending = isinstance(guidance, GuidanceFuture)
+        self._pending: GuidanceFuture | None = guidance if pending else None
+        self._guidance: GuidanceMap | None = None if pending else guidance
         self._bias = check_bias_factor(bias_factor)
         self._low, self._high = _space_bounds(space)
         self._rng = rng
@@ -175,16 +266,28 @@ class _BatchedHybrid:
             st._done_guided += int(self._gcum[-1])
             if self._batch_rec is not None:
                 self._batch_rec[2] = self._n
+        gm = self._guidance if self._pending is None else self._arrived()
+        cost = math.inf if self._informed is None else self._informed.best_cost()
         while True:
             rng = self._rng
-            n = BATCH
+            n = BATCH if self._pending is None else PENDING_BATCH
+            if math.isfinite(cost):
+                n = min(n, INFORMED_BATCH)
             guided = rng.random(n) < self._bias
+            if gm is None or gm.is_uniform:
+                guided[:] = False  # no map yet, or one without mass: these draws are uniform
+                if gm is not None:
+                    gm.warn_if_uniform()
             xy = np.empty((n, 2))
             ng = int(guided.sum())
             if ng:
-                xy[guided] = self._guidance.sample(ng, rng)
+                xy[guided] = gm.sample(ng, rng)
             if n - ng:
-                xy[~guided] = rng.uniform(self._low[:2], self._high[:2], size=(n - ng, 2))
+                xy[~guided] = self._uniform_xy(n - ng, cost, rng)
+            if math.isfinite(cost) and ng:
+                keep = ~guided | self._informed.inside(xy, cost)
+                xy, guided = xy[keep], guided[keep]
+                n = len(xy)
             yaw = rng.uniform(-math.pi, math.pi, n)
             extra = None
             if self._dim > 2:
@@ -215,6 +318,44 @@ class _BatchedHybrid:
             self._batch_rec = rec
             rec[2] = served
             st._batches.append(rec)
+
+    def _uniform_xy(self, n: int, cost: float, rng: np.random.Generator) -> np.ndarray:
+        """``n`` points uniform over the space's bounds, or over the part of the informed
+        ellipse inside them once a solution of length ``cost`` exists."""
+        low, high = self._low[:2], self._high[:2]
+        if not math.isfinite(cost):
+            return rng.uniform(low, high, size=(n, 2))
+        out = np.empty((0, 2))
+        for _ in range(8):  # the ellipse may stick out of the map: reject what lies outside
+            xy = self._informed.sample(max(n, 64), cost, rng)
+            ok = np.all((xy >= low) & (xy < high), axis=1)
+            out = np.concatenate([out, xy[ok]])
+            if len(out) >= n:
+                return out[:n]
+        rest = n - len(out)  # an ellipse mostly off the map: complete from the bounds
+        return np.concatenate([out, rng.uniform(low, high, size=(rest, 2))])
+
+    def _arrived(self) -> GuidanceMap | None:
+        """The future's map once it is ready (then used from the next batch on), else None.
+        A future that failed leaves the sampler uniform, with one warning."""
+        fut = self._pending
+        if not fut.done():
+            return None
+        self._pending = None
+        if fut.error is not None:
+            warnings.warn(
+                f"guidance could not be made ({fut.error}); sampling stays uniform",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return None
+        gm = fut.result()
+        self._guidance = gm
+        st = self._stats
+        if st.guidance_ready_at is None:
+            st.guidance_ready_at = time.perf_counter()
+            st.guidance = gm
+        return gm
 
     def _write(self, state, i: int) -> None:
         if self._se2:
@@ -256,34 +397,44 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
 
     Args:
         space: the OMPL state space (passed in by the allocator).
-        guidance: the guidance map (world coordinates must match the space's x, y).
+        guidance: the guidance map (world coordinates must match the space's x, y), or a
+            :class:`~lwplan_ompl.guidance.GuidanceFuture` (uniform draws until it is ready).
         bias_factor: probability of drawing from the guidance map, in [0, 1].
         rng: numpy Generator; the only randomness of ``sampleUniform``.
         stats: shared counters.
+        informed: for informed planners on ``RealVectorStateSpace(2)``, the informed set:
+            uniform draws inside it, guided draws outside it dropped (see :class:`InformedSet`).
     """
 
     def __init__(
         self,
         space: ob.StateSpace,
-        guidance: GuidanceMap,
+        guidance: GuidanceMap | GuidanceFuture,
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
+        informed: InformedSet | None = None,
     ) -> None:
         ob.StateSampler.__init__(self, space)
-        self._init_batches(space, guidance, bias_factor, rng, stats)
+        self._init_batches(space, guidance, bias_factor, rng, stats, informed=informed)
         self._default = space.allocDefaultStateSampler()
-        if not self._se2 and self._dim == 2:
-            self.sampleUniform = self._sample_rv2  # the hot path, without a branch
 
-    def _sample_rv2(self, state) -> None:
-        i = self._i
-        if i >= self._n:
-            self._refill()
-            i = 0
-        self._i = i + 1
-        state[0] = self._x[i]
-        state[1] = self._y[i]
+    @staticmethod
+    def allocate(
+        space: ob.StateSpace,
+        guidance: GuidanceMap | GuidanceFuture,
+        bias_factor: float,
+        rng: np.random.Generator,
+        stats: SamplerStats,
+        informed: InformedSet | None = None,
+    ) -> HybridStateSampler:
+        """A sampler for ``space``: on ``RealVectorStateSpace(2)`` the subclass whose
+        ``sampleUniform`` writes x and y without a branch (the hot path); ``informed`` is used
+        on that space only."""
+        plain = isinstance(space, ob.RealVectorStateSpace) and space.getDimension() == 2
+        if plain:
+            return _HybridStateSampler2D(space, guidance, bias_factor, rng, stats, informed)
+        return HybridStateSampler(space, guidance, bias_factor, rng, stats)
 
     def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
         i = self._i
@@ -302,6 +453,24 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         self._default.sampleGaussian(state, mean, std_dev)
 
 
+class _HybridStateSampler2D(HybridStateSampler):
+    """:class:`HybridStateSampler` on ``RealVectorStateSpace(2)``: x and y only.
+
+    (A subclass rather than an instance attribute ``self.sampleUniform = ...``: a bound method
+    stored on the instance is a reference cycle that, with OMPL holding the sampler from C++,
+    kept every sampler and its batches alive after its planner was gone.)
+    """
+
+    def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
+        i = self._i
+        if i >= self._n:
+            self._refill()
+            i = 0
+        self._i = i + 1
+        state[0] = self._x[i]
+        state[1] = self._y[i]
+
+
 class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
     """Valid-state sampler for PRM-family planners: hybrid draws whose cell is free.
 
@@ -313,7 +482,7 @@ class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
     def __init__(
         self,
         si: ob.SpaceInformation,
-        guidance: GuidanceMap,
+        guidance: GuidanceMap | GuidanceFuture,
         bias_factor: float,
         rng: np.random.Generator,
         stats: SamplerStats,
@@ -355,13 +524,28 @@ class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
         return False
 
 
+def setup_task(simple_setup) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """World (x, y) of the first start state and of the goal state of a ``SimpleSetup``, or
+    None when it has no start or its goal is not a single state (a goal region)."""
+    if not hasattr(simple_setup, "getProblemDefinition"):
+        return None
+    pdef = simple_setup.getProblemDefinition()
+    goal = pdef.getGoal()
+    if pdef.getStartStateCount() < 1 or goal is None or not hasattr(goal, "getState"):
+        return None
+    pos = position_getter(simple_setup.getSpaceInformation().getStateSpace())
+    return pos(pdef.getStartState(0)), pos(goal.getState())
+
+
 def use_guidance(
     simple_setup,
-    guidance: GuidanceMap,
+    guidance: GuidanceMap | GuidanceFuture,
     bias_factor: float = 0.9,
     seed: int = 0,
     valid_sampler: bool = True,
     record: bool = False,
+    repair: bool | RepairConfig = True,
+    informed=None,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -370,26 +554,45 @@ def use_guidance(
     ``valid_sampler``, a :class:`GuidedValidStateSampler` allocator on the SpaceInformation
     (used by PRM, PRM*, SPARS, EST, ...). Nothing else in the setup changes.
 
+    Connected guidance: with ``repair`` (default), a map whose sampled region does not join
+    the setup's start and goal gets a route band first
+    (:meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`; its time is
+    added to ``stats.guidance.info.inference_time_s``). A
+    :class:`~lwplan_ompl.guidance.GuidanceFuture` is used as it arrives (repair it in the
+    function that makes it: :meth:`GuidanceMap.from_model_async` does).
+
     Reproducibility: allocation k (OMPL allocates a new sampler each time a planner is set up
     or cleared) gets numpy seed ``(seed, k)``. Seed OMPL's own RNG (goal bias, nearest-neighbour
-    ties) with :func:`lwplan_ompl.seed_everything` before creating the planner.
+    ties) with :func:`lwplan_ompl.seed_everything` before creating the planner. With a future,
+    when the map arrives depends on timing, so runs are not reproducible sample for sample.
 
     Informed RRT* uses its own direct informed sampler and ignores this; build it with
     :func:`lwplan_ompl.make_planner` (``guided=True``) to route it through the guided sampler.
 
     Args:
         simple_setup: an ``og.SimpleSetup`` (or anything with ``getSpaceInformation()``).
-        guidance: the guidance map, on the same world coordinates as the space's (x, y).
+        guidance: the guidance map, on the same world coordinates as the space's (x, y), or a
+            future of one (overlapped inference).
         bias_factor: probability of drawing from the guidance map, in [0, 1] (default 0.9).
         seed: seed of the samplers' numpy generators.
         valid_sampler: also install the valid-state sampler for PRM-family planners.
         record: keep every served sample for pictures (``stats.points()``).
+        repair: make a ready map join start and goal (True, or a
+            :class:`~lwplan_ompl.repair.RepairConfig`); False uses it as it is.
+        informed: the planner (an ``og.Planner``) when it samples the informed set of a
+            path-length objective (Informed RRT*, BIT*, ABIT*, AIT*, EIT* through OMPL's
+            rejection sampler), or a function returning the best cost so far: once a solution
+            exists, the uniform share is drawn inside the ellipse it defines and guided draws
+            outside it are dropped (:class:`InformedSet`; ``RealVectorStateSpace(2)`` only,
+            ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
 
     Returns:
-        The live counters of all samplers this call installs.
+        The live counters of all samplers this call installs (``stats.guidance`` is the map
+        they use).
 
     Raises:
-        LwplanError: bias factor outside [0, 1] or NaN.
+        LwplanError: bias factor outside [0, 1] or NaN; with ``repair``, start and goal not
+            connected in free space.
     """
     bias = check_bias_factor(bias_factor)
     si = (
@@ -399,7 +602,24 @@ def use_guidance(
     )
     space = si.getStateSpace()
     _space_bounds(space)  # fail now on an unsupported space, not inside OMPL
+    if isinstance(guidance, GuidanceMap) and repair is not False:
+        task = setup_task(simple_setup)
+        if task is not None:
+            cfg = repair if isinstance(repair, RepairConfig) else None
+            guidance = guidance.connected(task[0], task[1], cfg)
     stats = SamplerStats(record=record)
+    if isinstance(guidance, GuidanceMap):
+        stats.guidance = guidance
+    inf_set = None
+    if informed is not None:
+        task = setup_task(simple_setup)
+        if task is not None:
+            best = (
+                informed
+                if callable(informed) and not hasattr(informed, "getPlannerProgressProperties")
+                else planner_best_cost(informed)
+            )
+            inf_set = InformedSet(task[0], task[1], best)
 
     def next_rng() -> np.random.Generator:
         k = stats.allocations
@@ -407,7 +627,7 @@ def use_guidance(
         return np.random.default_rng([int(seed), k])
 
     def alloc_state(sp):
-        return HybridStateSampler(sp, guidance, bias, next_rng(), stats)
+        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats, inf_set)
 
     space.setStateSamplerAllocator(ob.StateSamplerAllocator(alloc_state))
     if valid_sampler:

@@ -1,0 +1,227 @@
+"""How should a disconnected guidance map be repaired? Options measured on real maps.
+
+``python -m benchmarks.repair_options [--maps-root DIR] [--seeds 5] [--out FILE]``
+
+For one far-apart task on each real map from outside the training data (by default two images
+of each MP-dataset family and the Moving AI maps in ``../shared/data``), the shipped network's
+raw guidance is computed once and then used, at bias 0.9, in these forms:
+
+* ``uniform``: no guidance (bias 0), the reference;
+* ``raw``: the network's map as it is (no repair);
+* ``max``: a 3-cell route band of value 1 joined to the raw map by ``max`` when the support is
+  disconnected (the probe in issue 10);
+* ``share-Q``: the band gets a share Q of the guided draws when disconnected
+  (:class:`lwplan_ompl.RepairConfig` ``route_share``);
+* ``always-Q``: the same, also when the raw support is already connected;
+* ``corridor``: guided draws only within 8 cells of the route (raw weights there, plus the
+  band at share 0.5), when disconnected;
+* ``wide``: share 0.5 with a 7-cell band.
+
+Figures per task (median over seeds): RRT's samples to its first solution at OMPL's default
+range and at the paper's 2-cell step (a run that finds nothing within the time limit counts
+as infinite). Summary: the median over tasks of the per-task ratio to uniform, the worst task's
+ratio, and how many tasks are worse than uniform. The result file is
+``benchmarks/results/repair_options.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import lwplan_ompl as L
+from benchmarks.tasks import random_tasks
+from lwplan_ompl.repair import connect, find_route, paint_band, task_cells
+
+DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data"
+OPTIONS = (
+    "uniform",
+    "raw",
+    "max",
+    "share-0.5",
+    "share-0.75",
+    "always-0.5",
+    "always-0.75",
+    "corridor",
+    "wide",
+)
+
+
+def real_maps(root: Path, per_family: int) -> list[Path]:
+    """MP-dataset images (``per_family`` of each family) and every Moving AI map under root."""
+    out: list[Path] = []
+    mp = root / "mp_validation"
+    for fam in sorted(p for p in mp.iterdir() if p.is_dir()):
+        out.extend(sorted(fam.glob("*.png"))[:per_family])
+    out.extend(sorted((root / "movingai").glob("*.map")))
+    return out
+
+
+def variant(name: str, raw: L.GuidanceMap, s, g) -> L.GuidanceMap | None:
+    """The guidance map of option ``name`` (None = unguided)."""
+    if name == "uniform":
+        return None
+    if name == "raw":
+        return raw
+    grid = raw.grid
+    rep = connect(raw.prob, raw.support, grid, s, g, L.RepairConfig())
+    if name.startswith("always-"):
+        return raw.connected(s, g, L.RepairConfig(route_share=float(name[7:]), always=True))
+    if rep.connected_before:
+        return raw
+    if name == "max":
+        return L.GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
+    if name.startswith("share-"):
+        return raw.connected(s, g, L.RepairConfig(route_share=float(name[6:])))
+    if name == "wide":
+        return raw.connected(s, g, L.RepairConfig(band_cells=7.0))
+    if name == "corridor":
+        sc, gc = task_cells(grid, s, g)
+        route = find_route(raw.prob, grid.free, sc, gc, L.RepairConfig())
+        corridor = paint_band(route, grid.free, 17.0)
+        prob = np.where(corridor, raw.prob, 0.0)
+        return L.GuidanceMap(prob, grid, band=rep.band, route_share=0.5)
+    raise ValueError(name)
+
+
+def rrt_samples(task, gm, bias: float, seed: int, range_cells: float | None, limit: float) -> float:
+    """RRT's samples to its first solution (inf if none within ``limit`` seconds)."""
+    grid, s, g = task
+    L.seed_everything(seed)
+    ss = L.make_setup(grid, s, g, check=False)
+    stats = L.use_guidance(
+        ss,
+        gm if gm is not None else L.GuidanceMap.uniform(grid),
+        bias if gm is not None else 0.0,
+        seed=seed,
+        repair=False,
+    )
+    p = L.og.RRT(ss.getSpaceInformation())
+    if range_cells is not None:
+        p.setRange(range_cells * grid.resolution)
+    ss.setPlanner(p)
+    ss.solve(limit)
+    return float(stats.samples) if ss.haveExactSolutionPath() else math.inf
+
+
+def measure(name: str, grid: L.OccupancyGrid, s, g, args) -> dict:
+    """One task's figures for every option at both ranges."""
+    raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
+    rep = connect(raw.prob, raw.support, grid, s, g)
+    row = {
+        "task": name,
+        "shape": list(grid.shape),
+        "start": list(s),
+        "goal": list(g),
+        "connected": rep.connected_before,
+        "samples": {},
+    }
+    for rng_name, rc in (("default", None), ("paper", 2.0)):
+        for opt in OPTIONS:
+            gm = variant(opt, raw, s, g)
+            vals = [rrt_samples((grid, s, g), gm, 0.9, k, rc, args.time) for k in range(args.seeds)]
+            row["samples"][f"{rng_name}/{opt}"] = float(np.median(vals))
+    return row
+
+
+def ratio(a: float, b: float) -> float:
+    if math.isinf(a) and math.isinf(b):
+        return 1.0
+    return a / b if b > 0 else math.inf
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.repair_options",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--maps-root",
+        type=Path,
+        default=DEFAULT_ROOT,
+        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
+    )
+    ap.add_argument("--per-family", type=int, default=2, help="MP images per family (default 2)")
+    ap.add_argument(
+        "--tasks-per-map", type=int, default=2, help="far-apart random tasks per map (default 2)"
+    )
+    ap.add_argument("--seeds", type=int, default=5, help="RRT runs per task and option (default 5)")
+    ap.add_argument("--time", type=float, default=3.0, help="time limit per run, s (default 3)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("benchmarks/results/repair_options.json"),
+        help="result file (default benchmarks/results/repair_options.json)",
+    )
+    args = ap.parse_args(argv)
+    if not (args.maps_root / "mp_validation").is_dir():
+        print(f"repair_options: error: no mp_validation/ under {args.maps_root}", file=sys.stderr)
+        return 2
+    warnings.simplefilter("ignore", RuntimeWarning)
+    rows = []
+    for i, path in enumerate(real_maps(args.maps_root, args.per_family)):
+        grid = L.load_map(path)
+        for j, (s, g, _opt) in enumerate(
+            random_tasks(grid, args.tasks_per_map, np.random.default_rng([0, i]))
+        ):
+            rows.append(measure(f"{path.parent.name}/{path.name}#{j}", grid, s, g, args))
+            row = rows[-1]
+            shown = {
+                k[6:]: round(v) if math.isfinite(v) else "inf"
+                for k, v in row["samples"].items()
+                if k.startswith("paper")
+            }
+            print(
+                row["task"], "connected" if row["connected"] else "DISCONNECTED", shown, flush=True
+            )
+    summary = {}
+    for rng_name in ("default", "paper"):
+        for name in OPTIONS[1:]:
+            r = [
+                ratio(x["samples"][f"{rng_name}/{name}"], x["samples"][f"{rng_name}/uniform"])
+                for x in rows
+            ]
+            worst = int(np.argmax(r))
+            summary[f"{rng_name}/{name}"] = {
+                "median_ratio_to_uniform": float(np.median(r)),
+                "worst_ratio": r[worst],
+                "worst_task": rows[worst]["task"],
+                "tasks_worse_than_uniform": int(sum(v > 1.0 for v in r)),
+                "disconnected_tasks_median_ratio": float(
+                    np.median(
+                        [v for v, x in zip(r, rows, strict=True) if not x["connected"]]
+                        or [math.nan]
+                    )
+                ),
+            }
+    out = {
+        "command": "python -m benchmarks.repair_options " + " ".join(argv or sys.argv[1:]),
+        "seeds": args.seeds,
+        "time_limit_s": args.time,
+        "tasks": rows,
+        "summary": summary,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(out, f, indent=1)
+    os.replace(tmp, args.out)
+    for k, v in summary.items():
+        print(
+            f"{k:22s} median x{v['median_ratio_to_uniform']:.2f}  worst x{v['worst_ratio']:.2f} "
+            f"({v['worst_task']})  worse than uniform: {v['tasks_worse_than_uniform']}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

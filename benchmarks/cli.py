@@ -31,7 +31,9 @@ from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_task
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
-SUITE_DEFAULTS = {"quick": (3, 1.0), "paper": (50, 4.0), "maps": (10, 2.0), "real": (3, 1.0)}
+SUITE_DEFAULTS = {"quick": (3, 0.5), "paper": (50, 4.0), "maps": (10, 2.0), "real": (3, 1.0)}
+#: Default number of worker processes: one per core, at most 2 (this project's machine).
+DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
 #: Parts of the real suite (``--part``).
 REAL_PARTS = ("default", "hard", "all")
 CONFIG_NAME = "config.json"
@@ -64,15 +66,18 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser (every option is explained in ``--help``)."""
     p = _Parser(
         prog=PROG,
-        description="Benchmark guided against unguided OMPL planners (RRT, RRT*, Informed RRT*, PRM) "
+        description="Benchmark guided against unguided OMPL planners (RRT, RRT*, Informed RRT*, PRM, "
+        "BIT*, ABIT*, AIT*, EIT*) "
         "with ompl.tools.Benchmark. Guided-* planners use the default network "
         "(lwplan_ompl.GuidanceMap.from_model) when one is installed; Oracle-* planners use the "
         "task's perfect guidance (the dataset's ground-truth mask, or a 3-cell band around the "
         "near-optimal path). Writes OMPL .log files, benchmark.db (Planner Arena), plots/ and "
         "summary.md/.json into --out.",
         epilog="Without arguments: the quick suite (5 tasks on 64x64 maps shipped with the project, "
-        "3 runs, 1 s), about 1-2 minutes on 2 cores. Re-running the same command into the same "
-        "folder resumes it (tasks whose log exists are kept).",
+        "8 planners unguided, guided, raw-guided and with the oracle, 3 runs of 0.5 s, at OMPL's "
+        "default range and at the paper's 2-cell step), about 3 minutes on 2 cores. Re-running "
+        "the same command into the same folder resumes it (experiments whose log exists are "
+        "kept).",
     )
     p.add_argument(
         "--suite",
@@ -128,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--time",
         type=_number,
         default=None,
-        help="time limit per run in seconds, > 0 (default: quick 1, paper 4, real 1, --maps 2); "
+        help="time limit per run in seconds, > 0 (default: quick 0.5, paper 4, real 1, --maps 2); "
         "the real suite scales it per task with the map's size (its tasks.json's time_factor). "
         "RRT and PRM stop at their first solution; the RRT* and BIT* families use all of it",
     )
@@ -165,6 +170,24 @@ def build_parser() -> argparse.ArgumentParser:
         "auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
     )
     p.add_argument(
+        "--infer-first",
+        action="store_true",
+        help="Guided-* runs wait for the network's map before planning and its inference time "
+        "is added to their times (the old mode); default: overlapped inference, planning "
+        "starts at once with uniform sampling and switches to the map when it is ready",
+    )
+    p.add_argument(
+        "--no-repair",
+        action="store_true",
+        help="Guided-* rows use the network's raw map (no connectivity repair) and there are "
+        "no GuidedRaw-* rows; default: Guided-* use the repaired map, GuidedRaw-* the raw one",
+    )
+    p.add_argument(
+        "--no-raw",
+        action="store_true",
+        help="leave out the GuidedRaw-* rows (raw network map, no repair)",
+    )
+    p.add_argument(
         "--inference-threads",
         type=_integer,
         default=1,
@@ -174,9 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=_integer,
-        default=1,
-        help="tasks run in parallel processes, >= 1 (default 1; timings are fairest with 1 "
-        "worker per free core)",
+        default=DEFAULT_WORKERS,
+        help="experiments (task x range setting) run in parallel processes, >= 1 (default: "
+        f"{DEFAULT_WORKERS}, one per core up to 2; timings are fairest with 1 worker per free "
+        "core)",
     )
     p.add_argument(
         "--out", metavar="DIR", default=None, help="output folder (default bench_out/<suite>)"
@@ -245,6 +269,10 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
             raise L.LwplanError(
                 f"--range {r}: use 'default', 'paper' or a number of cells > 0"
             ) from None
+    if args.no_repair and args.no_model:
+        raise L.LwplanError(
+            "--no-repair applies to the network's guidance, but --no-model has none"
+        )
     if len(set(args.ranges)) != len(args.ranges):
         raise L.LwplanError("--range lists a setting twice")
     if args.part != "default" and (args.maps or args.suite != "real"):
@@ -450,6 +478,9 @@ def main(argv: list[str] | None = None) -> int:
             model=model,
             model_note=note,
             backend=args.backend,
+            repair=not args.no_repair,
+            overlap=not args.infer_first,
+            raw=not args.no_raw,
             tolerance=args.tolerance,
             ranges=tuple(args.ranges),
             pictures=args.pictures,

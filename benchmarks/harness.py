@@ -7,8 +7,15 @@ For each task the experiment holds, for every planner P of the configuration:
   Informed RRT* keeps OMPL's own direct informed sampler (C++): it is the strongest unguided
   baseline; its "samples drawn" is its iteration count (which includes the ~5 % goal-biased
   iterations that draw no sample).
-* ``Guided-P`` -- guided by the default network (``lwplan_ompl.GuidanceMap.from_model``) when
-  the installed lwplan_ompl has one; run once per task, its inference time is recorded.
+* ``Guided-P`` -- guided by the default network when the installed lwplan_ompl has one, its
+  map repaired to join start and goal (``repair=True``; ``BenchConfig.repair``) and made by
+  overlapped inference: each run starts planning at once with uniform sampling while
+  ``GuidanceMap.from_model_async`` runs, and the samplers switch to the map when it is ready
+  (nothing is added to the run's times; ``guidance ready time`` says when it came). With
+  ``overlap=False`` ("infer first") the map is made once per task before the runs and its
+  inference time is added to every time figure.
+* ``GuidedRaw-P`` -- the same, with the network's raw map (no repair), so that the network's
+  own quality stays visible (only when repair is on).
 * ``Oracle-P`` -- guided by the task's perfect guidance (dataset mask or a band around the
   near-optimal path): the upper bound of what a perfect network could give. Costs no inference.
 
@@ -35,7 +42,11 @@ from the end of the run.
 
 Run properties added to OMPL's own in the post-run event (names are part of the interface):
 ``samples drawn INTEGER``, ``guided samples INTEGER``, ``first solution samples INTEGER``,
-``first solution time REAL``, ``first solution length REAL``, ``inference time REAL``,
+``first solution time REAL``, ``first solution length REAL``, ``inference time REAL`` (what
+the guidance map cost to make: forward pass incl. resizing plus repair), ``inference added REAL``
+(what was added to this run's times: the inference time in infer-first mode, else 0),
+``guidance ready time REAL`` (overlapped: seconds from the run's start until the map was ready;
+empty if it came after the run ended), ``guidance repaired BOOLEAN``,
 ``time incl inference REAL``, plus ``success BOOLEAN`` (exact solution), ``bias factor REAL``,
 ``time to near optimal REAL`` and ``time to near optimal incl inference REAL`` (first time the
 best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never),
@@ -46,7 +57,8 @@ Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``mod
 ``map_name``, ``family``, ``suite``, ``task``, ``range_setting``, ``space``, ``reference``
 ("grid": the near-optimal length; "best": the best cost any planner found, for SE(2), Dubins and
 Reeds-Shepp tasks), ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
-``step_size`` (metres; OMPL's self-configured range in the default setting), ``time_limit``, ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
+``step_size`` (metres; OMPL's self-configured range in the default setting), ``time_limit``,
+``guidance_mode`` ("overlapped" or "infer-first"), ``repair`` ("on"/"off"), ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
 process's first, cold pass, not counted), ``lost_runs`` (runs OMPL dropped from the log, by planner:
 ``PRM:1,...`` or ``none``; the summary counts them as failures).
 
@@ -78,6 +90,11 @@ from lwplan_ompl.planners import RANGED
 
 ORACLE_PREFIX = "Oracle-"
 GUIDED_PREFIX = "Guided-"
+GUIDEDRAW_PREFIX = "GuidedRaw-"
+#: Row kinds guided by the network (the others: "unguided", "oracle").
+NETWORK_KINDS = ("guided", "guidedraw")
+#: Planners that sample an informed set through OMPL's rejection sampler when guided.
+INFORMED = ("InformedRRTstar", "BITstar", "ABITstar", "AITstar", "EITstar")
 EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
 #: Planners whose run 0 is recorded for the sampling pictures (Fig. 9).
 PICTURE_PLANNERS = ("RRT", "RRTstar")
@@ -100,6 +117,14 @@ class BenchConfig:
         model_note: why there is no model (when ``model`` is "off").
         backend: what runs the network: "auto" (ONNX Runtime when it and an ``.onnx`` model
             are there, else PyTorch), "onnx" or "torch" (``GuidanceMap.from_model``).
+        repair: Guided-* rows use the repaired (connected) network map
+            (``GuidanceMap.from_model(..., repair=True)``); False: the raw one.
+        overlap: Guided-* rows start planning at once with uniform sampling while the network
+            runs in a thread (``GuidanceMap.from_model_async``), nothing added to their times;
+            False ("infer first"): the finished map is used from the start and its inference
+            time is added to every time figure.
+        raw: add GuidedRaw-* rows (the raw network map, no repair) when ``repair`` is on, so
+            the network's own quality stays visible.
         tolerance: "near optimal" means within this factor of the near-optimal length.
         ranges: range settings, each "default" (OMPL's self-configured range), "paper"
             (2 cells) or a number of cells; the first is the primary one (pictures).
@@ -122,6 +147,9 @@ class BenchConfig:
     model: str = "off"
     model_note: str = ""
     backend: str = "auto"
+    repair: bool = True
+    overlap: bool = True
+    raw: bool = True
     tolerance: float = 1.05
     ranges: tuple[str, ...] = ("default", "paper")
     pictures: int = 2
@@ -216,6 +244,7 @@ def planner_specs(
         specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
         for kind, prefix, ok in (
             ("guided", GUIDED_PREFIX, have_model),
+            ("guidedraw", GUIDEDRAW_PREFIX, have_model and raw_rows(cfg)),
             ("oracle", ORACLE_PREFIX, have_oracle),
         ):
             if not ok:
@@ -226,8 +255,21 @@ def planner_specs(
     return specs
 
 
+def raw_rows(cfg: BenchConfig) -> bool:
+    """Whether the configuration has GuidedRaw-* rows (only beside repaired Guided-* ones)."""
+    return cfg.raw and cfg.repair
+
+
+def model_kwargs(cfg: BenchConfig) -> dict:
+    """``GuidanceMap.from_model`` keyword arguments of a configuration's model."""
+    kw: dict = {"backend": cfg.backend}
+    if cfg.model not in ("default", "off"):
+        kw["checkpoint"] = cfg.model
+    return kw
+
+
 def model_guidance(
-    task: Task, mode: str = "default", backend: str = "auto"
+    task: Task, mode: str = "default", backend: str = "auto", repair: bool = True
 ) -> tuple[L.GuidanceMap | None, str]:
     """The network's guidance for a task.
 
@@ -239,6 +281,7 @@ def model_guidance(
         task: the task.
         mode: "default" (the shipped model), a checkpoint path, or "off".
         backend: "auto", "onnx" or "torch".
+        repair: make the map join start and goal (``from_model(..., repair=...)``).
 
     Returns:
         (guidance or None, a note on why there is none).
@@ -249,10 +292,12 @@ def model_guidance(
         return None, "lwplan_ompl has no GuidanceMap.from_model (no network support)"
     try:
         if mode == "default":
-            gm = L.GuidanceMap.from_model(task.grid, task.start, task.goal, backend=backend)
+            gm = L.GuidanceMap.from_model(
+                task.grid, task.start, task.goal, backend=backend, repair=repair
+            )
         else:
             gm = L.GuidanceMap.from_model(
-                task.grid, task.start, task.goal, checkpoint=mode, backend=backend
+                task.grid, task.start, task.goal, checkpoint=mode, backend=backend, repair=repair
             )
     except L.LwplanError as exc:
         return None, f"no model: {exc}"
@@ -317,7 +362,7 @@ class _Recorder:
         ss,
         specs: list[PlannerSpec],
         guidance: dict[str, L.GuidanceMap],
-        inference: float,
+        inference: dict[str, float],
         rec_dir: Path | None,
         tick: Callable[[], None],
         setting: str = "default",
@@ -360,24 +405,39 @@ class _Recorder:
         k = self.run_index.get(name, 0)
         record = self.rec_dir is not None and k == 0 and spec.canon in PICTURE_PLANNERS
         stats = None
+        future = None
+        seed = _seed_of(self.cfg.seed, self.task.name, name, k)
         # the guided BIT* family needs its own objective; every other run OMPL's path length
         self.objective = L.set_objective(self.ss, spec.canon, spec.kind != "unguided")
         if spec.kind == "unguided":
             if spec.canon in COUNTED_UNGUIDED:
                 stats = L.use_guidance(
-                    self.ss,
-                    self.uniform,
-                    0.0,
-                    seed=_seed_of(self.cfg.seed, self.task.name, name, k),
-                    record=record,
+                    self.ss, self.uniform, 0.0, seed=seed, record=record, repair=False
                 )
         else:
+            # planners that sample an informed set through OMPL's rejection sampler: the
+            # uniform share goes inside the ellipse, guided draws outside it are dropped
+            informed = planner if spec.canon in INFORMED else None
+            source = self.guidance[spec.kind]
+            if spec.kind in NETWORK_KINDS and self.cfg.overlap:
+                # overlapped inference: planning starts now with uniform sampling, the
+                # samplers switch to the map when it is ready
+                future = L.GuidanceMap.from_model_async(
+                    self.task.grid,
+                    self.task.start,
+                    self.task.goal,
+                    repair=spec.kind == "guided" and self.cfg.repair,
+                    **model_kwargs(self.cfg),
+                )
+                source = future
             stats = L.use_guidance(
                 self.ss,
-                self.guidance[spec.kind],
+                source,
                 spec.bias,
-                seed=_seed_of(self.cfg.seed, self.task.name, name, k),
+                seed=seed,
                 record=record,
+                repair=False,  # the maps are made repaired (Guided-*) or raw already
+                informed=informed,
             )
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
@@ -391,6 +451,7 @@ class _Recorder:
             "first_stop": first_stop,
             "record": record,
             "trace": [],
+            "future": future,
             "t0": time.perf_counter(),
         }
 
@@ -442,14 +503,18 @@ class _Recorder:
         near = c["near"]
         if near is None and success and c["first_stop"] and length <= self.near:
             near = run_time
-        inf_t = self.inference if spec.kind == "guided" else 0.0
+        made, ready, repaired, used = self._guidance_facts(spec, run_time)
+        inf_t = made if spec.kind in NETWORK_KINDS and not self.cfg.overlap else 0.0
         vals = {
             "samples drawn INTEGER": samples,
             "guided samples INTEGER": guided,
             "first solution samples INTEGER": first[1],
             "first solution time REAL": first[0],
             "first solution length REAL": first[2],
-            "inference time REAL": inf_t,
+            "inference time REAL": made,
+            "inference added REAL": inf_t,
+            "guidance ready time REAL": ready,
+            "guidance repaired BOOLEAN": repaired,
             "time incl inference REAL": run_time + inf_t,
             "success BOOLEAN": success,
             "bias factor REAL": spec.bias,
@@ -463,13 +528,38 @@ class _Recorder:
         for k, v in vals.items():
             run[k] = _fmt(v)
         if c["record"]:
-            self._save_recording(planner, spec, success, first[1])
+            self._save_recording(planner, spec, success, first[1], used)
         self.run_index[spec.name] = self.run_index.get(spec.name, 0) + 1
         c["posted"] = True
         self.tick()
 
+    def _guidance_facts(self, spec: PlannerSpec, run_time: float):
+        """(seconds the map took to make incl. repair, seconds from the run's start until it
+        was ready or None, whether it was repaired, the map) of the current run."""
+        if spec.kind == "unguided":
+            return 0.0, None, False, None
+        fut = self.cur.get("future")
+        if fut is None:
+            gm = self.guidance[spec.kind]
+            made = self.inference.get(spec.kind, 0.0)
+            return made, (0.0 if made == 0.0 else None), bool(gm.info.repaired), gm
+        # wait for a late map outside the timed run, so that it does not slow the next one
+        try:
+            gm = fut.result(timeout=120.0)
+        except Exception as exc:  # noqa: BLE001 - reported as a failed task
+            raise RuntimeError(f"overlapped inference failed: {exc}") from None
+        ready = fut.ready_at - self.cur["t0"] if fut.ready_at is not None else None
+        if ready is not None and ready > run_time:
+            ready = None  # arrived after the run
+        return float(gm.info.inference_time_s), ready, bool(gm.info.repaired), gm
+
     def _save_recording(
-        self, planner, spec: PlannerSpec, success: bool, first_samples: int | None
+        self,
+        planner,
+        spec: PlannerSpec,
+        success: bool,
+        first_samples: int | None,
+        used: L.GuidanceMap | None = None,
     ) -> None:
         xy, guided = self.cur["stats"].points()
         edges = L.planner_graph_edges(planner, self.si)
@@ -477,8 +567,8 @@ class _Recorder:
         out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"
         tmp = _atomic_path(out.with_suffix(".npz.tmp"))
         extra = {}
-        if spec.kind != "unguided":
-            extra["guidance"] = self.guidance[spec.kind].prob.astype(np.float16)
+        if used is not None:
+            extra["guidance"] = used.prob.astype(np.float16)
         with open(tmp, "wb") as f:
             np.savez_compressed(
                 f,
@@ -535,14 +625,20 @@ def run_task(
         # seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference
         # time is that of a second pass; the first one is kept as `inference_time_first`.
         first_inference = float(gm.info.inference_time_s)
-        gm, note = model_guidance(task, cfg.model, cfg.backend)
+        gm, note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
     guidance: dict[str, L.GuidanceMap] = {}
+    inferences: dict[str, float] = {}
     inference = 0.0
     model_name = ""
     if gm is not None:
         guidance["guided"] = gm
-        inference = float(gm.info.inference_time_s)
+        inference = inferences["guided"] = float(gm.info.inference_time_s)
         model_name = gm.info.source
+        if raw_rows(cfg):
+            raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
+            if raw is not None:
+                guidance["guidedraw"] = raw
+                inferences["guidedraw"] = float(raw.info.inference_time_s)
     if cfg.oracle and task.oracle is not None:
         guidance["oracle"] = L.GuidanceMap(
             task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
@@ -586,6 +682,8 @@ def run_task(
         ("space", "TEXT", task.space),
         ("reference", "TEXT", task.reference),
         ("time_limit", "REAL", repr(float(cfg.time * task.time_factor))),
+        ("guidance_mode", "TEXT", "overlapped" if cfg.overlap else "infer-first"),
+        ("repair", "TEXT", "on" if cfg.repair else "off"),
         ("model", "TEXT", model_name or "none"),
         ("oracle", "TEXT", task.oracle_source if "oracle" in guidance else "none"),
         ("near_optimal_length", "REAL", repr(float(task.optimal_length))),
@@ -601,7 +699,7 @@ def run_task(
     for name, typ, value in params:
         bench.addExperimentParameter(name, typ, value)
     rec = _Recorder(
-        task, cfg, ss, specs, guidance, inference, rec_dir, tick or (lambda: None), setting
+        task, cfg, ss, specs, guidance, inferences, rec_dir, tick or (lambda: None), setting
     )
     bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
     bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))

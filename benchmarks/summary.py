@@ -104,7 +104,8 @@ def run_figures(
         opt = ref
     step = r.get("exp_step_size") or math.nan
     ok = bool(r.get("success"))
-    inf_t = r.get("inference_time") or 0.0
+    # what was added to the run's times (infer-first); older databases added inference_time
+    inf_t = (r.get("inference_added") if "inference_added" in r else r.get("inference_time")) or 0.0
 
     def val(key):
         v = r.get(key)

@@ -118,7 +118,7 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     """The default model guides Guided-RRT; its inference time is recorded and summarised."""
     out = tmp_path / "out"
     argv = ["--planners", "RRT", "--runs", "2", "--time", "1", "--no-oracle", "--pictures", "0"]
-    argv += ["--range", "default"]
+    argv += ["--range", "default", "--infer-first", "--no-raw"]
     argv += ["--out", str(out), "--no-progress"]
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
@@ -126,6 +126,10 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     plain = [r for r in runs if r["planner"].endswith("_RRT")]
     assert len(guided) == len(plain) == 2 * 5  # 5 quick tasks x 2 runs
     assert all(r["guided_samples"] > 0 and r["inference_time"] > 0 for r in guided)
+    # infer first: the inference time is added to the run's times
+    for r in guided:
+        assert r["inference_added"] == r["inference_time"]
+        assert r["time_incl_inference"] == pytest.approx(r["time"] + r["inference_time"])
     assert all(r["guided_samples"] == 0 and not r["inference_time"] for r in plain)
     share = sum(r["guided_samples"] for r in guided) / sum(r["samples_drawn"] for r in guided)
     assert abs(share - BIAS) < 0.03
@@ -133,6 +137,31 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     assert groups["Guided-RRT"]["inference"]["median"] > 0
     assert groups["RRT"]["inference"]["median"] == 0
     assert "inference time (s)" in (out / "summary.md").read_text()
+
+
+def test_overlapped_inference_rows(tmp_path):
+    """Default mode: Guided-* runs start at once (nothing added to their times) and draw guided
+    samples only once the map is ready; GuidedRaw-* rows use the unrepaired map."""
+    out = tmp_path / "out"
+    argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.3", "--no-oracle"]
+    argv += ["--pictures", "0", "--range", "default", "--out", str(out), "--no-progress"]
+    assert cli.main(argv) == 0
+    runs = read_runs(out / "benchmark.db")
+    by = {}
+    for r in runs:
+        by.setdefault(r["planner"].split("_", 1)[1], []).append(r)
+    assert set(by) == {"RRTstar", "Guided-RRTstar", "GuidedRaw-RRTstar"}
+    for r in by["Guided-RRTstar"] + by["GuidedRaw-RRTstar"]:
+        assert r["inference_added"] == 0 and r["inference_time"] > 0
+        assert r["time_incl_inference"] == pytest.approx(r["time"])
+        if r["guidance_ready_time"] is None:
+            assert r["guided_samples"] == 0
+        else:
+            assert 0 < r["guidance_ready_time"] <= r["time"] + 1e-6
+            assert r["guided_samples"] > 0
+    assert not any(r["guidance_repaired"] for r in by["GuidedRaw-RRTstar"])
+    assert {r["exp_guidance_mode"] for r in runs} == {"overlapped"}
+    assert any(r["guidance_ready_time"] is not None for r in by["Guided-RRTstar"])
 
 
 def test_guided_share_matches_bias(tiny):
@@ -316,6 +345,7 @@ def test_bad_inputs(tmp_path, capsys):
         (["--range", "0"], "--range"),
         (["--range", "default", "default"], "--range"),
         (["--part", "hard"], "--part"),
+        (["--no-repair", "--no-model"], "--no-repair"),
         (["--suite", "nope"], "unknown suite"),
         (["--runs", "0"], "--runs"),
         (["--time", "0"], "--time"),
@@ -364,5 +394,9 @@ def test_help_explains_every_option(capsys):
         "--no-progress",
         "--model",
         "--inference-threads",
+        "--infer-first",
+        "--no-repair",
+        "--no-raw",
+        "--backend",
     ):
         assert opt in text

@@ -173,7 +173,8 @@ def load_tasks_file(
     if not isinstance(entries, list) or not entries:
         raise L.LwplanError(f'tasks file {path} has no tasks (expected {{"tasks": [...]}})')
     tasks: list[Task] = []
-    grids: dict[tuple[str, float | None], L.OccupancyGrid] = {}
+    grids: dict[tuple, L.OccupancyGrid] = {}
+    sources: dict[tuple, L.OccupancyGrid] = {}
     seen: set[str] = set()
     for i, e in enumerate(entries):
         where = f"tasks file {path}, task {i}"
@@ -187,6 +188,7 @@ def load_tasks_file(
         if key not in grids:
             g = L.load_map(base / str(e["map"]), resolution=res)
             grids[key] = upscale_grid(g, up) if up > 1 else g
+            sources[key] = g
         grid = grids[key]
         space = str(e.get("space", "realvector"))
         name = safe_name(str(e.get("name") or f"{grid.name}-{i}"))
@@ -210,6 +212,17 @@ def load_tasks_file(
         )
         if t.reference not in ("grid", "best") or not t.time_factor > 0:
             raise L.LwplanError(f"{where}: reference must be grid or best, time_factor > 0")
+        if up > 1:
+            # the enlarged map has the same free space in world coordinates: its near-optimal
+            # path is the source map's (a 16-connected search on 4 M cells would take minutes)
+            L.validate_task(grid, t.start, t.goal)
+            opt = near_optimal_path(sources[key], t.start, t.goal)
+            t.optimal_path = opt.path
+            if not math.isfinite(t.optimal_length):
+                t.optimal_length = opt.length
+            if oracle and t.oracle is None:  # the band of the source map, in world units
+                t.oracle = oracle_band(grid, opt.path, ORACLE_RADIUS * up)
+                t.oracle_source = f"band-{ORACLE_RADIUS:g}-source-cells"
         if oracle and e.get("oracle"):
             gm = L.GuidanceMap.from_file(base / str(e["oracle"]), grid)
             t.oracle = gm.prob

@@ -93,6 +93,15 @@ GUIDED_PREFIX = "Guided-"
 GUIDEDRAW_PREFIX = "GuidedRaw-"
 #: Row kinds guided by the network (the others: "unguided", "oracle").
 NETWORK_KINDS = ("guided", "guidedraw")
+#: Planners run unguided only, and why (measured on the quick suite's junction task, whose
+#: optimal path is the straight segment: guided AIT* kept drawing inside OMPL's
+#: RejectionInfSampler, 0.5-4 million draws in 18-50 s for a 0.5 s limit, because AIT* adds
+#: samples without checking the termination condition and a near-optimal informed set is a
+#: near-zero share of where the guided sampler draws; BIT*, ABIT* and EIT* stop once their
+#: solution meets the lower bound).
+UNGUIDED_ONLY = {
+    "AITstar": "guided AIT* can loop in OMPL's RejectionInfSampler past its time limit",
+}
 #: Planners that sample an informed set through OMPL's rejection sampler when guided.
 INFORMED = ("InformedRRTstar", "BITstar", "ABITstar", "AITstar", "EITstar")
 EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
@@ -242,6 +251,8 @@ def planner_specs(
         if setting != "default" and canon not in RANGED:
             continue
         specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
+        if canon in UNGUIDED_ONLY:
+            continue
         for kind, prefix, ok in (
             ("guided", GUIDED_PREFIX, have_model),
             ("guidedraw", GUIDEDRAW_PREFIX, have_model and raw_rows(cfg)),

@@ -13,7 +13,7 @@ import math
 from benchmarks.summary import FIGURES, KIND_PREFIXES, _num, split_label
 
 SETTING_TITLES = {
-    "default": "OMPL's default range (left to OMPL's self-configuration)",
+    "default": "left to OMPL's self-configuration, what OMPL users run",
     "paper": "the paper's 2-cell step",
 }
 

@@ -32,6 +32,12 @@ How guided sampling reaches each planner:
 The unguided Informed RRT* and BIT* family keep OMPL's direct informed samplers: they are the
 strongest unguided baselines.
 
+Known limit: guided AIT* (through OMPL's ``RejectionInfSampler``) can run far past its time
+limit once its informed set is a tiny share of where the guided sampler draws (a path close to
+the straight segment): AIT* adds samples without checking the termination condition, and the
+rejection sampler draws until one falls inside (measured: 0.5-4 million draws, 18-50 s, for a
+0.5 s limit). The benchmark runs AIT* unguided only.
+
 RRT* and Informed RRT* use the r-disc rewiring neighbourhood (``setKNearest(False)``) instead of
 OMPL's default k-nearest one: asymptotic optimality holds for both, and on these maps the
 k-nearest search made the C++ planner itself about 10x slower per iteration (measured: 1.8k vs

@@ -130,7 +130,7 @@ def run_figures(
         "first_length": val("first_solution_length") / opt,
         "final_length": val("solution_length") / opt if ok else math.nan,
         "near_time": math.inf if near is None else float(near),
-        "inference": float(inf_t),
+        "inference": float(r.get("inference_time") or 0.0),  # what the map cost to make
         "samples": val("samples_drawn"),
         "time_incl": val("time_incl_inference"),
     }

@@ -154,14 +154,15 @@ def test_overlapped_inference_rows(tmp_path):
     for r in by["Guided-RRTstar"] + by["GuidedRaw-RRTstar"]:
         assert r["inference_added"] == 0 and r["inference_time"] > 0
         assert r["time_incl_inference"] == pytest.approx(r["time"])
+        # guided draws only after the map was ready (the samplers switch at their next batch,
+        # so a map ready just before the end may see none)
         if r["guidance_ready_time"] is None:
             assert r["guided_samples"] == 0
         else:
             assert 0 < r["guidance_ready_time"] <= r["time"] + 1e-6
-            assert r["guided_samples"] > 0
     assert not any(r["guidance_repaired"] for r in by["GuidedRaw-RRTstar"])
     assert {r["exp_guidance_mode"] for r in runs} == {"overlapped"}
-    assert any(r["guidance_ready_time"] is not None for r in by["Guided-RRTstar"])
+    assert any(r["guided_samples"] > 0 for r in by["Guided-RRTstar"])
 
 
 def test_guided_share_matches_bias(tiny):
@@ -307,15 +308,20 @@ def test_near_optimal_matches_brute_force():
 
 
 def test_planner_specs_sweep():
-    cfg = BenchConfig(planners=("RRT",), biases=(0.1, 0.5))
+    cfg = BenchConfig(planners=("RRT", "AITstar"), biases=(0.1, 0.5))
     names = [s.name for s in planner_specs(cfg, have_model=True, have_oracle=True)]
     assert names == [
         "RRT",
         "Guided-RRT-b0.1",
         "Guided-RRT-b0.5",
+        "GuidedRaw-RRT-b0.1",
+        "GuidedRaw-RRT-b0.5",
         "Oracle-RRT-b0.1",
         "Oracle-RRT-b0.5",
+        "AITstar",  # unguided only (see benchmarks.harness.UNGUIDED_ONLY)
     ]
+    # the paper step runs only the planners with a step size
+    assert [s.name for s in planner_specs(cfg, False, False, "paper")] == ["RRT"]
 
 
 # ------------------------------------------------------------------ bad input

@@ -1,0 +1,201 @@
+"""What one benchmark run does: configuration, range settings, planner rows (see
+:mod:`benchmarks.harness` for what the rows and run properties mean)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import lwplan_ompl as L
+from benchmarks.tasks import Task
+from lwplan_ompl.planners import RANGED
+
+ORACLE_PREFIX = "Oracle-"
+GUIDED_PREFIX = "Guided-"
+GUIDEDRAW_PREFIX = "GuidedRaw-"
+#: Row kinds guided by the network (the others: "unguided", "oracle").
+NETWORK_KINDS = ("guided", "guidedraw")
+#: Planners run unguided only, and why (measured on the quick suite's junction task, whose
+#: optimal path is the straight segment: guided AIT* kept drawing inside OMPL's
+#: RejectionInfSampler, 0.5-4 million draws in 18-50 s for a 0.5 s limit, because AIT* adds
+#: samples without checking the termination condition and a near-optimal informed set is a
+#: near-zero share of where the guided sampler draws; BIT*, ABIT* and EIT* stop once their
+#: solution meets the lower bound).
+UNGUIDED_ONLY = {
+    "AITstar": "guided AIT* can loop in OMPL's RejectionInfSampler past its time limit",
+}
+#: Planners that sample an informed set through OMPL's rejection sampler when guided.
+INFORMED = ("InformedRRTstar", "BITstar", "ABITstar", "AITstar", "EITstar")
+EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
+#: Planners whose run 0 is recorded for the sampling pictures (Fig. 9).
+PICTURE_PLANNERS = ("RRT", "RRTstar")
+
+
+@dataclass
+class BenchConfig:
+    """What one benchmark run does (also the identity of an output folder).
+
+    Attributes:
+        suite: "quick", "paper" or "maps:<folder>".
+        planners: canonical planner names (``lwplan_ompl.PLANNERS``).
+        runs: runs per planner and task (>= 1).
+        time: time limit per run, seconds (> 0).
+        seed: master seed.
+        biases: bias factors of the guided planners, each in [0, 1].
+        oracle: add the Oracle-* planners.
+        model: "default" (the shipped network), a checkpoint path, or "off" (no Guided-*
+            planners); :func:`resolve_model` turns the user's "auto" into one of these.
+        model_note: why there is no model (when ``model`` is "off").
+        backend: what runs the network: "auto" (ONNX Runtime when it and an ``.onnx`` model
+            are there, else PyTorch), "onnx" or "torch" (``GuidanceMap.from_model``).
+        repair: Guided-* rows use the repaired (connected) network map
+            (``GuidanceMap.from_model(..., repair=True)``); False: the raw one.
+        overlap: Guided-* rows start planning at once with uniform sampling while the network
+            runs in a thread (``GuidanceMap.from_model_async``), nothing added to their times;
+            False ("infer first"): the finished map is used from the start and its inference
+            time is added to every time figure.
+        raw: add GuidedRaw-* rows (the raw network map, no repair) when ``repair`` is on, so
+            the network's own quality stays visible.
+        tolerance: "near optimal" means within this factor of the near-optimal length.
+        ranges: range settings, each "default" (OMPL's self-configured range), "paper"
+            (2 cells) or a number of cells; the first is the primary one (pictures).
+        pictures: tasks (the first ones) whose run 0 is recorded for sampling pictures.
+        update_interval: seconds between OMPL progress samples (best cost over time).
+        max_mem: OMPL's memory limit per run, MB.
+        inference_threads: CPU threads of the network's forward pass (set through
+            ``OMP_NUM_THREADS`` in each worker before PyTorch loads). 1 by default: with more
+            threads than free cores, one pass varied from 0.1 s to 1.8 s on this project's
+            shared 2-core machine, against a steady 20 ms with one thread.
+    """
+
+    suite: str = "quick"
+    planners: tuple[str, ...] = L.PLANNERS
+    runs: int = 3
+    time: float = 1.0
+    seed: int = 0
+    biases: tuple[float, ...] = (0.9,)
+    oracle: bool = True
+    model: str = "off"
+    model_note: str = ""
+    backend: str = "auto"
+    repair: bool = True
+    overlap: bool = True
+    raw: bool = True
+    tolerance: float = 1.05
+    ranges: tuple[str, ...] = ("default", "paper")
+    pictures: int = 2
+    update_interval: float = 0.02
+    max_mem: float = 4096.0
+    inference_threads: int = 1
+
+    def to_json(self) -> dict:
+        """A JSON-ready dict."""
+        d = asdict(self)
+        d["planners"] = list(self.planners)
+        d["biases"] = list(self.biases)
+        d["ranges"] = list(self.ranges)
+        return d
+
+
+#: Named range settings -> cells (None: OMPL's self-configuration).
+RANGE_SETTINGS: dict[str, float | None] = {"default": None, "paper": 2.0}
+#: Unguided planners that draw through the project's bias-0 sampler (the others keep OMPL's).
+COUNTED_UNGUIDED = ("RRT", "RRTstar", "PRM")
+
+
+def range_cells_of(setting: str) -> float | None:
+    """'default' -> None, 'paper' -> 2.0, '4' -> 4.0.
+
+    Raises:
+        LwplanError: neither a named setting nor a positive number of cells.
+    """
+    if setting in RANGE_SETTINGS:
+        return RANGE_SETTINGS[setting]
+    try:
+        v = float(setting)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and v > 0):
+        raise L.LwplanError(
+            f"range setting {setting!r}: use 'default', 'paper' or a number of cells > 0"
+        )
+    return v
+
+
+def job_name(task: Task, setting: str) -> str:
+    """Experiment and log name of a task at a range setting: ``rooms-0@default``."""
+    return f"{task.name}@{setting}"
+
+
+@dataclass
+class TaskResult:
+    """What a task's worker produced.
+
+    Attributes:
+        task: the task name.
+        log: path of the ``.log`` file.
+        model: name of the guidance model used, or "" when none.
+        model_note: why no model was used (empty when one was).
+        inference_time: seconds of the model's forward pass (0 without a model).
+        optimal_length: metres.
+        recordings: paths of the ``.npz`` sample recordings of run 0 (pictures).
+        wall_time: seconds the task took.
+    """
+
+    task: str
+    log: str
+    model: str = ""
+    model_note: str = ""
+    inference_time: float = 0.0
+    optimal_length: float = math.nan
+    recordings: list[str] = field(default_factory=list)
+    wall_time: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """One planner row of an experiment."""
+
+    name: str
+    canon: str
+    kind: str  # "unguided", "guided" or "oracle"
+    bias: float
+
+
+def planner_specs(
+    cfg: BenchConfig, have_model: bool, have_oracle: bool, setting: str = "default"
+) -> list[PlannerSpec]:
+    """The planner rows of one experiment, in the order they run (at a non-default range
+    setting only the planners with a step size)."""
+    multi = len(cfg.biases) > 1
+    specs = []
+    for canon in cfg.planners:
+        if setting != "default" and canon not in RANGED:
+            continue
+        specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
+        if canon in UNGUIDED_ONLY:
+            continue
+        for kind, prefix, ok in (
+            ("guided", GUIDED_PREFIX, have_model),
+            ("guidedraw", GUIDEDRAW_PREFIX, have_model and raw_rows(cfg)),
+            ("oracle", ORACLE_PREFIX, have_oracle),
+        ):
+            if not ok:
+                continue
+            for b in cfg.biases:
+                name = f"{prefix}{canon}" + (f"-b{b:g}" if multi else "")
+                specs.append(PlannerSpec(name, canon, kind, float(b)))
+    return specs
+
+
+def raw_rows(cfg: BenchConfig) -> bool:
+    """Whether the configuration has GuidedRaw-* rows (only beside repaired Guided-* ones)."""
+    return cfg.raw and cfg.repair
+
+
+def model_kwargs(cfg: BenchConfig) -> dict:
+    """``GuidanceMap.from_model`` keyword arguments of a configuration's model."""
+    kw: dict = {"backend": cfg.backend}
+    if cfg.model not in ("default", "off"):
+        kw["checkpoint"] = cfg.model
+    return kw

@@ -1,0 +1,284 @@
+"""The pre- and post-run events of one OMPL Benchmark experiment: which sampler and objective a
+run gets, and the run properties it adds (see :mod:`benchmarks.harness` for their meaning)."""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+import zlib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import lwplan_ompl as L
+from benchmarks.config import (
+    COUNTED_UNGUIDED,
+    EXACT_SOLUTION,
+    INFORMED,
+    NETWORK_KINDS,
+    PICTURE_PLANNERS,
+    BenchConfig,
+    PlannerSpec,
+    job_name,
+    model_kwargs,
+)
+from benchmarks.tasks import Task
+
+
+def _seed_of(*parts) -> int:
+    return zlib.crc32("/".join(str(p) for p in parts).encode()) & 0x7FFFFFFF
+
+
+def _fmt(v: float | int | None) -> str:
+    """A run-property value: empty for missing/NaN, ``inf`` kept."""
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if math.isnan(v):
+        return ""
+    return repr(float(v)) if math.isfinite(v) else "inf"
+
+
+def _atomic_path(path: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+class _Recorder:
+    """State shared by the pre- and post-run events of one experiment."""
+
+    def __init__(
+        self,
+        task: Task,
+        cfg: BenchConfig,
+        ss,
+        specs: list[PlannerSpec],
+        guidance: dict[str, L.GuidanceMap],
+        inference: dict[str, float],
+        rec_dir: Path | None,
+        tick: Callable[[], None],
+        setting: str = "default",
+    ) -> None:
+        self.task, self.cfg, self.ss = task, cfg, ss
+        self.setting = setting
+        self.by_name = {s.name: s for s in specs}
+        self.guidance = guidance
+        self.uniform = L.GuidanceMap.uniform(task.grid)
+        self.inference = inference
+        self.rec_dir = rec_dir
+        self.tick = tick
+        self.pdef = ss.getProblemDefinition()
+        self.objective = self.pdef.getOptimizationObjective()
+        self.si = ss.getSpaceInformation()
+        self.run_index: dict[str, int] = {}
+        self.near = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
+        self.recordings: list[str] = []
+        self.lost: dict[str, int] = {}
+        self.cur: dict = {}
+        self._callback = L.ob.ReportIntermediateSolutionFn(self._on_solution)
+
+    # -- events -------------------------------------------------------------------
+    def settle(self) -> None:
+        """Account for a run whose post-run event never came: OMPL 1.7.0's Benchmark drops a
+        run when extracting its results throws (seen with PRM timing out on a large map:
+        "There was an error in the extraction of planner results ... No solution path")."""
+        c = self.cur
+        if c and not c.get("posted"):
+            name = c["spec"].name
+            self.run_index[name] = self.run_index.get(name, 0) + 1
+            self.lost[name] = self.lost.get(name, 0) + 1
+            c["posted"] = True
+            self.tick()
+
+    def pre(self, planner) -> None:
+        self.settle()
+        name = planner.getName()
+        spec = self.by_name[name]
+        k = self.run_index.get(name, 0)
+        record = self.rec_dir is not None and k == 0 and spec.canon in PICTURE_PLANNERS
+        stats = None
+        future = None
+        seed = _seed_of(self.cfg.seed, self.task.name, name, k)
+        # the guided BIT* family needs its own objective; every other run OMPL's path length
+        self.objective = L.set_objective(self.ss, spec.canon, spec.kind != "unguided")
+        if spec.kind == "unguided":
+            if spec.canon in COUNTED_UNGUIDED:
+                stats = L.use_guidance(
+                    self.ss, self.uniform, 0.0, seed=seed, record=record, repair=False
+                )
+        else:
+            # planners that sample an informed set through OMPL's rejection sampler: the
+            # uniform share goes inside the ellipse, guided draws outside it are dropped
+            informed = planner if spec.canon in INFORMED else None
+            source = self.guidance[spec.kind]
+            if spec.kind in NETWORK_KINDS and self.cfg.overlap:
+                # overlapped inference: planning starts now with uniform sampling, the
+                # samplers switch to the map when it is ready
+                future = L.GuidanceMap.from_model_async(
+                    self.task.grid,
+                    self.task.start,
+                    self.task.goal,
+                    repair=spec.kind == "guided" and self.cfg.repair,
+                    **model_kwargs(self.cfg),
+                )
+                source = future
+            stats = L.use_guidance(
+                self.ss,
+                source,
+                spec.bias,
+                seed=seed,
+                record=record,
+                repair=False,  # the maps are made repaired (Guided-*) or raw already
+                informed=informed,
+            )
+        first_stop = spec.canon in ("RRT", "PRM")
+        self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
+        self.pdef.setIntermediateSolutionCallback(self._callback)
+        self.cur = {
+            "spec": spec,
+            "stats": stats,
+            "planner": planner,
+            "first": None,
+            "near": None,
+            "first_stop": first_stop,
+            "record": record,
+            "trace": [],
+            "future": future,
+            "t0": time.perf_counter(),
+        }
+
+    def _samples_now(self) -> int | None:
+        c = self.cur
+        if c["stats"] is not None:
+            return int(c["stats"].samples)
+        count = getattr(c["planner"], "numIterations", None)  # BIT* family: none
+        return None if count is None else int(count())
+
+    def _on_solution(self, planner, states, cost) -> None:
+        # Called from OMPL's planner thread: an exception escaping here aborts the process
+        # ("terminate called without an active exception"), so none may.
+        try:
+            self._record_solution(cost)
+        except Exception as exc:  # pragma: no cover - kept for the post-run event to report
+            self.cur["error"] = f"{type(exc).__name__}: {exc}"
+
+    def _record_solution(self, cost) -> None:
+        c = self.cur
+        t = time.perf_counter() - c["t0"]
+        v = float(cost.value())
+        c["trace"].append((t, v))
+        if c["first"] is None:
+            c["first"] = (t, self._samples_now(), v)
+        if c["near"] is None and v <= self.near:
+            c["near"] = t
+
+    def post(self, planner, run) -> None:
+        c = self.cur
+        if c.get("error"):
+            raise RuntimeError(f"intermediate-solution callback failed: {c['error']}")
+        spec: PlannerSpec = c["spec"]
+        props = {e.key(): e.data() for e in run}
+        status = int(float(props.get("status ENUM", "-1") or -1))
+        success = status == EXACT_SOLUTION
+        run_time = float(props.get("time REAL", "nan") or "nan")
+        length = float(props.get("solution length REAL", "nan") or "nan") if success else math.nan
+        if c["stats"] is not None:
+            samples, guided = int(c["stats"].samples), int(c["stats"].guided_samples)
+        else:
+            it = props.get("iterations INTEGER", "")
+            samples = int(float(it)) if it not in ("", None) else None
+            guided = 0
+        if c["first_stop"] or c["first"] is None:
+            first = (run_time, samples, length) if success else (math.nan, None, math.nan)
+        else:
+            first = c["first"]
+        near = c["near"]
+        if near is None and success and c["first_stop"] and length <= self.near:
+            near = run_time
+        made, ready, repaired, used = self._guidance_facts(spec, run_time)
+        inf_t = made if spec.kind in NETWORK_KINDS and not self.cfg.overlap else 0.0
+        vals = {
+            "samples drawn INTEGER": samples,
+            "guided samples INTEGER": guided,
+            "first solution samples INTEGER": first[1],
+            "first solution time REAL": first[0],
+            "first solution length REAL": first[2],
+            "inference time REAL": made,
+            "inference added REAL": inf_t,
+            "guidance ready time REAL": ready,
+            "guidance repaired BOOLEAN": repaired,
+            "time incl inference REAL": run_time + inf_t,
+            "success BOOLEAN": success,
+            "bias factor REAL": spec.bias,
+            "time to near optimal REAL": near,
+            "time to near optimal incl inference REAL": None if near is None else near + inf_t,
+        }
+        trace = c["trace"] if not c["first_stop"] else []
+        if c["first_stop"] and success:
+            trace = [(run_time, length)]
+        run["cost trace STRING"] = ",".join(f"{t:.6g}:{v:.8g}" for t, v in trace)
+        for k, v in vals.items():
+            run[k] = _fmt(v)
+        if c["record"]:
+            self._save_recording(planner, spec, success, first[1], used)
+        self.run_index[spec.name] = self.run_index.get(spec.name, 0) + 1
+        c["posted"] = True
+        self.tick()
+
+    def _guidance_facts(self, spec: PlannerSpec, run_time: float):
+        """(seconds the map took to make incl. repair, seconds from the run's start until it
+        was ready or None, whether it was repaired, the map) of the current run."""
+        if spec.kind == "unguided":
+            return 0.0, None, False, None
+        fut = self.cur.get("future")
+        if fut is None:
+            gm = self.guidance[spec.kind]
+            made = self.inference.get(spec.kind, 0.0)
+            return made, (0.0 if made == 0.0 else None), bool(gm.info.repaired), gm
+        # wait for a late map outside the timed run, so that it does not slow the next one
+        try:
+            gm = fut.result(timeout=120.0)
+        except Exception as exc:  # noqa: BLE001 - reported as a failed task
+            raise RuntimeError(f"overlapped inference failed: {exc}") from None
+        ready = fut.ready_at - self.cur["t0"] if fut.ready_at is not None else None
+        if ready is not None and ready > run_time:
+            ready = None  # arrived after the run
+        return float(gm.info.inference_time_s), ready, bool(gm.info.repaired), gm
+
+    def _save_recording(
+        self,
+        planner,
+        spec: PlannerSpec,
+        success: bool,
+        first_samples: int | None,
+        used: L.GuidanceMap | None = None,
+    ) -> None:
+        xy, guided = self.cur["stats"].points()
+        edges = L.planner_graph_edges(planner, self.si)
+        path = L.path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
+        out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"
+        tmp = _atomic_path(out.with_suffix(".npz.tmp"))
+        extra = {}
+        if used is not None:
+            extra["guidance"] = used.prob.astype(np.float16)
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f,
+                samples=xy.astype(np.float32),
+                guided=guided,
+                tree=edges.astype(np.float32),
+                path=path,
+                planner=spec.name,
+                task=self.task.name,
+                first_samples=-1 if first_samples is None else int(first_samples),
+                **extra,
+            )
+        os.replace(tmp, out)
+        self.recordings.append(str(out))

@@ -143,8 +143,8 @@ class OccupancyGrid:
     @cached_property
     def component_labels(self) -> np.ndarray:
         """(H, W) int32 labels of 8-connected free components; 0 on occupied cells."""
-        _, labels = cv2.connectedComponents(self.free.astype(np.uint8), connectivity=8)
-        return labels.astype(np.int32)
+        _, labels = cv2.connectedComponents(self.free.view(np.uint8), connectivity=8)
+        return labels.astype(np.int32, copy=False)
 
     def component_of(self, x: float, y: float) -> int:
         """Label of the free component holding world point (x, y); 0 if not in a free cell."""

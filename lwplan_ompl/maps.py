@@ -194,39 +194,8 @@ def read_ros_yaml(path: str | Path) -> RosMapMeta:
     )
 
 
-def ros_cell_values(img: np.ndarray, meta: RosMapMeta) -> np.ndarray:
-    """Image -> the int8 cell values nav2's ``map_server`` publishes, in image rows.
-
-    ``shade`` is the mean of the colour channels divided by the largest pixel value (in
-    trinary mode the alpha channel, opaque = largest, is averaged in as well, as nav2 does);
-    ``occ = shade`` with ``negate`` and ``1 - shade`` otherwise.
-
-    * trinary: 100 where ``occ > occupied_thresh``, 0 where ``occ < free_thresh``, else -1;
-    * scale: -1 where the pixel is not opaque, otherwise as trinary but the cells between the
-      thresholds get ``round(100 * (occ - free) / (occupied - free))``;
-    * raw: ``round(255 * shade)`` (negate does not apply) where it is 0..100, else -1.
-
-    Args:
-        img: (H, W) or (H, W, C) uint8/uint16 image as decoded (channels B, G, R(, A)).
-        meta: the YAML's fields.
-
-    Returns:
-        (H, W) int8 array, row 0 = top line of the image.
-    """
-    top = float(np.iinfo(img.dtype).max)
-    pix = img.astype(np.float64)
-    if pix.ndim == 2:
-        pix = pix[:, :, None]
-    n = pix.shape[2]
-    has_alpha = n in (2, 4)
-    colour = pix[:, :, : n - 1] if has_alpha else pix
-    if colour.shape[2] == 1:
-        colour = np.repeat(colour, 3, axis=2)
-    alpha = pix[:, :, n - 1] if has_alpha else np.full(pix.shape[:2], top)
-    if meta.mode == "trinary" and has_alpha:
-        shade = (colour.sum(axis=2) + alpha) / 4.0 / top
-    else:
-        shade = colour.mean(axis=2) / top
+def _cells_from_shade(shade: np.ndarray, opaque: np.ndarray | bool, meta: RosMapMeta) -> np.ndarray:
+    """nav2's per-pixel rule on ``shade`` in [0, 1] (see :func:`ros_cell_values`)."""
     if meta.mode == "raw":
         value = np.rint(shade * 255.0)
         return np.where(value <= 100, value, ROS_UNKNOWN).astype(np.int8)
@@ -239,8 +208,51 @@ def ros_cell_values(img: np.ndarray, meta: RosMapMeta) -> np.ndarray:
     out[occ < meta.free_thresh] = ROS_FREE
     out[occ > meta.occupied_thresh] = ROS_OCCUPIED
     if meta.mode == "scale":
-        out[alpha < top] = ROS_UNKNOWN
+        out[~np.broadcast_to(opaque, out.shape)] = ROS_UNKNOWN
     return out
+
+
+def ros_cell_values(img: np.ndarray, meta: RosMapMeta) -> np.ndarray:
+    """Image -> the int8 cell values nav2's ``map_server`` publishes, in image rows.
+
+    ``shade`` is the mean of the colour channels divided by the largest pixel value (in
+    trinary mode the alpha channel, opaque = largest, is averaged in as well, as nav2 does);
+    ``occ = shade`` with ``negate`` and ``1 - shade`` otherwise.
+
+    * trinary: 100 where ``occ > occupied_thresh``, 0 where ``occ < free_thresh``, else -1;
+    * scale: -1 where the pixel is not opaque, otherwise as trinary but the cells between the
+      thresholds get ``round(100 * (occ - free) / (occupied - free))``;
+    * raw: ``round(255 * shade)`` (negate does not apply) where it is 0..100, else -1.
+
+    Grayscale images (the usual PGM) go through a table of every possible pixel value, so a
+    4000 x 4000 map costs one look-up per pixel.
+
+    Args:
+        img: (H, W) or (H, W, C) uint8/uint16 image as decoded (channels B, G, R(, A)).
+        meta: the YAML's fields.
+
+    Returns:
+        (H, W) int8 array, row 0 = top line of the image.
+    """
+    top = float(np.iinfo(img.dtype).max)
+    if img.ndim == 2 or img.shape[2] == 1:
+        table = _cells_from_shade(np.arange(int(top) + 1) / top, True, meta)
+        return table[img.reshape(img.shape[:2])]
+    n = img.shape[2]
+    has_alpha = n in (2, 4)
+    colour = img[:, :, : n - 1] if has_alpha else img
+    total = colour.sum(axis=2, dtype=np.float64)
+    if colour.shape[2] == 1:
+        total *= 3.0  # gray + alpha: the gray value stands for R, G and B
+    if has_alpha:
+        alpha = img[:, :, n - 1]
+        opaque = alpha == top
+        trinary = meta.mode == "trinary"
+        shade = (total + alpha) / (4.0 * top) if trinary else total / (3.0 * top)
+    else:
+        opaque = True
+        shade = total / (3.0 * top)
+    return _cells_from_shade(shade, opaque, meta)
 
 
 def load_ros_map(path: str | Path, unknown_free: bool = False) -> OccupancyGrid:

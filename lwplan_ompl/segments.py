@@ -15,15 +15,32 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from .grid import OccupancyGrid
 
 _TIE = 1e-9
+#: half a cell diagonal at each end of a segment, plus float32 round-off
+_MARGIN = math.sqrt(2.0) + 1e-3
+
+
+#: Maps up to this many cells get the exact clearance bound (one entry per cell); larger maps
+#: a coarse one over blocks of cells, so that building a checker stays cheap (a 4000 x 4000
+#: map: 16 M cells, a 1 M-entry bound).
+EXACT_BOUND_CELLS = 1 << 20
 
 
 class SegmentChecker:
     """Collision checks of points and straight segments on one grid (world units, metres).
+
+    A segment whose start cell is farther from every obstacle cell than the segment is long is
+    accepted without walking it. The distance used is a lower bound in cells: on maps of up to
+    :data:`EXACT_BOUND_CELLS` cells the Euclidean distance transform minus the worst case of
+    where inside the two cells the points lie (``sqrt(2)``); on larger maps the chessboard
+    distance between ``k x k`` blocks (a block is an obstacle when any of its cells is),
+    ``(D - 1) * k - sqrt(2)``, which is never more than the true distance and costs
+    ``k * k`` times less to build and keep.
 
     Args:
         grid: the map; points outside it are invalid.
@@ -31,16 +48,30 @@ class SegmentChecker:
 
     def __init__(self, grid: OccupancyGrid) -> None:
         self.grid = grid
-        self._occ = (~grid.free).astype(np.uint8).tobytes()
+        occupied = ~grid.free
+        self._occ = occupied.view(np.uint8).tobytes()
         self._w = grid.width
         self._h = grid.height
         self._ox, self._oy = grid.origin
         self._inv = 1.0 / grid.resolution
-        # clearance in cells, minus the worst case of where inside the cells the points lie
-        # (half a diagonal at each end): a segment from a cell with clear[idx] > length is free
-        dist = grid.clearance_map.astype(np.float64) / grid.resolution - math.sqrt(2.0)
-        dist[~grid.free] = -1.0
-        self._clear = dist.ravel().tolist()
+        h, w = grid.shape
+        k = max(1, math.ceil(math.sqrt(h * w / EXACT_BOUND_CELLS)))
+        if k == 1:
+            dist = grid.clearance_map / np.float32(grid.resolution) - np.float32(_MARGIN)
+            dist[occupied] = -1.0
+        else:
+            # block (i, j) covers rows i*k..i*k+k-1 and columns j*k..j*k+k-1; a k x k dilation
+            # anchored at its corner puts each block's maximum at the block's first cell
+            kernel = np.ones((k, k), np.uint8)
+            blocked = cv2.dilate(occupied.view(np.uint8), kernel, anchor=(0, 0))[::k, ::k] > 0
+            if blocked.any():
+                blocks = cv2.distanceTransform((~blocked).view(np.uint8), cv2.DIST_C, 3)
+                dist = (blocks - np.float32(1.0)) * np.float32(k) - np.float32(_MARGIN)
+            else:
+                dist = np.full(blocked.shape, np.inf, np.float32)
+        #: block side in cells, blocks per row, and the bound (memoryview: no per-cell objects)
+        self._k, self._wk = k, int(dist.shape[1])
+        self._clear = memoryview(np.ascontiguousarray(dist, dtype=np.float32).ravel())
 
     def _cell(self, fx: float, fy: float) -> tuple[int, int] | None:
         """Continuous cell coordinates -> (row, col) or None when outside the map."""
@@ -91,7 +122,8 @@ class SegmentChecker:
             return 1.0 if outside else None
         dx = fx1 - fx0
         dy = fy1 - fy0
-        if not outside and self._clear[r * w + c] > math.sqrt(dx * dx + dy * dy):
+        k = self._k
+        if not outside and self._clear[(r // k) * self._wk + c // k] > math.sqrt(dx * dx + dy * dy):
             return None  # no obstacle cell within reach of the start cell
         if dx > 0:
             step_c, t_dx = 1, 1.0 / dx

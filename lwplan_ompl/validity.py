@@ -50,13 +50,14 @@ class GridValidityChecker(ob.StateValidityChecker):
     nearest obstacle cell centre (from the grid's distance transform).
     """
 
-    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+    def __init__(
+        self, si: ob.SpaceInformation, grid: OccupancyGrid, checker: SegmentChecker | None = None
+    ) -> None:
         super().__init__(si)
         self.grid = grid
-        self.checker = SegmentChecker(grid)
+        self.checker = checker if checker is not None else SegmentChecker(grid)
         self._pos = position_getter(si.getStateSpace())
         self._point_free = self.checker.point_free
-        self._clear = grid.clearance_map
 
     def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
         x, y = self._pos(state)
@@ -67,19 +68,22 @@ class GridValidityChecker(ob.StateValidityChecker):
         if not self._point_free(x, y):
             return 0.0
         row, col = self.grid.world_to_cell(x, y)
-        return float(self._clear[row, col])
+        return float(self.grid.clearance_map[row, col])  # computed at the first call
 
 
 class SegmentMotionValidator(ob.MotionValidator):
     """Checks the straight motion s1 -> s2 against every grid cell it crosses, in one call.
 
-    Counts ``invalid`` (rejected motions) for diagnostics.
+    Counts ``invalid`` (rejected motions) for diagnostics. ``checker`` may be shared with the
+    :class:`GridValidityChecker` (one :class:`SegmentChecker` per grid is enough).
     """
 
-    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+    def __init__(
+        self, si: ob.SpaceInformation, grid: OccupancyGrid, checker: SegmentChecker | None = None
+    ) -> None:
         super().__init__(si)
         self._si = si
-        self._checker = SegmentChecker(grid)
+        self._checker = checker if checker is not None else SegmentChecker(grid)
         self._first_hit = self._checker.first_hit
         self._se2 = isinstance(si.getStateSpace(), ob.SE2StateSpace)
         position_getter(si.getStateSpace())  # fail early on an unsupported space
@@ -125,7 +129,7 @@ def install_validity(
     if extent > 0:
         si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
     if motion == "segment" and is_straight_line_space(space):
-        si.setMotionValidator(SegmentMotionValidator(si, grid))
+        si.setMotionValidator(SegmentMotionValidator(si, grid, checker.checker))
     else:
         si.setMotionValidator(ob.DiscreteMotionValidator(si))
     return checker

@@ -12,6 +12,7 @@ warning.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 import warnings
@@ -40,12 +41,14 @@ class InferenceInfo:
         repaired: a route band was added to join start and goal (:mod:`lwplan_ompl.repair`).
         repair_time_s: seconds the connectivity check and the repair took (part of
             ``inference_time_s``).
+        backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
     """
 
     source: str = "array"
     inference_time_s: float = 0.0
     repaired: bool = False
     repair_time_s: float = 0.0
+    backend: str = ""
 
 
 class GuidanceMap:
@@ -255,6 +258,7 @@ class GuidanceMap:
         goal: tuple[float, float],
         checkpoint: str | Path | None = None,
         device: str = "cpu",
+        backend: str = "auto",
         repair: bool | RepairConfig = True,
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
@@ -263,8 +267,11 @@ class GuidanceMap:
             grid: the map (any size: it is resized to the network's input, see
                 :mod:`lwplan_ompl.model`).
             start, goal: world (x, y) in metres.
-            checkpoint: a ``.pt`` file made by ``lwplan-train``; None = the shipped default.
+            checkpoint: a ``.pt`` file made by ``lwplan-train`` or an ``.onnx`` file made by
+                ``lwplan-export-onnx``; None = the shipped default.
             device: "cpu" or "cuda".
+            backend: "auto" (ONNX Runtime when it and an ``.onnx`` model are there, else
+                PyTorch), "onnx" or "torch"; see :mod:`lwplan_ompl.backends`.
             repair: make the map join start and goal (:meth:`connected`; default on), or a
                 :class:`~lwplan_ompl.repair.RepairConfig`; False = the network's raw map.
 
@@ -274,7 +281,9 @@ class GuidanceMap:
         """
         from .model import predict_guidance
 
-        gm = predict_guidance(grid, start, goal, checkpoint=checkpoint, device=device)
+        gm = predict_guidance(
+            grid, start, goal, checkpoint=checkpoint, device=device, backend=backend
+        )
         return gm._finish(start, goal, repair)
 
     @classmethod
@@ -291,10 +300,10 @@ class GuidanceMap:
         uniform sampling and switches to the guidance map at its next sample batch after the
         map is ready (see :class:`GuidanceFuture`). Same arguments as :meth:`from_model`.
         """
-        # load (and check) the model here, so that a bad checkpoint fails in the caller
-        from .model import load_model
+        # load (and check) the model here, so that a bad model file fails in the caller
+        from .backends import load_runner
 
-        load_model(kw.get("checkpoint"), kw.get("device", "cpu"))
+        load_runner(kw.get("checkpoint"), kw.get("backend", "auto"), kw.get("device", "cpu"))
         return GuidanceFuture(lambda: cls.from_model(grid, start, goal, **kw), grid)
 
     @classmethod
@@ -359,12 +368,22 @@ class GuidanceFuture:
     simply never used it. The per-sample path of the samplers does not change.
 
     ONNX Runtime and PyTorch release the GIL while they compute, so the network runs on the
-    second core while the planner works. Results depend on when the map arrives, so runs are
-    reproducible only in the "infer first" mode (pass the finished map instead).
+    second core while the planner works. The Python steps around the forward pass (resizing,
+    encoding, the repair) need the GIL, which the planning thread (busy in Python callbacks)
+    hands over only every ``sys.getswitchinterval()`` (5 ms by default): each hand-over then
+    waits up to that long, and a 20 ms inference arrived after 50-90 ms in a probe. While a
+    future is pending the switch interval is therefore lowered to ``switch_interval``
+    (0.1 ms; the old value comes back when no future is pending), which brought the arrival
+    back to the stand-alone inference time in the same probe.
+
+    Results depend on when the map arrives, so runs are reproducible only in the "infer first"
+    mode (pass the finished map instead).
 
     Args:
         make: the function that makes the map (runs in the thread).
         grid: the map the guidance will be on (the samplers need it before the guidance).
+        switch_interval: the interpreter's thread switch interval while pending, seconds
+            (None = leave it alone).
 
     Attributes:
         grid: the map.
@@ -372,12 +391,28 @@ class GuidanceFuture:
         ready_at: ``time.perf_counter()`` when the map (or an error) was ready; None before.
     """
 
-    def __init__(self, make: Callable[[], GuidanceMap], grid: OccupancyGrid) -> None:
+    _lock = threading.Lock()
+    _pending = 0
+    _saved_interval = 0.0
+
+    def __init__(
+        self,
+        make: Callable[[], GuidanceMap],
+        grid: OccupancyGrid,
+        switch_interval: float | None = 1e-4,
+    ) -> None:
         self.grid = grid
         self.ready_at: float | None = None
         self._map: GuidanceMap | None = None
         self._error: BaseException | None = None
         self._event = threading.Event()
+        self._fast = switch_interval is not None
+        if self._fast:
+            with GuidanceFuture._lock:
+                if GuidanceFuture._pending == 0:
+                    GuidanceFuture._saved_interval = sys.getswitchinterval()
+                    sys.setswitchinterval(switch_interval)
+                GuidanceFuture._pending += 1
         self.started_at = time.perf_counter()
         self._thread = threading.Thread(
             target=self._run, args=(make,), name="lwplan-guidance", daemon=True
@@ -391,6 +426,11 @@ class GuidanceFuture:
             self._error = exc
         finally:
             self.ready_at = time.perf_counter()
+            if self._fast:
+                with GuidanceFuture._lock:
+                    GuidanceFuture._pending -= 1
+                    if GuidanceFuture._pending == 0:
+                        sys.setswitchinterval(GuidanceFuture._saved_interval)
             self._event.set()
 
     def done(self) -> bool:

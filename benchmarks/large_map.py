@@ -20,7 +20,9 @@ every 2 ms:
 * ``plan``: a 1 s ``solve`` of guided RRT* (range 20 cells = 1 m; the paper's 2 cells is for
   128-cell maps).
 
-Memory figures are megabytes of resident set above the level just before the phase. With
+``s`` is wall-clock seconds, ``cpu_s`` the process's CPU seconds (all threads; less sensitive to
+other jobs on a shared machine), ``mb`` the peak resident set above the level just before the
+phase. With
 ``--compare DIR`` the same phases also run with the package from another checkout (e.g. the
 main branch before this change), interleaved with this one, medians of ``--repeats``.
 
@@ -121,11 +123,11 @@ def run_phases(yaml_path: str) -> dict:
 
     def phase(name, fn):
         base = peak.reset()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         value = fn()
-        dt = time.perf_counter() - t0
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
         peak.peak = max(peak.peak, peak.now())
-        out[name] = {"s": round(dt, 3), "mb": round(peak.peak - base, 1)}
+        out[name] = {"s": round(dt, 3), "cpu_s": round(cpu, 3), "mb": round(peak.peak - base, 1)}
         return value
 
     phase("model", lambda: M.load_model())
@@ -196,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="a checkout whose lwplan_ompl runs the same phases, interleaved (e.g. /work/main)",
     )
+    p.add_argument("--label", default=None, help="what the --compare checkout is, for the JSON")
     p.add_argument("--out", type=Path, default=RESULT, help="result JSON (default %(default)s)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
@@ -210,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
         "peak resident MB above the level before the phase; medians of fresh interpreters",
         "command": "python -m benchmarks.large_map"
         + (f" --repeats {args.repeats}" if args.repeats != 3 else "")
-        + (f" --compare {args.compare}" if args.compare else ""),
+        + (f" --compare {args.compare}" if args.compare else "")
+        + (f" --label {args.label!r}" if args.label else ""),
         "start": START,
         "goal": GOAL,
         "planner": f"guided RRT*, bias 0.9, range {RANGE_CELLS:g} cells, 1 s",
@@ -218,10 +222,14 @@ def main(argv: list[str] | None = None) -> int:
         "targets": {"setup_s": 1.0, "setup_mb_above_map": 500},
         "this_branch": _median(ours),
         "runs": ours,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average_at_end": round(os.getloadavg()[0], 1),
+        },
     }
     if theirs:
-        result["compare"] = {"code": str(args.compare), **_median(theirs)}
+        result["compare"] = {"code": args.label or str(args.compare), **_median(theirs)}
         result["compare_runs"] = theirs
     setup = result["this_branch"]["setup"]
     result["met"] = {

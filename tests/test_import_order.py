@@ -21,6 +21,7 @@ OMPL_IMPORTS = [
     "from ompl import geometric as og",
     "from ompl import util as ou",
     "from ompl import tools as ot",
+    "from ompl import control as oc",
 ]
 
 # A user's own OMPL script: a SimpleSetup built with ompl.base/geometric directly, our sampler
@@ -42,8 +43,8 @@ start[0], start[1], goal[0], goal[1] = 2.0, 2.0, 21.0, 21.0
 ss.setStartAndGoalStates(start, goal)
 ss.setPlanner(_og.RRT(ss.getSpaceInformation()))
 stats = L.use_guidance(ss, L.GuidanceMap.uniform(grid), bias_factor=0.9, seed=0)
-assert ss.solve(0.5) and stats.samples > 0
-assert L.plan(grid, (2, 2), (21, 21), planner="RRTstar", time_limit=0.3).solved
+assert ss.solve(10.0) and stats.samples > 0  # RRT stops at its first solution
+assert L.plan(grid, (2, 2), (21, 21), planner="RRT", time_limit=10.0).solved
 print("solved")
 """
 

@@ -196,3 +196,16 @@ def test_world_frame_of_a_ros_map(tmp_path):
     assert (x0, y0) == (-3.0, -1.5)
     assert math.isclose(x1, 2.0) and math.isclose(y1, 1.5)
     assert not grid.is_free(1.95, 1.45) and grid.is_free(-2.95, -1.45)
+
+
+def test_cli_unknown_option(tmp_path, capsys):
+    from lwplan_ompl.cli import main
+
+    img = np.full((40, 60), 254, np.uint8)
+    img[:, 28:32] = 205  # a band of unknown cells between start and goal
+    path = _ros_map(tmp_path, img)
+    argv = ["plan", str(path), "--start", "-2.5", "0.5", "--goal", "2.5", "0.5", "--no-guidance"]
+    assert main([*argv, "--time", "0.5"]) == 2
+    assert "different free components" in capsys.readouterr().err
+    assert main([*argv, "--time", "0.5", "--unknown", "free", "--planner", "RRT"]) == 0
+    assert "solved" in capsys.readouterr().out

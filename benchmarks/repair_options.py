@@ -32,6 +32,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -92,9 +93,10 @@ def variant(name: str, raw: L.GuidanceMap, s, g) -> L.GuidanceMap | None:
     raise ValueError(name)
 
 
-def rrt_samples(task, gm, bias: float, seed: int, range_cells: float | None, limit: float) -> float:
-    """RRT's samples to its first solution (inf if none within ``limit`` seconds)."""
-    grid, s, g = task
+def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit: float) -> float:
+    """RRT: samples to its first solution; RRT*: seconds until its best path is within 1.05 x
+    the task's near-optimal length. Inf when the run does not get there within ``limit``."""
+    grid, s, g, opt = task
     L.seed_everything(seed)
     ss = L.make_setup(grid, s, g, check=False)
     stats = L.use_guidance(
@@ -104,15 +106,31 @@ def rrt_samples(task, gm, bias: float, seed: int, range_cells: float | None, lim
         seed=seed,
         repair=False,
     )
-    p = L.og.RRT(ss.getSpaceInformation())
+    si = ss.getSpaceInformation()
+    p = L.og.RRT(si) if planner == "RRT" else L.og.RRTstar(si)
     if range_cells is not None:
         p.setRange(range_cells * grid.resolution)
+    if planner == "RRT":
+        ss.setPlanner(p)
+        ss.solve(limit)
+        return float(stats.samples) if ss.haveExactSolutionPath() else math.inf
+    p.setKNearest(False)
     ss.setPlanner(p)
+    pdef = ss.getProblemDefinition()
+    pdef.getOptimizationObjective().setCostThreshold(L.ob.Cost(1.05 * opt))
+    t0 = time.perf_counter()
+    hit = []
+
+    def on_solution(planner_, states, cost):
+        if not hit and cost.value() <= 1.05 * opt:
+            hit.append(time.perf_counter() - t0)
+
+    pdef.setIntermediateSolutionCallback(L.ob.ReportIntermediateSolutionFn(on_solution))
     ss.solve(limit)
-    return float(stats.samples) if ss.haveExactSolutionPath() else math.inf
+    return hit[0] if hit else math.inf
 
 
-def measure(name: str, grid: L.OccupancyGrid, s, g, args) -> dict:
+def measure(name: str, grid: L.OccupancyGrid, s, g, opt: float, args) -> dict:
     """One task's figures for every option at both ranges."""
     raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
     rep = connect(raw.prob, raw.support, grid, s, g)
@@ -121,14 +139,19 @@ def measure(name: str, grid: L.OccupancyGrid, s, g, args) -> dict:
         "shape": list(grid.shape),
         "start": list(s),
         "goal": list(g),
+        "near_optimal_length": opt,
         "connected": rep.connected_before,
-        "samples": {},
+        "samples" if args.planner == "RRT" else "seconds": {},
     }
+    figures = row["samples" if args.planner == "RRT" else "seconds"]
     for rng_name, rc in (("default", None), ("paper", 2.0)):
-        for opt in OPTIONS:
-            gm = variant(opt, raw, s, g)
-            vals = [rrt_samples((grid, s, g), gm, 0.9, k, rc, args.time) for k in range(args.seeds)]
-            row["samples"][f"{rng_name}/{opt}"] = float(np.median(vals))
+        for option in args.options:
+            gm = variant(option, raw, s, g)
+            vals = [
+                run_once(args.planner, (grid, s, g, opt), gm, 0.9, k, rc, args.time)
+                for k in range(args.seeds)
+            ]
+            figures[f"{rng_name}/{option}"] = float(np.median(vals))
     return row
 
 
@@ -157,12 +180,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=5, help="RRT runs per task and option (default 5)")
     ap.add_argument("--time", type=float, default=3.0, help="time limit per run, s (default 3)")
     ap.add_argument(
+        "--planner",
+        choices=("RRT", "RRTstar"),
+        default="RRT",
+        help="RRT: samples to the first solution (default); RRTstar: seconds to 1.05 x the "
+        "near-optimal length",
+    )
+    ap.add_argument(
+        "--options",
+        nargs="+",
+        choices=OPTIONS,
+        default=list(OPTIONS),
+        metavar="OPTION",
+        help=f"options to measure (default all: {' '.join(OPTIONS)}); uniform is always added",
+    )
+    ap.add_argument(
         "--out",
         type=Path,
-        default=Path("benchmarks/results/repair_options.json"),
-        help="result file (default benchmarks/results/repair_options.json)",
+        default=None,
+        help="result file (default benchmarks/results/repair_options[_rrtstar].json)",
     )
     args = ap.parse_args(argv)
+    if "uniform" not in args.options:
+        args.options.insert(0, "uniform")
+    if args.out is None:
+        suffix = "" if args.planner == "RRT" else "_rrtstar"
+        args.out = Path(f"benchmarks/results/repair_options{suffix}.json")
+    key = "samples" if args.planner == "RRT" else "seconds"
     if not (args.maps_root / "mp_validation").is_dir():
         print(f"repair_options: error: no mp_validation/ under {args.maps_root}", file=sys.stderr)
         return 2
@@ -173,11 +217,12 @@ def main(argv: list[str] | None = None) -> int:
         for j, (s, g, _opt) in enumerate(
             random_tasks(grid, args.tasks_per_map, np.random.default_rng([0, i]))
         ):
-            rows.append(measure(f"{path.parent.name}/{path.name}#{j}", grid, s, g, args))
+            name = f"{path.parent.name}/{path.name}#{j}"
+            rows.append(measure(name, grid, s, g, _opt.length, args))
             row = rows[-1]
             shown = {
                 k[6:]: round(v) if math.isfinite(v) else "inf"
-                for k, v in row["samples"].items()
+                for k, v in row[key].items()
                 if k.startswith("paper")
             }
             print(
@@ -185,11 +230,8 @@ def main(argv: list[str] | None = None) -> int:
             )
     summary = {}
     for rng_name in ("default", "paper"):
-        for name in OPTIONS[1:]:
-            r = [
-                ratio(x["samples"][f"{rng_name}/{name}"], x["samples"][f"{rng_name}/uniform"])
-                for x in rows
-            ]
+        for name in args.options[1:]:
+            r = [ratio(x[key][f"{rng_name}/{name}"], x[key][f"{rng_name}/uniform"]) for x in rows]
             worst = int(np.argmax(r))
             summary[f"{rng_name}/{name}"] = {
                 "median_ratio_to_uniform": float(np.median(r)),

@@ -21,6 +21,9 @@ from .problem import SPACES, make_setup, path_xy, validate_task
 from .sampler import check_bias_factor, use_guidance
 from .seeding import seed_everything
 
+#: Planners that sample an informed set through OMPL's rejection sampler when guided.
+INFORMED_PLANNERS = frozenset({"InformedRRTstar"})
+
 
 @dataclass
 class PlanResult:
@@ -157,12 +160,15 @@ def plan(
     ss = make_setup(grid, start, goal, space=space, check=False)
     si = ss.getSpaceInformation()
     guided = guidance is not None
+    p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)
     stats = None
     if guided:
-        stats = use_guidance(ss, guidance, bias, seed=seed, record=record, repair=repair)
-    elif canon != "InformedRRTstar":
+        informed = p if canon in INFORMED_PLANNERS else None
+        stats = use_guidance(
+            ss, guidance, bias, seed=seed, record=record, repair=repair, informed=informed
+        )
+    elif canon not in INFORMED_PLANNERS:
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
-    p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)
     ss.setPlanner(p)
     t0 = time.perf_counter()
     status = ss.solve(float(time_limit))

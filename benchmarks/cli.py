@@ -21,6 +21,7 @@ from pathlib import Path
 import lwplan_ompl as L
 from benchmarks.harness import BenchConfig, WorkerError, resolve_model, run_all
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks
+from lwplan_ompl.backends import BACKENDS
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -140,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--backend",
-        choices=("auto", "onnx", "torch"),
+        choices=BACKENDS,
         default="auto",
         help="what runs the network of the Guided-* planners: onnx (ONNX Runtime), torch, or "
         "auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",

@@ -13,6 +13,7 @@ import math
 import sys
 from pathlib import Path
 
+from .backends import BACKENDS
 from .errors import LwplanError
 
 
@@ -119,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--backend",
-        choices=("auto", "onnx", "torch"),
+        choices=BACKENDS,
         default="auto",
         help="what runs the guidance network: onnx (ONNX Runtime, no PyTorch needed), torch, "
         "or auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",

@@ -67,11 +67,6 @@ class ExportResult:
     seconds: float
 
 
-def _one_line(exc: BaseException) -> str:
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    return (lines[0] if lines else type(exc).__name__)[:200]
-
-
 def check_tasks(input_kind: str, seed: int = 0) -> list[np.ndarray]:
     """Random encoded tasks, one per :data:`CHECK_SHAPES` entry.
 
@@ -141,7 +136,7 @@ def export_onnx(
     import torch
     from torch.export import Dim
 
-    from nets.checkpoint import CheckpointError, load_generator
+    from nets.checkpoint import CheckpointError, _one_line, load_generator
 
     try:
         model, info = load_generator(checkpoint, device="cpu", channels_last=False)

@@ -68,19 +68,24 @@ def test_backends_give_the_same_guidance_and_record_themselves() -> None:
         L.GuidanceMap.from_model(grid, (10.0, 10.0), (118.0, 118.0), backend="tflite")
 
 
-def test_onnx_backend_never_imports_torch() -> None:
+def test_runtime_imports_no_extras_and_onnx_backend_no_torch() -> None:
     proc = _subprocess(
         f"""
         import sys
         import lwplan_ompl as L
+        import lwplan_ompl.cli
+        import lwplan_ompl.model
+        extras = ("torch", "matplotlib", "scipy", "dask", "tqdm")  # not runtime dependencies
+        print([m for m in extras if m in sys.modules])
         grid = L.load_map({DEMO!r})
         g = L.GuidanceMap.from_model(grid, (10, 10), (118, 118), backend="onnx")
-        heavy = ("torch", "nets.checkpoint", "nets.train", "matplotlib", "scipy", "dask", "tqdm")
+        # (scipy may come with scikit-image, a runtime dependency, once a map is processed)
+        heavy = ("torch", "nets.checkpoint", "nets.train", "matplotlib", "dask", "tqdm")
         print(g.info.backend, [m for m in heavy if m in sys.modules])
         """
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["onnx", "[]"]
+    assert proc.stdout.split() == ["[]", "onnx", "[]"]
 
 
 def test_runtime_works_end_to_end_without_torch(tmp_path: Path) -> None:

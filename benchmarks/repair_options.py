@@ -81,9 +81,9 @@ def variant(name: str, raw: L.GuidanceMap, s, g) -> L.GuidanceMap | None:
     if name == "max":
         return L.GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
     if name.startswith("share-"):
-        return raw.connected(s, g, L.RepairConfig(route_share=float(name[6:])))
+        return raw.connected(s, g, L.RepairConfig(route_share=float(name[6:]), always=False))
     if name == "wide":
-        return raw.connected(s, g, L.RepairConfig(band_cells=7.0))
+        return raw.connected(s, g, L.RepairConfig(band_cells=7.0, always=False))
     if name == "corridor":
         sc, gc = task_cells(grid, s, g)
         route = find_route(raw.prob, grid.free, sc, gc, L.RepairConfig())

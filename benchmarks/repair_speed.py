@@ -5,7 +5,7 @@
 Maps: the first MP-dataset image of each family resized to 128 x 128, and the Moving AI maps
 resized to 512 x 512 (``../shared/data``). On each, one far-apart task and the shipped
 network's raw guidance (not timed). Timed, median of ``--repeats``: the connectivity check
-alone (``check``), and the full repair with the route search forced (``RepairConfig(always=
+alone (``check``: ``RepairConfig(always=False)``), and the full repair with the route search forced (``RepairConfig(always=
 True)``: the worst case, what a disconnected map costs), each building the repaired
 :class:`~lwplan_ompl.GuidanceMap` as :meth:`GuidanceMap.connected` does. Targets (issue 10):
 <= 5 ms at 128, <= 60 ms at 512 on this machine.
@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
 
         def check(raw=raw, s=s, g=g):
-            return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig())
+            return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig(always=False))
 
         def repair(raw=raw, s=s, g=g):
             return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig(always=True))

@@ -42,6 +42,8 @@ class InferenceInfo:
         repair_time_s: seconds the connectivity check and the repair took (part of
             ``inference_time_s``).
         backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
+        was_connected: whether the map's own support joined start and goal before the repair
+            (None: not checked).
     """
 
     source: str = "array"
@@ -49,6 +51,7 @@ class InferenceInfo:
     repaired: bool = False
     repair_time_s: float = 0.0
     backend: str = ""
+    was_connected: bool | None = None
 
 
 class GuidanceMap:
@@ -120,11 +123,13 @@ class GuidanceMap:
     ) -> GuidanceMap:
         """This map, made to join ``start`` and ``goal`` (see :mod:`lwplan_ompl.repair`).
 
-        If the support (the cells that get guided draws) already holds start and goal in one
-        8-connected component, and has no mass where the start cannot reach, the map itself is
-        returned; otherwise a new map with a route band and without that stray mass
-        (``info.repaired`` True, the check's and repair's time in ``info.repair_time_s`` and
-        added to ``info.inference_time_s``). Results are cached per (start, goal, config).
+        A new map with a route band from start to goal (``info.repaired`` True; whether the
+        map's own support already joined them in ``info.was_connected``; the check's and the
+        repair's time in ``info.repair_time_s``, also added to ``info.inference_time_s``),
+        without mass where the start cannot reach. With ``RepairConfig(always=False)`` the band
+        is added only when the support (the cells that get guided draws) does not hold start
+        and goal in one 8-connected component; a map that needs nothing is returned itself.
+        Results are cached per (start, goal, config).
 
         Args:
             start, goal: world (x, y), metres.
@@ -145,11 +150,14 @@ class GuidanceMap:
         stray = bool((self.support & ~reach).any())
         if not rep.repaired and not stray:
             out = self
+            if self.info.was_connected is None:
+                self.info = replace(self.info, was_connected=True)
         else:
             band = rep.band if self.band is None else (rep.band | self.band)
             info = replace(
                 self.info,
                 repaired=True,
+                was_connected=rep.connected_before,
                 repair_time_s=self.info.repair_time_s + rep.time_s,
                 inference_time_s=self.info.inference_time_s + rep.time_s,
             )

@@ -19,8 +19,18 @@ The band (``band_cells`` wide, value 1) is a share of the map's guided draws: wi
 ``route_share`` q, a guided draw lands on the band with probability q and follows the network's
 own weights otherwise. A thin band joined to the raw map by ``max`` gets few draws next to the
 network's blobs (measured: still 2.3x uniform's samples on a gaps map), so the share is fixed
-instead. The defaults were chosen by ``python -m benchmarks.repair_options`` on real maps
-(``benchmarks/results/repair_options.json``).
+instead. By default the band is added to every map, also to those whose support already
+joins start and goal: the route is the network's most likely corridor, and drawing half the
+guided samples there helped more often than it hurt. The defaults (``always``, q = 0.5, 3
+cells) were chosen on real maps from outside the training data by
+``python -m benchmarks.repair_options`` (RRT's samples to a first solution, 44 tasks,
+``benchmarks/results/repair_options.json``: at the paper's 2-cell step the median over tasks
+of the ratio to uniform sampling was 0.62 with the band always added against 0.71 with it
+added only when disconnected and 0.73 for the raw map, worst task 1.13 against 1.55 and 2.07)
+and ``--planner RRTstar`` (time to 1.05 x the optimum, ``repair_options_rrtstar.json``: at
+the 2-cell step the always-added band reached it on 9 of 13 tasks against 4 for the raw map;
+at OMPL's default range, where small maps converge in a few milliseconds anyway, no option
+was better on every task: see the README).
 
 Large maps: the search runs on a coarse grid first (longer side at most ``coarse_cells``, a
 coarse cell free when any of its cells is) and then on the full grid inside a corridor around
@@ -50,7 +60,8 @@ class RepairConfig:
         cost_weight: ``a`` in the per-cell route cost ``1 + a * (1 - p)`` (>= 0).
         band_cells: width of the route band, cells (>= 1).
         route_share: share of guided draws that land on the route band, in (0, 1].
-        always: add the route band also when the support already joins start and goal.
+        always: add the route band also when the support already joins start and goal
+            (default: measured to help more often than not, see the module docstring).
         coarse_cells: longer side of the coarse search grid, cells; maps no larger than this
             are searched at full resolution in one pass.
     """
@@ -58,7 +69,7 @@ class RepairConfig:
     cost_weight: float = 20.0
     band_cells: float = 3.0
     route_share: float = 0.5
-    always: bool = False
+    always: bool = True
     coarse_cells: int = 96
 
     def __post_init__(self) -> None:

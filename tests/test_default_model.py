@@ -36,7 +36,7 @@ def test_default_model_is_shipped_small_and_lightweight() -> None:
 )
 def test_default_guidance_connects_start_and_goal(start, goal) -> None:
     grid = _simple_grid()
-    g = L.GuidanceMap.from_model(grid, start, goal)
+    g = L.GuidanceMap.from_model(grid, start, goal, repair=False)  # the network's own map
     prob = g.prob
     assert prob.shape == grid.shape and prob.dtype == np.float32
     assert np.isfinite(prob).all() and prob.min() >= 0 and prob.max() <= 1

@@ -56,7 +56,8 @@ def test_shipped_onnx_is_an_export_of_the_shipped_checkpoint() -> None:
 def test_backends_give_the_same_guidance_and_record_themselves() -> None:
     grid = L.load_map(DEMO)
     maps = {
-        b: L.GuidanceMap.from_model(grid, (10.0, 10.0), (118.0, 118.0), backend=b)
+        # the raw maps: the route band of the repair may follow either of two equal routes
+        b: L.GuidanceMap.from_model(grid, (10.0, 10.0), (118.0, 118.0), backend=b, repair=False)
         for b in ("auto", "onnx", "torch")
     }
     assert maps["auto"].info.backend == "onnx" and maps["auto"].info.source == "model:default.onnx"

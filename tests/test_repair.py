@@ -42,7 +42,7 @@ def test_two_blobs_get_repaired_and_connected():
     raw = L.GuidanceMap(_blobs(grid), grid)
     assert not _connected(raw)
     rep = raw.connected(START, GOAL)
-    assert rep is not raw and rep.info.repaired
+    assert rep is not raw and rep.info.repaired and rep.info.was_connected is False
     assert _connected(rep)
     assert rep.info.repair_time_s > 0
     assert rep.info.inference_time_s == pytest.approx(
@@ -69,8 +69,12 @@ def test_connected_map_is_left_alone_and_cached():
     prob[:40, 43:50] = 1.0
     raw = L.GuidanceMap(prob, grid)
     assert _connected(raw)
-    assert raw.connected(START, GOAL) is raw
-    assert not raw.info.repaired
+    only_if_needed = L.RepairConfig(always=False)
+    assert raw.connected(START, GOAL, only_if_needed) is raw
+    assert not raw.info.repaired and raw.info.was_connected
+    # by default the route band is added to connected maps too, and says they were connected
+    banded = raw.connected(START, GOAL)
+    assert banded is not raw and banded.info.repaired and banded.info.was_connected
     twice = L.GuidanceMap(_blobs(grid), grid)
     assert twice.connected(START, GOAL) is twice.connected(START, GOAL)
 

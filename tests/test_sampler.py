@@ -81,22 +81,22 @@ def test_bias_zero_is_uniform_and_bias_one_stays_in_the_guidance(wall_grid):
     hist, _, _ = np.histogram2d(pts[:, 0], pts[:, 1], bins=4, range=[[0, 60], [0, 60]])
     assert hist.min() > 0.9 * 20000 / 16 and hist.max() < 1.1 * 20000 / 16
     ss1 = L.make_setup(wall_grid, (5, 30), (55, 30))
-    L.use_guidance(ss1, gm, bias_factor=1.0, seed=1)
+    st1 = L.use_guidance(ss1, gm, bias_factor=1.0, seed=1)
     pts1 = _draw(ss1, 5000)
-    assert gm.mass_at(pts1[:, 0], pts1[:, 1]).all()
+    assert st1.guidance.mass_at(pts1[:, 0], pts1[:, 1]).all()  # the (repaired) map in use
 
 
 @pytest.mark.parametrize("space", ["se2", "dubins", "reedsshepp"])
 def test_se2_like_spaces_get_uniform_yaw(wall_grid, space):
     ss = L.make_setup(wall_grid, (5, 30), (55, 30), space=space)
     gm = _band_guidance(wall_grid)
-    L.use_guidance(ss, gm, bias_factor=0.9, seed=2)
+    st = L.use_guidance(ss, gm, bias_factor=0.9, seed=2)
     pts = _draw(ss, 8000)
     yaw = pts[:, 2]
     assert yaw.min() >= -math.pi and yaw.max() < math.pi
     hist, _ = np.histogram(yaw, bins=8, range=(-math.pi, math.pi))
     assert hist.min() > 0.85 * 1000
-    assert gm.mass_at(pts[:, 0], pts[:, 1]).mean() > 0.88
+    assert st.guidance.mass_at(pts[:, 0], pts[:, 1]).mean() > 0.88
 
 
 @pytest.mark.parametrize("space", ["se2", "dubins"])
@@ -229,31 +229,28 @@ def test_informed_set_draws_inside_its_ellipse_uniformly():
     assert d.max() > 0.95 * 15.0
 
 
-def test_informed_sampling_keeps_draws_in_the_ellipse_after_a_solution():
+def test_informed_sampling_keeps_draws_in_the_ellipse_once_there_is_a_cost():
     import lwplan_ompl as L
+    from lwplan_ompl.sampler import INFORMED_BATCH, planner_best_cost
 
     grid = L.OccupancyGrid(np.ones((80, 80), bool))
     start, goal = (10.5, 40.5), (70.5, 40.5)
-    L.seed_everything(0)
     ss = L.make_setup(grid, start, goal)
-    prob = np.zeros(grid.shape, np.float32)
-    prob[:, :] = 1.0
-    gm = L.GuidanceMap(prob, grid)
+    best = [math.inf]
+    stats = L.use_guidance(ss, L.GuidanceMap.uniform(grid), 0.5, seed=0, informed=lambda: best[0])
+    pts = _draw(ss, 5000)  # no solution yet: the whole map
+    ds = np.hypot(pts[:, 0] - start[0], pts[:, 1] - start[1])
+    dg = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
+    assert (ds + dg > 70.0).mean() > 0.3
+    best[0] = 70.0  # a solution of length 70: from the next batch on, only its ellipse
+    pts = _draw(ss, 3 * INFORMED_BATCH)[-INFORMED_BATCH:]
+    ds = np.hypot(pts[:, 0] - start[0], pts[:, 1] - start[1])
+    dg = np.hypot(pts[:, 0] - goal[0], pts[:, 1] - goal[1])
+    assert (ds + dg <= 70.0).all()
+    assert stats.guided_samples > 0
+    # the planner form reads the planner's own best cost
     planner = L.make_planner("InformedRRTstar", ss.getSpaceInformation(), guided=True)
-    stats = L.use_guidance(ss, gm, 0.5, seed=0, informed=planner, record=True)
     ss.setPlanner(planner)
-    costs = []
-    ss.getProblemDefinition().setIntermediateSolutionCallback(
-        L.ob.ReportIntermediateSolutionFn(lambda p, states, cost: costs.append(cost.value()))
-    )
-    ss.solve(0.3)
-    assert ss.haveExactSolutionPath() and costs
-    first = costs[0]
-    assert first < 85.0  # the ellipse then leaves a third of the map out
-    # every batch drawn after the first solution lies within that solution's ellipse, so at
-    # the latest the last few hundred draws do (an unrestricted sampler: about half outside)
-    xy, _ = stats.points()
-    late = xy[-300:]
-    ds = np.hypot(late[:, 0] - start[0], late[:, 1] - start[1])
-    dg = np.hypot(late[:, 0] - goal[0], late[:, 1] - goal[1])
-    assert (ds + dg <= first).all()
+    ss.solve(0.2)
+    assert ss.haveExactSolutionPath()
+    assert planner_best_cost(planner)() == pytest.approx(ss.getSolutionPath().length(), rel=1e-6)

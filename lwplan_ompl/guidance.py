@@ -92,26 +92,26 @@ class GuidanceMap:
         if not (0.0 <= threshold <= 1.0):
             raise LwplanError(f"guidance threshold must be in [0, 1], got {threshold}")
         self.grid = grid
-        self.prob = np.clip(np.nan_to_num(arr, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+        # NaN and -inf -> 0, +inf -> 1 (one pass each: maps can have 16 M cells)
+        self.prob = np.where(arr >= 0.0, np.minimum(arr, 1.0), np.float32(0.0))
         self.threshold = float(threshold)
         self.info = info or InferenceInfo()
         self.band = None if band is None else (np.asarray(band, dtype=bool) & grid.free)
         self.route_share = float(route_share)
         self._connected: dict = {}
-        weights = np.where(self.prob >= self.threshold, self.prob, 0.0).astype(np.float64)
-        weights[~grid.free] = 0.0
-        if threshold == 0.0:
-            weights[self.prob <= 0.0] = 0.0
-        total = float(weights.sum())
+        keep = self.prob >= self.threshold if threshold > 0.0 else self.prob > 0.0
+        keep &= grid.free
+        weights = np.where(keep, self.prob, np.float32(0.0))
+        total = float(weights.sum(dtype=np.float64))
         if self.band is not None and self.band.any():
             share = self.route_share if total > 0.0 else 1.0
-            mixed = self.band / float(self.band.sum()) * share
+            mixed = self.band * np.float32(share / float(np.count_nonzero(self.band)))
             if total > 0.0:
-                mixed += weights / total * (1.0 - share)
+                mixed += weights * np.float32((1.0 - share) / total)
             weights, total = mixed, 1.0
         self.is_uniform = not (total > 0.0 and np.isfinite(total))
         self._warned = False  # the uniform fallback warns once, when it is first sampled
-        self._cdf = None if self.is_uniform else np.cumsum(weights.ravel())
+        self._cdf = None if self.is_uniform else np.cumsum(weights.ravel(), dtype=np.float64)
         self.support = weights > 0.0
 
     # ------------------------------------------------------------------ connectivity

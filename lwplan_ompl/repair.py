@@ -32,17 +32,27 @@ the 2-cell step the always-added band reached it on 9 of 13 tasks against 4 for 
 at OMPL's default range, where small maps converge in a few milliseconds anyway, no option
 was better on every task: see the README).
 
-Large maps: the search runs on a coarse grid first (longer side at most ``coarse_cells``, a
-coarse cell free when any of its cells is) and then on the full grid inside a corridor around
-the coarse route; only if the corridor does not hold a path (a wall thinner than a coarse cell)
-the full grid is searched. The band is always painted on free cells of the full grid, never on
-obstacles.
+Maps above 96 cells: the search runs on a coarse grid first (longer side at most
+``coarse_cells``, a coarse cell free when any of its cells is) and then on the full grid inside a
+corridor around the coarse route; only if the corridor does not hold a path (a wall thinner
+than a coarse cell) the full grid is searched. The band is always painted on free cells of the
+full grid, never on obstacles.
+
+Large maps (more than ``large_cells``, e.g. a 200 m ROS map at 5 cm: 4000 x 4000): a full-grid
+search would take seconds and gigabytes, and the network saw such a map shrunk to 128 cells
+anyway. The route is then found on blocks (longer side ``large_side``), a block usable only
+when all its cells are free, so that neighbouring usable blocks always join at full
+resolution; the band is the route's blocks (on their free cells). Passages narrower than about
+two blocks are closed on that grid; if the blocks hold no route, or the band does not join
+start and goal at full resolution (a start or goal in a block with an obstacle), the map gets
+no band, with one warning.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -64,6 +74,9 @@ class RepairConfig:
             (default: measured to help more often than not, see the module docstring).
         coarse_cells: longer side of the coarse search grid, cells; maps no larger than this
             are searched at full resolution in one pass.
+        large_cells: maps with more cells than this (default 2^20, a 1024 x 1024 map) are
+            routed on blocks only (see the module docstring), never at full resolution.
+        large_side: longer side of the block grid for such maps, cells.
     """
 
     cost_weight: float = 20.0
@@ -71,6 +84,8 @@ class RepairConfig:
     route_share: float = 0.5
     always: bool = True
     coarse_cells: int = 96
+    large_cells: int = 1 << 20
+    large_side: int = 512
 
     def __post_init__(self) -> None:
         if not (self.cost_weight >= 0 and math.isfinite(self.cost_weight)):
@@ -79,8 +94,11 @@ class RepairConfig:
             raise LwplanError(f"repair band width must be >= 1 cell, got {self.band_cells}")
         if not (0.0 < self.route_share <= 1.0):
             raise LwplanError(f"repair route share must be in (0, 1], got {self.route_share}")
-        if self.coarse_cells < 16:
-            raise LwplanError(f"repair coarse grid must be >= 16 cells, got {self.coarse_cells}")
+        if self.coarse_cells < 16 or self.large_side < 16:
+            raise LwplanError(
+                f"repair coarse grids must be >= 16 cells, got {self.coarse_cells}, "
+                f"{self.large_side}"
+            )
 
 
 @dataclass(frozen=True)
@@ -210,6 +228,38 @@ def find_route(
     return route
 
 
+def block_band(
+    prob: np.ndarray, free: np.ndarray, s: tuple[int, int], g: tuple[int, int], cfg: RepairConfig
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The route band of a large map, found on all-free blocks (see the module docstring).
+
+    Returns:
+        ((H, W) bool band on free cells, (N, 2) int64 (row, col) full-grid cells at the centres
+        of the route's blocks), or None if the blocks hold no route that joins start and goal.
+    """
+    h, w = free.shape
+    f = math.ceil(max(h, w) / cfg.large_side)
+    hh, ww = -(-h // f), -(-w // f)
+    pad = np.zeros((hh * f, ww * f), dtype=bool)
+    pad[:h, :w] = free
+    usable = pad.reshape(hh, f, ww, f).all(axis=(1, 3))
+    bs, bg = (s[0] // f, s[1] // f), (g[0] // f, g[1] // f)
+    usable[bs] = usable[bg] = True  # the route starts and ends in the task's blocks
+    p = cv2.resize(prob.astype(np.float32), (ww, hh), interpolation=cv2.INTER_AREA)
+    cost = np.where(usable, 1.0 + cfg.cost_weight * (1.0 - p.astype(np.float64)), np.inf)
+    route = _mcp_route(cost, bs, bg)
+    if route is None:
+        return None
+    blocks = np.zeros((hh, ww), dtype=np.uint8)
+    blocks[route[:, 0], route[:, 1]] = 1
+    band = cv2.resize(blocks, (ww * f, hh * f), interpolation=cv2.INTER_NEAREST)[:h, :w] > 0
+    band &= free
+    if not support_connects(band, s, g):
+        return None
+    centres = np.minimum(route * f + f // 2, np.array([h - 1, w - 1]))
+    return band, centres
+
+
 def paint_band(route: np.ndarray, free: np.ndarray, width: float) -> np.ndarray:
     """(H, W) bool: the cells within ``width / 2`` cells of the route, free cells only."""
     band = np.zeros(free.shape, dtype=np.uint8)
@@ -251,6 +301,21 @@ def connect(
     if before and not cfg.always:
         empty = np.zeros(grid.shape, dtype=bool)
         return Repair(True, False, empty, np.zeros((0, 2), np.int64), time.perf_counter() - t0)
+    if grid.height * grid.width > cfg.large_cells:
+        found = block_band(prob, grid.free, s, g, cfg)
+        if found is None:
+            warnings.warn(
+                f"guidance repair: no route on the {grid.height}x{grid.width} map's blocks "
+                "joins start and goal (a passage narrower than a block); the map gets no band",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            empty = np.zeros(grid.shape, dtype=bool)
+            return Repair(
+                before, False, empty, np.zeros((0, 2), np.int64), time.perf_counter() - t0
+            )
+        band, route = found
+        return Repair(before, True, band, route, time.perf_counter() - t0)
     route = find_route(prob, grid.free, s, g, cfg)
     band = paint_band(route, grid.free, cfg.band_cells)
     return Repair(before, True, band, route, time.perf_counter() - t0)

@@ -283,3 +283,33 @@ def test_guidance_in_an_unreachable_pocket_still_solves_every_run(planner):
             seed=seed,
         )
         assert res.solved and res.repaired
+
+
+def test_large_maps_are_routed_on_blocks_without_a_full_grid_search():
+    free = np.ones((1200, 1000), bool)
+    for col in (300, 600):
+        free[:, col : col + 2] = False
+        free[900:960, col : col + 2] = True  # a 60-cell gap low in each wall
+    grid = L.OccupancyGrid(free)
+    cfg = L.RepairConfig(large_cells=500_000, large_side=200)  # 1.2 M cells: "large"
+    rep = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid).connected(
+        (5.5, 5.5), (995.5, 5.5), cfg
+    )
+    assert rep.info.repaired
+    s, g = grid.world_to_cell(5.5, 5.5), grid.world_to_cell(995.5, 5.5)
+    assert support_connects(rep.support, s, g)
+    assert not (rep.band & ~free).any()
+    assert rep.band[900:960, 300:302].any() and rep.band[900:960, 600:602].any()
+
+
+def test_large_map_whose_passage_is_narrower_than_a_block_gets_no_band_and_a_warning():
+    free = np.ones((1200, 1000), bool)
+    free[:, 500:502] = False
+    free[600:602, 500:502] = True  # a 2-cell gap: closed on 5-cell blocks
+    grid = L.OccupancyGrid(free)
+    cfg = L.RepairConfig(large_cells=500_000, large_side=200)
+    with pytest.warns(RuntimeWarning, match="no route"):
+        rep = L.GuidanceMap(np.ones(grid.shape, np.float32), grid).connected(
+            (5.5, 5.5), (995.5, 5.5), cfg
+        )
+    assert not rep.info.repaired

@@ -28,7 +28,12 @@ from .repair import RepairConfig
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
 from .seeding import seed_everything
 from .segments import SegmentChecker
-from .validity import GridValidityChecker, SegmentMotionValidator, install_validity
+from .validity import (
+    GridValidityChecker,
+    SegmentMotionValidator,
+    install_validity,
+    segment_validator,
+)
 
 __version__ = "0.1.0"
 
@@ -64,6 +69,7 @@ __all__ = [
     "planner_label",
     "render_plan",
     "seed_everything",
+    "segment_validator",
     "use_guidance",
     "validate_task",
 ]

@@ -14,6 +14,7 @@ resolution of a quarter cell.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from ._ompl import ob
@@ -58,6 +59,9 @@ class GridValidityChecker(ob.StateValidityChecker):
         self.checker = checker if checker is not None else SegmentChecker(grid)
         self._pos = position_getter(si.getStateSpace())
         self._point_free = self.checker.point_free
+        #: the SegmentMotionValidator installed beside this checker, if any (see
+        #: :func:`segment_validator`)
+        self.motion_validator: SegmentMotionValidator | None = None
 
     def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
         x, y = self._pos(state)
@@ -74,7 +78,11 @@ class GridValidityChecker(ob.StateValidityChecker):
 class SegmentMotionValidator(ob.MotionValidator):
     """Checks the straight motion s1 -> s2 against every grid cell it crosses, in one call.
 
-    Counts ``invalid`` (rejected motions) for diagnostics. ``checker`` may be shared with the
+    Counts ``checked`` and ``invalid`` motions (:meth:`valid_fraction`). OMPL's own
+    valid/invalid motion counters, which ``ompl.tools.Benchmark`` logs as "valid segment
+    fraction", cannot be updated from Python (1.7.0 binds no setter, and
+    ``getValidMotionFraction`` is not virtual): they stay 0 with this validator, so the benchmark
+    records this fraction as its own run property. ``checker`` may be shared with the
     :class:`GridValidityChecker` (one :class:`SegmentChecker` per grid is enough).
     """
 
@@ -91,8 +99,18 @@ class SegmentMotionValidator(ob.MotionValidator):
         self._se2 = isinstance(si.getStateSpace(), ob.SE2StateSpace)
         position_getter(si.getStateSpace())  # fail early on an unsupported space
         self.invalid = 0
+        self.checked = 0
+
+    def valid_fraction(self) -> float:
+        """Valid motions / checked motions since :meth:`reset_counts` (NaN before any)."""
+        return (self.checked - self.invalid) / self.checked if self.checked else math.nan
+
+    def reset_counts(self) -> None:
+        """Start counting checked and invalid motions from zero."""
+        self.checked = self.invalid = 0
 
     def checkMotion(self, s1, s2, last_valid=None) -> bool:  # noqa: N802 (OMPL's name)
+        self.checked += 1
         if self._se2:
             hit = self._first_hit(s1.getX(), s1.getY(), s2.getX(), s2.getY())
         else:
@@ -132,7 +150,15 @@ def install_validity(
     if extent > 0:
         si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
     if motion == "segment" and is_straight_line_space(space):
-        si.setMotionValidator(SegmentMotionValidator(si, grid, checker.checker))
+        checker.motion_validator = SegmentMotionValidator(si, grid, checker.checker)
+        si.setMotionValidator(checker.motion_validator)
     else:
         si.setMotionValidator(ob.DiscreteMotionValidator(si))
     return checker
+
+
+def segment_validator(si: ob.SpaceInformation) -> SegmentMotionValidator | None:
+    """The :class:`SegmentMotionValidator` that :func:`install_validity` put on ``si`` (for its
+    counters: OMPL 1.7.0's bindings cannot hand a Python motion validator back), or None."""
+    checker = si.getStateValidityChecker()
+    return getattr(checker, "motion_validator", None)

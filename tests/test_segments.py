@@ -58,3 +58,24 @@ def test_first_hit_fraction_and_outside():
     assert chk.first_hit(0.5, 0.5, 20.0, 0.5) is not None
     assert chk.first_hit(1.5, 1.5, 3.5, 8.5) is None
     assert not chk.point_free(-0.1, 3) and not chk.point_free(5.5, 3) and chk.point_free(4.9, 3)
+
+
+def test_segment_validator_counts_its_motions():
+    import lwplan_ompl as L
+
+    free = np.ones((60, 60), bool)
+    free[:, 30] = False
+    free[50:55, 30] = True
+    grid = L.OccupancyGrid(free)
+    ss = L.make_setup(grid, (5.5, 5.5), (55.5, 5.5))
+    mv = L.segment_validator(ss.getSpaceInformation())
+    assert mv is not None and mv.checked == 0 and np.isnan(mv.valid_fraction())
+    ss.setPlanner(L.make_planner("RRT", ss.getSpaceInformation()))
+    ss.solve(2.0)
+    assert ss.haveExactSolutionPath()
+    assert mv.checked > mv.invalid > 0  # the wall rejects some motions
+    assert 0.0 < mv.valid_fraction() < 1.0
+    mv.reset_counts()
+    assert mv.checked == 0
+    dubins = L.make_setup(grid, (5.5, 5.5), (55.5, 5.5), space="dubins")
+    assert L.segment_validator(dubins.getSpaceInformation()) is None  # OMPL's discrete one

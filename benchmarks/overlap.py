@@ -20,11 +20,8 @@ All runs are single-process; the result file holds per-task medians and the medi
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -32,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import lwplan_ompl as L
-from benchmarks.repair_options import DEFAULT_ROOT
+from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
 
 
@@ -58,29 +55,13 @@ def rrtstar_run(grid, s, g, guidance, bias: float, seed: int, limit: float) -> t
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.overlap",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument(
-        "--maps-root",
-        type=Path,
-        default=DEFAULT_ROOT,
-        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
-    )
+    ap = probe_parser("python -m benchmarks.overlap", __doc__, "benchmarks/results/overlap.json")
     ap.add_argument("--runs", type=int, default=5, help="repeats per task (default 5)")
     ap.add_argument(
         "--window", type=float, default=0.2, help="planning time per run, s (default 0.2)"
     )
     ap.add_argument(
         "--backend", default="auto", help="network backend: auto, onnx or torch (default auto)"
-    )
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=Path("benchmarks/results/overlap.json"),
-        help="result file (default benchmarks/results/overlap.json)",
     )
     args = ap.parse_args(argv)
     if not (args.maps_root / "mp_validation").is_dir() or args.runs < 1 or args.window <= 0:
@@ -138,11 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "summary": summary,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tmp, args.out)
+    write_result(args.out, out)
     return 0
 
 

@@ -26,12 +26,8 @@ ratio, and how many tasks are worse than uniform. The result file is
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import os
 import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -39,10 +35,10 @@ from pathlib import Path
 import numpy as np
 
 import lwplan_ompl as L
+from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
 from lwplan_ompl.repair import connect, find_route, paint_band, task_cells
 
-DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data"
 OPTIONS = (
     "uniform",
     "raw",
@@ -162,17 +158,7 @@ def ratio(a: float, b: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.repair_options",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument(
-        "--maps-root",
-        type=Path,
-        default=DEFAULT_ROOT,
-        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
-    )
+    ap = probe_parser("python -m benchmarks.repair_options", __doc__, None)
     ap.add_argument("--per-family", type=int, default=2, help="MP images per family (default 2)")
     ap.add_argument(
         "--tasks-per-map", type=int, default=2, help="far-apart random tasks per map (default 2)"
@@ -193,12 +179,6 @@ def main(argv: list[str] | None = None) -> int:
         default=list(OPTIONS),
         metavar="OPTION",
         help=f"options to measure (default all: {' '.join(OPTIONS)}); uniform is always added",
-    )
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="result file (default benchmarks/results/repair_options[_rrtstar].json)",
     )
     args = ap.parse_args(argv)
     if "uniform" not in args.options:
@@ -252,11 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         "tasks": rows,
         "summary": summary,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tmp, args.out)
+    write_result(args.out, out)
     for k, v in summary.items():
         print(
             f"{k:22s} median x{v['median_ratio_to_uniform']:.2f}  worst x{v['worst_ratio']:.2f} "

@@ -13,11 +13,8 @@ True)``: the worst case, what a disconnected map costs), each building the repai
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -26,7 +23,7 @@ import cv2
 import numpy as np
 
 import lwplan_ompl as L
-from benchmarks.repair_options import DEFAULT_ROOT
+from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
 
 TARGET_MS = {128: 5.0, 512: 60.0}
@@ -51,24 +48,10 @@ def timed(fn, repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.repair_speed",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    ap.add_argument(
-        "--maps-root",
-        type=Path,
-        default=DEFAULT_ROOT,
-        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
+    ap = probe_parser(
+        "python -m benchmarks.repair_speed", __doc__, "benchmarks/results/repair_speed.json"
     )
     ap.add_argument("--repeats", type=int, default=9, help="timed repeats per map (default 9)")
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=Path("benchmarks/results/repair_speed.json"),
-        help="result file (default benchmarks/results/repair_speed.json)",
-    )
     args = ap.parse_args(argv)
     if not (args.maps_root / "mp_validation").is_dir() or args.repeats < 1:
         print(f"repair_speed: error: no mp_validation/ under {args.maps_root}", file=sys.stderr)
@@ -125,11 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         "summary": summary,
         "note": "times exclude building the GuidanceMap itself (measured and subtracted)",
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=args.out.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(tmp, args.out)
+    write_result(args.out, out)
     return 0
 
 

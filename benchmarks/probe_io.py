@@ -1,0 +1,43 @@
+"""Shared plumbing of the probe scripts (``repair_options``, ``repair_speed``, ``overlap``):
+the ``--maps-root`` / ``--out`` options and the atomic JSON result file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from pathlib import Path
+
+#: The real maps from outside the project (MP dataset images, Moving AI maps).
+DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def probe_parser(prog: str, doc: str | None, default_out: str | None) -> argparse.ArgumentParser:
+    """An argument parser with ``--maps-root`` and ``--out`` (``default_out`` None: the script
+    picks the file itself)."""
+    ap = argparse.ArgumentParser(
+        prog=prog, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--maps-root",
+        type=Path,
+        default=DEFAULT_ROOT,
+        help="folder with mp_validation/ and movingai/ (default ../shared/data)",
+    )
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None if default_out is None else Path(default_out),
+        help=f"result file (default {default_out or 'chosen by the script'})",
+    )
+    return ap
+
+
+def write_result(path: Path, obj: dict) -> None:
+    """Write ``obj`` as indented JSON to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(obj, f, indent=1)
+    os.replace(tmp, path)

@@ -20,6 +20,7 @@ all fail: the task is dropped (``kept`` is False) and the caller draws another o
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import cv2
@@ -28,6 +29,14 @@ import numpy as np
 import lwplan_ompl
 from lwplan_ompl import ob, og
 
+from .fastcheck import IterationLimit, TableMotionValidator, reach_for
+
+#: ``validator`` values of :func:`ground_truth`: "table" (default, :mod:`datagen.fastcheck`) or
+#: "segment" (the previous code path: ``lwplan_ompl``'s segment validator and a Python
+#: iteration counter); both give the same paths. The environment variable
+#: ``LWPLAN_DATAGEN_VALIDATOR`` picks the default, so that ``benchmarks/datagen_speed.py`` can
+#: time the previous path in worker processes too.
+VALIDATORS = ("table", "segment")
 #: Sub-cell precision (bits) used when rasterising paths with cv2.
 _SHIFT = 4
 
@@ -121,6 +130,7 @@ def make_rrt_setup(
     start: tuple[float, float],
     goal: tuple[float, float],
     range_cells: float = 2.0,
+    validator: str = "segment",
 ) -> og.SimpleSetup:
     """A SimpleSetup with the project's validity checking and an RRT planner.
 
@@ -132,17 +142,38 @@ def make_rrt_setup(
         start: (x, y) in world units (cells for the generator's unit grids).
         goal: (x, y) in world units.
         range_cells: RRT step size in cells.
+        validator: "segment" (``lwplan_ompl``'s) or "table"
+            (:class:`datagen.fastcheck.TableMotionValidator`, same answers, faster; unit
+            grids only).
 
     Returns:
         The set-up ``og.SimpleSetup`` with its RRT planner installed.
     """
+    if validator not in VALIDATORS:
+        raise ValueError(f"validator must be one of {VALIDATORS}, got {validator!r}")
     ss = lwplan_ompl.make_setup(grid, start, goal, check=False)
+    if validator == "table":
+        si = ss.getSpaceInformation()
+        si.setMotionValidator(TableMotionValidator(si, grid, reach_for(range_cells)))
     planner = lwplan_ompl.make_planner(
         "RRT", ss.getSpaceInformation(), range_cells=range_cells, resolution=grid.resolution
     )
     ss.setPlanner(planner)
     ss.setup()
     return ss
+
+
+def _solve_counting(ss: og.SimpleSetup, limit: int) -> int:
+    """The previous termination condition (a Python closure per iteration); returns the
+    iterations used (at most ``limit``)."""
+    it = [0]
+
+    def stop(it: list[int] = it) -> bool:
+        it[0] += 1
+        return it[0] > limit
+
+    ss.solve(ob.PlannerTerminationCondition(ob.PlannerTerminationConditionFn(stop)))
+    return min(it[0], limit)
 
 
 def ground_truth(
@@ -157,6 +188,7 @@ def ground_truth(
     max_iterations: int = 20000,
     min_successes: int = 25,
     give_up_after: int | None = None,
+    validator: str | None = None,
 ) -> GroundTruth:
     """Run RRT ``runs`` times on one task and stack the found paths.
 
@@ -177,6 +209,8 @@ def ground_truth(
             row is very unlikely to succeed in half of its runs (a task with a success rate of
             one half passes this test 97 % of the time), and hopeless tasks would otherwise
             cost ``runs - min_successes + 1`` runs of ``max_iterations`` each.
+        validator: one of :data:`VALIDATORS` (None: ``$LWPLAN_DATAGEN_VALIDATOR`` or
+            "table"); the result does not depend on it, only the time does.
 
     Returns:
         A :class:`GroundTruth`; check ``kept``.
@@ -184,7 +218,9 @@ def ground_truth(
     free = np.asarray(free, dtype=bool)
     grid = lwplan_ompl.OccupancyGrid(free)
     lwplan_ompl.seed_everything(seed)
-    ss = make_rrt_setup(grid, start, goal, range_cells)
+    if validator is None:
+        validator = os.environ.get("LWPLAN_DATAGEN_VALIDATOR", "table")
+    ss = make_rrt_setup(grid, start, goal, range_cells, validator)
     h, w = free.shape
     counts = np.zeros((h, w), np.uint16)
     buf = np.zeros((h, w), np.uint8)
@@ -200,15 +236,13 @@ def ground_truth(
         if streak and run >= streak and successes == 0:
             break  # the first runs all failed: give the task up
         ss.clear()
-        it = [0]
-
-        def stop(it: list[int] = it) -> bool:
-            it[0] += 1
-            return it[0] > limit
-
-        ss.solve(ob.PlannerTerminationCondition(ob.PlannerTerminationConditionFn(stop)))
+        if validator == "table":
+            stop = IterationLimit(limit)
+            ss.solve(stop.condition)
+            total_iters += stop.calls
+        else:
+            total_iters += _solve_counting(ss, limit)
         done += 1
-        total_iters += min(it[0], limit)
         if not ss.haveExactSolutionPath():
             continue
         states = ss.getSolutionPath().getStates()

@@ -354,6 +354,8 @@ class ScenarioDataset:
         point_radius: disc radius in cells of the encoded points.
         limit: use only the first ``limit`` scenarios of the split (``None`` = all).
         validate: open every shard now, so layout errors surface at construction.
+        indices: use only these scenarios of the split (positions in the split, before
+            ``limit``; e.g. from :func:`split_by_map`); ``None`` = all.
 
     Raises:
         ShardError: on a bad manifest, a missing split or a bad shard.
@@ -370,6 +372,7 @@ class ScenarioDataset:
         point_radius: float = DEFAULT_POINT_RADIUS,
         limit: int | None = None,
         validate: bool = True,
+        indices: Sequence[int] | None = None,
     ) -> None:
         if encoding not in ("dual", "single"):
             raise ValueError(f"encoding must be 'dual' or 'single', got {encoding!r}")
@@ -396,6 +399,13 @@ class ScenarioDataset:
                 self._arrays[i] = arr
         self._offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
         total = int(self._offsets[-1])
+        self._index: np.ndarray | None = None
+        if indices is not None:
+            idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+            if idx.size and (idx.min() < 0 or idx.max() >= total):
+                raise ShardError(f"scenario indices out of range 0..{total - 1} of split {split}")
+            self._index = idx
+            total = int(idx.size)
         self._len = total if limit is None else max(0, min(total, int(limit)))
 
     def __getstate__(self) -> dict[str, Any]:
@@ -419,6 +429,8 @@ class ScenarioDataset:
             index += self._len
         if not 0 <= index < self._len:
             raise IndexError(f"index {index} out of range for {self._len} scenarios")
+        if self._index is not None:
+            index = int(self._index[index])
         shard = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self._shard(shard)[index - int(self._offsets[shard])]
 
@@ -438,6 +450,40 @@ class ScenarioDataset:
     def __iter__(self) -> Iterator[tuple[np.ndarray, ...]]:
         for i in range(len(self)):
             yield self[i]
+
+
+def map_ids(dataset: ScenarioDataset) -> np.ndarray:
+    """(N,) int64 ``map_id`` of every scenario of ``dataset``'s whole split, in order (reads
+    only that field of the memory-mapped shards)."""
+    parts = [
+        np.asarray(dataset._shard(i)["map_id"], dtype=np.int64) for i in range(len(dataset.files))
+    ]
+    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+
+
+def split_by_map(ids: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split scenarios into two parts by map, so that no map is in both.
+
+    The held-out maps are ``round(fraction * n_maps)`` (at least 1, at most ``n_maps - 1``,
+    when there are two maps or more) of the sorted distinct map ids, evenly spaced over them (as the generator spaces its test shards), so the choice depends on the
+    data alone, not on a seed, and is the same in every run on that dataset.
+
+    Args:
+        ids: (N,) map id of each scenario.
+        fraction: share of the maps to hold out, in (0, 1).
+
+    Returns:
+        ``(keep, held_out)``: sorted scenario positions; ``held_out`` is empty when there
+        are fewer than two maps or ``fraction`` is 0.
+    """
+    ids = np.asarray(ids, dtype=np.int64)
+    maps = np.unique(ids)
+    n_out = min(max(int(round(float(fraction) * len(maps))), 1), len(maps) - 1)
+    if fraction <= 0 or n_out <= 0:
+        return np.arange(len(ids)), np.zeros(0, np.int64)
+    pick = np.unique(np.floor((np.arange(n_out) + 0.5) * len(maps) / n_out).astype(np.int64))
+    held = np.isin(ids, maps[pick])
+    return np.flatnonzero(~held), np.flatnonzero(held)
 
 
 def family_counts(records: np.ndarray, families: Sequence[str] = FAMILIES) -> dict[str, int]:

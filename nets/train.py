@@ -5,7 +5,8 @@ Usage::
     lwplan-train --data DIR --out RUNDIR [--model lwnet|unet] [--epochs 25]
                  [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
                  [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
-                 [--device auto|cpu|cuda] [--seed 0] [--max-train N] [--max-test N]
+                 [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
+                 [--val-fraction 0.1] [--max-train N] [--max-val N]
                  [--workers 0] [--threads N] [--resume/--no-resume] [--force]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
@@ -16,8 +17,21 @@ in pix2pix; per batch one discriminator step (real pair vs. detached generated p
 (:class:`nets.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
 discriminator. Targets are the dataset's binary ``mask``.
 
-Each epoch appends a row (losses, validation mIoU/mDice/connectivity on the test split)
-to ``RUNDIR/log.csv``, redraws ``RUNDIR/curves.png``, keeps ``RUNDIR/best.pt`` (best
+Validation picks the epoch, never the test split: a dataset's ``val`` split when it has
+one, else ``--val-fraction`` (default 10 %) of the *training maps*, held out by map
+(:func:`nets.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
+in every run on that dataset; no map is in both parts). The test split is left for
+``lwplan-eval-net``.
+
+Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
+``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
+AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it where
+``benchmarks/train_speed.py`` measured it to win (see there); a bf16 request on hardware
+without it falls back to float32 with one warning. On CUDA batches are pinned and copied
+asynchronously.
+
+Each epoch appends a row (losses, validation mIoU/mDice/connectivity) to
+``RUNDIR/log.csv``, redraws ``RUNDIR/curves.png``, keeps ``RUNDIR/best.pt`` (best
 validation mIoU; what gets shipped) and ``RUNDIR/last.pt`` (full resume state: weights,
 optimisers, RNG states, history). ``RUNDIR/config.json`` holds the training
 configuration (updated with the result at the end). All files are written atomically.
@@ -29,8 +43,10 @@ device and thread count. ``--epochs`` may be raised to extend a finished run; an
 configuration change needs ``--force`` (which starts over).
 
 Bad input -- missing data directory or manifest, corrupt shard, epochs or batch size
-< 1, unknown model, RUNDIR holding a different run -- prints one line on stderr and
-exits with code 2 before anything is written.
+< 1, unknown model, no validation split and ``--val-fraction 0``, ``--device cuda``
+without CUDA, a RUNDIR that cannot be created or written (a file in its path, ``/proc``),
+RUNDIR holding a different run -- prints one line on stderr and exits with code 2 before
+anything is written.
 """
 
 from __future__ import annotations
@@ -47,6 +63,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -60,14 +77,17 @@ from nets.factory import GENERATORS, define_D, define_G
 from nets.losses import GANLoss, GeneratorObjective, LossWeights
 from nets.models import to_model_input
 from nets.seeding import seed_everything
-from nets.shards import ScenarioDataset, ShardError
+from nets.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
 
 PROG = "lwplan-train"
 
 #: Configuration keys that may change between a run and its resumption.
 RESUMABLE_KEYS: frozenset[str] = frozenset(
-    {"epochs", "workers", "device", "data", "threads", "result", "progress"}
+    {"epochs", "workers", "device", "data", "threads", "result", "progress", "precision"}
 )
+
+#: ``--precision`` choices.
+PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
 
 #: Files a run owns inside RUNDIR.
 RUN_FILES: tuple[str, ...] = ("last.pt", "best.pt", "log.csv", "curves.png", "config.json")
@@ -85,6 +105,11 @@ LOG_COLUMNS: tuple[str, ...] = (
     "seconds",
     "sec_per_iter",
 )
+
+
+#: What ``--precision auto`` picks, by device type (measured, benchmarks/train_speed.py).
+AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "bf16"}
+AUTO_PRECISION_NOTE = "bf16 where supported (it won on this project's CPU), else fp32"
 
 
 class UsageError(Exception):
@@ -182,7 +207,24 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("auto", "cpu", "cuda"),
         help="where to train: auto = cuda if available, else cpu (default: auto)",
     )
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="fp32, or bf16 = forward passes under torch.autocast in bfloat16 (CPUs with "
+        "AVX512-BF16/AMX-BF16, CUDA devices with bf16); auto (default) = "
+        f"{AUTO_PRECISION_NOTE}; bf16 without hardware support falls back to fp32 with a warning",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.1,
+        metavar="F",
+        help="when the dataset has no 'val' split: hold out this share of the training maps "
+        "(by map, the same maps every run) to validate on and pick the best epoch "
+        "(default: 0.1; 0 = refuse a dataset without a 'val' split)",
+    )
     p.add_argument(
         "--max-train",
         type=int,
@@ -191,11 +233,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="use only the first N training scenarios",
     )
     p.add_argument(
+        "--max-val",
         "--max-test",
+        dest="max_val",
         type=int,
         default=None,
         metavar="N",
-        help="validate on only the first N test scenarios",
+        help="validate on only the first N validation scenarios (--max-test: old name)",
     )
     p.add_argument(
         "--workers",
@@ -343,6 +387,79 @@ def _resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def cpu_has_bf16() -> bool:
+    """True when this CPU has bfloat16 arithmetic (``avx512_bf16`` or ``amx_bf16`` in
+    ``/proc/cpuinfo``'s flags); False where that cannot be read."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return False
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            flags = set(line.split(":", 1)[1].split())
+            return bool(flags & {"avx512_bf16", "amx_bf16"})
+    return False
+
+
+def bf16_supported(device: torch.device) -> bool:
+    """Whether ``device`` runs bfloat16 autocast at hardware speed."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    if device.type == "cpu":
+        return cpu_has_bf16()
+    return False
+
+
+def resolve_precision(name: str, device: torch.device) -> str:
+    """``--precision`` -> "fp32" or "bf16" for ``device``; an explicit bf16 request on
+    hardware without bf16 falls back to fp32 with one warning on stderr."""
+    if name == "fp32":
+        return "fp32"
+    ok = bf16_supported(device)
+    if name == "bf16":
+        if not ok:
+            print(
+                f"{PROG}: warning: --precision bf16: this {device.type.upper()} has no bfloat16 "
+                "support; training in fp32",
+                file=sys.stderr,
+            )
+        return "bf16" if ok else "fp32"
+    return AUTO_PRECISION.get(device.type, "fp32") if ok else "fp32"
+
+
+def autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
+    """The autocast context for the forward passes (a no-op for fp32)."""
+    if precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse a RUNDIR that cannot be created or written, before any work.
+
+    Finds the nearest existing directory on the path (a file there is an error), then
+    creates and removes a temporary directory in it: the one test that also holds for root
+    and for pseudo file systems such as ``/proc``. Leaves nothing behind.
+
+    Raises:
+        UsageError: one line naming the problem.
+    """
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        if probe == out:
+            raise UsageError(f"--out {out} exists and is not a directory")
+        raise UsageError(f"--out {out}: {probe} is a file, not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".lwplan-train-probe-", dir=probe))
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise UsageError(f"--out {out}: cannot create a directory in {probe} ({why})") from None
+
+
 def _identity(config: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in config.items() if k not in RESUMABLE_KEYS}
 
@@ -394,6 +511,123 @@ def _set_requires_grad(module: nn.Module, flag: bool) -> None:
 # ----------------------------------------------------------------------------- training
 
 
+@dataclass(frozen=True)
+class Amp:
+    """Where and in which precision the forward passes run (``precision``: "fp32"/"bf16")."""
+
+    device: torch.device
+    precision: str = "fp32"
+
+    def __call__(self) -> contextlib.AbstractContextManager:
+        """A fresh autocast context (a no-op for fp32)."""
+        return autocast(self.device, self.precision)
+
+
+def train_step(
+    G: nn.Module,
+    D: nn.Module,
+    opt_g: torch.optim.Optimizer,
+    opt_d: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    objective: GeneratorObjective,
+    gan_loss: GANLoss,
+    *,
+    use_d: bool,
+    amp: Amp,
+) -> tuple[float, dict[str, float]]:
+    """One pix2pix step on a batch: the discriminator step, then the generator step.
+
+    The discriminator learns real pairs ``(x, y)`` against the detached generated pair
+    ``(x, G(x))``; then, with D frozen, the generator minimises
+    :class:`nets.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
+    forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast to
+    float32 before every loss, so the losses, gradients of the loss and optimiser state stay
+    float32.
+
+    Args:
+        G, D: generator and discriminator (on ``x``'s device).
+        opt_g, opt_d: their optimisers.
+        x: (B, C, H, W) inputs; y: (B, 1, H, W) targets.
+        objective: the generator objective; gan_loss: the discriminator's loss.
+        use_d: run the discriminator (False when the GAN weight is 0).
+        amp: precision of the forward passes.
+
+    Returns:
+        ``(loss_d, parts)``: the discriminator loss (0 without D) and the objective's parts.
+    """
+    with amp():
+        fake = G(to_model_input(x, G.input_kind))
+    fake = fake.float()
+    fake_logits = None
+    loss_d = 0.0
+    if use_d:
+        _set_requires_grad(D, True)
+        opt_d.zero_grad(set_to_none=True)
+        with amp():
+            d_real = D(torch.cat([x, y], dim=1))
+            d_fake = D(torch.cat([x, fake.detach()], dim=1))
+        ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
+        ld.backward()
+        opt_d.step()
+        loss_d = float(ld.detach())
+        _set_requires_grad(D, False)  # generator step: fool the frozen discriminator
+        with amp():
+            fake_logits = D(torch.cat([x, fake], dim=1))
+        fake_logits = fake_logits.float()
+    opt_g.zero_grad(set_to_none=True)
+    total, parts = objective(fake, y, fake_logits)
+    total.backward()
+    opt_g.step()
+    return loss_d, parts
+
+
+def _load_splits(
+    data: Path, args: argparse.Namespace
+) -> tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]]:
+    """The training and validation sets (see the module docstring) and how validation was
+    chosen (for ``config.json``)."""
+    try:
+        manifest = read_manifest(data)
+        has_val = any(e.get("split") == "val" for e in manifest.get("shards", []))
+        full = ScenarioDataset(data, "train")
+        if len(full) == 0:
+            raise UsageError(f"dataset {data} has no train scenarios")
+        h, w = full.size
+        if h % 16 or w % 16:
+            raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
+        if has_val:
+            keep, held = np.arange(len(full)), None
+            val_set = ScenarioDataset(data, "val", return_points=True, limit=args.max_val)
+            validation = {"split": "val", "maps_held_out": None}
+        else:
+            if args.val_fraction <= 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
+                    "out F of its training maps for validation"
+                )
+            ids = map_ids(full)
+            keep, held = split_by_map(ids, args.val_fraction)
+            if len(held) == 0 or len(keep) == 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split and only one training map: nothing "
+                    "to hold out for validation"
+                )
+            val_set = ScenarioDataset(
+                data, "train", return_points=True, indices=held, limit=args.max_val
+            )
+            validation = {
+                "split": "train maps held out",
+                "maps_held_out": int(len(np.unique(ids[held]))),
+            }
+        train_set = ScenarioDataset(data, "train", indices=keep, limit=args.max_train)
+    except ShardError as exc:
+        raise UsageError(str(exc)) from None
+    if len(val_set) == 0:
+        raise UsageError(f"dataset {data} has an empty 'val' split")
+    return train_set, val_set, validation
+
+
 def prepare(args: argparse.Namespace) -> dict[str, Any]:
     """Validate inputs and assemble everything needed; writes nothing."""
     if args.model not in GENERATORS:
@@ -412,32 +646,22 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
     if not 0 <= args.beta1 < 1:
         raise UsageError("--beta1 must be in [0, 1)")
-    for name in ("max_train", "max_test"):
+    if not (math.isfinite(args.val_fraction) and 0 <= args.val_fraction < 1):
+        raise UsageError("--val-fraction must be in [0, 1)")
+    for name in ("max_train", "max_val"):
         v = getattr(args, name)
         if v is not None and v < 1:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
     if args.workers < 0 or args.threads < 0:
         raise UsageError("--workers and --threads must be >= 0")
+    out = Path(args.out)
+    check_out_dir(out)
     data = Path(args.data)
     if not data.is_dir():
         raise UsageError(f"data directory {data} does not exist")
     device = _resolve_device(args.device)
-    try:
-        train_set = ScenarioDataset(data, "train", limit=args.max_train)
-        test_set = ScenarioDataset(data, "test", return_points=True, limit=args.max_test)
-    except ShardError as exc:
-        raise UsageError(str(exc)) from None
-    if len(train_set) == 0:
-        raise UsageError(f"dataset {data} has no train scenarios")
-    if len(test_set) == 0:
-        raise UsageError(f"dataset {data} has no test scenarios (needed for validation)")
+    train_set, val_set, validation = _load_splits(data, args)
     h, w = train_set.size
-    if h % 16 or w % 16:
-        raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
-
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
 
     seed_everything(args.seed)
     G = define_G(args.model)
@@ -462,17 +686,20 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "target": "mask",
         "seed": args.seed,
         "max_train": args.max_train,
-        "max_test": args.max_test,
+        "max_val": args.max_val,
+        "val_fraction": args.val_fraction,
+        "validation": validation,
         "dataset": {
             "generator_version": manifest.get("generator_version"),
             "seed": manifest.get("seed"),
             "size": [h, w],
             "runs": manifest.get("runs"),
             "n_train": len(train_set),
-            "n_test": len(test_set),
+            "n_val": len(val_set),
         },
         "data": str(data.resolve()),
         "device": device.type,
+        "precision": resolve_precision(args.precision, device),
         "workers": args.workers,
         "threads": args.threads,
     }
@@ -522,7 +749,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "G": G,
         "D": D,
         "train_set": train_set,
-        "test_set": test_set,
+        "val_set": val_set,
         "device": device,
         "out": out,
         "resume": resume_state,
@@ -586,12 +813,16 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     train_set: ScenarioDataset = ctx["train_set"]
     order = _EpochOrder(len(train_set), args.seed)
+    pin = device.type == "cuda"
+    amp = Amp(device, config["precision"])
     loader = DataLoader(
         train_set,
         batch_size=args.batch_size,
         sampler=order,
         num_workers=args.workers,
         drop_last=False,
+        pin_memory=pin,
+        persistent_workers=args.workers > 0,
     )
     progress = args.progress if args.progress is not None else None
 
@@ -615,28 +846,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         for x, y in bar:
             if args.augment:
                 x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
-            x = x.to(device).contiguous(memory_format=fmt)
-            y = y.to(device).contiguous(memory_format=fmt)
-            fake = G(to_model_input(x, G.input_kind))
-            fake_logits = None
-            loss_d = 0.0
-            if use_d:
-                # Discriminator step: real pair vs. detached generated pair.
-                _set_requires_grad(D, True)
-                opt_d.zero_grad(set_to_none=True)
-                d_real = D(torch.cat([x, y], dim=1))
-                d_fake = D(torch.cat([x, fake.detach()], dim=1))
-                ld = 0.5 * (gan_loss(d_real, True) + gan_loss(d_fake, False))
-                ld.backward()
-                opt_d.step()
-                loss_d = float(ld.detach())
-                # Generator step: fool the (frozen) discriminator.
-                _set_requires_grad(D, False)
-                fake_logits = D(torch.cat([x, fake], dim=1))
-            opt_g.zero_grad(set_to_none=True)
-            total, parts = objective(fake, y, fake_logits)
-            total.backward()
-            opt_g.step()
+            x = x.to(device, non_blocking=pin).contiguous(memory_format=fmt)
+            y = y.to(device, non_blocking=pin).contiguous(memory_format=fmt)
+            loss_d, parts = train_step(
+                G, D, opt_g, opt_d, x, y, objective, gan_loss, use_d=use_d, amp=amp
+            )
             if not (math.isfinite(parts["total"]) and math.isfinite(loss_d)):
                 raise TrainingError(
                     f"training diverged (non-finite loss) in epoch {epoch + 1}; last.pt keeps "
@@ -652,7 +866,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         bar.close()
         train_seconds = time.perf_counter() - t0
         _set_requires_grad(D, True)
-        val = evaluate_accuracy(G, ctx["test_set"], device, args.batch_size, args.workers)
+        val = evaluate_accuracy(G, ctx["val_set"], device, args.batch_size, args.workers)
         row: dict[str, float] = {"epoch": epoch + 1}
         row.update({k: v / max(iters, 1) for k, v in sums.items()})
         row.update(

@@ -1,0 +1,186 @@
+"""lwplan-train: validation split by map, bf16 precision, device and output-path checks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from nets import train
+from nets.shards import ScenarioDataset, map_ids, read_manifest, split_by_map, write_manifest
+from nets.synthetic import make_synthetic_dataset
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    return make_synthetic_dataset(
+        tmp_path_factory.mktemp("data") / "ds", n_train=20, n_test=4, size=32, shard_size=8
+    )
+
+
+def _args(data: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--batch-size",
+        "8",
+        "--threads",
+        "1",
+        "--device",
+        "cpu",
+        "--lambda-gan",
+        "0",
+        "--epochs",
+        "1",
+        *extra,
+    ]
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------- split by map
+def test_split_by_map_keeps_maps_apart() -> None:
+    ids = np.repeat(np.arange(30), 4)[np.random.default_rng(0).permutation(120)]
+    keep, held = split_by_map(ids, 0.1)
+    assert len(keep) + len(held) == 120
+    assert not set(ids[keep]) & set(ids[held])
+    assert len(np.unique(ids[held])) == 3  # 10 % of 30 maps
+    again = split_by_map(ids, 0.1)
+    assert np.array_equal(again[1], held)  # a property of the data, not of a seed
+    assert len(split_by_map(np.array([7, 7, 7]), 0.5)[1]) == 0  # one map: nothing to hold out
+    two = split_by_map(np.array([1, 2, 2]), 0.05)
+    assert len(two[1]) >= 1 and len(two[0]) >= 1  # at least one map each side
+
+
+def test_dataset_indices_select_scenarios(dataset: Path) -> None:
+    full = ScenarioDataset(dataset, "train")
+    sub = ScenarioDataset(dataset, "train", indices=[3, 0, 11])
+    assert len(sub) == 3
+    for i, j in enumerate([3, 0, 11]):
+        assert sub.record(i)["task_id"] == full.record(j)["task_id"]
+    assert len(map_ids(full)) == len(full)
+
+
+def test_training_validates_on_held_out_training_maps(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert train.main(_args(dataset, out)) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["validation"]["split"] == "train maps held out"
+    assert cfg["validation"]["maps_held_out"] == 2  # 10 % of 20 maps
+    assert cfg["dataset"]["n_train"] + cfg["dataset"]["n_val"] == 20
+    assert "n_test" not in cfg["dataset"]  # the test split is not touched
+
+
+def test_training_uses_a_val_split_when_there_is_one(tmp_path: Path) -> None:
+    data = make_synthetic_dataset(tmp_path / "ds", n_train=16, n_test=8, size=32, shard_size=8)
+    m = read_manifest(data)
+    for e in m["shards"]:
+        if e["split"] == "test":
+            e["split"] = "val"
+    write_manifest(data, m)
+    out = tmp_path / "run"
+    assert train.main(_args(data, out)) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["validation"]["split"] == "val"
+    assert cfg["dataset"]["n_train"] == 16 and cfg["dataset"]["n_val"] == 8
+
+
+def test_no_validation_split_and_fraction_zero_is_refused(
+    dataset: Path, tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "run"
+    assert train.main(_args(dataset, out, "--val-fraction", "0")) == 2
+    assert "no 'val' split" in _one_line(capsys)
+    assert not out.exists()
+    assert train.main(_args(dataset, out, "--val-fraction", "1.5")) == 2
+    assert "--val-fraction" in _one_line(capsys)
+
+
+# ----------------------------------------------------------------------------- output paths
+def test_out_below_a_file_is_refused_before_work(dataset: Path, tmp_path: Path, capsys) -> None:
+    afile = tmp_path / "afile.txt"
+    afile.write_text("x")
+    missing_data = tmp_path / "no-such-data"
+    # the output check comes first: even with missing data, the --out problem is named
+    assert train.main(_args(missing_data, afile / "R")) == 2
+    line = _one_line(capsys)
+    assert "afile.txt" in line and "not a directory" in line
+    assert afile.read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt"]
+
+
+def test_out_in_proc_is_refused(dataset: Path, capsys) -> None:
+    if not Path("/proc").is_dir():
+        pytest.skip("no /proc")
+    assert train.main(_args(dataset, Path("/proc/R"))) == 2
+    assert "/proc" in _one_line(capsys)
+    assert not Path("/proc/R").exists()
+
+
+def test_out_is_a_file(dataset: Path, tmp_path: Path, capsys) -> None:
+    f = tmp_path / "f"
+    f.write_text("x")
+    assert train.main(_args(dataset, f)) == 2
+    assert "not a directory" in _one_line(capsys)
+
+
+# ----------------------------------------------------------------------------- device
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_is_one_line(dataset: Path, tmp_path: Path, capsys) -> None:
+    argv = _args(dataset, tmp_path / "run")
+    argv[argv.index("cpu")] = "cuda"
+    assert train.main(argv) == 2
+    assert "CUDA" in _one_line(capsys)
+    assert not (tmp_path / "run").exists()
+
+
+# ----------------------------------------------------------------------------- precision
+def test_bf16_request_without_hardware_falls_back_with_one_warning(monkeypatch, capsys) -> None:
+    monkeypatch.setattr(train, "cpu_has_bf16", lambda: False)
+    cpu = torch.device("cpu")
+    assert train.resolve_precision("bf16", cpu) == "fp32"
+    line = _one_line(capsys)
+    assert "warning" in line and "bf16" in line
+    assert train.resolve_precision("auto", cpu) == "fp32"
+    assert capsys.readouterr().err == ""  # auto falls back silently
+    assert train.resolve_precision("fp32", cpu) == "fp32"
+
+
+@pytest.mark.skipif(not train.cpu_has_bf16(), reason="this CPU has no bf16")
+def test_bf16_training_runs_and_is_recorded(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert train.main(_args(dataset, out, "--precision", "bf16", "--lambda-gan", "1")) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["precision"] == "bf16"
+    rows = (out / "log.csv").read_text().splitlines()
+    assert len(rows) == 2
+    state = torch.load(out / "best.pt", weights_only=True)
+    weights = state["state_dict"]
+    assert all(v.dtype in (torch.float32, torch.int64) for v in weights.values())
+
+
+def test_autocast_context_runs_convolutions_in_bf16() -> None:
+    conv = torch.nn.Conv2d(2, 4, 3)
+    x = torch.randn(1, 2, 8, 8)
+    with train.Amp(torch.device("cpu"), "bf16")():
+        assert conv(x).dtype == torch.bfloat16
+    with train.Amp(torch.device("cpu"), "fp32")():
+        assert conv(x).dtype == torch.float32

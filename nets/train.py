@@ -74,7 +74,7 @@ from torch import nn
 from nets.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from nets.evaluate import evaluate_accuracy
 from nets.factory import GENERATORS, define_D, define_G
-from nets.losses import GANLoss, GeneratorObjective, LossWeights
+from nets.losses import GAN_MODES, GANLoss, GeneratorObjective, LossWeights
 from nets.models import to_model_input
 from nets.seeding import seed_everything
 from nets.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
@@ -99,6 +99,7 @@ LOG_COLUMNS: tuple[str, ...] = (
     "loss_gan",
     "loss_l1",
     "loss_dice",
+    "loss_cldice",
     "val_miou",
     "val_mdice",
     "val_connectivity",
@@ -187,6 +188,53 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=LossWeights.l1,
         help=f"weight of the L1 loss (default: {LossWeights.l1}, as in pix2pix)",
+    )
+    p.add_argument(
+        "--gan-mode",
+        default="bce",
+        choices=GAN_MODES,
+        help="adversarial loss: bce (the paper's, default), lsgan (least squares) or hinge",
+    )
+    p.add_argument(
+        "--d-every",
+        type=int,
+        default=1,
+        metavar="K",
+        help="update the discriminator on every K-th batch only (default: 1 = every batch)",
+    )
+    p.add_argument(
+        "--label-smoothing",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="one-sided label smoothing: D's target for real pairs is 1 - S (bce, lsgan; "
+        "default: 0)",
+    )
+    p.add_argument(
+        "--instance-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise of this standard deviation added to the guidance map D sees "
+        "(real and generated), decaying linearly to 0 over the epochs (default: 0)",
+    )
+    p.add_argument(
+        "--spectral-norm",
+        action="store_true",
+        help="spectral normalisation in the discriminator's convolutions (with no batch norm in D)",
+    )
+    p.add_argument(
+        "--init-from",
+        default=None,
+        metavar="CKPT",
+        help="warm start: the generator's weights from this checkpoint (e.g. the best.pt of "
+        "an L1 + Dice run) before the first epoch; its model must match --model",
+    )
+    p.add_argument(
+        "--lambda-cldice",
+        type=float,
+        default=0.0,
+        help="weight of the clDice (soft-skeleton) connectivity loss (default: 0 = off)",
     )
     p.add_argument(
         "--augment",
@@ -523,6 +571,29 @@ class Amp:
         return autocast(self.device, self.precision)
 
 
+@dataclass(frozen=True)
+class DiscriminatorSchedule:
+    """How the discriminator is trained in a step (the cGAN remedies of issue 11).
+
+    Attributes:
+        update: whether D takes its optimiser step on this batch (``--d-every``).
+        noise: standard deviation of the instance noise added to the guidance channel of
+            both pairs D sees (``--instance-noise``, already decayed for this epoch).
+    """
+
+    update: bool = True
+    noise: float = 0.0
+
+
+def _noisy(pair: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``pair`` with Gaussian noise on its last channel (the guidance map)."""
+    if sigma <= 0:
+        return pair
+    noise = torch.zeros_like(pair)
+    noise[:, -1:] = torch.randn_like(pair[:, -1:]) * sigma
+    return pair + noise
+
+
 def train_step(
     G: nn.Module,
     D: nn.Module,
@@ -535,6 +606,7 @@ def train_step(
     *,
     use_d: bool,
     amp: Amp,
+    schedule: DiscriminatorSchedule | None = None,
 ) -> tuple[float, dict[str, float]]:
     """One pix2pix step on a batch: the discriminator step, then the generator step.
 
@@ -552,6 +624,8 @@ def train_step(
         objective: the generator objective; gan_loss: the discriminator's loss.
         use_d: run the discriminator (False when the GAN weight is 0).
         amp: precision of the forward passes.
+        schedule: whether D updates on this batch and its instance noise (default: update,
+            no noise). Without an update D still judges the generated pair for G's loss.
 
     Returns:
         ``(loss_d, parts)``: the discriminator loss (0 without D) and the objective's parts.
@@ -561,19 +635,21 @@ def train_step(
     fake = fake.float()
     fake_logits = None
     loss_d = 0.0
+    sched = schedule or DiscriminatorSchedule()
     if use_d:
-        _set_requires_grad(D, True)
-        opt_d.zero_grad(set_to_none=True)
-        with amp():
-            d_real = D(torch.cat([x, y], dim=1))
-            d_fake = D(torch.cat([x, fake.detach()], dim=1))
-        ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
-        ld.backward()
-        opt_d.step()
-        loss_d = float(ld.detach())
+        if sched.update:
+            _set_requires_grad(D, True)
+            opt_d.zero_grad(set_to_none=True)
+            with amp():
+                d_real = D(_noisy(torch.cat([x, y], dim=1), sched.noise))
+                d_fake = D(_noisy(torch.cat([x, fake.detach()], dim=1), sched.noise))
+            ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
+            ld.backward()
+            opt_d.step()
+            loss_d = float(ld.detach())
         _set_requires_grad(D, False)  # generator step: fool the frozen discriminator
         with amp():
-            fake_logits = D(torch.cat([x, fake], dim=1))
+            fake_logits = D(_noisy(torch.cat([x, fake], dim=1), sched.noise))
         fake_logits = fake_logits.float()
     opt_g.zero_grad(set_to_none=True)
     total, parts = objective(fake, y, fake_logits)
@@ -640,7 +716,13 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number")
-    for name in ("lambda_gan", "lambda_l1", "lambda_dice"):
+    if args.d_every < 1:
+        raise UsageError("--d-every must be >= 1")
+    if not (math.isfinite(args.label_smoothing) and 0 <= args.label_smoothing < 1):
+        raise UsageError("--label-smoothing must be in [0, 1)")
+    if not (math.isfinite(args.instance_noise) and args.instance_noise >= 0):
+        raise UsageError("--instance-noise must be >= 0")
+    for name in ("lambda_gan", "lambda_l1", "lambda_dice", "lambda_cldice"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
@@ -665,7 +747,20 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
 
     seed_everything(args.seed)
     G = define_G(args.model)
-    D = define_D()
+    D = define_D(**({"spectral_norm": True, "norm": "none"} if args.spectral_norm else {}))
+    init_from = None
+    if args.init_from is not None:
+        init_from = str(Path(args.init_from).resolve())
+        try:
+            warm = load_checkpoint(args.init_from, map_location="cpu")
+        except CheckpointError as exc:
+            raise UsageError(f"--init-from: {exc}") from None
+        if warm.get("model_name") != args.model or warm.get("model_config") != G.config.to_dict():
+            raise UsageError(
+                f"--init-from {args.init_from}: holds a {warm.get('model_name')!r} generator "
+                f"with another configuration than --model {args.model}"
+            )
+        G.load_state_dict(warm["state_dict"])
     manifest = train_set.manifest
     config: dict[str, Any] = {
         "model": args.model,
@@ -680,6 +775,13 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "lambda_gan": args.lambda_gan,
         "lambda_l1": args.lambda_l1,
         "lambda_dice": args.lambda_dice,
+        "lambda_cldice": args.lambda_cldice,
+        "gan_mode": args.gan_mode,
+        "d_every": args.d_every,
+        "label_smoothing": args.label_smoothing,
+        "instance_noise": args.instance_noise,
+        "spectral_norm": args.spectral_norm,
+        "init_from": init_from,
         "augment": args.augment,
         "dice_smooth": LossWeights.dice_smooth,
         "point_radius": train_set.point_radius,
@@ -774,9 +876,15 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     betas = (args.beta1, 0.999)
     opt_g = torch.optim.Adam(G.parameters(), lr=args.lr_g, betas=betas)
     opt_d = torch.optim.Adam(D.parameters(), lr=args.lr_d, betas=betas)
-    weights = LossWeights(args.lambda_gan, args.lambda_l1, args.lambda_dice)
+    weights = LossWeights(
+        args.lambda_gan,
+        args.lambda_l1,
+        args.lambda_dice,
+        cldice=args.lambda_cldice,
+        gan_mode=args.gan_mode,
+    )
     objective = GeneratorObjective(weights)
-    gan_loss = GANLoss()
+    gan_loss = GANLoss(real_label=1.0 - args.label_smoothing, mode=args.gan_mode)
     use_d = weights.gan > 0
 
     history: list[dict[str, float]] = []
@@ -833,7 +941,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         order.epoch = epoch
         G.train()
         D.train()
-        sums = dict.fromkeys(("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice"), 0.0)
+        sums = dict.fromkeys(
+            ("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice", "loss_cldice"), 0.0
+        )
         iters = 0
         t0 = time.perf_counter()
         bar = tqdm(
@@ -848,8 +958,22 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
             x = x.to(device, non_blocking=pin).contiguous(memory_format=fmt)
             y = y.to(device, non_blocking=pin).contiguous(memory_format=fmt)
+            schedule = DiscriminatorSchedule(
+                update=iters % args.d_every == 0,
+                noise=args.instance_noise * (1.0 - epoch / args.epochs),
+            )
             loss_d, parts = train_step(
-                G, D, opt_g, opt_d, x, y, objective, gan_loss, use_d=use_d, amp=amp
+                G,
+                D,
+                opt_g,
+                opt_d,
+                x,
+                y,
+                objective,
+                gan_loss,
+                use_d=use_d,
+                amp=amp,
+                schedule=schedule,
             )
             if not (math.isfinite(parts["total"]) and math.isfinite(loss_d)):
                 raise TrainingError(
@@ -861,6 +985,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             sums["loss_gan"] += parts["gan"]
             sums["loss_l1"] += parts["l1"]
             sums["loss_dice"] += parts["dice"]
+            sums["loss_cldice"] += parts["cldice"]
             iters += 1
             bar.set_postfix(g=f"{parts['total']:.3f}", d=f"{loss_d:.3f}")
         bar.close()

@@ -100,12 +100,16 @@ class PatchDiscriminatorConfig:
             discriminator runs three times per step).
         norm: ``"batch"`` (pix2pix default), ``"instance"`` or ``"none"``.
         cbam_reduction: channel-attention MLP reduction ratio.
+        spectral_norm: spectral normalisation (T. Miyato et al., 2018) of the four layer
+            convolutions and the classifier: bounds D's Lipschitz constant, the usual
+            remedy for a discriminator that wins too fast (pair it with ``norm="none"``).
     """
 
     in_channels: int = 3
     channels: tuple[int, int, int, int] = (16, 32, 64, 128)
     norm: str = "batch"
     cbam_reduction: int = 8
+    spectral_norm: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "channels", tuple(int(c) for c in self.channels))
@@ -142,11 +146,12 @@ class PatchDiscriminator(nn.Module):
         super().__init__()
         cfg = config or PatchDiscriminatorConfig()
         self.config = cfg
+        sn = nn.utils.parametrizations.spectral_norm if cfg.spectral_norm else (lambda m: m)
         layers: list[nn.Module] = []
         prev = cfg.in_channels
         for i, ch in enumerate(cfg.channels):
             layers += [
-                nn.Conv2d(prev, ch, 3, padding=1, bias=cfg.norm == "none"),
+                sn(nn.Conv2d(prev, ch, 3, padding=1, bias=cfg.norm == "none")),
                 _norm(cfg.norm, ch),
                 nn.ReLU(inplace=True),
             ]
@@ -155,7 +160,7 @@ class PatchDiscriminator(nn.Module):
             layers.append(nn.MaxPool2d(2))
             prev = ch
         self.features = nn.Sequential(*layers)
-        self.classifier = nn.Conv2d(prev, 1, 3, padding=1)
+        self.classifier = sn(nn.Conv2d(prev, 1, 3, padding=1))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Patch logits.

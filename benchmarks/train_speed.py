@@ -3,7 +3,8 @@
 Times :func:`nets.train.train_step` (the very step ``lwplan-train`` runs: channels-last
 tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with batch 16:
 
-* ``steps``: for the shipped recipe (``--lambda-gan 0``: generator only) and the paper's
+* ``steps``: wall and CPU seconds (``time.process_time``, all threads) per step, for the
+  shipped recipe (``--lambda-gan 0``: generator only) and the paper's
   (``--lambda-gan 1``: discriminator step plus generator step), fp32 and bf16 interleaved
   (the order alternates between rounds), ``--steps`` timed steps after 2 warm-up steps per
   round; the median over rounds of the mean step time;
@@ -42,6 +43,7 @@ if str(REPO) not in sys.path:
 
 import torch  # noqa: E402
 
+from nets import step  # noqa: E402
 from nets import train as tr  # noqa: E402
 from nets.factory import define_D, define_G  # noqa: E402
 from nets.losses import GANLoss, GeneratorObjective, LossWeights  # noqa: E402
@@ -107,7 +109,7 @@ def _time_steps(
     opt_d = torch.optim.Adam(D.parameters(), lr=0.001, betas=(0.5, 0.999))
     objective = GeneratorObjective(LossWeights(lambda_gan, 100.0, 10.0))
     gan_loss = GANLoss()
-    amp = tr.Amp(device, precision)
+    amp = step.Amp(device, precision)
     G.train()
     D.train()
     t0 = c0 = 0.0
@@ -115,7 +117,9 @@ def _time_steps(
         if i == 2:
             t0, c0 = time.perf_counter(), time.process_time()
         x, y = batches[i % len(batches)]
-        tr.train_step(G, D, opt_g, opt_d, x, y, objective, gan_loss, use_d=lambda_gan > 0, amp=amp)
+        step.train_step(
+            G, D, opt_g, opt_d, x, y, objective, gan_loss, use_d=lambda_gan > 0, amp=amp
+        )
     return (time.perf_counter() - t0) / steps, (time.process_time() - c0) / steps
 
 
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     precisions = ["fp32", "bf16"]
-    has_bf16 = tr.cpu_has_bf16()
+    has_bf16 = step.cpu_has_bf16()
     result: dict = {
         "benchmark": "train_speed",
         "command": " ".join(
@@ -235,27 +239,39 @@ def main(argv: list[str] | None = None) -> int:
         times: dict[str, dict[str, list[float]]] = {
             r: {q: [] for q in precisions} for r in ("no_gan", "gan")
         }
+        cpu: dict[str, dict[str, list[float]]] = {
+            r: {q: [] for q in precisions} for r in ("no_gan", "gan")
+        }
         for rnd in range(args.rounds):
             order = precisions if rnd % 2 == 0 else precisions[::-1]
             for recipe, lam in (("no_gan", 0.0), ("gan", 1.0)):
                 for prec in order:
-                    s = _time_steps(batches, lam, prec, args.steps, seed=rnd)
-                    times[recipe][prec].append(s)
-                    print(f"round {rnd} {recipe:6s} {prec}: {s:.3f} s/step", flush=True)
+                    wall, cpu_s = _time_steps(batches, lam, prec, args.steps, seed=rnd)
+                    times[recipe][prec].append(wall)
+                    cpu[recipe][prec].append(cpu_s)
+                    print(
+                        f"round {rnd} {recipe:6s} {prec}: {wall:.3f} s/step wall, "
+                        f"{cpu_s:.3f} CPU-s/step (load {os.getloadavg()[0]:.1f})",
+                        flush=True,
+                    )
         loading = statistics.median(_loading_s_per_batch(data, args.batch_size) for _ in range(3))
         steps: dict = {}
         for recipe, per in times.items():
             med = {q: statistics.median(v) for q, v in per.items()}
+            med_cpu = {q: statistics.median(v) for q, v in cpu[recipe].items()}
             steps[recipe] = {
                 **{
                     q: {
                         "median_s_per_step": round(med[q], 4),
+                        "median_cpu_s_per_step": round(med_cpu[q], 4),
                         "rounds_s_per_step": [round(v, 4) for v in per[q]],
+                        "rounds_cpu_s_per_step": [round(v, 4) for v in cpu[recipe][q]],
                         "epoch_s_per_10000": round((med[q] + loading) * 10000 / args.batch_size, 1),
                     }
                     for q in precisions
                 },
                 "speedup_bf16_over_fp32": round(med["fp32"] / med["bf16"], 2),
+                "speedup_bf16_over_fp32_cpu_time": round(med_cpu["fp32"] / med_cpu["bf16"], 2),
             }
         result["steps"] = steps
         result["loading_s_per_batch"] = round(loading, 4)

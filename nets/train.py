@@ -17,6 +17,14 @@ in pix2pix; per batch one discriminator step (real pair vs. detached generated p
 (:class:`nets.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
 discriminator. Targets are the dataset's binary ``mask``.
 
+cGAN remedies (all off by default, so the paper's recipe is unchanged): ``--init-from``
+(warm start the generator from an L1 + Dice run's ``best.pt``), a small ``--lambda-gan``,
+``--gan-mode lsgan|hinge``, a lower ``--lr-d`` and ``--d-every K`` (D updates on every K-th
+batch only), ``--label-smoothing`` (one-sided), ``--instance-noise`` (on the guidance map
+D sees, decaying to 0), ``--spectral-norm`` (in D, without its batch norm); and
+``--lambda-cldice`` adds the soft-skeleton clDice connectivity term to the generator's
+objective. None of them has been trained to a shipped model yet.
+
 Validation picks the epoch, never the test split: a dataset's ``val`` split when it has
 one, else ``--val-fraction`` (default 10 %) of the *training maps*, held out by map
 (:func:`nets.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
@@ -63,21 +71,27 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
 
 import numpy as np
 import torch
-from torch import nn
 
 from nets.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from nets.evaluate import evaluate_accuracy
 from nets.factory import GENERATORS, define_D, define_G
 from nets.losses import GAN_MODES, GANLoss, GeneratorObjective, LossWeights
-from nets.models import to_model_input
 from nets.seeding import seed_everything
 from nets.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
+from nets.step import (  # noqa: F401 (re-exported: the step's home is nets.step)
+    Amp,
+    DiscriminatorSchedule,
+    _noisy,
+    _set_requires_grad,
+    cpu_has_bf16,
+    resolve_precision,
+    train_step,
+)
 
 PROG = "lwplan-train"
 
@@ -108,8 +122,6 @@ LOG_COLUMNS: tuple[str, ...] = (
 )
 
 
-#: What ``--precision auto`` picks, by device type (measured, benchmarks/train_speed.py).
-AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "bf16"}
 AUTO_PRECISION_NOTE = "bf16 where supported (it won on this project's CPU), else fp32"
 
 
@@ -435,53 +447,6 @@ def _resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def cpu_has_bf16() -> bool:
-    """True when this CPU has bfloat16 arithmetic (``avx512_bf16`` or ``amx_bf16`` in
-    ``/proc/cpuinfo``'s flags); False where that cannot be read."""
-    try:
-        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
-    except OSError:
-        return False
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            flags = set(line.split(":", 1)[1].split())
-            return bool(flags & {"avx512_bf16", "amx_bf16"})
-    return False
-
-
-def bf16_supported(device: torch.device) -> bool:
-    """Whether ``device`` runs bfloat16 autocast at hardware speed."""
-    if device.type == "cuda":
-        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
-    if device.type == "cpu":
-        return cpu_has_bf16()
-    return False
-
-
-def resolve_precision(name: str, device: torch.device) -> str:
-    """``--precision`` -> "fp32" or "bf16" for ``device``; an explicit bf16 request on
-    hardware without bf16 falls back to fp32 with one warning on stderr."""
-    if name == "fp32":
-        return "fp32"
-    ok = bf16_supported(device)
-    if name == "bf16":
-        if not ok:
-            print(
-                f"{PROG}: warning: --precision bf16: this {device.type.upper()} has no bfloat16 "
-                "support; training in fp32",
-                file=sys.stderr,
-            )
-        return "bf16" if ok else "fp32"
-    return AUTO_PRECISION.get(device.type, "fp32") if ok else "fp32"
-
-
-def autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
-    """The autocast context for the forward passes (a no-op for fp32)."""
-    if precision == "bf16":
-        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
-    return contextlib.nullcontext()
-
-
 def check_out_dir(out: Path) -> None:
     """Refuse a RUNDIR that cannot be created or written, before any work.
 
@@ -551,111 +516,7 @@ def dihedral(x: torch.Tensor, y: torch.Tensor, k: int) -> tuple[torch.Tensor, to
     return x, y
 
 
-def _set_requires_grad(module: nn.Module, flag: bool) -> None:
-    for p in module.parameters():
-        p.requires_grad_(flag)
-
-
 # ----------------------------------------------------------------------------- training
-
-
-@dataclass(frozen=True)
-class Amp:
-    """Where and in which precision the forward passes run (``precision``: "fp32"/"bf16")."""
-
-    device: torch.device
-    precision: str = "fp32"
-
-    def __call__(self) -> contextlib.AbstractContextManager:
-        """A fresh autocast context (a no-op for fp32)."""
-        return autocast(self.device, self.precision)
-
-
-@dataclass(frozen=True)
-class DiscriminatorSchedule:
-    """How the discriminator is trained in a step (the cGAN remedies of issue 11).
-
-    Attributes:
-        update: whether D takes its optimiser step on this batch (``--d-every``).
-        noise: standard deviation of the instance noise added to the guidance channel of
-            both pairs D sees (``--instance-noise``, already decayed for this epoch).
-    """
-
-    update: bool = True
-    noise: float = 0.0
-
-
-def _noisy(pair: torch.Tensor, sigma: float) -> torch.Tensor:
-    """``pair`` with Gaussian noise on its last channel (the guidance map)."""
-    if sigma <= 0:
-        return pair
-    noise = torch.zeros_like(pair)
-    noise[:, -1:] = torch.randn_like(pair[:, -1:]) * sigma
-    return pair + noise
-
-
-def train_step(
-    G: nn.Module,
-    D: nn.Module,
-    opt_g: torch.optim.Optimizer,
-    opt_d: torch.optim.Optimizer,
-    x: torch.Tensor,
-    y: torch.Tensor,
-    objective: GeneratorObjective,
-    gan_loss: GANLoss,
-    *,
-    use_d: bool,
-    amp: Amp,
-    schedule: DiscriminatorSchedule | None = None,
-) -> tuple[float, dict[str, float]]:
-    """One pix2pix step on a batch: the discriminator step, then the generator step.
-
-    The discriminator learns real pairs ``(x, y)`` against the detached generated pair
-    ``(x, G(x))``; then, with D frozen, the generator minimises
-    :class:`nets.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
-    forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast to
-    float32 before every loss, so the losses, gradients of the loss and optimiser state stay
-    float32.
-
-    Args:
-        G, D: generator and discriminator (on ``x``'s device).
-        opt_g, opt_d: their optimisers.
-        x: (B, C, H, W) inputs; y: (B, 1, H, W) targets.
-        objective: the generator objective; gan_loss: the discriminator's loss.
-        use_d: run the discriminator (False when the GAN weight is 0).
-        amp: precision of the forward passes.
-        schedule: whether D updates on this batch and its instance noise (default: update,
-            no noise). Without an update D still judges the generated pair for G's loss.
-
-    Returns:
-        ``(loss_d, parts)``: the discriminator loss (0 without D) and the objective's parts.
-    """
-    with amp():
-        fake = G(to_model_input(x, G.input_kind))
-    fake = fake.float()
-    fake_logits = None
-    loss_d = 0.0
-    sched = schedule or DiscriminatorSchedule()
-    if use_d:
-        if sched.update:
-            _set_requires_grad(D, True)
-            opt_d.zero_grad(set_to_none=True)
-            with amp():
-                d_real = D(_noisy(torch.cat([x, y], dim=1), sched.noise))
-                d_fake = D(_noisy(torch.cat([x, fake.detach()], dim=1), sched.noise))
-            ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
-            ld.backward()
-            opt_d.step()
-            loss_d = float(ld.detach())
-        _set_requires_grad(D, False)  # generator step: fool the frozen discriminator
-        with amp():
-            fake_logits = D(_noisy(torch.cat([x, fake], dim=1), sched.noise))
-        fake_logits = fake_logits.float()
-    opt_g.zero_grad(set_to_none=True)
-    total, parts = objective(fake, y, fake_logits)
-    total.backward()
-    opt_g.step()
-    return loss_d, parts
 
 
 def _load_splits(
@@ -801,7 +662,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         },
         "data": str(data.resolve()),
         "device": device.type,
-        "precision": resolve_precision(args.precision, device),
+        "precision": resolve_precision(args.precision, device, PROG),
         "workers": args.workers,
         "threads": args.threads,
     }

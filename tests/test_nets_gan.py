@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from nets import train
+from nets import step, train
 from nets.factory import define_D, define_G
 from nets.losses import GANLoss, GeneratorObjective, LossWeights, cldice_loss, soft_skeleton
 from nets.synthetic import make_synthetic_dataset
@@ -121,23 +121,23 @@ def test_discriminator_step_can_be_skipped_and_noise_added() -> None:
     opt_d = torch.optim.Adam(D.parameters(), lr=1e-3)
     x = torch.rand(2, 2, 32, 32)
     y = (torch.rand(2, 1, 32, 32) > 0.5).float()
-    amp = train.Amp(torch.device("cpu"), "fp32")
+    amp = step.Amp(torch.device("cpu"), "fp32")
     d0 = [p.detach().clone() for p in D.parameters()]
     g0 = [p.detach().clone() for p in G.parameters()]
     obj = GeneratorObjective(LossWeights(gan=1.0, gan_mode="lsgan"))
     gl = GANLoss(real_label=0.9, mode="lsgan")
-    sched = train.DiscriminatorSchedule(update=False, noise=0.2)
-    loss_d, parts = train.train_step(
+    sched = step.DiscriminatorSchedule(update=False, noise=0.2)
+    loss_d, parts = step.train_step(
         G, D, opt_g, opt_d, x, y, obj, gl, use_d=True, amp=amp, schedule=sched
     )
     assert loss_d == 0.0 and parts["gan"] > 0
     assert all(torch.equal(a, b) for a, b in zip(d0, D.parameters(), strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(g0, G.parameters(), strict=True))
-    loss_d, _ = train.train_step(G, D, opt_g, opt_d, x, y, obj, gl, use_d=True, amp=amp)
+    loss_d, _ = step.train_step(G, D, opt_g, opt_d, x, y, obj, gl, use_d=True, amp=amp)
     assert loss_d > 0
     assert not all(torch.equal(a, b) for a, b in zip(d0, D.parameters(), strict=True))
     pair = torch.zeros(1, 3, 4, 4)
-    noisy = train._noisy(pair, 0.5)
+    noisy = step._noisy(pair, 0.5)
     assert torch.equal(noisy[:, :2], pair[:, :2]) and noisy[:, 2].abs().sum() > 0
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from nets import train
+from nets import step, train
 from nets.shards import ScenarioDataset, map_ids, read_manifest, split_by_map, write_manifest
 from nets.synthetic import make_synthetic_dataset
 
@@ -154,14 +154,14 @@ def test_cuda_without_cuda_is_one_line(dataset: Path, tmp_path: Path, capsys) ->
 
 # ----------------------------------------------------------------------------- precision
 def test_bf16_request_without_hardware_falls_back_with_one_warning(monkeypatch, capsys) -> None:
-    monkeypatch.setattr(train, "cpu_has_bf16", lambda: False)
+    monkeypatch.setattr(step, "cpu_has_bf16", lambda: False)
     cpu = torch.device("cpu")
-    assert train.resolve_precision("bf16", cpu) == "fp32"
+    assert step.resolve_precision("bf16", cpu) == "fp32"
     line = _one_line(capsys)
     assert "warning" in line and "bf16" in line
-    assert train.resolve_precision("auto", cpu) == "fp32"
+    assert step.resolve_precision("auto", cpu) == "fp32"
     assert capsys.readouterr().err == ""  # auto falls back silently
-    assert train.resolve_precision("fp32", cpu) == "fp32"
+    assert step.resolve_precision("fp32", cpu) == "fp32"
 
 
 @pytest.mark.skipif(not train.cpu_has_bf16(), reason="this CPU has no bf16")
@@ -180,7 +180,7 @@ def test_bf16_training_runs_and_is_recorded(dataset: Path, tmp_path: Path) -> No
 def test_autocast_context_runs_convolutions_in_bf16() -> None:
     conv = torch.nn.Conv2d(2, 4, 3)
     x = torch.randn(1, 2, 8, 8)
-    with train.Amp(torch.device("cpu"), "bf16")():
+    with step.Amp(torch.device("cpu"), "bf16")():
         assert conv(x).dtype == torch.bfloat16
-    with train.Amp(torch.device("cpu"), "fp32")():
+    with step.Amp(torch.device("cpu"), "fp32")():
         assert conv(x).dtype == torch.float32

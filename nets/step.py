@@ -1,0 +1,186 @@
+"""One training step of ``lwplan-train`` and the precision it runs in.
+
+:func:`train_step` is the pix2pix step (discriminator step, then generator step) with the
+cGAN remedies of :class:`DiscriminatorSchedule`; :class:`Amp` and :func:`resolve_precision`
+choose float32 or bfloat16 autocast for the forward passes (CPUs with AVX512-BF16 or
+AMX-BF16, CUDA devices with bf16). ``benchmarks/train_speed.py`` times this very step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from nets.losses import GANLoss, GeneratorObjective
+from nets.models import to_model_input
+
+__all__ = [
+    "Amp",
+    "DiscriminatorSchedule",
+    "autocast",
+    "bf16_supported",
+    "cpu_has_bf16",
+    "resolve_precision",
+    "train_step",
+]
+
+#: What ``--precision auto`` picks, by device type where bf16 is supported (measured with
+#: ``benchmarks/train_speed.py``).
+AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "bf16"}
+
+
+def cpu_has_bf16() -> bool:
+    """True when this CPU has bfloat16 arithmetic (``avx512_bf16`` or ``amx_bf16`` in
+    ``/proc/cpuinfo``'s flags); False where that cannot be read."""
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return False
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            flags = set(line.split(":", 1)[1].split())
+            return bool(flags & {"avx512_bf16", "amx_bf16"})
+    return False
+
+
+def bf16_supported(device: torch.device) -> bool:
+    """Whether ``device`` runs bfloat16 autocast at hardware speed."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_available() and torch.cuda.is_bf16_supported())
+    if device.type == "cpu":
+        return cpu_has_bf16()
+    return False
+
+
+def resolve_precision(name: str, device: torch.device, prog: str = "lwplan-train") -> str:
+    """``--precision`` -> "fp32" or "bf16" for ``device``; an explicit bf16 request on
+    hardware without bf16 falls back to fp32 with one warning on stderr (``prog``: the
+    program named in it)."""
+    if name == "fp32":
+        return "fp32"
+    ok = bf16_supported(device)
+    if name == "bf16":
+        if not ok:
+            print(
+                f"{prog}: warning: --precision bf16: this {device.type.upper()} has no bfloat16 "
+                "support; training in fp32",
+                file=sys.stderr,
+            )
+        return "bf16" if ok else "fp32"
+    return AUTO_PRECISION.get(device.type, "fp32") if ok else "fp32"
+
+
+def autocast(device: torch.device, precision: str) -> contextlib.AbstractContextManager:
+    """The autocast context for the forward passes (a no-op for fp32)."""
+    if precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def _set_requires_grad(module: nn.Module, flag: bool) -> None:
+    for p in module.parameters():
+        p.requires_grad_(flag)
+
+
+@dataclass(frozen=True)
+class Amp:
+    """Where and in which precision the forward passes run (``precision``: "fp32"/"bf16")."""
+
+    device: torch.device
+    precision: str = "fp32"
+
+    def __call__(self) -> contextlib.AbstractContextManager:
+        """A fresh autocast context (a no-op for fp32)."""
+        return autocast(self.device, self.precision)
+
+
+@dataclass(frozen=True)
+class DiscriminatorSchedule:
+    """How the discriminator is trained in a step (the cGAN remedies of issue 11).
+
+    Attributes:
+        update: whether D takes its optimiser step on this batch (``--d-every``).
+        noise: standard deviation of the instance noise added to the guidance channel of
+            both pairs D sees (``--instance-noise``, already decayed for this epoch).
+    """
+
+    update: bool = True
+    noise: float = 0.0
+
+
+def _noisy(pair: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``pair`` with Gaussian noise on its last channel (the guidance map)."""
+    if sigma <= 0:
+        return pair
+    noise = torch.zeros_like(pair)
+    noise[:, -1:] = torch.randn_like(pair[:, -1:]) * sigma
+    return pair + noise
+
+
+def train_step(
+    G: nn.Module,
+    D: nn.Module,
+    opt_g: torch.optim.Optimizer,
+    opt_d: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    objective: GeneratorObjective,
+    gan_loss: GANLoss,
+    *,
+    use_d: bool,
+    amp: Amp,
+    schedule: DiscriminatorSchedule | None = None,
+) -> tuple[float, dict[str, float]]:
+    """One pix2pix step on a batch: the discriminator step, then the generator step.
+
+    The discriminator learns real pairs ``(x, y)`` against the detached generated pair
+    ``(x, G(x))``; then, with D frozen, the generator minimises
+    :class:`nets.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
+    forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast to
+    float32 before every loss, so the losses, gradients of the loss and optimiser state stay
+    float32.
+
+    Args:
+        G, D: generator and discriminator (on ``x``'s device).
+        opt_g, opt_d: their optimisers.
+        x: (B, C, H, W) inputs; y: (B, 1, H, W) targets.
+        objective: the generator objective; gan_loss: the discriminator's loss.
+        use_d: run the discriminator (False when the GAN weight is 0).
+        amp: precision of the forward passes.
+        schedule: whether D updates on this batch and its instance noise (default: update,
+            no noise). Without an update D still judges the generated pair for G's loss.
+
+    Returns:
+        ``(loss_d, parts)``: the discriminator loss (0 without D) and the objective's parts.
+    """
+    with amp():
+        fake = G(to_model_input(x, G.input_kind))
+    fake = fake.float()
+    fake_logits = None
+    loss_d = 0.0
+    sched = schedule or DiscriminatorSchedule()
+    if use_d:
+        if sched.update:
+            _set_requires_grad(D, True)
+            opt_d.zero_grad(set_to_none=True)
+            with amp():
+                d_real = D(_noisy(torch.cat([x, y], dim=1), sched.noise))
+                d_fake = D(_noisy(torch.cat([x, fake.detach()], dim=1), sched.noise))
+            ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
+            ld.backward()
+            opt_d.step()
+            loss_d = float(ld.detach())
+        _set_requires_grad(D, False)  # generator step: fool the frozen discriminator
+        with amp():
+            fake_logits = D(_noisy(torch.cat([x, fake], dim=1), sched.noise))
+        fake_logits = fake_logits.float()
+    opt_g.zero_grad(set_to_none=True)
+    total, parts = objective(fake, y, fake_logits)
+    total.backward()
+    opt_g.step()
+    return loss_d, parts

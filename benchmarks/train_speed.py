@@ -10,7 +10,9 @@ tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with
   round; the median over rounds of the mean step time;
 * ``loading``: seconds per batch of the training DataLoader (``--workers 0``, as the
   default) over a synthetic dataset: the part of an epoch that is not the step;
-* ``epoch_s_per_10000``: (step + loading) x 10,000 / batch size, per recipe and precision;
+* ``epoch_s_per_10000`` (wall) and ``epoch_cpu_s_per_10000`` (CPU seconds, the figure that
+  holds on a shared machine): (step + loading) x 10,000 / batch size, per recipe and
+  precision;
 * ``accuracy`` (unless ``--no-accuracy``): validation mIoU / mDice / connectivity after a
   short ``lwplan-train`` run (``--acc-epochs`` epochs) on a small synthetic dataset
   (:func:`nets.synthetic.make_synthetic_dataset`), fp32 vs bf16, same seed.
@@ -18,7 +20,7 @@ tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with
 Usage::
 
     python benchmarks/train_speed.py [--rounds 3] [--steps 5] [--size 128] [--batch-size 16]
-        [--threads 0] [--acc-epochs 4] [--no-accuracy]
+        [--threads 0] [--device cpu|cuda] [--acc-epochs 4] [--no-accuracy]
         [--out benchmarks/results/train_speed.json]
 
 The machine may be shared: the load average before and after is recorded, and the ratio
@@ -98,13 +100,13 @@ def _time_steps(
     precision: str,
     steps: int,
     seed: int,
+    device: torch.device,
 ) -> tuple[float, float]:
     """Mean (wall, CPU) seconds per step over ``steps`` steps after 2 warm-up steps (fresh
     networks)."""
     seed_everything(seed)
-    device = torch.device("cpu")
-    G = define_G("lwnet").to(memory_format=torch.channels_last)
-    D = define_D().to(memory_format=torch.channels_last)
+    G = define_G("lwnet").to(device=device, memory_format=torch.channels_last)
+    D = define_D().to(device=device, memory_format=torch.channels_last)
     opt_g = torch.optim.Adam(G.parameters(), lr=0.005, betas=(0.5, 0.999))
     opt_d = torch.optim.Adam(D.parameters(), lr=0.001, betas=(0.5, 0.999))
     objective = GeneratorObjective(LossWeights(lambda_gan, 100.0, 10.0))
@@ -135,7 +137,9 @@ def _loading_s_per_batch(data: Path, batch_size: int) -> float:
     return (time.perf_counter() - t0) / max(n, 1)
 
 
-def _accuracy_run(data: Path, out: Path, precision: str, epochs: int, threads: int) -> dict:
+def _accuracy_run(
+    data: Path, out: Path, precision: str, epochs: int, threads: int, device: str
+) -> dict:
     argv = [
         "--data",
         str(data),
@@ -150,7 +154,7 @@ def _accuracy_run(data: Path, out: Path, precision: str, epochs: int, threads: i
         "--precision",
         precision,
         "--device",
-        "cpu",
+        device,
         "--seed",
         "0",
         "--no-progress",
@@ -191,6 +195,12 @@ def main(argv: list[str] | None = None) -> int:
         "--threads", type=int, default=0, help="torch threads (default 0 = torch's default)"
     )
     p.add_argument(
+        "--device",
+        default="cpu",
+        choices=("cpu", "cuda"),
+        help="where the steps run (default cpu; the accuracy runs use it too)",
+    )
+    p.add_argument(
         "--acc-epochs", type=int, default=4, help="epochs of each accuracy run (default 4)"
     )
     p.add_argument(
@@ -205,10 +215,14 @@ def main(argv: list[str] | None = None) -> int:
         help="result JSON",
     )
     args = p.parse_args(argv)
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        print("train_speed.py: error: --device cuda but no CUDA device", file=sys.stderr)
+        return 2
     if args.threads:
         torch.set_num_threads(args.threads)
     precisions = ["fp32", "bf16"]
-    has_bf16 = step.cpu_has_bf16()
+    has_bf16 = step.bf16_supported(device)
     result: dict = {
         "benchmark": "train_speed",
         "command": " ".join(
@@ -219,14 +233,15 @@ def main(argv: list[str] | None = None) -> int:
             "cpu": _cpu_model(),
             "cores": os.cpu_count(),
             "torch_threads": torch.get_num_threads(),
-            "cpu_bf16": has_bf16,
+            "device": str(device),
+            "bf16_supported": has_bf16,
             "torch": torch.__version__,
             "load_avg_at_start": [round(v, 2) for v in os.getloadavg()],
         },
         "settings": {"size": args.size, "batch_size": args.batch_size, "model": "lwnet"},
     }
     if not has_bf16:
-        print("this CPU has no bf16: the bf16 rows run in fp32", file=sys.stderr)
+        print(f"this {device.type} has no bf16: the bf16 rows run in fp32", file=sys.stderr)
     with tempfile.TemporaryDirectory(prefix="train-speed-") as tmp:
         data = make_synthetic_dataset(
             Path(tmp) / "ds",
@@ -246,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
             order = precisions if rnd % 2 == 0 else precisions[::-1]
             for recipe, lam in (("no_gan", 0.0), ("gan", 1.0)):
                 for prec in order:
-                    wall, cpu_s = _time_steps(batches, lam, prec, args.steps, seed=rnd)
+                    wall, cpu_s = _time_steps(batches, lam, prec, args.steps, rnd, device)
                     times[recipe][prec].append(wall)
                     cpu[recipe][prec].append(cpu_s)
                     print(
@@ -291,7 +306,12 @@ def main(argv: list[str] | None = None) -> int:
             acc = {}
             for prec in precisions:
                 acc[prec] = _accuracy_run(
-                    acc_data, Path(tmp) / f"run-{prec}", prec, args.acc_epochs, args.threads
+                    acc_data,
+                    Path(tmp) / f"run-{prec}",
+                    prec,
+                    args.acc_epochs,
+                    args.threads,
+                    args.device,
                 )
                 print(f"accuracy {prec}: {acc[prec]}", flush=True)
             result["accuracy"] = {

@@ -33,9 +33,10 @@ in every run on that dataset; no map is in both parts). The test split is left f
 
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
-AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it where
-``benchmarks/train_speed.py`` measured it to win (see there); a bf16 request on hardware
-without it falls back to float32 with one warning. On CUDA batches are pinned and copied
+AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) is fp32 for
+now: on this project's AMX-BF16 CPU bf16 saved only 3-5 % CPU time per step
+(``benchmarks/results/train_speed.json``); a bf16 request on hardware without it falls
+back to float32 with one warning. On CUDA batches are pinned and copied
 asynchronously.
 
 Each epoch appends a row (losses, validation mIoU/mDice/connectivity) to
@@ -122,7 +123,7 @@ LOG_COLUMNS: tuple[str, ...] = (
 )
 
 
-AUTO_PRECISION_NOTE = "bf16 where supported (it won on this project's CPU), else fp32"
+AUTO_PRECISION_NOTE = "fp32 for now (bf16 saved only 3-5 %% per step on this project's CPU)"
 
 
 class UsageError(Exception):

@@ -48,6 +48,10 @@ if str(REPO) not in sys.path:
 from datagen.job import Params, run_job  # noqa: E402
 from datagen.scenes import FAMILIES  # noqa: E402
 
+#: scenarios/s of the landed generator on the idle machine (the shipped model's training
+#: set, benchmarks/results/datagen_train128.json).
+LANDED_IDLE_RATE = 1.61
+
 
 def _cpu_model() -> str:
     try:
@@ -127,6 +131,57 @@ def _summary(rows: list[dict], validators: list[str], keys: tuple[str, ...]) -> 
     return out
 
 
+def derive(result: dict) -> None:
+    """Fill the summaries and projections of ``result`` from its raw ``runs`` (in place).
+
+    Projections: ``projection_hours`` at the measured wall rate of the last validator;
+    ``idle_projection``: what the machine would do alone, as ``cores / CPU seconds per
+    scenario`` (the landed idle job matched this: 2 cores / 1.24 CPU-s = 1.61 scenarios/s)
+    and as the landed idle rate times the measured CPU speed-up. CPU seconds measured under
+    load are inflated (shared caches, frequency), so the first is conservative.
+    """
+    validators = result["settings"]["validators"]
+    keys = ("cpu_s_per_scenario", "cpu_us_per_iteration", "iterations_per_run")
+    fams = result.get("per_family") or {}
+    for entry in fams.values():
+        entry["summary"] = _summary(entry["runs"], validators, keys)
+    if fams:
+        result["per_family_mean_cpu_s_per_scenario"] = {
+            v: round(
+                sum(e["summary"][v]["median_cpu_s_per_scenario"] for e in fams.values())
+                / len(fams),
+                3,
+            )
+            for v in validators
+        }
+    okeys = ("wall_s", "scenarios_per_s", "cpu_s_per_scenario", "cpu_us_per_iteration")
+    rows = result["overall"]["runs"]
+    summ = result["overall"]["summary"] = _summary(rows, validators, okeys)
+    last = validators[-1]
+    if len(validators) >= 2:
+        a, b = summ[validators[0]], summ[last]
+        summ["speedup_scenarios_per_s"] = round(
+            b["median_scenarios_per_s"] / a["median_scenarios_per_s"], 2
+        )
+    rate = summ[last]["median_scenarios_per_s"]
+    result["projection_hours"] = {
+        str(n): round(n / rate / 3600, 1) for n in (5000, 16000, 68000, 80000)
+    }
+    cores = result["machine"]["cores"]
+    idle = {
+        "method": "cores / median CPU-s per scenario of the overall job; and the landed idle "
+        f"rate ({LANDED_IDLE_RATE} scenarios/s, benchmarks/results/datagen_train128.json) "
+        "times the CPU speed-up",
+        "cores_over_cpu": {
+            v: round(cores / summ[v]["median_cpu_s_per_scenario"], 2) for v in validators
+        },
+    }
+    if len(validators) >= 2:
+        speed = summ[f"speedup_{validators[0]}_over_{last}"]["cpu_s_per_scenario"]
+        idle["landed_times_cpu_speedup"] = round(LANDED_IDLE_RATE * speed, 2)
+    result["idle_projection"] = idle
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; returns 0."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -166,7 +221,21 @@ def main(argv: list[str] | None = None) -> int:
         default=str(REPO / "benchmarks" / "results" / "datagen_speed.json"),
         help="result JSON",
     )
+    p.add_argument(
+        "--rederive",
+        metavar="JSON",
+        default=None,
+        help="measure nothing: recompute the summaries and projections of an earlier result "
+        "from its raw runs and write them back to that file",
+    )
     args = p.parse_args(argv)
+    if args.rederive:
+        path = Path(args.rederive)
+        result = json.loads(path.read_text(encoding="utf-8"))
+        derive(result)
+        path.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+        print(json.dumps(result["idle_projection"], indent=1))
+        return 0
     validators = [v for v in args.validators.split(",") if v]
 
     size = (args.size, args.size)
@@ -231,35 +300,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{row['cpu_s_per_scenario']:.2f} cpu-s/scenario (load {row['load_avg_1min']})",
                 flush=True,
             )
-    keys = ("cpu_s_per_scenario", "cpu_us_per_iteration", "iterations_per_run")
-    if args.per_family > 0:
-        result["per_family"] = {
-            f: {"summary": _summary(rows, validators, keys), "runs": rows}
-            for f, rows in fam_rows.items()
-        }
-        mean = {}
-        for v in validators:
-            mean[v] = round(
-                sum(
-                    result["per_family"][f]["summary"][v]["median_cpu_s_per_scenario"]
-                    for f in FAMILIES
-                )
-                / len(FAMILIES),
-                3,
-            )
-        result["per_family_mean_cpu_s_per_scenario"] = mean
-    okeys = ("wall_s", "scenarios_per_s", "cpu_s_per_scenario", "cpu_us_per_iteration")
-    result["overall"] = {"summary": _summary(overall_rows, validators, okeys), "runs": overall_rows}
+    result["per_family"] = {f: {"runs": rows} for f, rows in fam_rows.items() if rows}
+    result["overall"] = {"runs": overall_rows}
+    derive(result)
     summ = result["overall"]["summary"]
-    if len(validators) >= 2:
-        a, b = summ[validators[0]], summ[validators[-1]]
-        summ["speedup_scenarios_per_s"] = round(
-            b["median_scenarios_per_s"] / a["median_scenarios_per_s"], 2
-        )
-    rate = summ[validators[-1]]["median_scenarios_per_s"]
-    result["projection_hours"] = {
-        str(n): round(n / rate / 3600, 1) for n in (5000, 16000, 68000, 80000)
-    }
     print(json.dumps(summ, indent=1))
     for n, hours in result["projection_hours"].items():
         print(f"projected {n:>6s} scenarios ({validators[-1]}): {hours} h")

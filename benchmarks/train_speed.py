@@ -282,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
                         "rounds_s_per_step": [round(v, 4) for v in per[q]],
                         "rounds_cpu_s_per_step": [round(v, 4) for v in cpu[recipe][q]],
                         "epoch_s_per_10000": round((med[q] + loading) * 10000 / args.batch_size, 1),
+                        "epoch_cpu_s_per_10000": round(
+                            (med_cpu[q] + loading) * 10000 / args.batch_size, 1
+                        ),
                     }
                     for q in precisions
                 },
@@ -292,8 +295,9 @@ def main(argv: list[str] | None = None) -> int:
         result["loading_s_per_batch"] = round(loading, 4)
         for recipe, v in steps.items():
             print(
-                f"{recipe}: fp32 {v['fp32']['median_s_per_step']:.3f} s/step, bf16 "
-                f"{v['bf16']['median_s_per_step']:.3f} s/step ({v['speedup_bf16_over_fp32']}x); "
+                f"{recipe}: fp32 {v['fp32']['median_cpu_s_per_step']:.3f} CPU-s/step, bf16 "
+                f"{v['bf16']['median_cpu_s_per_step']:.3f} CPU-s/step "
+                f"({v['speedup_bf16_over_fp32_cpu_time']}x; wall {v['speedup_bf16_over_fp32']}x); "
                 f"epoch of 10,000: {v['fp32']['epoch_s_per_10000']:.0f} s fp32, "
                 f"{v['bf16']['epoch_s_per_10000']:.0f} s bf16",
                 flush=True,

@@ -29,13 +29,13 @@ __all__ = [
     "train_step",
 ]
 
-#: What ``--precision auto`` picks, by device type where bf16 is supported. CPU: fp32, since
-#: bf16 autocast saved only 3-5 % CPU time per step on this project's AMX-BF16 Xeon
-#: (``benchmarks/results/train_speed.json``: the lightweight net's convolutions are small,
-#: batch norm and ReLU are memory-bound) with no accuracy difference, and fp32 keeps runs
-#: comparable with earlier ones. CUDA: fp32 until measured there
+#: What ``--precision auto`` picks, by device type where bf16 is supported. CPU: bf16, since
+#: bf16 autocast took 3-19 % less CPU time per step than fp32 on this project's AMX-BF16
+#: Xeon in two interleaved runs of ``benchmarks/train_speed.py`` (the lightweight net's
+#: convolutions are small; batch norm and ReLU are memory-bound) and the losses after a
+#: short run were the same. CUDA: fp32 until measured there
 #: (``python benchmarks/train_speed.py --device cuda``).
-AUTO_PRECISION: dict[str, str] = {"cpu": "fp32", "cuda": "fp32"}
+AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "fp32"}
 
 
 def cpu_has_bf16() -> bool:

@@ -33,10 +33,10 @@ in every run on that dataset; no map is in both parts). The test split is left f
 
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
-AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) is fp32 for
-now: on this project's AMX-BF16 CPU bf16 saved only 3-5 % CPU time per step
-(``benchmarks/results/train_speed.json``); a bf16 request on hardware without it falls
-back to float32 with one warning. On CUDA batches are pinned and copied
+AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it on
+such CPUs (3-19 % less CPU time per step than fp32 on this project's AMX-BF16 Xeon, same
+losses; ``benchmarks/results/train_speed.json``) and fp32 on CUDA until measured there; a
+bf16 request on hardware without it falls back to float32 with one warning. On CUDA batches are pinned and copied
 asynchronously.
 
 Each epoch appends a row (losses, validation mIoU/mDice/connectivity) to
@@ -123,7 +123,9 @@ LOG_COLUMNS: tuple[str, ...] = (
 )
 
 
-AUTO_PRECISION_NOTE = "fp32 for now (bf16 saved only 3-5 %% per step on this project's CPU)"
+AUTO_PRECISION_NOTE = (
+    "bf16 on CPUs that have it (3-19 %% less CPU time per step measured), else fp32"
+)
 
 
 class UsageError(Exception):
@@ -395,7 +397,7 @@ def plot_curves(path: Path, history: list[dict[str, float]]) -> None:
         ax2.plot(ep, [r[key] for r in history], marker="o", label=label)
     ax2.set_ylim(0, 1)
     ax2.set_xlabel("epoch")
-    ax2.set_title("validation (test split)")
+    ax2.set_title("validation (held-out maps or val split)")
     ax2.legend()
     fig.tight_layout()
     buf = io.BytesIO()

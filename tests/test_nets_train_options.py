@@ -162,6 +162,9 @@ def test_bf16_request_without_hardware_falls_back_with_one_warning(monkeypatch, 
     assert step.resolve_precision("auto", cpu) == "fp32"
     assert capsys.readouterr().err == ""  # auto falls back silently
     assert step.resolve_precision("fp32", cpu) == "fp32"
+    monkeypatch.setattr(step, "cpu_has_bf16", lambda: True)
+    assert step.resolve_precision("auto", cpu) == step.AUTO_PRECISION["cpu"] == "bf16"
+    assert capsys.readouterr().err == ""
 
 
 @pytest.mark.skipif(not train.cpu_has_bf16(), reason="this CPU has no bf16")

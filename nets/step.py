@@ -30,10 +30,11 @@ __all__ = [
 ]
 
 #: What ``--precision auto`` picks, by device type where bf16 is supported. CPU: bf16, since
-#: bf16 autocast took 3-19 % less CPU time per step than fp32 on this project's AMX-BF16
-#: Xeon in two interleaved runs of ``benchmarks/train_speed.py`` (the lightweight net's
-#: convolutions are small; batch norm and ReLU are memory-bound) and the losses after a
-#: short run were the same. CUDA: fp32 until measured there
+#: bf16 autocast never took more CPU time per step than fp32 on this project's AMX-BF16
+#: Xeon and up to 19 % less (three interleaved runs of ``benchmarks/train_speed.py``:
+#: 1.00-1.19x without the GAN term, 1.03-1.15x with it; the committed one 1.00x / 1.03x;
+#: the lightweight net's convolutions are small, batch norm and ReLU memory-bound), with the
+#: same losses after a short run. CUDA: fp32 until measured there
 #: (``python benchmarks/train_speed.py --device cuda``).
 AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "fp32"}
 

@@ -8,6 +8,9 @@ Usage::
                  [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
                  [--val-fraction 0.1] [--max-train N] [--max-val N]
                  [--workers 0] [--threads N] [--resume/--no-resume] [--force]
+                 [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
+                 [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
+                 [--lambda-cldice W]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
@@ -34,8 +37,8 @@ in every run on that dataset; no map is in both parts). The test split is left f
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
 AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it on
-such CPUs (3-19 % less CPU time per step than fp32 on this project's AMX-BF16 Xeon, same
-losses; ``benchmarks/results/train_speed.json``) and fp32 on CUDA until measured there; a
+such CPUs (0-19 % less CPU time per step than fp32 on this project's AMX-BF16 Xeon in
+three interleaved runs, never more; same losses; ``benchmarks/results/train_speed.json``) and fp32 on CUDA until measured there; a
 bf16 request on hardware without it falls back to float32 with one warning. On CUDA batches are pinned and copied
 asynchronously.
 
@@ -124,7 +127,7 @@ LOG_COLUMNS: tuple[str, ...] = (
 
 
 AUTO_PRECISION_NOTE = (
-    "bf16 on CPUs that have it (3-19 %% less CPU time per step measured), else fp32"
+    "bf16 on CPUs that have it (0-19 %% less CPU time per step measured), else fp32"
 )
 
 

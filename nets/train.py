@@ -603,6 +603,8 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
     if args.workers < 0 or args.threads < 0:
         raise UsageError("--workers and --threads must be >= 0")
+    if not 0 <= args.seed < 2**32:
+        raise UsageError(f"--seed must be an integer in [0, 2^32), got {args.seed}")
     out = Path(args.out)
     check_out_dir(out)
     data = Path(args.data)

@@ -38,10 +38,6 @@ MAINS = {
     "lwplan-train": train_cli.main,
     "lwplan-eval-net": eval_cli.main,
 }
-TRAIN_OUT_XFAIL = pytest.mark.xfail(
-    reason="lwplan-train --out checks are made in nets/train.py by another branch (datagen)",
-    strict=False,
-)
 
 
 @pytest.fixture(scope="module")
@@ -232,27 +228,21 @@ CASES = [
         "lwplan-train",
         _train("--seed", "-1"),
         "--seed",
-        marks=pytest.mark.xfail(
-            reason="nets/train.py (not this branch's file): --seed -1 ends in numpy's "
-            "ValueError traceback after the run folder was created",
-            strict=False,
-        ),
     ),
     ("lwplan-train", _train("--max-train", "0"), "--max-train"),
-    ("lwplan-train", _train("--max-test", "-1"), "--max-test"),
+    ("lwplan-train", _train("--max-val", "-1"), "--max-val"),
+    ("lwplan-train", _train("--max-test", "-1"), "--max-val"),  # the old name of --max-val
     ("lwplan-train", _train("--workers", "-1"), "--workers"),
     ("lwplan-train", _train("--threads", "-1"), "--threads"),
     pytest.param(
         "lwplan-train",
         [*_train()[:2], *_train()[4:], "--out", "afile.txt/R"],
         "afile.txt",
-        marks=TRAIN_OUT_XFAIL,
     ),
     pytest.param(
         "lwplan-train",
         [*_train()[:2], *_train()[4:], "--out", "/proc/R"],
         "/proc",
-        marks=TRAIN_OUT_XFAIL,
     ),
     # ---------------------------------------------------------------- lwplan-eval-net
     ("lwplan-eval-net", ["--bogus"], "unrecognized arguments"),

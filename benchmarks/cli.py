@@ -28,6 +28,7 @@ from benchmarks.harness import (
     run_all,
 )
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
+from lwplan_ompl.backends import BACKENDS
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -164,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--backend",
-        choices=("auto", "onnx", "torch"),
+        choices=BACKENDS,
         default="auto",
         help="what runs the network of the Guided-* planners: onnx (ONNX Runtime), torch, or "
         "auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",

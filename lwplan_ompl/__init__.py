@@ -35,7 +35,12 @@ from .repair import RepairConfig
 from .sampler import GuidedValidStateSampler, HybridStateSampler, SamplerStats, use_guidance
 from .seeding import seed_everything
 from .segments import SegmentChecker
-from .validity import GridValidityChecker, SegmentMotionValidator, install_validity
+from .validity import (
+    GridValidityChecker,
+    SegmentMotionValidator,
+    install_validity,
+    segment_validator,
+)
 
 __version__ = "0.1.0"
 
@@ -72,6 +77,7 @@ __all__ = [
     "planner_label",
     "render_plan",
     "seed_everything",
+    "segment_validator",
     "set_objective",
     "use_guidance",
     "validate_task",

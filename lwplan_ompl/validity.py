@@ -14,6 +14,7 @@ resolution of a quarter cell.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 from ._ompl import ob
@@ -50,13 +51,17 @@ class GridValidityChecker(ob.StateValidityChecker):
     nearest obstacle cell centre (from the grid's distance transform).
     """
 
-    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+    def __init__(
+        self, si: ob.SpaceInformation, grid: OccupancyGrid, checker: SegmentChecker | None = None
+    ) -> None:
         super().__init__(si)
         self.grid = grid
-        self.checker = SegmentChecker(grid)
+        self.checker = checker if checker is not None else SegmentChecker(grid)
         self._pos = position_getter(si.getStateSpace())
         self._point_free = self.checker.point_free
-        self._clear = grid.clearance_map
+        #: the SegmentMotionValidator installed beside this checker, if any (see
+        #: :func:`segment_validator`)
+        self.motion_validator: SegmentMotionValidator | None = None
 
     def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
         x, y = self._pos(state)
@@ -67,28 +72,45 @@ class GridValidityChecker(ob.StateValidityChecker):
         if not self._point_free(x, y):
             return 0.0
         row, col = self.grid.world_to_cell(x, y)
-        return float(self._clear[row, col])
+        return float(self.grid.clearance_map[row, col])  # computed at the first call
 
 
 class SegmentMotionValidator(ob.MotionValidator):
     """Checks the straight motion s1 -> s2 against every grid cell it crosses, in one call.
 
-    Counts ``invalid`` (rejected motions) for diagnostics.
+    Counts ``checked`` and ``invalid`` motions (:meth:`valid_fraction`). OMPL's own
+    valid/invalid motion counters, which ``ompl.tools.Benchmark`` logs as "valid segment
+    fraction", cannot be updated from Python (1.7.0 binds no setter, and
+    ``getValidMotionFraction`` is not virtual): they stay 0 with this validator, so the benchmark
+    records this fraction as its own run property. ``checker`` may be shared with the
+    :class:`GridValidityChecker` (one :class:`SegmentChecker` per grid is enough).
     """
 
-    def __init__(self, si: ob.SpaceInformation, grid: OccupancyGrid) -> None:
+    def __init__(
+        self, si: ob.SpaceInformation, grid: OccupancyGrid, checker: SegmentChecker | None = None
+    ) -> None:
         super().__init__(si)
         # keep the space, not ``si``: ``si`` owns this validator, and a reference back to it
         # from Python would be a cycle through C++ that the garbage collector cannot see (every
         # setup would leak, 3-4 MB each on a 200 x 200 map)
         self._space = si.getStateSpace()
-        self._checker = SegmentChecker(grid)
+        self._checker = checker if checker is not None else SegmentChecker(grid)
         self._first_hit = self._checker.first_hit
         self._se2 = isinstance(si.getStateSpace(), ob.SE2StateSpace)
         position_getter(si.getStateSpace())  # fail early on an unsupported space
         self.invalid = 0
+        self.checked = 0
+
+    def valid_fraction(self) -> float:
+        """Valid motions / checked motions since :meth:`reset_counts` (NaN before any)."""
+        return (self.checked - self.invalid) / self.checked if self.checked else math.nan
+
+    def reset_counts(self) -> None:
+        """Start counting checked and invalid motions from zero."""
+        self.checked = self.invalid = 0
 
     def checkMotion(self, s1, s2, last_valid=None) -> bool:  # noqa: N802 (OMPL's name)
+        self.checked += 1
         if self._se2:
             hit = self._first_hit(s1.getX(), s1.getY(), s2.getX(), s2.getY())
         else:
@@ -128,7 +150,15 @@ def install_validity(
     if extent > 0:
         si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
     if motion == "segment" and is_straight_line_space(space):
-        si.setMotionValidator(SegmentMotionValidator(si, grid))
+        checker.motion_validator = SegmentMotionValidator(si, grid, checker.checker)
+        si.setMotionValidator(checker.motion_validator)
     else:
         si.setMotionValidator(ob.DiscreteMotionValidator(si))
     return checker
+
+
+def segment_validator(si: ob.SpaceInformation) -> SegmentMotionValidator | None:
+    """The :class:`SegmentMotionValidator` that :func:`install_validity` put on ``si`` (for its
+    counters: OMPL 1.7.0's bindings cannot hand a Python motion validator back), or None."""
+    checker = si.getStateValidityChecker()
+    return getattr(checker, "motion_validator", None)

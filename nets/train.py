@@ -5,8 +5,12 @@ Usage::
     lwplan-train --data DIR --out RUNDIR [--model lwnet|unet] [--epochs 25]
                  [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
                  [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
-                 [--device auto|cpu|cuda] [--seed 0] [--max-train N] [--max-test N]
+                 [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
+                 [--val-fraction 0.1] [--max-train N] [--max-val N]
                  [--workers 0] [--threads N] [--resume/--no-resume] [--force]
+                 [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
+                 [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
+                 [--lambda-cldice W]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
@@ -16,8 +20,30 @@ in pix2pix; per batch one discriminator step (real pair vs. detached generated p
 (:class:`nets.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
 discriminator. Targets are the dataset's binary ``mask``.
 
-Each epoch appends a row (losses, validation mIoU/mDice/connectivity on the test split)
-to ``RUNDIR/log.csv``, redraws ``RUNDIR/curves.png``, keeps ``RUNDIR/best.pt`` (best
+cGAN remedies (all off by default, so the paper's recipe is unchanged): ``--init-from``
+(warm start the generator from an L1 + Dice run's ``best.pt``), a small ``--lambda-gan``,
+``--gan-mode lsgan|hinge``, a lower ``--lr-d`` and ``--d-every K`` (D updates on every K-th
+batch only), ``--label-smoothing`` (one-sided), ``--instance-noise`` (on the guidance map
+D sees, decaying to 0), ``--spectral-norm`` (in D, without its batch norm); and
+``--lambda-cldice`` adds the soft-skeleton clDice connectivity term to the generator's
+objective. None of them has been trained to a shipped model yet.
+
+Validation picks the epoch, never the test split: a dataset's ``val`` split when it has
+one, else ``--val-fraction`` (default 10 %) of the *training maps*, held out by map
+(:func:`nets.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
+in every run on that dataset; no map is in both parts). The test split is left for
+``lwplan-eval-net``.
+
+Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
+``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
+AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it on
+such CPUs (0-19 % less CPU time per step than fp32 on this project's AMX-BF16 Xeon in
+three interleaved runs, never more; same losses; ``benchmarks/results/train_speed.json``) and fp32 on CUDA until measured there; a
+bf16 request on hardware without it falls back to float32 with one warning. On CUDA batches are pinned and copied
+asynchronously.
+
+Each epoch appends a row (losses, validation mIoU/mDice/connectivity) to
+``RUNDIR/log.csv``, redraws ``RUNDIR/curves.png``, keeps ``RUNDIR/best.pt`` (best
 validation mIoU; what gets shipped) and ``RUNDIR/last.pt`` (full resume state: weights,
 optimisers, RNG states, history). ``RUNDIR/config.json`` holds the training
 configuration (updated with the result at the end). All files are written atomically.
@@ -29,8 +55,10 @@ device and thread count. ``--epochs`` may be raised to extend a finished run; an
 configuration change needs ``--force`` (which starts over).
 
 Bad input -- missing data directory or manifest, corrupt shard, epochs or batch size
-< 1, unknown model, RUNDIR holding a different run -- prints one line on stderr and
-exits with code 2 before anything is written.
+< 1, unknown model, no validation split and ``--val-fraction 0``, ``--device cuda``
+without CUDA, a RUNDIR that cannot be created or written (a file in its path, ``/proc``),
+RUNDIR holding a different run -- prints one line on stderr and exits with code 2 before
+anything is written.
 """
 
 from __future__ import annotations
@@ -52,22 +80,32 @@ from typing import Any, NoReturn
 
 import numpy as np
 import torch
-from torch import nn
 
 from nets.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from nets.evaluate import evaluate_accuracy
 from nets.factory import GENERATORS, define_D, define_G
-from nets.losses import GANLoss, GeneratorObjective, LossWeights
-from nets.models import to_model_input
+from nets.losses import GAN_MODES, GANLoss, GeneratorObjective, LossWeights
 from nets.seeding import seed_everything
-from nets.shards import ScenarioDataset, ShardError
+from nets.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
+from nets.step import (  # noqa: F401 (re-exported: the step's home is nets.step)
+    Amp,
+    DiscriminatorSchedule,
+    _noisy,
+    _set_requires_grad,
+    cpu_has_bf16,
+    resolve_precision,
+    train_step,
+)
 
 PROG = "lwplan-train"
 
 #: Configuration keys that may change between a run and its resumption.
 RESUMABLE_KEYS: frozenset[str] = frozenset(
-    {"epochs", "workers", "device", "data", "threads", "result", "progress"}
+    {"epochs", "workers", "device", "data", "threads", "result", "progress", "precision"}
 )
+
+#: ``--precision`` choices.
+PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
 
 #: Files a run owns inside RUNDIR.
 RUN_FILES: tuple[str, ...] = ("last.pt", "best.pt", "log.csv", "curves.png", "config.json")
@@ -79,11 +117,17 @@ LOG_COLUMNS: tuple[str, ...] = (
     "loss_gan",
     "loss_l1",
     "loss_dice",
+    "loss_cldice",
     "val_miou",
     "val_mdice",
     "val_connectivity",
     "seconds",
     "sec_per_iter",
+)
+
+
+AUTO_PRECISION_NOTE = (
+    "bf16 on CPUs that have it (0-19 %% less CPU time per step measured), else fp32"
 )
 
 
@@ -164,6 +208,53 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"weight of the L1 loss (default: {LossWeights.l1}, as in pix2pix)",
     )
     p.add_argument(
+        "--gan-mode",
+        default="bce",
+        choices=GAN_MODES,
+        help="adversarial loss: bce (the paper's, default), lsgan (least squares) or hinge",
+    )
+    p.add_argument(
+        "--d-every",
+        type=int,
+        default=1,
+        metavar="K",
+        help="update the discriminator on every K-th batch only (default: 1 = every batch)",
+    )
+    p.add_argument(
+        "--label-smoothing",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="one-sided label smoothing: D's target for real pairs is 1 - S (bce, lsgan; "
+        "default: 0)",
+    )
+    p.add_argument(
+        "--instance-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise of this standard deviation added to the guidance map D sees "
+        "(real and generated), decaying linearly to 0 over the epochs (default: 0)",
+    )
+    p.add_argument(
+        "--spectral-norm",
+        action="store_true",
+        help="spectral normalisation in the discriminator's convolutions (with no batch norm in D)",
+    )
+    p.add_argument(
+        "--init-from",
+        default=None,
+        metavar="CKPT",
+        help="warm start: the generator's weights from this checkpoint (e.g. the best.pt of "
+        "an L1 + Dice run) before the first epoch; its model must match --model",
+    )
+    p.add_argument(
+        "--lambda-cldice",
+        type=float,
+        default=0.0,
+        help="weight of the clDice (soft-skeleton) connectivity loss (default: 0 = off)",
+    )
+    p.add_argument(
         "--augment",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -182,7 +273,24 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("auto", "cpu", "cuda"),
         help="where to train: auto = cuda if available, else cpu (default: auto)",
     )
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=PRECISIONS,
+        help="fp32, or bf16 = forward passes under torch.autocast in bfloat16 (CPUs with "
+        "AVX512-BF16/AMX-BF16, CUDA devices with bf16); auto (default) = "
+        f"{AUTO_PRECISION_NOTE}; bf16 without hardware support falls back to fp32 with a warning",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.1,
+        metavar="F",
+        help="when the dataset has no 'val' split: hold out this share of the training maps "
+        "(by map, the same maps every run) to validate on and pick the best epoch "
+        "(default: 0.1; 0 = refuse a dataset without a 'val' split)",
+    )
     p.add_argument(
         "--max-train",
         type=int,
@@ -191,11 +299,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="use only the first N training scenarios",
     )
     p.add_argument(
+        "--max-val",
         "--max-test",
+        dest="max_val",
         type=int,
         default=None,
         metavar="N",
-        help="validate on only the first N test scenarios",
+        help="validate on only the first N validation scenarios (--max-test: old name)",
     )
     p.add_argument(
         "--workers",
@@ -290,7 +400,7 @@ def plot_curves(path: Path, history: list[dict[str, float]]) -> None:
         ax2.plot(ep, [r[key] for r in history], marker="o", label=label)
     ax2.set_ylim(0, 1)
     ax2.set_xlabel("epoch")
-    ax2.set_title("validation (test split)")
+    ax2.set_title("validation (held-out maps or val split)")
     ax2.legend()
     fig.tight_layout()
     buf = io.BytesIO()
@@ -343,6 +453,32 @@ def _resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+def check_out_dir(out: Path) -> None:
+    """Refuse a RUNDIR that cannot be created or written, before any work.
+
+    Finds the nearest existing directory on the path (a file there is an error), then
+    creates and removes a temporary directory in it: the one test that also holds for root
+    and for pseudo file systems such as ``/proc``. Leaves nothing behind.
+
+    Raises:
+        UsageError: one line naming the problem.
+    """
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        if probe == out:
+            raise UsageError(f"--out {out} exists and is not a directory")
+        raise UsageError(f"--out {out}: {probe} is a file, not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".lwplan-train-probe-", dir=probe))
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise UsageError(f"--out {out}: cannot create a directory in {probe} ({why})") from None
+
+
 def _identity(config: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in config.items() if k not in RESUMABLE_KEYS}
 
@@ -386,12 +522,53 @@ def dihedral(x: torch.Tensor, y: torch.Tensor, k: int) -> tuple[torch.Tensor, to
     return x, y
 
 
-def _set_requires_grad(module: nn.Module, flag: bool) -> None:
-    for p in module.parameters():
-        p.requires_grad_(flag)
-
-
 # ----------------------------------------------------------------------------- training
+
+
+def _load_splits(
+    data: Path, args: argparse.Namespace
+) -> tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]]:
+    """The training and validation sets (see the module docstring) and how validation was
+    chosen (for ``config.json``)."""
+    try:
+        manifest = read_manifest(data)
+        has_val = any(e.get("split") == "val" for e in manifest.get("shards", []))
+        full = ScenarioDataset(data, "train")
+        if len(full) == 0:
+            raise UsageError(f"dataset {data} has no train scenarios")
+        h, w = full.size
+        if h % 16 or w % 16:
+            raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
+        if has_val:
+            keep, held = np.arange(len(full)), None
+            val_set = ScenarioDataset(data, "val", return_points=True, limit=args.max_val)
+            validation = {"split": "val", "maps_held_out": None}
+        else:
+            if args.val_fraction <= 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
+                    "out F of its training maps for validation"
+                )
+            ids = map_ids(full)
+            keep, held = split_by_map(ids, args.val_fraction)
+            if len(held) == 0 or len(keep) == 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split and only one training map: nothing "
+                    "to hold out for validation"
+                )
+            val_set = ScenarioDataset(
+                data, "train", return_points=True, indices=held, limit=args.max_val
+            )
+            validation = {
+                "split": "train maps held out",
+                "maps_held_out": int(len(np.unique(ids[held]))),
+            }
+        train_set = ScenarioDataset(data, "train", indices=keep, limit=args.max_train)
+    except ShardError as exc:
+        raise UsageError(str(exc)) from None
+    if len(val_set) == 0:
+        raise UsageError(f"dataset {data} has an empty 'val' split")
+    return train_set, val_set, validation
 
 
 def prepare(args: argparse.Namespace) -> dict[str, Any]:
@@ -406,42 +583,53 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, name)
         if not (math.isfinite(v) and v > 0):
             raise UsageError(f"--{name.replace('_', '-')} must be a positive number")
-    for name in ("lambda_gan", "lambda_l1", "lambda_dice"):
+    if args.d_every < 1:
+        raise UsageError("--d-every must be >= 1")
+    if not (math.isfinite(args.label_smoothing) and 0 <= args.label_smoothing < 1):
+        raise UsageError("--label-smoothing must be in [0, 1)")
+    if not (math.isfinite(args.instance_noise) and args.instance_noise >= 0):
+        raise UsageError("--instance-noise must be >= 0")
+    for name in ("lambda_gan", "lambda_l1", "lambda_dice", "lambda_cldice"):
         v = getattr(args, name)
         if not (math.isfinite(v) and v >= 0):
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
     if not 0 <= args.beta1 < 1:
         raise UsageError("--beta1 must be in [0, 1)")
-    for name in ("max_train", "max_test"):
+    if not (math.isfinite(args.val_fraction) and 0 <= args.val_fraction < 1):
+        raise UsageError("--val-fraction must be in [0, 1)")
+    for name in ("max_train", "max_val"):
         v = getattr(args, name)
         if v is not None and v < 1:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
     if args.workers < 0 or args.threads < 0:
         raise UsageError("--workers and --threads must be >= 0")
+    if not 0 <= args.seed < 2**32:
+        raise UsageError(f"--seed must be an integer in [0, 2^32), got {args.seed}")
+    out = Path(args.out)
+    check_out_dir(out)
     data = Path(args.data)
     if not data.is_dir():
         raise UsageError(f"data directory {data} does not exist")
     device = _resolve_device(args.device)
-    try:
-        train_set = ScenarioDataset(data, "train", limit=args.max_train)
-        test_set = ScenarioDataset(data, "test", return_points=True, limit=args.max_test)
-    except ShardError as exc:
-        raise UsageError(str(exc)) from None
-    if len(train_set) == 0:
-        raise UsageError(f"dataset {data} has no train scenarios")
-    if len(test_set) == 0:
-        raise UsageError(f"dataset {data} has no test scenarios (needed for validation)")
+    train_set, val_set, validation = _load_splits(data, args)
     h, w = train_set.size
-    if h % 16 or w % 16:
-        raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
-
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
 
     seed_everything(args.seed)
     G = define_G(args.model)
-    D = define_D()
+    D = define_D(**({"spectral_norm": True, "norm": "none"} if args.spectral_norm else {}))
+    init_from = None
+    if args.init_from is not None:
+        init_from = str(Path(args.init_from).resolve())
+        try:
+            warm = load_checkpoint(args.init_from, map_location="cpu")
+        except CheckpointError as exc:
+            raise UsageError(f"--init-from: {exc}") from None
+        if warm.get("model_name") != args.model or warm.get("model_config") != G.config.to_dict():
+            raise UsageError(
+                f"--init-from {args.init_from}: holds a {warm.get('model_name')!r} generator "
+                f"with another configuration than --model {args.model}"
+            )
+        G.load_state_dict(warm["state_dict"])
     manifest = train_set.manifest
     config: dict[str, Any] = {
         "model": args.model,
@@ -456,23 +644,33 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "lambda_gan": args.lambda_gan,
         "lambda_l1": args.lambda_l1,
         "lambda_dice": args.lambda_dice,
+        "lambda_cldice": args.lambda_cldice,
+        "gan_mode": args.gan_mode,
+        "d_every": args.d_every,
+        "label_smoothing": args.label_smoothing,
+        "instance_noise": args.instance_noise,
+        "spectral_norm": args.spectral_norm,
+        "init_from": init_from,
         "augment": args.augment,
         "dice_smooth": LossWeights.dice_smooth,
         "point_radius": train_set.point_radius,
         "target": "mask",
         "seed": args.seed,
         "max_train": args.max_train,
-        "max_test": args.max_test,
+        "max_val": args.max_val,
+        "val_fraction": args.val_fraction,
+        "validation": validation,
         "dataset": {
             "generator_version": manifest.get("generator_version"),
             "seed": manifest.get("seed"),
             "size": [h, w],
             "runs": manifest.get("runs"),
             "n_train": len(train_set),
-            "n_test": len(test_set),
+            "n_val": len(val_set),
         },
         "data": str(data.resolve()),
         "device": device.type,
+        "precision": resolve_precision(args.precision, device, PROG),
         "workers": args.workers,
         "threads": args.threads,
     }
@@ -522,7 +720,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "G": G,
         "D": D,
         "train_set": train_set,
-        "test_set": test_set,
+        "val_set": val_set,
         "device": device,
         "out": out,
         "resume": resume_state,
@@ -547,9 +745,15 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     betas = (args.beta1, 0.999)
     opt_g = torch.optim.Adam(G.parameters(), lr=args.lr_g, betas=betas)
     opt_d = torch.optim.Adam(D.parameters(), lr=args.lr_d, betas=betas)
-    weights = LossWeights(args.lambda_gan, args.lambda_l1, args.lambda_dice)
+    weights = LossWeights(
+        args.lambda_gan,
+        args.lambda_l1,
+        args.lambda_dice,
+        cldice=args.lambda_cldice,
+        gan_mode=args.gan_mode,
+    )
     objective = GeneratorObjective(weights)
-    gan_loss = GANLoss()
+    gan_loss = GANLoss(real_label=1.0 - args.label_smoothing, mode=args.gan_mode)
     use_d = weights.gan > 0
 
     history: list[dict[str, float]] = []
@@ -586,12 +790,16 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     train_set: ScenarioDataset = ctx["train_set"]
     order = _EpochOrder(len(train_set), args.seed)
+    pin = device.type == "cuda"
+    amp = Amp(device, config["precision"])
     loader = DataLoader(
         train_set,
         batch_size=args.batch_size,
         sampler=order,
         num_workers=args.workers,
         drop_last=False,
+        pin_memory=pin,
+        persistent_workers=args.workers > 0,
     )
     progress = args.progress if args.progress is not None else None
 
@@ -602,7 +810,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         order.epoch = epoch
         G.train()
         D.train()
-        sums = dict.fromkeys(("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice"), 0.0)
+        sums = dict.fromkeys(
+            ("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice", "loss_cldice"), 0.0
+        )
         iters = 0
         t0 = time.perf_counter()
         bar = tqdm(
@@ -615,28 +825,25 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         for x, y in bar:
             if args.augment:
                 x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
-            x = x.to(device).contiguous(memory_format=fmt)
-            y = y.to(device).contiguous(memory_format=fmt)
-            fake = G(to_model_input(x, G.input_kind))
-            fake_logits = None
-            loss_d = 0.0
-            if use_d:
-                # Discriminator step: real pair vs. detached generated pair.
-                _set_requires_grad(D, True)
-                opt_d.zero_grad(set_to_none=True)
-                d_real = D(torch.cat([x, y], dim=1))
-                d_fake = D(torch.cat([x, fake.detach()], dim=1))
-                ld = 0.5 * (gan_loss(d_real, True) + gan_loss(d_fake, False))
-                ld.backward()
-                opt_d.step()
-                loss_d = float(ld.detach())
-                # Generator step: fool the (frozen) discriminator.
-                _set_requires_grad(D, False)
-                fake_logits = D(torch.cat([x, fake], dim=1))
-            opt_g.zero_grad(set_to_none=True)
-            total, parts = objective(fake, y, fake_logits)
-            total.backward()
-            opt_g.step()
+            x = x.to(device, non_blocking=pin).contiguous(memory_format=fmt)
+            y = y.to(device, non_blocking=pin).contiguous(memory_format=fmt)
+            schedule = DiscriminatorSchedule(
+                update=iters % args.d_every == 0,
+                noise=args.instance_noise * (1.0 - epoch / args.epochs),
+            )
+            loss_d, parts = train_step(
+                G,
+                D,
+                opt_g,
+                opt_d,
+                x,
+                y,
+                objective,
+                gan_loss,
+                use_d=use_d,
+                amp=amp,
+                schedule=schedule,
+            )
             if not (math.isfinite(parts["total"]) and math.isfinite(loss_d)):
                 raise TrainingError(
                     f"training diverged (non-finite loss) in epoch {epoch + 1}; last.pt keeps "
@@ -647,12 +854,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             sums["loss_gan"] += parts["gan"]
             sums["loss_l1"] += parts["l1"]
             sums["loss_dice"] += parts["dice"]
+            sums["loss_cldice"] += parts["cldice"]
             iters += 1
             bar.set_postfix(g=f"{parts['total']:.3f}", d=f"{loss_d:.3f}")
         bar.close()
         train_seconds = time.perf_counter() - t0
         _set_requires_grad(D, True)
-        val = evaluate_accuracy(G, ctx["test_set"], device, args.batch_size, args.workers)
+        val = evaluate_accuracy(G, ctx["val_set"], device, args.batch_size, args.workers)
         row: dict[str, float] = {"epoch": epoch + 1}
         row.update({k: v / max(iters, 1) for k, v in sums.items()})
         row.update(

@@ -42,7 +42,7 @@ def test_two_blobs_get_repaired_and_connected():
     raw = L.GuidanceMap(_blobs(grid), grid)
     assert not _connected(raw)
     rep = raw.connected(START, GOAL)
-    assert rep is not raw and rep.info.repaired
+    assert rep is not raw and rep.info.repaired and rep.info.was_connected is False
     assert _connected(rep)
     assert rep.info.repair_time_s > 0
     assert rep.info.inference_time_s == pytest.approx(
@@ -69,8 +69,12 @@ def test_connected_map_is_left_alone_and_cached():
     prob[:40, 43:50] = 1.0
     raw = L.GuidanceMap(prob, grid)
     assert _connected(raw)
-    assert raw.connected(START, GOAL) is raw
-    assert not raw.info.repaired
+    only_if_needed = L.RepairConfig(always=False)
+    assert raw.connected(START, GOAL, only_if_needed) is raw
+    assert not raw.info.repaired and raw.info.was_connected
+    # by default the route band is added to connected maps too, and says they were connected
+    banded = raw.connected(START, GOAL)
+    assert banded is not raw and banded.info.repaired and banded.info.was_connected
     twice = L.GuidanceMap(_blobs(grid), grid)
     assert twice.connected(START, GOAL) is twice.connected(START, GOAL)
 
@@ -279,3 +283,33 @@ def test_guidance_in_an_unreachable_pocket_still_solves_every_run(planner):
             seed=seed,
         )
         assert res.solved and res.repaired
+
+
+def test_large_maps_are_routed_on_blocks_without_a_full_grid_search():
+    free = np.ones((1200, 1000), bool)
+    for col in (300, 600):
+        free[:, col : col + 2] = False
+        free[900:960, col : col + 2] = True  # a 60-cell gap low in each wall
+    grid = L.OccupancyGrid(free)
+    cfg = L.RepairConfig(large_cells=500_000, large_side=200)  # 1.2 M cells: "large"
+    rep = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid).connected(
+        (5.5, 5.5), (995.5, 5.5), cfg
+    )
+    assert rep.info.repaired
+    s, g = grid.world_to_cell(5.5, 5.5), grid.world_to_cell(995.5, 5.5)
+    assert support_connects(rep.support, s, g)
+    assert not (rep.band & ~free).any()
+    assert rep.band[900:960, 300:302].any() and rep.band[900:960, 600:602].any()
+
+
+def test_large_map_whose_passage_is_narrower_than_a_block_gets_no_band_and_a_warning():
+    free = np.ones((1200, 1000), bool)
+    free[:, 500:502] = False
+    free[600:602, 500:502] = True  # a 2-cell gap: closed on 5-cell blocks
+    grid = L.OccupancyGrid(free)
+    cfg = L.RepairConfig(large_cells=500_000, large_side=200)
+    with pytest.warns(RuntimeWarning, match="no route"):
+        rep = L.GuidanceMap(np.ones(grid.shape, np.float32), grid).connected(
+            (5.5, 5.5), (995.5, 5.5), cfg
+        )
+    assert not rep.info.repaired

@@ -25,7 +25,7 @@ UNGUIDED_ONLY = {
     "AITstar": "guided AIT* can loop in OMPL's RejectionInfSampler past its time limit",
 }
 #: Planners that sample an informed set through OMPL's rejection sampler when guided.
-INFORMED = ("InformedRRTstar", "BITstar", "ABITstar", "AITstar", "EITstar")
+INFORMED = L.INFORMED_PLANNERS
 EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
 #: Planners whose run 0 is recorded for the sampling pictures (Fig. 9).
 PICTURE_PLANNERS = ("RRT", "RRTstar")

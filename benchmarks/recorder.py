@@ -137,6 +137,7 @@ class _Recorder:
                 record=record,
                 repair=False,  # the maps are made repaired (Guided-*) or raw already
                 informed=informed,
+                planner=planner,  # RRT*, Informed RRT*: rewiring radius for guided samples
             )
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))

@@ -45,6 +45,7 @@ from .validity import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "INFORMED_PLANNERS",
     "PLANNERS",
     "GridValidityChecker",
     "GuidanceFuture",

@@ -16,13 +16,10 @@ from ._ompl import ob, ou
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceFuture, GuidanceMap
-from .planners import canonical_planner_name, make_planner
+from .planners import INFORMED_PLANNERS, canonical_planner_name, make_planner, set_objective
 from .problem import SPACES, make_setup, path_xy, validate_task
 from .sampler import check_bias_factor, use_guidance
 from .seeding import seed_everything
-
-#: Planners that sample an informed set through OMPL's rejection sampler when guided.
-INFORMED_PLANNERS = frozenset({"InformedRRTstar"})
 
 
 @dataclass
@@ -160,12 +157,20 @@ def plan(
     ss = make_setup(grid, start, goal, space=space, check=False)
     si = ss.getSpaceInformation()
     guided = guidance is not None
+    set_objective(ss, canon, guided)  # the guided BIT* family samples through our sampler
     p = make_planner(canon, si, guided=guided, range_cells=range_cells, resolution=grid.resolution)
     stats = None
     if guided:
         informed = p if canon in INFORMED_PLANNERS else None
         stats = use_guidance(
-            ss, guidance, bias, seed=seed, record=record, repair=repair, informed=informed
+            ss,
+            guidance,
+            bias,
+            seed=seed,
+            record=record,
+            repair=repair,
+            informed=informed,
+            planner=p,
         )
     elif canon not in INFORMED_PLANNERS:
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)

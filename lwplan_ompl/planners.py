@@ -65,6 +65,9 @@ PLANNERS = (
 )
 #: Planners whose guided variant needs :func:`guided_objective` on the problem definition.
 OBJECTIVE_GUIDED = ("BITstar", "ABITstar", "AITstar", "EITstar")
+#: Planners that sample an informed set; guided, they reach our sampler through OMPL's
+#: rejection sampler (``use_guidance(..., informed=planner)`` draws inside the informed set).
+INFORMED_PLANNERS = ("InformedRRTstar", *OBJECTIVE_GUIDED)
 #: Planners with a step size (``setRange``).
 RANGED = ("RRT", "RRTstar", "InformedRRTstar")
 _ALIASES = {

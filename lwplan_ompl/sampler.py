@@ -227,6 +227,76 @@ def planner_best_cost(planner) -> Callable[[], float]:
     return best
 
 
+class RewireTuner:
+    """Keeps an RRT*-family planner's rewiring radius sized for the samples it really gets.
+
+    OMPL sizes RRT*'s r-disc rewiring radius for samples spread uniformly over the space. A
+    guided sampler packs a share ``b`` of them into the guidance support (area ``A_s`` of the
+    free area ``A_f``), which makes it ``b A_f / A_s`` times denser there: each new state then
+    has that many more neighbours to check, and a probe on real maps measured 1.5-9x fewer
+    iterations per second (``benchmarks/results/guidance_limits.md``). The tuner scales the
+    rewire factor by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1 becomes
+    about 0.4-0.6 for a band), which brought the motion checks per iteration back to the
+    unguided level there. For informed planners that reach our sampler through rejection
+    sampling, OMPL also stops shrinking the radius with the informed set ("pruned measure",
+    which it allows only with its own informed sampler); the tuner puts that back, a factor
+    ``sqrt(min(1, A_ellipse / A_space))`` from the best cost.
+
+    The scaled radius shrinks at OMPL's rate and the ``1 - b`` uniform share keeps sampling
+    everywhere, so the planner stays probabilistically complete; OMPL's asymptotic-optimality
+    bound is stated for uniform samples and is not claimed for the scaled radius.
+
+    Args:
+        planner: the planner (needs ``getRewireFactor``/``setRewireFactor``: RRT*, Informed
+            RRT*).
+        bias: the sampler's bias factor.
+        informed: also emulate the pruned measure (the planner samples an informed set).
+        foci: world (x, y) of start and goal (for the ellipse).
+        space_area: the space's (x, y) area, m^2 (OMPL's measure).
+    """
+
+    def __init__(self, planner, bias: float, informed: bool, foci, space_area: float) -> None:
+        # a weak reference: the planner owns the sampler that owns this tuner, and a strong
+        # one would be a cycle through C++ (the setup would never be freed)
+        self._planner = weakref.ref(planner)
+        # OMPL's (or the user's) factor, kept on the planner so that a tuner made for its
+        # next run (the benchmark sets up every run anew) starts from it, not from ours
+        base = getattr(planner, "_lwplan_rewire_base", None)
+        if base is None:
+            base = float(planner.getRewireFactor())
+            planner._lwplan_rewire_base = base
+        self._base = float(base)
+        planner.setRewireFactor(self._base)
+        self._bias = bias
+        self._informed = informed
+        self._foci = foci
+        self._space_area = space_area
+        self._density = 1.0
+        self._last = self._base
+
+    def on_map(self, gm: GuidanceMap | None) -> None:
+        """The map now in use (None or massless: no density change)."""
+        if gm is None or gm.is_uniform:
+            self._density = 1.0
+            return
+        share = float(np.count_nonzero(gm.support)) / max(1, int(np.count_nonzero(gm.grid.free)))
+        self._density = math.sqrt(self._bias * share + (1.0 - self._bias))
+
+    def update(self, cost: float) -> None:
+        """Set the planner's rewire factor for the current map and best cost."""
+        factor = self._base * self._density
+        if self._informed and math.isfinite(cost):
+            (sx, sy), (gx, gy) = self._foci
+            d = math.hypot(gx - sx, gy - sy)
+            if cost > d:
+                ellipse = math.pi / 4.0 * cost * math.sqrt(cost * cost - d * d)
+                factor *= math.sqrt(min(1.0, ellipse / self._space_area))
+        planner = self._planner()
+        if planner is not None and abs(factor - self._last) > 0.01 * self._last:
+            planner.setRewireFactor(factor)
+            self._last = factor
+
+
 class _BatchedHybrid:
     """Mixin: pre-drawn batches of hybrid samples served by index.
 
@@ -236,9 +306,12 @@ class _BatchedHybrid:
     """
 
     def _init_batches(
-        self, space, guidance, bias_factor, rng, stats, valid_only=None, informed=None
+        self, space, guidance, bias_factor, rng, stats, valid_only=None, informed=None, tuner=None
     ) -> None:
         self._informed: InformedSet | None = informed
+        self._tuner: RewireTuner | None = tuner
+        if tuner is not None and not isinstance(guidance, GuidanceFuture):
+            tuner.on_map(guidance)
         pending = isinstance(guidance, GuidanceFuture)
         self._pending: GuidanceFuture | None = guidance if pending else None
         self._guidance: GuidanceMap | None = None if pending else guidance
@@ -268,6 +341,8 @@ class _BatchedHybrid:
                 self._batch_rec[2] = self._n
         gm = self._guidance if self._pending is None else self._arrived()
         cost = math.inf if self._informed is None else self._informed.best_cost()
+        if self._tuner is not None:
+            self._tuner.update(cost)
         while True:
             rng = self._rng
             n = BATCH if self._pending is None else PENDING_BATCH
@@ -351,6 +426,8 @@ class _BatchedHybrid:
             return None
         gm = fut.result()
         self._guidance = gm
+        if self._tuner is not None:
+            self._tuner.on_map(gm)
         st = self._stats
         if st.guidance_ready_at is None:
             st.guidance_ready_at = time.perf_counter()
@@ -414,9 +491,10 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         rng: np.random.Generator,
         stats: SamplerStats,
         informed: InformedSet | None = None,
+        tuner: RewireTuner | None = None,
     ) -> None:
         ob.StateSampler.__init__(self, space)
-        self._init_batches(space, guidance, bias_factor, rng, stats, informed=informed)
+        self._init_batches(space, guidance, bias_factor, rng, stats, informed=informed, tuner=tuner)
         self._default = space.allocDefaultStateSampler()
 
     @staticmethod
@@ -427,14 +505,15 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
         rng: np.random.Generator,
         stats: SamplerStats,
         informed: InformedSet | None = None,
+        tuner: RewireTuner | None = None,
     ) -> HybridStateSampler:
         """A sampler for ``space``: on ``RealVectorStateSpace(2)`` the subclass whose
         ``sampleUniform`` writes x and y without a branch (the hot path); ``informed`` is used
         on that space only."""
         plain = isinstance(space, ob.RealVectorStateSpace) and space.getDimension() == 2
         if plain:
-            return _HybridStateSampler2D(space, guidance, bias_factor, rng, stats, informed)
-        return HybridStateSampler(space, guidance, bias_factor, rng, stats)
+            return _HybridStateSampler2D(space, guidance, bias_factor, rng, stats, informed, tuner)
+        return HybridStateSampler(space, guidance, bias_factor, rng, stats, tuner=tuner)
 
     def sampleUniform(self, state) -> None:  # noqa: N802 (OMPL's name)
         i = self._i
@@ -546,6 +625,7 @@ def use_guidance(
     record: bool = False,
     repair: bool | RepairConfig = True,
     informed=None,
+    planner=None,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -585,6 +665,9 @@ def use_guidance(
             exists, the uniform share is drawn inside the ellipse it defines and guided draws
             outside it are dropped (:class:`InformedSet`; ``RealVectorStateSpace(2)`` only,
             ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
+        planner: an RRT* or Informed RRT* planner of this setup: its rewiring radius is sized
+            for the guided samples (:class:`RewireTuner`; with ``informed`` also for the
+            informed set). Other planners, and bias 0, are left alone.
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map
@@ -610,6 +693,13 @@ def use_guidance(
     stats = SamplerStats(record=record)
     if isinstance(guidance, GuidanceMap):
         stats.guidance = guidance
+    tuner = None
+    if planner is not None and bias > 0.0 and hasattr(planner, "setRewireFactor"):
+        task = setup_task(simple_setup)
+        if task is not None:
+            low, high = _space_bounds(space)
+            area = float((high[0] - low[0]) * (high[1] - low[1]))
+            tuner = RewireTuner(planner, bias, informed is not None, task, area)
     inf_set = None
     if informed is not None:
         task = setup_task(simple_setup)
@@ -627,7 +717,7 @@ def use_guidance(
         return np.random.default_rng([int(seed), k])
 
     def alloc_state(sp):
-        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats, inf_set)
+        return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats, inf_set, tuner)
 
     space.setStateSamplerAllocator(ob.StateSamplerAllocator(alloc_state))
     if valid_sampler:

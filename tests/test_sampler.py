@@ -254,3 +254,47 @@ def test_informed_sampling_keeps_draws_in_the_ellipse_once_there_is_a_cost():
     ss.solve(0.2)
     assert ss.haveExactSolutionPath()
     assert planner_best_cost(planner)() == pytest.approx(ss.getSolutionPath().length(), rel=1e-6)
+
+
+def test_rewire_tuner_sizes_the_radius_for_guided_samples():
+    import lwplan_ompl as L
+
+    grid = L.OccupancyGrid(np.ones((60, 60), bool))
+    ss = L.make_setup(grid, (2.5, 2.5), (57.5, 57.5))
+    prob = np.zeros(grid.shape, np.float32)
+    prob[:15, :] = 1.0  # a quarter of the free area
+    gm = L.GuidanceMap(prob, grid)
+    p = L.make_planner("RRTstar", ss.getSpaceInformation(), guided=True, range_cells=None)
+    base = p.getRewireFactor()
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
+    # a second set-up of the same planner starts from OMPL's factor again, not from ours
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
+    # bias 0 (unguided rows) leaves the planner alone
+    q = L.make_planner("RRTstar", ss.getSpaceInformation(), range_cells=None)
+    L.use_guidance(ss, gm, 0.0, seed=0, planner=q, repair=False)
+    _draw(ss, 10)
+    assert q.getRewireFactor() == pytest.approx(base)
+
+
+def test_rewire_tuner_shrinks_with_the_informed_ellipse():
+    import lwplan_ompl as L
+
+    grid = L.OccupancyGrid(np.ones((80, 80), bool))
+    start, goal = (10.5, 40.5), (70.5, 40.5)
+    ss = L.make_setup(grid, start, goal)
+    best = [math.inf]
+    p = L.make_planner("InformedRRTstar", ss.getSpaceInformation(), guided=True)
+    base = p.getRewireFactor()
+    L.use_guidance(
+        ss, L.GuidanceMap.uniform(grid), 0.5, seed=0, planner=p, informed=lambda: best[0]
+    )
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base)  # uniform map, no solution yet
+    best[0] = 62.0
+    _draw(ss, 10)
+    ellipse = math.pi / 4 * 62.0 * math.sqrt(62.0**2 - 60.0**2)
+    assert p.getRewireFactor() == pytest.approx(base * math.sqrt(ellipse / 6400.0), rel=1e-6)

@@ -22,6 +22,7 @@ from .guidance import GuidanceFuture, GuidanceMap, InferenceInfo
 from .maps import load_map
 from .plan import PlanResult, plan, planner_graph_edges
 from .planners import (
+    INFORMED_PLANNERS,
     PLANNERS,
     canonical_planner_name,
     guided_objective,

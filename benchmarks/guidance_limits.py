@@ -58,6 +58,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+from skimage.graph import MCP_Geometric
 
 import lwplan_ompl as L
 from benchmarks.optimal import grid_path, oracle_band
@@ -181,6 +182,7 @@ class TaskInfo:
     vis_path: np.ndarray
     grid_poly: np.ndarray
     bands: dict[str, np.ndarray] = field(default_factory=dict)
+    goal_dist: np.ndarray | None = None
 
 
 @dataclass
@@ -204,6 +206,8 @@ class RunResult:
     draws_per_iter_informed: float
     guided_share: float
     final_in_band: float
+    tree_vertices: int
+    route_progress: float
     range_cells: float
     rewire_factor: float
 
@@ -255,7 +259,29 @@ def make_task(root: Path, name: str, index: int) -> TaskInfo:
     t.bands["grid3"] = oracle_band(grid, poly, 3.0)
     t.bands["vis3"] = oracle_band(grid, t.vis_path, 3.0)
     t.bands["vis8"] = oracle_band(grid, t.vis_path, 8.0)
+    cost = np.where(grid.free, 1.0, np.inf)
+    gr, gc = grid.world_to_cell(*g)
+    t.goal_dist, _ = MCP_Geometric(cost).find_costs([(int(gr), int(gc))])
     return t
+
+
+def route_progress(task: TaskInfo, planner, si) -> tuple[int, float]:
+    """(tree vertices, how far the tree got towards the goal): 1 - (least geodesic distance
+    from a tree vertex to the goal) / (the start's), so 0 = no progress, 1 = reached."""
+    pd = L.ob.PlannerData(si)
+    planner.getPlannerData(pd)
+    n = pd.numVertices()
+    if n == 0:
+        return 0, 0.0
+    xy = np.array(
+        [(pd.getVertex(i).getState()[0], pd.getVertex(i).getState()[1]) for i in range(n)]
+    )
+    rows, cols = task.grid.world_to_cell(xy[:, 0], xy[:, 1])
+    ok = (rows >= 0) & (rows < task.grid.height) & (cols >= 0) & (cols < task.grid.width)
+    d = task.goal_dist[rows[ok], cols[ok]]
+    sr, sc = task.grid.world_to_cell(*task.start)
+    d0 = float(task.goal_dist[sr, sc])
+    return n, float(1.0 - np.min(d) / d0) if d0 > 0 and d.size else 0.0
 
 
 def _prop(planner, prefix: str) -> str:
@@ -338,6 +364,7 @@ def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResu
     )
     ss.solve(ptc)
     cpu = time.process_time() - c0
+    n_vertices, progress = route_progress(task, planner, si)
     wall = time.perf_counter() - w0
     iters = _iterations(planner)
     best = math.inf
@@ -371,6 +398,8 @@ def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResu
         draws_per_iter_informed=draws,
         guided_share=stats.guided_share if stats else 0.0,
         final_in_band=final_in,
+        tree_vertices=n_vertices,
+        route_progress=progress,
         range_cells=rng_cells,
         rewire_factor=rewire,
     )
@@ -437,6 +466,8 @@ def summarize(runs: list[RunResult]) -> dict:
                     "draws_per_iter_informed",
                     "guided_share",
                     "final_in_band",
+                    "tree_vertices",
+                    "route_progress",
                     "range_cells",
                     "rewire_factor",
                 )
@@ -609,7 +640,7 @@ def main(argv: list[str] | None = None) -> int:
                         f"  {exp:10s} {cfg.name:34s} seed {seed}: to-tol {r.cpu_to_tol:.2f} s "
                         f"ratio {r.best_ratio:.3f} it/s {r.iters_per_cpu_s:.0f} "
                         f"mc/it {r.motion_checks_per_iter:.1f} draws/it "
-                        f"{r.draws_per_iter_informed:.2f}",
+                        f"{r.draws_per_iter_informed:.2f} progress {r.route_progress:.2f}",
                         flush=True,
                     )
             res = {

@@ -32,14 +32,14 @@ on). The database is written to a temporary file and renamed.
 
 from __future__ import annotations
 
+import functools
 import os
 import sqlite3
+import sys
 import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-
-import lwplan_ompl as L
 
 _SQL_TYPES = {
     "INTEGER": "INTEGER",
@@ -51,8 +51,27 @@ _SQL_TYPES = {
 }
 
 
-class LogFormatError(L.LwplanError):
-    """A log file does not follow OMPL's benchmark log grammar."""
+class LogFormatError(ValueError):
+    """A log file does not follow OMPL's benchmark log grammar.
+
+    The converter never imports ``lwplan_ompl`` (its package imports OMPL, and logs must convert
+    where OMPL is missing). Errors are raised by :func:`_log_format_error`, which makes them
+    ``lwplan_ompl.LwplanError`` instances too whenever the plugin is loaded, so a caller that
+    catches ``LwplanError`` (the bench CLI: one line, exit 2) catches them.
+    """
+
+
+@functools.cache
+def _with_base(base: type[ValueError]) -> type[LogFormatError]:
+    return type("LogFormatError", (LogFormatError, base), {"__module__": __name__})
+
+
+def _log_format_error(message: str) -> LogFormatError:
+    """A :class:`LogFormatError`, also a ``LwplanError`` if ``lwplan_ompl`` is loaded."""
+    errors = sys.modules.get("lwplan_ompl.errors")
+    if errors is None:
+        return LogFormatError(message)
+    return _with_base(errors.LwplanError)(message)
 
 
 @dataclass
@@ -103,7 +122,7 @@ class _Lines:
         self.source = source
 
     def error(self, what: str) -> LogFormatError:
-        return LogFormatError(f"{self.source}, line {self.i + 1}: {what}")
+        return _log_format_error(f"{self.source}, line {self.i + 1}: {what}")
 
     def peek(self) -> str | None:
         return self.lines[self.i] if self.i < len(self.lines) else None
@@ -176,7 +195,7 @@ def parse_log(path: str | Path) -> ExperimentLog:
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        raise LogFormatError(f"cannot read log {path}: {exc}") from None
+        raise _log_format_error(f"cannot read log {path}: {exc}") from None
     return parse_log_text(text, str(path))
 
 
@@ -525,7 +544,6 @@ def read_progress(db_path: str | Path) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     """``python -m benchmarks.logdb LOG... -d DB``: convert logs (exit 2 on a bad log)."""
     import argparse
-    import sys
 
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.logdb",
@@ -540,9 +558,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         out = Path(args.database)
         if not out.parent.is_dir():
-            raise L.LwplanError(f"cannot write {out}: folder {out.parent} does not exist")
+            raise LogFormatError(f"cannot write {out}: folder {out.parent} does not exist")
         logs_to_db(args.logs, out)
-    except L.LwplanError as exc:
+    except LogFormatError as exc:
         print(f"logdb: error: {exc}", file=sys.stderr)
         return 2
     print(out)

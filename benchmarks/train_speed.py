@@ -45,13 +45,13 @@ if str(REPO) not in sys.path:
 
 import torch  # noqa: E402
 
-from nets import step  # noqa: E402
-from nets import train as tr  # noqa: E402
-from nets.factory import define_D, define_G  # noqa: E402
-from nets.losses import GANLoss, GeneratorObjective, LossWeights  # noqa: E402
-from nets.seeding import seed_everything  # noqa: E402
-from nets.shards import ScenarioDataset  # noqa: E402
-from nets.synthetic import make_synthetic_dataset  # noqa: E402
+from nets.training import step  # noqa: E402
+from nets.training import train as tr  # noqa: E402
+from nets.training.factory import define_D, define_G  # noqa: E402
+from nets.training.losses import GANLoss, GeneratorObjective, LossWeights  # noqa: E402
+from nets.training.seeding import seed_torch as seed_everything  # noqa: E402
+from nets.training.shards import ScenarioDataset  # noqa: E402
+from nets.training.synthetic import make_synthetic_dataset  # noqa: E402
 
 
 def _git_commit() -> str:

@@ -28,8 +28,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from nets import shards as fmt
 from nets.encoding import DEFAULT_POINT_RADIUS, draw_points
+from nets.fileio import atomic_write_bytes, atomic_writer
+from nets.training import shards as fmt
 
 from .job import DatagenError
 
@@ -62,7 +63,7 @@ def render_scenario(
     """The five pictures of one scenario.
 
     Args:
-        record: one record of :func:`nets.shards.scenario_dtype`.
+        record: one record of :func:`nets.training.shards.scenario_dtype`.
         runs: RRT runs per scenario (to scale the overview heat).
         point_radius: start/goal disc radius in cells.
 
@@ -92,11 +93,14 @@ def render_scenario(
 
 
 def _write_png(path: Path, rgb: np.ndarray) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
     img = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR) if rgb.ndim == 3 else rgb
-    if not cv2.imwrite(str(tmp), img):
-        raise DatagenError(f"cannot write {path}")
-    os.replace(tmp, path)
+    ok, buf = cv2.imencode(".png", img)
+    try:
+        if not ok:
+            raise OSError("cannot encode PNG")
+        atomic_write_bytes(path, buf.tobytes())
+    except OSError:
+        raise DatagenError(f"cannot write {path}") from None
 
 
 # ------------------------------------------------------------------------------ reading
@@ -302,9 +306,8 @@ def preview(
     outp = Path(out)
     try:
         outp.parent.mkdir(parents=True, exist_ok=True)
-        tmp = outp.with_name(f".{outp.name}.{os.getpid()}.tmp.png")
-        fig.savefig(tmp)
-        os.replace(tmp, outp)
+        with atomic_writer(outp) as fh:
+            fig.savefig(fh, format="png")
     except OSError as exc:
         raise DatagenError(f"cannot write {outp}: {exc.strerror or exc}") from None
     return outp

@@ -19,7 +19,7 @@ tasks are drawn again. Which process makes a shard, and when, does not matter:
 the same parameters give byte-identical shard files with any ``--workers`` or on a cluster.
 
 Resume. ``DIR/datagen.json`` records the generator version and the parameters when a job
-starts. Shards are written to a temporary name and renamed (:func:`nets.shards.write_shard`),
+starts. Shards are written to a temporary name and renamed (:func:`nets.training.shards.write_shard`),
 and ``manifest.json`` is rewritten atomically after every finished shard: it lists only the
 shards that exist completely, with ``"complete": false`` until the last one is done. Running the
 same command again skips the finished shards; a directory holding a dataset made with other
@@ -43,7 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from nets import shards as fmt
+from nets.fileio import atomic_write_json
+from nets.training import shards as fmt
 
 from .errors import DatagenError
 from .scenes import FAMILIES, MIN_SIZE
@@ -426,7 +427,7 @@ def make_map_records(
         source: the maps (None = scene families of ``params``).
 
     Returns:
-        ``(tasks_on_map,)`` records of :func:`nets.shards.scenario_dtype`.
+        ``(tasks_on_map,)`` records of :func:`nets.training.shards.scenario_dtype`.
 
     Raises:
         DatagenError: if no map of this id yields enough solvable tasks in
@@ -588,12 +589,6 @@ def _read_json(path: Path) -> dict[str, Any] | None:
         return None
     except (OSError, ValueError) as exc:
         raise DatagenError(f"{path}: unreadable job file ({exc})") from None
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def _dataset_files(out: Path) -> list[Path]:
@@ -925,7 +920,7 @@ def _run_locked(
         prepare_output(outp, params, force)  # again, now that no one else can write
         plan = plan_shards(params, source)
         job = {"generator_version": GENERATOR_VERSION, "params": params.to_json()}
-        _atomic_write_text(outp / JOB_FILE, json.dumps(job, indent=2, sort_keys=True) + "\n")
+        atomic_write_json(outp / JOB_FILE, job)
         sd = outp / "shards"
         sd.mkdir(exist_ok=True)
         for tmp in list(sd.glob(".*.tmp")) + list(outp.glob(".*.tmp")):
@@ -980,7 +975,7 @@ def dataset_status(out: str | os.PathLike[str]) -> dict[str, Any]:
     """Progress of a dataset directory: ``{"complete", "shards_done", "shards_total"}``.
 
     Raises:
-        nets.shards.ShardError: when the manifest is missing or unreadable.
+        nets.training.shards.ShardError: when the manifest is missing or unreadable.
     """
     m = fmt.read_manifest(out)
     planned = m.get("planned", {})

@@ -32,8 +32,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-#: Family names in index order (the ``family`` field of a shard indexes this tuple).
-FAMILIES: tuple[str, ...] = ("maze", "corridor", "rooms", "junction", "objects")
+# Family names in index order: their home is the shard format, whose ``family`` field indexes
+# this tuple (one definition; re-exported here because the generators are keyed by it).
+from nets.training.shards import FAMILIES
 
 #: Smallest map side (cells) each family can be drawn at.
 MIN_SIZE: dict[str, int] = {"maze": 24, "corridor": 32, "rooms": 32, "junction": 32, "objects": 16}

@@ -5,12 +5,12 @@ planner's tree or roadmap (thin grey), the path (magenta), start (blue) and goal
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from nets.fileio import atomic_write_bytes
 
 from .grid import OccupancyGrid
 from .guidance import GuidanceMap
@@ -107,18 +107,10 @@ def render_plan(
 
 
 def write_image_atomic(path: str | Path, img: np.ndarray) -> Path:
-    """Write an image (format from the suffix) via a temporary file and a rename, so a crash
-    never leaves half a file."""
+    """Write an image (format from the suffix) atomically (:func:`nets.fileio.atomic_write_bytes`),
+    so a crash never leaves half a file."""
     path = Path(path)
     ok, buf = cv2.imencode(path.suffix or ".png", img)
     if not ok:
         raise ValueError(f"cannot encode an image as {path.suffix!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.tobytes())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_bytes(path, buf.tobytes())

@@ -31,14 +31,12 @@ stored weights. Only then is it built for real, so a small file cannot make the 
 more than its own weights.
 
 :func:`load_generator` is what the run-time planner plugin calls; this module imports
-only torch and :mod:`nets.models` (no training code).
+only torch, :mod:`nets.models` and :mod:`nets.fileio` (no training code).
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -46,6 +44,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from nets.fileio import atomic_writer
 from nets.models import build_generator, generator_spec
 
 __all__ = [
@@ -201,7 +200,7 @@ def save_checkpoint(
     epoch: int | None = None,
     extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Save a generator checkpoint atomically (temporary file + ``os.replace``).
+    """Save a generator checkpoint atomically (:func:`nets.fileio.atomic_writer`).
 
     Args:
         path: destination file; its directory is created if needed.
@@ -228,18 +227,8 @@ def save_checkpoint(
         "epoch": epoch,
         "extra": dict(extra or {}),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    with atomic_writer(path, make_parents=True) as fh:
+        torch.save(payload, fh)
     return path
 
 

@@ -27,13 +27,13 @@ def _run(prog: str, module: str, argv: Sequence[str] | None) -> int:
 
 
 def train(argv: Sequence[str] | None = None) -> int:
-    """``lwplan-train`` (:func:`nets.train.main`)."""
-    return _run("lwplan-train", "nets.train", argv)
+    """``lwplan-train`` (:func:`nets.training.train.main`)."""
+    return _run("lwplan-train", "nets.training.train", argv)
 
 
 def evaluate(argv: Sequence[str] | None = None) -> int:
-    """``lwplan-eval-net`` (:func:`nets.evaluate.main`)."""
-    return _run("lwplan-eval-net", "nets.evaluate", argv)
+    """``lwplan-eval-net`` (:func:`nets.training.evaluate.main`)."""
+    return _run("lwplan-eval-net", "nets.training.evaluate", argv)
 
 
 def export(argv: Sequence[str] | None = None) -> int:

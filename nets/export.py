@@ -22,7 +22,6 @@ import io
 import logging
 import os
 import sys
-import tempfile
 import time
 import warnings
 from collections.abc import Sequence
@@ -33,6 +32,7 @@ import numpy as np
 
 from nets import onnx_format as fmt
 from nets.encoding import encode_single_image, encode_task
+from nets.fileio import atomic_path
 
 PROG = "lwplan-export-onnx"
 #: ONNX opset of the exported graph (the exporter's native one; onnxruntime >= 1.17 runs it).
@@ -176,13 +176,11 @@ def export_onnx(
     meta[fmt.META_INPUT_KIND] = input_kind
     meta[fmt.META_MODEL_NAME] = str(info.get("model_name") or "")
     meta[fmt.META_SOURCE_SHA256] = fmt.file_sha256(checkpoint)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    try:
-        program.save(tmp, external_data=False)
+    with atomic_path(out) as tmp:  # published only once it matches PyTorch
+        program.save(str(tmp), external_data=False)
         opts = ort.SessionOptions()
         opts.log_severity_level = 3
-        sess = ort.InferenceSession(tmp, opts, providers=["CPUExecutionProvider"])
+        sess = ort.InferenceSession(str(tmp), opts, providers=["CPUExecutionProvider"])
         worst = 0.0
         with torch.inference_mode():
             for x in tasks:
@@ -198,14 +196,6 @@ def export_onnx(
                 f"checkpoint {checkpoint}: the ONNX model differs from PyTorch by {worst:.3g} "
                 f"(> tolerance {tolerance:g}); nothing written"
             )
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp made it owner-only
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
     shapes = tuple(x.shape[2:] for x in tasks)
     return ExportResult(out, worst, shapes, OPSET, time.perf_counter() - t0)
 

@@ -23,11 +23,11 @@ import lwplan_ompl as L
 from benchmarks import cli as bench_cli
 from datagen import cli as datagen_cli
 from lwplan_ompl import cli as lwplan_cli
-from nets import evaluate as eval_cli
-from nets import train as train_cli
 from nets.checkpoint import save_checkpoint
-from nets.factory import define_G
-from nets.synthetic import make_synthetic_dataset
+from nets.training import evaluate as eval_cli
+from nets.training import train as train_cli
+from nets.training.factory import define_G
+from nets.training.synthetic import make_synthetic_dataset
 from tests.conftest import DEMO_MAPS
 
 DEMO = DEMO_MAPS / "demo_rooms.png"

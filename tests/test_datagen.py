@@ -14,7 +14,7 @@ from datagen.groundtruth import ground_truth, rasterise_path
 from datagen.job import DatagenError, Params, plan_shards, run_job
 from datagen.scenes import FAMILIES, MIN_SIZE, generate_map
 from datagen.tasks import TaskSampler, default_min_distance
-from nets import shards as fmt
+from nets.training import shards as fmt
 
 SMALL = dict(count=6, size=(48, 48), runs=5, tasks_per_map=2, maps_per_shard=1, seed=3)
 

@@ -15,8 +15,8 @@ from datagen import cli
 from datagen.sources import TOP_FAMILY, family_name, list_map_files
 from datagen.tasks import TaskSampler
 from lwplan_ompl import load_map
-from nets import shards as fmt
 from nets.resize import to_network_grid
+from nets.training import shards as fmt
 
 SIZE = 32
 ARGS = ["--size", str(SIZE), "--runs", "3", "--tasks-per-map", "1", "--quiet"]

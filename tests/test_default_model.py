@@ -11,7 +11,7 @@ import pytest
 
 import lwplan_ompl as L
 from lwplan_ompl import model as M
-from nets.metrics import connected
+from nets.training.metrics import connected
 
 
 def _simple_grid(h: int = 64, w: int = 96) -> L.OccupancyGrid:

@@ -19,7 +19,7 @@ from nets.checkpoint import (
     load_generator,
     save_checkpoint,
 )
-from nets.factory import define_G
+from nets.training.factory import define_G
 from tests.conftest import dense_segment_hits
 
 

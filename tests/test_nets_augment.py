@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import torch
 
-from nets.train import dihedral
+from nets.training.train import dihedral
 
 
 def test_dihedral_moves_inputs_and_targets_together_and_covers_8_symmetries():

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from nets.checkpoint import CheckpointError, load_checkpoint, load_generator, save_checkpoint
-from nets.factory import define_G
+from nets.training.factory import define_G
 
 
 @pytest.fixture(autouse=True)
@@ -129,8 +129,8 @@ def test_load_generator_imports_no_training_code() -> None:
 
     code = (
         "import sys, nets.checkpoint as c; "
-        "bad = [m for m in ('matplotlib', 'nets.train', 'nets.evaluate', 'nets.losses', "
-        "'nets.metrics', 'cv2', 'ompl', 'lwplan_ompl') "
+        "bad = [m for m in ('matplotlib', 'nets.training.train', 'nets.training.evaluate', 'nets.training.losses', "
+        "'nets.training.metrics', 'cv2', 'ompl', 'lwplan_ompl') "
         "if m in sys.modules]; print(bad)"
     )
     out = subprocess.run(

@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 import torch
 
-import nets.evaluate as evaluate
-from nets import train
+import nets.training.evaluate as evaluate
 from nets.checkpoint import load_checkpoint, load_generator, save_checkpoint
-from nets.factory import define_G
-from nets.synthetic import make_synthetic_dataset
+from nets.training import train
+from nets.training.factory import define_G
+from nets.training.synthetic import make_synthetic_dataset
 
 
 @pytest.fixture(autouse=True)

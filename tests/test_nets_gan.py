@@ -9,10 +9,16 @@ from pathlib import Path
 import pytest
 import torch
 
-from nets import step, train
-from nets.factory import define_D, define_G
-from nets.losses import GANLoss, GeneratorObjective, LossWeights, cldice_loss, soft_skeleton
-from nets.synthetic import make_synthetic_dataset
+from nets.training import step, train
+from nets.training.factory import define_D, define_G
+from nets.training.losses import (
+    GANLoss,
+    GeneratorObjective,
+    LossWeights,
+    cldice_loss,
+    soft_skeleton,
+)
+from nets.training.synthetic import make_synthetic_dataset
 
 
 @pytest.fixture(autouse=True)

@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 import torch
 
-from nets.factory import define_G
-from nets.losses import GANLoss, GeneratorObjective, LossWeights, dice_loss, l1_loss
-from nets.metrics import (
+from nets.training.factory import define_G
+from nets.training.losses import GANLoss, GeneratorObjective, LossWeights, dice_loss, l1_loss
+from nets.training.metrics import (
     MetricAccumulator,
     connected,
     connectivity_per_sample,
     dice_per_sample,
     iou_per_sample,
 )
-from nets.seeding import seed_everything
-from nets.shards import ScenarioDataset
-from nets.synthetic import make_synthetic_dataset
+from nets.training.seeding import seed_torch
+from nets.training.shards import ScenarioDataset
+from nets.training.synthetic import make_synthetic_dataset
 
 
 @pytest.fixture(autouse=True)
@@ -110,7 +110,7 @@ def test_accumulator_means() -> None:
 
 
 def test_training_steps_lower_loss(tmp_path) -> None:
-    seed_everything(0)
+    seed_torch(0)
     data = make_synthetic_dataset(tmp_path / "d", n_train=8, n_test=1, size=32)
     ds = ScenarioDataset(data, "train")
     x = torch.from_numpy(np.stack([ds[i][0] for i in range(8)]))

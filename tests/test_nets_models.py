@@ -7,10 +7,10 @@ import pytest
 import torch
 
 from nets.encoding import POINT_VALUE, draw_points, encode_single_image, encode_task
-from nets.factory import GENERATORS, build_generator, define_D, define_G, generator_spec
-from nets.flops import count_flops, count_params, model_cost
 from nets.models import LWNetConfig, to_model_input
 from nets.models.lwnet import channel_shuffle
+from nets.training.factory import GENERATORS, build_generator, define_D, define_G, generator_spec
+from nets.training.flops import count_flops, count_params, model_cost
 
 PAPER_PARAMS = 4.42e6
 PAPER_GFLOPS = 3.22

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from nets.shards import (
+from nets.training.shards import (
     FAMILIES,
     MANIFEST_KEYS,
     ScenarioDataset,
@@ -20,7 +20,7 @@ from nets.shards import (
     write_manifest,
     write_shard,
 )
-from nets.synthetic import make_synthetic_dataset
+from nets.training.synthetic import make_synthetic_dataset
 
 
 def _records(n: int = 3, h: int = 16, w: int = 24) -> np.ndarray:

@@ -9,9 +9,15 @@ import numpy as np
 import pytest
 import torch
 
-from nets import step, train
-from nets.shards import ScenarioDataset, map_ids, read_manifest, split_by_map, write_manifest
-from nets.synthetic import make_synthetic_dataset
+from nets.training import step, train
+from nets.training.shards import (
+    ScenarioDataset,
+    map_ids,
+    read_manifest,
+    split_by_map,
+    write_manifest,
+)
+from nets.training.synthetic import make_synthetic_dataset
 
 
 @pytest.fixture(autouse=True)

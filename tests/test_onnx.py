@@ -81,7 +81,7 @@ def test_runtime_imports_no_extras_and_onnx_backend_no_torch() -> None:
         grid = L.load_map({DEMO!r})
         g = L.GuidanceMap.from_model(grid, (10, 10), (118, 118), backend="onnx")
         # (scipy may come with scikit-image, a runtime dependency, once a map is processed)
-        heavy = ("torch", "nets.checkpoint", "nets.train", "matplotlib", "dask", "tqdm")
+        heavy = ("torch", "nets.checkpoint", "nets.training.train", "matplotlib", "dask", "tqdm")
         print(g.info.backend, [m for m in heavy if m in sys.modules])
         """
     )

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 import lwplan_ompl as L
-from nets import export, train
-from nets.synthetic import make_synthetic_dataset
+from nets import export
+from nets.training import train
+from nets.training.synthetic import make_synthetic_dataset
 
 
 def _one_line(capsys) -> str:

@@ -1,8 +1,10 @@
-"""Generator and discriminator networks (pure PyTorch).
+"""Generator networks and their registry (pure PyTorch; no training code).
 
 * :mod:`nets.models.lwnet` -- the paper's lightweight dual-input generator ("lwnet").
 * :mod:`nets.models.unet` -- the original-UNet single-input baseline ("unet").
-* :mod:`nets.models.discriminator` -- PatchGAN + CBAM discriminator.
+
+The PatchGAN + CBAM discriminator is training-only and lives in
+:mod:`nets.training.discriminator`.
 
 Every generator has the class attributes ``model_name``, ``input_kind`` (``"dual"``:
 ``(B, 2, H, W)`` map + points, or ``"single"``: ``(B, 1, H, W)`` merged image) and
@@ -20,11 +22,6 @@ import torch
 from torch import nn
 
 from nets.encoding import POINT_VALUE
-from nets.models.discriminator import (
-    PatchDiscriminator,
-    PatchDiscriminatorConfig,
-    patch_discriminator,
-)
 from nets.models.lwnet import LWNet, LWNetConfig, lwnet
 from nets.models.unet import UNet, UNetConfig, unet
 
@@ -32,14 +29,11 @@ __all__ = [
     "GENERATORS",
     "LWNet",
     "LWNetConfig",
-    "PatchDiscriminator",
-    "PatchDiscriminatorConfig",
     "UNet",
     "UNetConfig",
     "build_generator",
     "generator_spec",
     "lwnet",
-    "patch_discriminator",
     "to_model_input",
     "unet",
 ]

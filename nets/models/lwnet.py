@@ -17,7 +17,7 @@ Neural Path Planning" (Sec. III-A, Fig. 3-4): a UNet-like network whose
 * output head is two 1x1 convs followed by a sigmoid.
 
 The paper does not give channel widths; the defaults of :class:`LWNetConfig` are ours,
-chosen for 2-core CPU latency and training time (see ``nets.evaluate``): about 0.39 M
+chosen for 2-core CPU latency and training time (see ``nets.training.evaluate``): about 0.39 M
 parameters and 0.27 GFLOPs at 128x128, far inside the paper's budget of 4.42 M
 parameters and 3.22 GFLOPs. Full-resolution layers dominate CPU time, so they are kept
 narrow (12 skip channels, 16 decoder channels) while the coarse levels are wider.

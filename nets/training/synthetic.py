@@ -1,4 +1,4 @@
-"""Tiny synthetic datasets in the :mod:`nets.shards` format, for tests and smoke runs.
+"""Tiny synthetic datasets in the :mod:`nets.training.shards` format, for tests and smoke runs.
 
 Maps hold random axis-aligned rectangles; start and goal are random free cells; the
 "ground truth" is a thick straight segment from start to goal (clipped to free space),
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nets.shards import (
+from nets.training.shards import (
     FAMILIES,
     empty_records,
     family_counts,

@@ -1,4 +1,9 @@
-"""The one seeding helper of the project's training code."""
+"""Seeding for training: Python's ``random``, numpy's global RNG and PyTorch.
+
+The project has two seeding helpers, named for what they seed: this one (training, no OMPL)
+and :func:`lwplan_ompl.seed_everything` (planning: Python, numpy and OMPL's RNG). Training
+never plans and planning never draws from torch's RNG, so neither needs the other's.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +12,10 @@ import random
 import numpy as np
 import torch
 
-__all__ = ["seed_everything"]
+__all__ = ["seed_torch"]
 
 
-def seed_everything(seed: int, deterministic: bool = True) -> None:
+def seed_torch(seed: int, deterministic: bool = True) -> None:
     """Seed Python's ``random``, numpy's global RNG and torch (CPU and all CUDA devices).
 
     Args:

@@ -1,7 +1,7 @@
 """Dataset file format: scenario shards plus a JSON manifest (pure numpy, no torch).
 
 The dataset generator (``datagen``) writes datasets with this module and the training
-code (``nets.train``) reads them. The names below are a stable API.
+code (``nets.training.train``) reads them. The names below are a stable API.
 
 Layout of a dataset directory ``DIR``::
 
@@ -52,7 +52,7 @@ API:
 
 * :func:`scenario_dtype` ``(h, w)``, :func:`empty_records` ``(n, h, w)``,
   :func:`shard_filename` ``(split, index)``
-* :func:`write_shard` ``(path, records)`` -- atomic (temporary file + ``os.replace``)
+* :func:`write_shard` ``(path, records)`` -- atomic (:func:`nets.fileio.atomic_writer`)
 * :func:`read_shard` ``(path, size=None)`` -- memory-mapped, validated; raises
   :class:`ShardError`
 * :func:`write_manifest` ``(dir, manifest)`` (atomic) and :func:`read_manifest` ``(dir)``
@@ -61,10 +61,8 @@ API:
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -72,11 +70,13 @@ from typing import Any
 import numpy as np
 
 from nets.encoding import DEFAULT_POINT_RADIUS, encode_task, single_from_dual
+from nets.fileio import atomic_write_json, atomic_writer
 
 #: Version of this on-disk format; bump on incompatible changes.
 FORMAT_VERSION: int = 1
 
-#: Scenario family names in index order (``family`` field indexes this list).
+#: Scenario family names in index order (``family`` field indexes this list); the one
+#: definition: ``datagen.scenes`` draws these families and imports this tuple.
 FAMILIES: tuple[str, ...] = ("maze", "corridor", "rooms", "junction", "objects")
 
 #: Dataset splits.
@@ -159,22 +159,6 @@ def shard_filename(split: str, index: int) -> str:
     return f"shards/{split}-{int(index):05d}.npy"
 
 
-def _atomic_write_bytes(path: Path, write: Any) -> None:
-    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 def _size_of(dtype: np.dtype) -> tuple[int, int] | None:
     if dtype.names is None or "map" not in dtype.names:
         return None
@@ -202,7 +186,8 @@ def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> None:
             f"got dtype {records.dtype} with shape {records.shape}"
         )
     records = np.ascontiguousarray(records)
-    _atomic_write_bytes(Path(path), lambda fh: np.save(fh, records, allow_pickle=False))
+    with atomic_writer(path, make_parents=True) as fh:
+        np.save(fh, records, allow_pickle=False)
 
 
 def read_shard(path: str | os.PathLike[str], size: Sequence[int] | None = None) -> np.ndarray:
@@ -256,10 +241,7 @@ def write_manifest(directory: str | os.PathLike[str], manifest: dict[str, Any]) 
     missing = [k for k in MANIFEST_KEYS if k not in manifest]
     if missing:
         raise ValueError(f"manifest is missing keys: {', '.join(missing)}")
-    text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
-    path = Path(directory) / MANIFEST_NAME
-    _atomic_write_bytes(path, lambda fh: fh.write(text.encode("utf-8")))
-    return path
+    return atomic_write_json(Path(directory) / MANIFEST_NAME, manifest, make_parents=True)
 
 
 def read_manifest(directory: str | os.PathLike[str]) -> dict[str, Any]:

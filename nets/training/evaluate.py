@@ -9,9 +9,9 @@ For the generator in ``CKPT`` (default: the shipped model
 ``lwplan_ompl/data/models/default.pt`` of this repository) it reports
 
 * ``miou``, ``mdice``, ``connectivity`` on a dataset split (``--data``; see
-  :mod:`nets.metrics` for the definitions; ``null`` without ``--data``);
+  :mod:`nets.training.metrics` for the definitions; ``null`` without ``--data``);
 * ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
-  128x128 forward; see :mod:`nets.flops`) and ``gmacs_128``;
+  128x128 forward; see :mod:`nets.training.flops`) and ``gmacs_128``;
 * ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,
   ``torch.inference_mode``, channels-last, median of ``--repeats`` runs after
   ``--warmup`` runs, with ``torch.set_num_threads(--threads)`` (reported as
@@ -41,10 +41,10 @@ import torch
 from torch import nn
 
 from nets.checkpoint import CheckpointError, load_generator
-from nets.flops import model_cost
-from nets.metrics import MetricAccumulator
 from nets.models import UNet, to_model_input
-from nets.shards import ScenarioDataset, ShardError
+from nets.training.flops import model_cost
+from nets.training.metrics import MetricAccumulator
+from nets.training.shards import ScenarioDataset, ShardError
 
 #: The shipped default model, relative to the repository root.
 DEFAULT_MODEL: Path = Path(__file__).resolve().parents[1] / "lwplan_ompl/data/models/default.pt"

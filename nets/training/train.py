@@ -15,9 +15,9 @@ Usage::
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
 in pix2pix; per batch one discriminator step (real pair vs. detached generated pair,
-:class:`nets.losses.GANLoss`) then one generator step on
+:class:`nets.training.losses.GANLoss`) then one generator step on
 ``lambda_gan * GAN + lambda_l1 * L1 + lambda_dice * Dice``
-(:class:`nets.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
+(:class:`nets.training.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
 discriminator. Targets are the dataset's binary ``mask``.
 
 cGAN remedies (all off by default, so the paper's recipe is unchanged): ``--init-from``
@@ -30,7 +30,7 @@ objective. None of them has been trained to a shipped model yet.
 
 Validation picks the epoch, never the test split: a dataset's ``val`` split when it has
 one, else ``--val-fraction`` (default 10 %) of the *training maps*, held out by map
-(:func:`nets.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
+(:func:`nets.training.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
 in every run on that dataset; no map is in both parts). The test split is left for
 ``lwplan-eval-net``.
 
@@ -82,12 +82,13 @@ import numpy as np
 import torch
 
 from nets.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from nets.evaluate import evaluate_accuracy
-from nets.factory import GENERATORS, define_D, define_G
-from nets.losses import GAN_MODES, GANLoss, GeneratorObjective, LossWeights
-from nets.seeding import seed_everything
-from nets.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
-from nets.step import (  # noqa: F401 (re-exported: the step's home is nets.step)
+from nets.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
+from nets.training.evaluate import evaluate_accuracy
+from nets.training.factory import GENERATORS, define_D, define_G
+from nets.training.losses import GAN_MODES, GANLoss, GeneratorObjective, LossWeights
+from nets.training.seeding import seed_torch
+from nets.training.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
+from nets.training.step import (  # noqa: F401 (re-exported: the step's home is nets.training.step)
     Amp,
     DiscriminatorSchedule,
     _noisy,
@@ -341,26 +342,6 @@ def build_parser() -> argparse.ArgumentParser:
 # ----------------------------------------------------------------------------- helpers
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def write_json(path: Path, obj: dict[str, Any]) -> None:
-    """Write ``obj`` as indented JSON atomically."""
-    _atomic_write(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode("utf-8"))
-
-
 def write_log(path: Path, history: list[dict[str, float]]) -> None:
     """Rewrite ``log.csv`` from the epoch history (atomic)."""
     buf = io.StringIO()
@@ -368,7 +349,7 @@ def write_log(path: Path, history: list[dict[str, float]]) -> None:
     writer.writeheader()
     for row in history:
         writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    _atomic_write(path, buf.getvalue().encode("utf-8"))
+    atomic_write_text(path, buf.getvalue(), make_parents=True)
 
 
 def plot_curves(path: Path, history: list[dict[str, float]]) -> None:
@@ -406,7 +387,7 @@ def plot_curves(path: Path, history: list[dict[str, float]]) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=80)
     plt.close(fig)
-    _atomic_write(path, buf.getvalue())
+    atomic_write_bytes(path, buf.getvalue(), make_parents=True)
 
 
 def _rng_state() -> dict[str, Any]:
@@ -614,7 +595,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
     train_set, val_set, validation = _load_splits(data, args)
     h, w = train_set.size
 
-    seed_everything(args.seed)
+    seed_torch(args.seed)
     G = define_G(args.model)
     D = define_D(**({"spectral_norm": True, "norm": "none"} if args.spectral_norm else {}))
     init_from = None
@@ -784,7 +765,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         start_epoch = int(state["epoch"])
 
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", config)
+    atomic_write_json(out / "config.json", config, make_parents=True)
     if history:
         write_log(out / "log.csv", history)
 
@@ -912,7 +893,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "best_epoch": best_epoch,
         "best_val_miou": best_miou if math.isfinite(best_miou) else None,
     }
-    write_json(out / "config.json", config)
+    atomic_write_json(out / "config.json", config, make_parents=True)
     if (out / "best.pt").is_file():  # the deployable model, for ONNX Runtime (no PyTorch)
         from nets.export import export_beside
 

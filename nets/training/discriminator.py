@@ -8,7 +8,7 @@ maps the features to one logit per patch.
 
 Input ``(B, 3, H, W)``: environment map, points map and a guidance map (generated or
 ground truth), ``H`` and ``W`` divisible by 16. Output ``(B, 1, H / 16, W / 16)``
-patch logits (no sigmoid; pair with :class:`nets.losses.GANLoss`).
+patch logits (no sigmoid; pair with :class:`nets.training.losses.GANLoss`).
 """
 
 from __future__ import annotations

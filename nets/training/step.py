@@ -16,8 +16,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from nets.losses import GANLoss, GeneratorObjective
 from nets.models import to_model_input
+from nets.training.losses import GANLoss, GeneratorObjective
 
 __all__ = [
     "Amp",
@@ -145,7 +145,7 @@ def train_step(
 
     The discriminator learns real pairs ``(x, y)`` against the detached generated pair
     ``(x, G(x))``; then, with D frozen, the generator minimises
-    :class:`nets.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
+    :class:`nets.training.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
     forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast to
     float32 before every loss, so the losses, gradients of the loss and optimiser state stay
     float32.

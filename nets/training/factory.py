@@ -11,8 +11,8 @@ from typing import Any
 
 from torch import nn
 
-from nets.models import GENERATORS, PatchDiscriminator, build_generator, generator_spec
-from nets.models.discriminator import patch_discriminator
+from nets.models import GENERATORS, build_generator, generator_spec
+from nets.training.discriminator import PatchDiscriminator, patch_discriminator
 
 __all__ = ["GENERATORS", "build_generator", "define_D", "define_G", "generator_spec"]
 
@@ -38,7 +38,7 @@ def define_D(**cfg: Any) -> PatchDiscriminator:
     """Create the PatchGAN + CBAM discriminator.
 
     Args:
-        **cfg: fields of :class:`nets.models.PatchDiscriminatorConfig`.
+        **cfg: fields of :class:`nets.training.discriminator.PatchDiscriminatorConfig`.
 
     Returns:
         The discriminator module.

@@ -10,7 +10,7 @@ Suites:
 * ``quick`` (the default): the tasks of ``benchmarks/suites/quick/tasks.json``, small maps
   shipped with the project, with their oracle masks and near-optimal lengths precomputed.
 * ``paper``: tasks of the test split of a dataset written by ``datagen`` (``--dataset DIR``;
-  the shard format of ``nets/shards.py``, read here with numpy only), ``per_family`` tasks of
+  the shard format of ``nets/training/shards.py``, read here with numpy only), ``per_family`` tasks of
   each of the five families; the oracle is the dataset's ground-truth mask.
 * a folder of maps (``--maps DIR``): every map file the core can load (PNG/JPG/PGM/BMP/TIF
   images, ROS ``.yaml``, Moving AI ``.map``, ``.npy``), with ``k`` random solvable tasks per map
@@ -377,7 +377,7 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
     """Tasks of a dataset's test split: the first ``per_family`` scenarios of each family.
 
     The dataset is a ``datagen`` output folder (``manifest.json`` + ``shards/test-*.npy``, see
-    ``nets/shards.py``); the oracle is each scenario's ground-truth ``mask``.
+    ``nets/training/shards.py``); the oracle is each scenario's ground-truth ``mask``.
 
     Raises:
         LwplanError: no dataset there, no test split, or a family without test scenarios.

@@ -1,6 +1,6 @@
 """Training speed: seconds per training step in fp32 and bf16, and per epoch of 10,000 scenarios.
 
-Times :func:`nets.train.train_step` (the very step ``lwplan-train`` runs: channels-last
+Times :func:`nets.training.step.train_step` (the very step ``lwplan-train`` runs: channels-last
 tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with batch 16:
 
 * ``steps``: wall and CPU seconds (``time.process_time``, all threads) per step, for the
@@ -15,7 +15,7 @@ tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with
   precision;
 * ``accuracy`` (unless ``--no-accuracy``): validation mIoU / mDice / connectivity after a
   short ``lwplan-train`` run (``--acc-epochs`` epochs) on a small synthetic dataset
-  (:func:`nets.synthetic.make_synthetic_dataset`), fp32 vs bf16, same seed.
+  (:func:`nets.training.synthetic.make_synthetic_dataset`), fp32 vs bf16, same seed.
 
 Usage::
 
@@ -319,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 print(f"accuracy {prec}: {acc[prec]}", flush=True)
             result["accuracy"] = {
-                "dataset": "nets.synthetic.make_synthetic_dataset(n_train=320, size=64, seed=1); "
+                "dataset": "nets.training.synthetic.make_synthetic_dataset(n_train=320, size=64, seed=1); "
                 "validation: 10 % of the training maps held out (lwplan-train's default)",
                 "recipe": "lwplan-train --lambda-gan 0 --batch-size 16 --seed 0",
                 **acc,

@@ -1,4 +1,5 @@
-"""One seeding helper for numpy, Python's ``random`` and OMPL's RNG."""
+"""Seeding for planning: numpy, Python's ``random`` and OMPL's RNG (training seeds torch with
+:func:`nets.training.seeding.seed_torch`)."""
 
 from __future__ import annotations
 

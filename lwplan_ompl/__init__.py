@@ -22,6 +22,7 @@ from .guidance import GuidanceFuture, GuidanceMap, InferenceInfo
 from .maps import load_map
 from .plan import PlanResult, plan, planner_graph_edges
 from .planners import (
+    INFORMED_PLANNERS,
     PLANNERS,
     canonical_planner_name,
     guided_objective,
@@ -45,6 +46,7 @@ from .validity import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "INFORMED_PLANNERS",
     "PLANNERS",
     "GridValidityChecker",
     "GuidanceFuture",

@@ -52,7 +52,10 @@ empty if it came after the run ended), ``guidance repaired BOOLEAN``,
 best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never),
 ``cost trace STRING`` (every improved solution as ``time:cost`` pairs joined by commas, from
 OMPL's intermediate-solution callback; empty for planners that do not call it, AIT* in 1.7.0,
-whose trace the summary takes from OMPL's progress samples instead).
+whose trace the summary takes from OMPL's progress samples instead), ``segment valid fraction
+REAL`` (valid / checked motions of the project's segment motion validator in this run: OMPL's
+own ``valid segment fraction`` column stays 0 with it, because its counters cannot be updated
+from Python; ignore that column).
 Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``model``,
 ``map_name``, ``family``, ``suite``, ``task``, ``range_setting``, ``space``, ``reference``
 ("grid": the near-optimal length; "best": the best cost any planner found, for SE(2), Dubins and

@@ -77,6 +77,9 @@ class _Recorder:
         self.pdef = ss.getProblemDefinition()
         self.objective = self.pdef.getOptimizationObjective()
         self.si = ss.getSpaceInformation()
+        # our segment validator: OMPL's own "valid segment fraction" stays 0 with it (its
+        # counters cannot be updated from Python), so the fraction is our own run property
+        self.motion_validator = L.segment_validator(self.si)
         self.run_index: dict[str, int] = {}
         self.near = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
         self.recordings: list[str] = []
@@ -142,6 +145,8 @@ class _Recorder:
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
         self.pdef.setIntermediateSolutionCallback(self._callback)
+        if self.motion_validator is not None:
+            self.motion_validator.reset_counts()
         self.cur = {
             "spec": spec,
             "stats": stats,
@@ -220,6 +225,9 @@ class _Recorder:
             "bias factor REAL": spec.bias,
             "time to near optimal REAL": near,
             "time to near optimal incl inference REAL": None if near is None else near + inf_t,
+            "segment valid fraction REAL": (
+                None if self.motion_validator is None else self.motion_validator.valid_fraction()
+            ),
         }
         trace = c["trace"] if not c["first_stop"] else []
         if c["first_stop"] and success:

@@ -28,7 +28,7 @@ cells) were chosen on real maps from outside the training data by
 of the ratio to uniform sampling was 0.62 with the band always added against 0.71 with it
 added only when disconnected and 0.73 for the raw map, worst task 1.13 against 1.55 and 2.07)
 and ``--planner RRTstar`` (time to 1.05 x the optimum, ``repair_options_rrtstar.json``: at
-the 2-cell step the always-added band reached it on 9 of 13 tasks against 4 for the raw map;
+the 2-cell step the always-added band reached it on 9 of 13 tasks against 5 for the raw map;
 at OMPL's default range, where small maps converge in a few milliseconds anyway, no option
 was better on every task: see the README).
 

@@ -16,6 +16,7 @@ from benchmarks.harness import BenchConfig, planner_specs
 from benchmarks.logdb import convert_value, logs_to_db, parse_log, parse_log_text, read_runs
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import QUICK_DIR, quick_tasks
+from lwplan_ompl import INFORMED_PLANNERS
 
 PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM", "BITstar")
 #: Planners with a step size: the only ones of the 'paper' range setting.
@@ -184,6 +185,10 @@ def test_guided_share_matches_bias(tiny):
         if p == "PRM":
             # PRM's valid-state sampler drops invalid uniform draws, so the served share is higher
             assert g >= n * BIAS - 5 * sigma
+        elif p in INFORMED_PLANNERS:
+            # informed sampling drops guided draws outside the informed ellipse once there is a
+            # solution, so the served share is lower (but most guided draws lie inside)
+            assert n * 0.5 <= g <= n * BIAS + 5 * sigma, (p, g, n)
         else:
             assert abs(g - n * BIAS) <= 5 * sigma, (p, g, n)
     for r in rows:
@@ -406,3 +411,36 @@ def test_help_explains_every_option(capsys):
         "--backend",
     ):
         assert opt in text
+
+
+def test_runs_record_the_segment_validators_valid_fraction(tmp_path):
+    """Issue 8: OMPL's 'valid segment fraction' stays 0 with our validator, so each run
+    carries our own fraction (in (0, 1] on a map with walls)."""
+    from benchmarks.cli import main as bench_main
+    from benchmarks.logdb import read_runs
+
+    assert (
+        bench_main(
+            [
+                "--runs",
+                "1",
+                "--time",
+                "0.2",
+                "--planners",
+                "RRT",
+                "--range",
+                "default",
+                "--no-model",
+                "--no-oracle",
+                "--no-progress",
+                "--pictures",
+                "0",
+                "--out",
+                str(tmp_path / "b"),
+            ]
+        )
+        == 0
+    )
+    runs = read_runs(tmp_path / "b" / "benchmark.db")
+    fractions = [r.get("segment_valid_fraction") for r in runs]
+    assert fractions and all(f is not None and 0.0 < float(f) <= 1.0 for f in fractions)

@@ -248,7 +248,8 @@ class RewireTuner:
 
     Args:
         planner: the planner (needs ``getRewireFactor``/``setRewireFactor``: RRT*, Informed
-            RRT*).
+            RRT*, and also BIT*, ABIT*, AIT*; measured only for the RRT* family, see the
+            README).
         bias: the sampler's bias factor.
         informed: also emulate the pruned measure (the planner samples an informed set).
         foci: world (x, y) of start and goal (for the ellipse).
@@ -665,9 +666,10 @@ def use_guidance(
             exists, the uniform share is drawn inside the ellipse it defines and guided draws
             outside it are dropped (:class:`InformedSet`; ``RealVectorStateSpace(2)`` only,
             ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
-        planner: an RRT* or Informed RRT* planner of this setup: its rewiring radius is sized
-            for the guided samples (:class:`RewireTuner`; with ``informed`` also for the
-            informed set). Other planners, and bias 0, are left alone.
+        planner: the setup's planner: if it has a rewire factor (RRT*, Informed RRT*, BIT*,
+            ABIT*, AIT*), its rewiring radius is sized for the guided samples
+            (:class:`RewireTuner`; with ``informed`` also for the informed set). Other planners,
+            and bias 0, are left alone.
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map

@@ -214,7 +214,7 @@ def test_repeated_planning_frees_its_samplers_and_setups():
 
 
 def test_informed_set_draws_inside_its_ellipse_uniformly():
-    from lwplan_ompl.sampler import InformedSet
+    from lwplan_ompl.informed import InformedSet
 
     inf = InformedSet((10.0, 10.0), (30.0, 20.0), lambda: 30.0)
     rng = np.random.default_rng(0)
@@ -231,7 +231,7 @@ def test_informed_set_draws_inside_its_ellipse_uniformly():
 
 def test_informed_sampling_keeps_draws_in_the_ellipse_once_there_is_a_cost():
     import lwplan_ompl as L
-    from lwplan_ompl.sampler import INFORMED_BATCH, planner_best_cost
+    from lwplan_ompl.informed import INFORMED_BATCH, planner_best_cost
 
     grid = L.OccupancyGrid(np.ones((80, 80), bool))
     start, goal = (10.5, 40.5), (70.5, 40.5)

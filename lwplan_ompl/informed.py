@@ -1,0 +1,162 @@
+"""Informed sampling and rewiring for guided planners (used by :mod:`lwplan_ompl.sampler`).
+
+* :class:`InformedSet`: the informed ellipse of a path-length problem, for planners that reach
+  a custom sampler only through OMPL's rejection sampler (Informed RRT*, the BIT* family).
+* :func:`planner_best_cost`: a planner's best cost so far, from its progress properties.
+* :class:`RewireTuner`: an RRT*-family planner's rewiring radius sized for guided samples.
+
+Measurements behind them: ``benchmarks/results/guidance_limits.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import LwplanError
+from .guidance import GuidanceMap
+
+#: Batch length for informed sampling: shorter, so that a better solution's smaller ellipse
+#: reaches the draws soon.
+INFORMED_BATCH = 1024
+
+
+@dataclass(frozen=True)
+class InformedSet:
+    """The informed set of a path-length problem in the plane: the ellipse of points ``x``
+    with ``|x - start| + |x - goal| <= c``, ``c`` the best solution's length so far.
+
+    The samplers of informed planners (Informed RRT* and the BIT* family, which reach a custom
+    sampler only through OMPL's rejection sampler) draw their *uniform* share directly inside
+    it and drop guided draws outside it, so that neither the guidance nor OMPL's rejection loop
+    wastes draws (and Python calls) on points that cannot improve the solution.
+
+    Attributes:
+        start, goal: world (x, y) of the foci, metres.
+        best_cost: returns the current best exact solution's length (inf before the first).
+    """
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    best_cost: Callable[[], float]
+
+    def sample(self, n: int, c: float, rng: np.random.Generator) -> np.ndarray:
+        """(n, 2) points uniform in the ellipse for length ``c``."""
+        s, g = np.asarray(self.start, float), np.asarray(self.goal, float)
+        d = float(np.hypot(*(g - s)))
+        c = max(c, d * (1.0 + 1e-9))
+        a, b = c / 2.0, math.sqrt(max(c * c - d * d, 0.0)) / 2.0
+        th = math.atan2(g[1] - s[1], g[0] - s[0])
+        r = np.sqrt(rng.random(n))
+        phi = rng.random(n) * (2.0 * math.pi)
+        u, v = a * r * np.cos(phi), b * r * np.sin(phi)
+        ct, st = math.cos(th), math.sin(th)
+        mid = (s + g) / 2.0
+        return np.column_stack([mid[0] + u * ct - v * st, mid[1] + u * st + v * ct])
+
+    def inside(self, xy: np.ndarray, c: float) -> np.ndarray:
+        """Bool mask of the points within the ellipse for length ``c``."""
+        s, g = self.start, self.goal
+        ds = np.hypot(xy[:, 0] - s[0], xy[:, 1] - s[1])
+        dg = np.hypot(xy[:, 0] - g[0], xy[:, 1] - g[1])
+        return ds + dg <= c
+
+
+def planner_best_cost(planner) -> Callable[[], float]:
+    """A function returning ``planner``'s best solution cost so far (inf before the first),
+    read from its "best cost" progress property (RRT*, Informed RRT*, BIT*, ABIT*, AIT*, EIT*
+    publish one; RRT* family planners add their solution to the problem definition only at the
+    end of ``solve``, so the problem definition cannot tell).
+
+    Raises:
+        LwplanError: the planner publishes no best cost.
+    """
+    props = planner.getPlannerProgressProperties()
+    key = next((k for k in props.keys() if k.startswith("best cost ")), None)  # noqa: SIM118 (a Boost.Python map)
+    if key is None:
+        raise LwplanError(f"planner {planner.getName()} does not report its best cost")
+    fn = props[key]
+
+    def best() -> float:
+        try:
+            v = float(fn())
+        except ValueError:
+            return math.inf
+        return v if v > 0.0 and math.isfinite(v) else math.inf
+
+    return best
+
+
+class RewireTuner:
+    """Keeps an RRT*-family planner's rewiring radius sized for the samples it really gets.
+
+    OMPL sizes RRT*'s r-disc rewiring radius for samples spread uniformly over the space. A
+    guided sampler packs a share ``b`` of them into the guidance support (area ``A_s`` of the
+    free area ``A_f``), which makes it ``b A_f / A_s`` times denser there: each new state then
+    has that many more neighbours to check, and a probe on real maps measured 1.5-9x fewer
+    iterations per second (``benchmarks/results/guidance_limits.md``). The tuner scales the
+    rewire factor by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1 becomes
+    about 0.4-0.6 for a band), which brought the motion checks per iteration back to the
+    unguided level there. For informed planners that reach our sampler through rejection
+    sampling, OMPL also stops shrinking the radius with the informed set ("pruned measure",
+    which it allows only with its own informed sampler); the tuner puts that back, a factor
+    ``sqrt(min(1, A_ellipse / A_space))`` from the best cost.
+
+    The scaled radius shrinks at OMPL's rate and the ``1 - b`` uniform share keeps sampling
+    everywhere, so the planner stays probabilistically complete; OMPL's asymptotic-optimality
+    bound is stated for uniform samples and is not claimed for the scaled radius.
+
+    Args:
+        planner: the planner (needs ``getRewireFactor``/``setRewireFactor``: RRT*, Informed
+            RRT*, and also BIT*, ABIT*, AIT*; measured only for the RRT* family, see the
+            README).
+        bias: the sampler's bias factor.
+        informed: also emulate the pruned measure (the planner samples an informed set).
+        foci: world (x, y) of start and goal (for the ellipse).
+        space_area: the space's (x, y) area, m^2 (OMPL's measure).
+    """
+
+    def __init__(self, planner, bias: float, informed: bool, foci, space_area: float) -> None:
+        # a weak reference: the planner owns the sampler that owns this tuner, and a strong
+        # one would be a cycle through C++ (the setup would never be freed)
+        self._planner = weakref.ref(planner)
+        # OMPL's (or the user's) factor, kept on the planner so that a tuner made for its
+        # next run (the benchmark sets up every run anew) starts from it, not from ours
+        base = getattr(planner, "_lwplan_rewire_base", None)
+        if base is None:
+            base = float(planner.getRewireFactor())
+            planner._lwplan_rewire_base = base
+        self._base = float(base)
+        planner.setRewireFactor(self._base)
+        self._bias = bias
+        self._informed = informed
+        self._foci = foci
+        self._space_area = space_area
+        self._density = 1.0
+        self._last = self._base
+
+    def on_map(self, gm: GuidanceMap | None) -> None:
+        """The map now in use (None or massless: no density change)."""
+        if gm is None or gm.is_uniform:
+            self._density = 1.0
+            return
+        share = float(np.count_nonzero(gm.support)) / max(1, int(np.count_nonzero(gm.grid.free)))
+        self._density = math.sqrt(self._bias * share + (1.0 - self._bias))
+
+    def update(self, cost: float) -> None:
+        """Set the planner's rewire factor for the current map and best cost."""
+        factor = self._base * self._density
+        if self._informed and math.isfinite(cost):
+            (sx, sy), (gx, gy) = self._foci
+            d = math.hypot(gx - sx, gy - sy)
+            if cost > d:
+                ellipse = math.pi / 4.0 * cost * math.sqrt(cost * cost - d * d)
+                factor *= math.sqrt(min(1.0, ellipse / self._space_area))
+        planner = self._planner()
+        if planner is not None and abs(factor - self._last) > 0.01 * self._last:
+            planner.setRewireFactor(factor)
+            self._last = factor

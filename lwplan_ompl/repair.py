@@ -303,13 +303,14 @@ def connect(
         return Repair(True, False, empty, np.zeros((0, 2), np.int64), time.perf_counter() - t0)
     if grid.height * grid.width > cfg.large_cells:
         found = block_band(prob, grid.free, s, g, cfg)
-        if found is None:
+        if found is None and not before:  # a map that joins them needs no band: no warning
             warnings.warn(
                 f"guidance repair: no route on the {grid.height}x{grid.width} map's blocks "
                 "joins start and goal (a passage narrower than a block); the map gets no band",
                 RuntimeWarning,
                 stacklevel=3,
             )
+        if found is None:
             empty = np.zeros(grid.shape, dtype=bool)
             return Repair(
                 before, False, empty, np.zeros((0, 2), np.int64), time.perf_counter() - t0

@@ -309,7 +309,16 @@ def test_large_map_whose_passage_is_narrower_than_a_block_gets_no_band_and_a_war
     grid = L.OccupancyGrid(free)
     cfg = L.RepairConfig(large_cells=500_000, large_side=200)
     with pytest.warns(RuntimeWarning, match="no route"):
-        rep = L.GuidanceMap(np.ones(grid.shape, np.float32), grid).connected(
+        rep = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid).connected(
             (5.5, 5.5), (995.5, 5.5), cfg
         )
     assert not rep.info.repaired
+    # a map whose own region joins start and goal needs no band: no warning then
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        ok = L.GuidanceMap(np.ones(grid.shape, np.float32), grid).connected(
+            (5.5, 5.5), (995.5, 5.5), cfg
+        )
+    assert ok.info.was_connected and not ok.info.repaired

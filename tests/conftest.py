@@ -38,3 +38,29 @@ def dense_segment_hits(free: np.ndarray, p: np.ndarray, q: np.ndarray, step: flo
     if (cols < 0).any() or (rows < 0).any() or (cols >= w).any() or (rows >= h).any():
         return True
     return bool((~free[rows, cols]).any())
+
+
+@pytest.fixture
+def one_torch_thread():
+    """One torch thread for the test: far faster than two on a shared CPU (no spin-waits)."""
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(old)
+
+
+def train_argv(data: Path, out: Path, *extra: str) -> list[str]:
+    """``lwplan-train`` arguments for a tiny CPU run on ``data`` into ``out``, plus ``extra``."""
+    base = ["--data", str(data), "--out", str(out), "--batch-size", "8", "--threads", "1"]
+    return [*base, "--device", "cpu", *extra]
+
+
+def one_line_error(capsys) -> str:
+    """The one line a CLI wrote to stderr (asserting there is exactly one, no traceback)."""
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]

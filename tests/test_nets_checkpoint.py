@@ -11,13 +11,7 @@ import torch
 from nets.checkpoint import CheckpointError, load_checkpoint, load_generator, save_checkpoint
 from nets.training.factory import define_G
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.mark.parametrize("name", ["lwnet", "unet"])

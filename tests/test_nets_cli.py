@@ -14,14 +14,9 @@ from nets.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from nets.training import train
 from nets.training.factory import define_G
 from nets.training.synthetic import make_synthetic_dataset
+from tests.conftest import one_line_error, train_argv
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
@@ -31,33 +26,9 @@ def dataset(tmp_path_factory) -> Path:
     )
 
 
-def _args(data: Path, out: Path, *extra: str) -> list[str]:
-    return [
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--batch-size",
-        "8",
-        "--threads",
-        "1",
-        "--device",
-        "cpu",
-        *extra,
-    ]
-
-
-def _one_line_error(capsys) -> str:
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
-
-
 def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> None:
     full = tmp_path / "full"
-    assert train.main(_args(dataset, full, "--epochs", "2")) == 0
+    assert train.main(train_argv(dataset, full, "--epochs", "2")) == 0
     for name in ("log.csv", "curves.png", "best.pt", "last.pt", "config.json"):
         assert (full / name).is_file(), name
     assert not list(full.glob("*.tmp")) and not list(full.glob(".*"))
@@ -73,9 +44,9 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
 
     # Interrupted after epoch 1 (simulated by --epochs 1), then resumed to 2 epochs.
     part = tmp_path / "part"
-    assert train.main(_args(dataset, part, "--epochs", "1")) == 0
+    assert train.main(train_argv(dataset, part, "--epochs", "1")) == 0
     assert load_checkpoint(part / "last.pt")["epoch"] == 1
-    assert train.main(_args(dataset, part, "--epochs", "2")) == 0
+    assert train.main(train_argv(dataset, part, "--epochs", "2")) == 0
     a = load_checkpoint(full / "last.pt")
     b = load_checkpoint(part / "last.pt")
     assert b["epoch"] == 2
@@ -86,13 +57,13 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
 
     # A finished run is left alone; a different configuration is refused...
     capsys.readouterr()
-    assert train.main(_args(dataset, full, "--epochs", "2")) == 0
-    assert train.main(_args(dataset, full, "--epochs", "2", "--lr-g", "0.001")) == 2
-    assert "lr_g" in _one_line_error(capsys)
-    assert train.main(_args(dataset, full, "--epochs", "2", "--no-resume")) == 2
-    assert "--force" in _one_line_error(capsys)
+    assert train.main(train_argv(dataset, full, "--epochs", "2")) == 0
+    assert train.main(train_argv(dataset, full, "--epochs", "2", "--lr-g", "0.001")) == 2
+    assert "lr_g" in one_line_error(capsys)
+    assert train.main(train_argv(dataset, full, "--epochs", "2", "--no-resume")) == 2
+    assert "--force" in one_line_error(capsys)
     # ...unless forced, which starts over.
-    assert train.main(_args(dataset, full, "--epochs", "1", "--lr-g", "0.001", "--force")) == 0
+    assert train.main(train_argv(dataset, full, "--epochs", "1", "--lr-g", "0.001", "--force")) == 0
     assert len(list(csv.DictReader((full / "log.csv").open()))) == 1
 
 
@@ -100,7 +71,7 @@ def test_train_without_discriminator_and_unet(dataset: Path, tmp_path: Path) -> 
     out = tmp_path / "nod"
     assert (
         train.main(
-            _args(
+            train_argv(
                 dataset,
                 out,
                 "--epochs",
@@ -121,7 +92,7 @@ def test_train_without_discriminator_and_unet(dataset: Path, tmp_path: Path) -> 
     out2 = tmp_path / "unet"
     assert (
         train.main(
-            _args(
+            train_argv(
                 dataset,
                 out2,
                 "--epochs",
@@ -150,16 +121,16 @@ def _bad_train_cases(dataset: Path, tmp_path: Path) -> dict[str, list[str]]:
     make_synthetic_dataset(odd, n_train=2, n_test=1, size=24)
     out = tmp_path / "out"
     return {
-        "does not exist": _args(tmp_path / "missing", out),
-        "manifest": _args(empty, out),
-        "epochs": _args(dataset, out, "--epochs", "0"),
-        "batch-size": [*_args(dataset, out), "--batch-size", "0"],
-        "unknown model": _args(dataset, out, "--model", "resnet"),
-        "train-00000.npy": _args(corrupt, out),
-        "divisible by 16": _args(odd, out),
-        "unrecognized arguments": _args(dataset, out, "--bogus"),
+        "does not exist": train_argv(tmp_path / "missing", out),
+        "manifest": train_argv(empty, out),
+        "epochs": train_argv(dataset, out, "--epochs", "0"),
+        "batch-size": [*train_argv(dataset, out), "--batch-size", "0"],
+        "unknown model": train_argv(dataset, out, "--model", "resnet"),
+        "train-00000.npy": train_argv(corrupt, out),
+        "divisible by 16": train_argv(odd, out),
+        "unrecognized arguments": train_argv(dataset, out, "--bogus"),
         "--data": ["--out", str(out)],
-        "invalid int": _args(dataset, out, "--epochs", "many"),
+        "invalid int": train_argv(dataset, out, "--epochs", "many"),
     }
 
 
@@ -167,7 +138,7 @@ def test_train_bad_inputs(dataset: Path, tmp_path: Path, capsys) -> None:
     for needle, argv in _bad_train_cases(dataset, tmp_path).items():
         capsys.readouterr()
         assert train.main(argv) == 2, needle
-        line = _one_line_error(capsys)
+        line = one_line_error(capsys)
         assert needle in line, (needle, line)
         assert not (tmp_path / "out").exists(), needle  # nothing half-written
 
@@ -243,8 +214,8 @@ def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> 
     for needle, argv in cases.items():
         capsys.readouterr()
         assert evaluate.main(argv) == 2, needle
-        assert needle in _one_line_error(capsys), needle
+        assert needle in one_line_error(capsys), needle
     monkeypatch.setattr(evaluate, "DEFAULT_MODEL", tmp_path / "default.pt")
     assert evaluate.main(["--json"]) == 2
-    assert "default model" in _one_line_error(capsys)
+    assert "default model" in one_line_error(capsys)
     assert evaluate.DEFAULT_MODEL.name == "default.pt"

@@ -19,14 +19,9 @@ from nets.training.losses import (
     soft_skeleton,
 )
 from nets.training.synthetic import make_synthetic_dataset
+from tests.conftest import train_argv
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
@@ -37,23 +32,7 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def _args(data: Path, out: Path, *extra: str) -> list[str]:
-    return [
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--batch-size",
-        "8",
-        "--threads",
-        "1",
-        "--device",
-        "cpu",
-        "--precision",
-        "fp32",
-        "--epochs",
-        "1",
-        *extra,
-    ]
+    return train_argv(data, out, "--precision", "fp32", "--epochs", "1", *extra)
 
 
 # ----------------------------------------------------------------------------- losses

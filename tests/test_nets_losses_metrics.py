@@ -19,14 +19,7 @@ from nets.training.seeding import seed_torch
 from nets.training.shards import ScenarioDataset
 from nets.training.synthetic import make_synthetic_dataset
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """One torch thread: far faster than two when the CPU is shared (no spin-waits)."""
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_gan_loss_targets() -> None:

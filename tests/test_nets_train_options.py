@@ -18,14 +18,9 @@ from nets.training.shards import (
     write_manifest,
 )
 from nets.training.synthetic import make_synthetic_dataset
+from tests.conftest import one_line_error, train_argv
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    old = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(old)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
@@ -36,31 +31,7 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def _args(data: Path, out: Path, *extra: str) -> list[str]:
-    return [
-        "--data",
-        str(data),
-        "--out",
-        str(out),
-        "--batch-size",
-        "8",
-        "--threads",
-        "1",
-        "--device",
-        "cpu",
-        "--lambda-gan",
-        "0",
-        "--epochs",
-        "1",
-        *extra,
-    ]
-
-
-def _one_line(capsys) -> str:
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
+    return train_argv(data, out, "--lambda-gan", "0", "--epochs", "1", *extra)
 
 
 # ----------------------------------------------------------------------------- split by map
@@ -115,10 +86,10 @@ def test_no_validation_split_and_fraction_zero_is_refused(
 ) -> None:
     out = tmp_path / "run"
     assert train.main(_args(dataset, out, "--val-fraction", "0")) == 2
-    assert "no 'val' split" in _one_line(capsys)
+    assert "no 'val' split" in one_line_error(capsys)
     assert not out.exists()
     assert train.main(_args(dataset, out, "--val-fraction", "1.5")) == 2
-    assert "--val-fraction" in _one_line(capsys)
+    assert "--val-fraction" in one_line_error(capsys)
 
 
 # ----------------------------------------------------------------------------- output paths
@@ -128,7 +99,7 @@ def test_out_below_a_file_is_refused_before_work(dataset: Path, tmp_path: Path, 
     missing_data = tmp_path / "no-such-data"
     # the output check comes first: even with missing data, the --out problem is named
     assert train.main(_args(missing_data, afile / "R")) == 2
-    line = _one_line(capsys)
+    line = one_line_error(capsys)
     assert "afile.txt" in line and "not a directory" in line
     assert afile.read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt"]
 
@@ -137,7 +108,7 @@ def test_out_in_proc_is_refused(dataset: Path, capsys) -> None:
     if not Path("/proc").is_dir():
         pytest.skip("no /proc")
     assert train.main(_args(dataset, Path("/proc/R"))) == 2
-    assert "/proc" in _one_line(capsys)
+    assert "/proc" in one_line_error(capsys)
     assert not Path("/proc/R").exists()
 
 
@@ -145,7 +116,7 @@ def test_out_is_a_file(dataset: Path, tmp_path: Path, capsys) -> None:
     f = tmp_path / "f"
     f.write_text("x")
     assert train.main(_args(dataset, f)) == 2
-    assert "not a directory" in _one_line(capsys)
+    assert "not a directory" in one_line_error(capsys)
 
 
 # ----------------------------------------------------------------------------- device
@@ -154,7 +125,7 @@ def test_cuda_without_cuda_is_one_line(dataset: Path, tmp_path: Path, capsys) ->
     argv = _args(dataset, tmp_path / "run")
     argv[argv.index("cpu")] = "cuda"
     assert train.main(argv) == 2
-    assert "CUDA" in _one_line(capsys)
+    assert "CUDA" in one_line_error(capsys)
     assert not (tmp_path / "run").exists()
 
 
@@ -163,7 +134,7 @@ def test_bf16_request_without_hardware_falls_back_with_one_warning(monkeypatch, 
     monkeypatch.setattr(step, "cpu_has_bf16", lambda: False)
     cpu = torch.device("cpu")
     assert step.resolve_precision("bf16", cpu) == "fp32"
-    line = _one_line(capsys)
+    line = one_line_error(capsys)
     assert "warning" in line and "bf16" in line
     assert step.resolve_precision("auto", cpu) == "fp32"
     assert capsys.readouterr().err == ""  # auto falls back silently

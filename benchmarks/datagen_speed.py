@@ -32,10 +32,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -45,35 +43,13 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from benchmarks.probe_io import cpu_model, git_commit  # noqa: E402
 from datagen.job import Params, run_job  # noqa: E402
 from datagen.scenes import FAMILIES  # noqa: E402
 
 #: scenarios/s of the landed generator on the idle machine (the shipped model's training
 #: set, benchmarks/results/datagen_train128.json).
 LANDED_IDLE_RATE = 1.61
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _children_cpu() -> float:
@@ -248,9 +224,9 @@ def main(argv: list[str] | None = None) -> int:
                 *(argv if argv is not None else sys.argv[1:]),
             ]
         ),
-        "commit": _git_commit(),
+        "commit": git_commit(REPO),
         "machine": {
-            "cpu": _cpu_model(),
+            "cpu": cpu_model(),
             "cores": os.cpu_count(),
             "load_avg_at_start": [round(v, 2) for v in os.getloadavg()],
         },

@@ -1,11 +1,13 @@
-"""Shared plumbing of the probe scripts (``repair_options``, ``repair_speed``, ``overlap``):
-the ``--maps-root`` / ``--out`` options and the atomic JSON result file."""
+"""Shared plumbing of the benchmark scripts: the probes' ``--maps-root`` / ``--out`` options,
+the atomic JSON result file, and what a result records about the machine and the code."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import platform
+import subprocess
 import tempfile
 from pathlib import Path
 
@@ -41,3 +43,28 @@ def write_result(path: Path, obj: dict) -> None:
     with os.fdopen(fd, "w") as f:
         json.dump(obj, f, indent=1)
     os.replace(tmp, path)
+
+
+def git_commit(repo: Path) -> str:
+    """Short hash of ``repo``'s HEAD ("unknown" outside a git checkout)."""
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=repo,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (or the platform's processor string)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"

@@ -33,7 +33,6 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -45,6 +44,7 @@ if str(REPO) not in sys.path:
 
 import torch  # noqa: E402
 
+from benchmarks.probe_io import cpu_model, git_commit  # noqa: E402
 from nets.training import step  # noqa: E402
 from nets.training import train as tr  # noqa: E402
 from nets.training.factory import define_D, define_G  # noqa: E402
@@ -52,29 +52,6 @@ from nets.training.losses import GANLoss, GeneratorObjective, LossWeights  # noq
 from nets.training.seeding import seed_torch as seed_everything  # noqa: E402
 from nets.training.shards import ScenarioDataset  # noqa: E402
 from nets.training.synthetic import make_synthetic_dataset  # noqa: E402
-
-
-def _git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=REPO,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 def _batches(data: Path, batch_size: int, n: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -228,9 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         "command": " ".join(
             ["python", "benchmarks/train_speed.py", *(argv if argv is not None else sys.argv[1:])]
         ),
-        "commit": _git_commit(),
+        "commit": git_commit(REPO),
         "machine": {
-            "cpu": _cpu_model(),
+            "cpu": cpu_model(),
             "cores": os.cpu_count(),
             "torch_threads": torch.get_num_threads(),
             "device": str(device),

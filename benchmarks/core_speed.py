@@ -62,17 +62,20 @@ def iterations_per_s(
             guidance uniform over free cells), "hybrid0" (hybrid, bias 0) or "ompl" (OMPL's
             default C++ sampler).
         motion: "segment" or "discrete".
+
+    The maps are used as given (``repair=False``): this measures the sampler, and the route
+    band of the connected-guidance repair would change what is sampled.
     """
     L.seed_everything(seed)
     ss = L.make_setup(grid, START, GOAL, motion=motion)
     if sampler == "guided":
-        L.use_guidance(ss, _guidance(grid), bias_factor=0.9, seed=seed, valid_sampler=False)
+        L.use_guidance(ss, _guidance(grid), 0.9, seed=seed, valid_sampler=False, repair=False)
     elif sampler == "guided_flat":
         L.use_guidance(
-            ss, L.GuidanceMap.uniform(grid), bias_factor=0.9, seed=seed, valid_sampler=False
+            ss, L.GuidanceMap.uniform(grid), 0.9, seed=seed, valid_sampler=False, repair=False
         )
     elif sampler == "hybrid0":
-        L.use_guidance(ss, _guidance(grid), bias_factor=0.0, seed=seed, valid_sampler=False)
+        L.use_guidance(ss, _guidance(grid), 0.0, seed=seed, valid_sampler=False, repair=False)
     p = L.make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
     ss.setPlanner(p)
     t0 = time.perf_counter()

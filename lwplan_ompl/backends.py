@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from nets import onnx_format as fmt
+from nets.resize import DEFAULT_INPUT_SIZE
 
 from .errors import LwplanError
 
@@ -35,7 +36,7 @@ MODELS_DIR = Path(__file__).resolve().parent / "data" / "models"
 DEFAULT_MODEL = MODELS_DIR / "default.pt"
 DEFAULT_ONNX = MODELS_DIR / "default.onnx"
 #: Side of the square network input, cells (the size the shipped model was trained at).
-INPUT_SIZE = 128
+INPUT_SIZE = DEFAULT_INPUT_SIZE
 BACKENDS = ("auto", "onnx", "torch")
 
 

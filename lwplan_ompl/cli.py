@@ -174,6 +174,21 @@ def build_parser() -> argparse.ArgumentParser:
         "or auto (default: ONNX Runtime when it and an .onnx model are there, else PyTorch)",
     )
     q.add_argument(
+        "--input-size",
+        type=_input_size,
+        default=None,
+        metavar="N",
+        help="network input: the map is scaled onto an N x N square, aspect kept "
+        "(default: the size the model was trained at, 128); a multiple of 16",
+    )
+    q.add_argument(
+        "--native",
+        action="store_true",
+        help="network input at the map's own resolution up to --input-size cells on the "
+        "longer side (larger maps are shrunk to it); less accurate with the shipped model, "
+        "which was trained at one scale",
+    )
+    q.add_argument(
         "--device",
         default="cpu",
         help="where the guidance network runs: cpu, cuda or cuda:N (default cpu); checked "
@@ -192,6 +207,17 @@ def build_parser() -> argparse.ArgumentParser:
         "guided_samples, planning_time_s, ...)",
     )
     return p
+
+
+def _input_size(text: str) -> int:
+    """argparse type of ``--input-size``: a positive multiple of 16."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 16 or n % 16:
+        raise argparse.ArgumentTypeError(f"must be a positive multiple of 16, got {text!r}")
+    return n
 
 
 def _load_guidance(args, grid):
@@ -220,7 +246,10 @@ def _load_guidance(args, grid):
         "device": args.device,
         "backend": args.backend,
         "repair": repair,
+        "native": args.native,
     }
+    if args.input_size is not None:
+        kw["input_size"] = args.input_size
     if args.infer_first:
         return GuidanceMap.from_model(grid, start, goal, **kw)
     return GuidanceMap.from_model_async(grid, start, goal, **kw)

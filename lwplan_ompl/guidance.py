@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .backends import INPUT_SIZE
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .repair import RepairConfig, connect
@@ -44,6 +45,8 @@ class InferenceInfo:
         backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
         was_connected: whether the map's own support joined start and goal before the repair
             (None: not checked).
+        input_shape: ``(rows, cols)`` of the network's input canvas, cells (see
+            :mod:`nets.resize`); None for maps not from a network.
     """
 
     source: str = "array"
@@ -52,6 +55,7 @@ class InferenceInfo:
     repair_time_s: float = 0.0
     backend: str = ""
     was_connected: bool | None = None
+    input_shape: tuple[int, int] | None = None
 
 
 class GuidanceMap:
@@ -268,12 +272,13 @@ class GuidanceMap:
         device: str = "cpu",
         backend: str = "auto",
         repair: bool | RepairConfig = True,
+        input_size: int = INPUT_SIZE,
+        native: bool = False,
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
 
         Args:
-            grid: the map (any size: it is resized to the network's input, see
-                :mod:`lwplan_ompl.model`).
+            grid: the map (any size: see ``input_size`` and :mod:`lwplan_ompl.model`).
             start, goal: world (x, y) in metres.
             checkpoint: a ``.pt`` file made by ``lwplan-train`` or an ``.onnx`` file made by
                 ``lwplan-export-onnx``; None = the shipped default.
@@ -282,15 +287,28 @@ class GuidanceMap:
                 PyTorch), "onnx" or "torch"; see :mod:`lwplan_ompl.backends`.
             repair: make the map join start and goal (:meth:`connected`; default on), or a
                 :class:`~lwplan_ompl.repair.RepairConfig`; False = the network's raw map.
+            input_size: every map is scaled onto an ``input_size`` square (the default, the
+                training scale); with ``native``, maps whose longer side is at most this
+                many cells keep their own resolution and larger ones are shrunk to it;
+                cells, a multiple of 16.
+            native: native-resolution input instead of the fixed square (less accurate with
+                the shipped model: MODEL_CARD.md, "Native resolution").
 
         Returns:
             The predicted map; ``info.inference_time_s`` is what the prediction (and the
-            repair) cost.
+            repair) cost, ``info.input_shape`` the network input's size.
         """
         from .model import predict_guidance
 
         gm = predict_guidance(
-            grid, start, goal, checkpoint=checkpoint, device=device, backend=backend
+            grid,
+            start,
+            goal,
+            checkpoint=checkpoint,
+            device=device,
+            backend=backend,
+            input_size=input_size,
+            native=native,
         )
         return gm._finish(start, goal, repair)
 

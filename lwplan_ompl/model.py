@@ -6,10 +6,12 @@ preprocessing, :func:`nets.resize.prepare_input`, and their output is mapped bac
 :func:`nets.resize.restore_output`. The ONNX path never imports torch; the PyTorch path loads
 checkpoints with ``weights_only`` and never imports training code.
 
-Any map size is handled by resizing it to the network's input (:data:`INPUT_SIZE` cells on the
-longer side, the size the shipped model was trained at) with its aspect ratio kept and the rest
-padded with obstacle; the prediction is cropped and resized back to the grid (see
-:mod:`nets.resize`).
+Any map size is handled (see :mod:`nets.resize`): by default every map is scaled onto the
+:data:`INPUT_SIZE` square (the size the shipped model was trained at), aspect ratio kept, the
+rest padded with obstacle. ``native=True`` keeps maps up to ``input_size`` cells at their own
+resolution (padded to multiples of 16) and shrinks larger ones; the shipped model, trained at
+one scale, is less accurate that way (MODEL_CARD.md, "Native resolution"), so it is an option.
+The prediction is cropped and resized back to the grid.
 """
 
 from __future__ import annotations
@@ -61,6 +63,7 @@ def predict_guidance(
     device: str = "cpu",
     input_size: int = INPUT_SIZE,
     backend: str = "auto",
+    native: bool = False,
 ) -> GuidanceMap:
     """Run the generator on a task and return its guidance map on the grid.
 
@@ -69,12 +72,16 @@ def predict_guidance(
         start, goal: world (x, y) in metres.
         checkpoint: model file (``.pt`` or ``.onnx``); None = the shipped default.
         device: "cpu" or "cuda".
-        input_size: network input side in cells (multiple of 16).
+        input_size: fixed: the square input's side; native: the largest longer side kept at
+            its own resolution; cells, a multiple of 16.
         backend: "auto", "onnx" or "torch" (see :mod:`lwplan_ompl.backends`).
+        native: native-resolution input instead of the fixed square (see the module
+            docstring).
 
     Returns:
         A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
-        pass, ``info.source`` is ``model:<file name>`` and ``info.backend`` "onnx" or "torch".
+        pass, ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch" and
+        ``info.input_shape`` the network input's ``(rows, cols)``.
     """
     if input_size <= 0 or input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
@@ -89,8 +96,12 @@ def predict_guidance(
         grid.world_to_cells_float(*goal),
         input_size,
         runner.input_kind,
+        native,
     )
     prob = restore_output(runner.run(inp.x), inp)
     elapsed = time.perf_counter() - t0
-    info = InferenceInfo(f"model:{runner.path.name}", elapsed, backend=runner.backend)
+    shape = (int(inp.x.shape[-2]), int(inp.x.shape[-1]))
+    info = InferenceInfo(
+        f"model:{runner.path.name}", elapsed, backend=runner.backend, input_shape=shape
+    )
     return GuidanceMap(prob, grid, info=info)

@@ -159,6 +159,7 @@ CASES = [
     ("lwplan", _plan("--robot-radius", "1e6"), "obstacle"),
     ("lwplan", _plan("--device", "bogus", guided=True), "unknown device"),
     ("lwplan", _plan("--device", "cuda:99", guided=True), "cuda"),
+    ("lwplan", _plan("--input-size", "100", guided=True), "--input-size"),
     ("lwplan", _plan("--unknown", "maybe"), "invalid choice"),
     ("lwplan", _plan("--out", "{adir}"), "folder"),
     ("lwplan", _plan("--out", "plan.txt"), ".txt"),

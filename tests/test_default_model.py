@@ -61,3 +61,13 @@ def test_plan_cli_uses_the_default_model(tmp_path) -> None:
     assert out["solved"]
     assert out["guided_samples"] > 0
     assert str(out["guidance"]).startswith("model:")
+
+
+@pytest.mark.parametrize(("native", "expected"), [(True, (64, 96)), (False, (128, 128))])
+def test_input_shape_is_recorded(native, expected) -> None:
+    grid = _simple_grid()
+    g = L.GuidanceMap.from_model(grid, (8.5, 8.5), (88.5, 8.5), native=native, repair=False)
+    assert g.info.input_shape == expected and g.prob.shape == grid.shape
+    big = L.OccupancyGrid(np.ones((300, 200), dtype=bool))
+    g = L.GuidanceMap.from_model(big, (5, 5), (190, 290), native=native, input_size=128)
+    assert g.info.input_shape == ((128, 96) if native else (128, 128))

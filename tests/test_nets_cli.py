@@ -210,12 +210,16 @@ def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> 
         "manifest": [str(ckpt), "--data", str(tmp_path)],
         "--repeats": [str(ckpt), "--repeats", "0"],
         "invalid choice": [str(ckpt), "--split", "val"],
+        "--input-size": [str(ckpt), "--input-size", "100"],
     }
     for needle, argv in cases.items():
         capsys.readouterr()
         assert evaluate.main(argv) == 2, needle
         assert needle in one_line_error(capsys), needle
+    # the default is the plugin's shipped model (a wrong path went unnoticed once)
+    from lwplan_ompl.backends import DEFAULT_MODEL as RUNTIME_DEFAULT
+
+    assert evaluate.DEFAULT_MODEL == RUNTIME_DEFAULT and evaluate.DEFAULT_MODEL.is_file()
     monkeypatch.setattr(evaluate, "DEFAULT_MODEL", tmp_path / "default.pt")
     assert evaluate.main(["--json"]) == 2
     assert "default model" in one_line_error(capsys)
-    assert evaluate.DEFAULT_MODEL.name == "default.pt"

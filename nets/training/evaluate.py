@@ -42,12 +42,13 @@ from torch import nn
 
 from nets.checkpoint import CheckpointError, load_generator
 from nets.models import UNet, to_model_input
+from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
 from nets.training.shards import ScenarioDataset, ShardError
 
 #: The shipped default model, relative to the repository root.
-DEFAULT_MODEL: Path = Path(__file__).resolve().parents[1] / "lwplan_ompl/data/models/default.pt"
+DEFAULT_MODEL: Path = Path(__file__).resolve().parents[2] / "lwplan_ompl/data/models/default.pt"
 
 PROG = "lwplan-eval-net"
 
@@ -67,8 +68,17 @@ def evaluate_accuracy(
     device: torch.device | str = "cpu",
     batch_size: int = 16,
     workers: int = 0,
+    input_size: int = DEFAULT_INPUT_SIZE,
+    native: bool = False,
 ) -> dict[str, float]:
     """mIoU, mDice and connectivity of ``model`` on ``dataset``.
+
+    Each scenario goes to the network as the run-time plugin sends it
+    (:func:`nets.resize.prepare_input` with ``input_size`` and ``native``) and the prediction
+    comes back to the dataset's grid (:func:`nets.resize.restore_output`), where it is scored
+    against the ground truth. When that is the identity (a square dataset of ``input_size``
+    cells, or native with sides that are multiples of 16 and at most ``input_size``: the
+    training case) the scenarios go in batches.
 
     Args:
         model: generator (its train/eval mode is restored afterwards).
@@ -77,6 +87,9 @@ def evaluate_accuracy(
         device: where to run the model.
         batch_size: evaluation batch size.
         workers: DataLoader worker processes.
+        input_size: fixed: the side of the square input; native: the largest longer side
+            kept at its own resolution; cells, a multiple of 16.
+        native: native-resolution mode (see :mod:`nets.resize`).
 
     Returns:
         ``{"miou", "mdice", "connectivity", "n"}`` (NaN for an empty dataset).
@@ -84,15 +97,30 @@ def evaluate_accuracy(
     from torch.utils.data import DataLoader
 
     device = torch.device(device)
+    h, w = dataset.size
+    identity = network_shape((h, w), input_size, native) == (h, w, h, w)
     was_training = model.training
     model.eval()
     acc = MetricAccumulator()
-    loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers)
+    loader = DataLoader(
+        dataset, batch_size=batch_size if identity else 1, shuffle=False, num_workers=workers
+    )
     try:
         with torch.inference_mode():
             for x, y, start, goal in loader:
-                x = x.to(device)
-                pred = model(to_model_input(x, model.input_kind))
+                if identity:
+                    pred = model(to_model_input(x.to(device), model.input_kind))
+                else:
+                    inp = prepare_input(
+                        x[0, 0].numpy() > 0.5,
+                        start[0].tolist(),
+                        goal[0].tolist(),
+                        input_size,
+                        model.input_kind,
+                        native,
+                    )
+                    out = model(torch.from_numpy(inp.x).to(device)).cpu().numpy()
+                    pred = torch.from_numpy(restore_output(out, inp))[None, None]
                 acc.update(pred, y, start, goal)
     finally:
         model.train(was_training)
@@ -145,13 +173,17 @@ def profile_model(
     warmup: int,
     batch_size: int,
     with_accuracy: bool = True,
+    input_size: int = DEFAULT_INPUT_SIZE,
+    native: bool = False,
 ) -> dict[str, Any]:
     """All figures of one model (see module docstring for the keys)."""
     out: dict[str, Any] = {"model": model.model_name, "input_kind": model.input_kind}
     acc_device = "cuda" if torch.cuda.is_available() else "cpu"
     if dataset is not None and with_accuracy:
         model.to(acc_device)
-        metrics = evaluate_accuracy(model, dataset, acc_device, batch_size)
+        metrics = evaluate_accuracy(
+            model, dataset, acc_device, batch_size, input_size=input_size, native=native
+        )
         out.update({k: metrics[k] for k in ("miou", "mdice", "connectivity")})
         out["n"] = int(metrics["n"])
     else:
@@ -227,6 +259,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="UNet baseline checkpoint; adds its accuracy (latency, params and "
         "FLOPs of a default UNet are always reported)",
     )
+    p.add_argument(
+        "--input-size",
+        type=int,
+        default=DEFAULT_INPUT_SIZE,
+        metavar="N",
+        help="how maps reach the network, as in the run-time plugin: scaled (up or down, "
+        f"aspect kept) onto an N x N input (default: {DEFAULT_INPUT_SIZE}, the plugin's); "
+        "predictions are scored on the dataset's grid",
+    )
+    p.add_argument(
+        "--native",
+        action="store_true",
+        help="native resolution instead: maps whose longer side is at most N cells keep "
+        "their own resolution (padded to multiples of 16), larger ones are shrunk to N",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
 
@@ -273,6 +320,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("--warmup must be >= 0")
     if args.max is not None and args.max < 1:
         raise UsageError("--max must be >= 1")
+    if args.input_size < 16 or args.input_size % 16:
+        raise UsageError(f"--input-size must be a positive multiple of 16, got {args.input_size}")
     ckpt = Path(args.checkpoint) if args.checkpoint else DEFAULT_MODEL
     if args.checkpoint is None and not ckpt.is_file():
         raise UsageError(f"no checkpoint given and the default model {ckpt} does not exist yet")
@@ -295,18 +344,23 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(str(exc)) from None
         if len(dataset) == 0:
             raise UsageError(f"dataset {args.data} has no {args.split} scenarios")
-        size = dataset.size
-        if size[0] % 16 or size[1] % 16:
-            raise UsageError(f"dataset map size {size[0]}x{size[1]} is not divisible by 16")
 
     torch.set_num_threads(args.threads)
-    kw = {"repeats": args.repeats, "warmup": args.warmup, "batch_size": args.batch_size}
+    kw = {
+        "repeats": args.repeats,
+        "warmup": args.warmup,
+        "batch_size": args.batch_size,
+        "input_size": args.input_size,
+        "native": args.native,
+    }
     result = profile_model(model, dataset, **kw)
     result.update(
         {
             "checkpoint": str(ckpt),
             "epoch": info.get("epoch"),
             "split": args.split,
+            "input_size": args.input_size,
+            "input_mode": "native" if args.native else "fixed",
             "cpu_threads": torch.get_num_threads(),
             "repeats": args.repeats,
             "device_name": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,

@@ -216,6 +216,8 @@ CASES = [
     ("lwplan-train", ["--data", "missing", "--out", "R"], "missing"),
     ("lwplan-train", _train("--model", "bogus"), "bogus"),
     ("lwplan-train", _train("--epochs", "0"), "--epochs"),
+    ("lwplan-train", _train("--unet-width", "8"), "--unet-width"),
+    ("lwplan-train", _train("--model", "unet", "--unet-width", "0"), "--unet-width"),
     ("lwplan-train", _train("--batch-size", "0"), "--batch-size"),
     ("lwplan-train", _train("--lr-g", "0"), "--lr-g"),
     ("lwplan-train", _train("--lr-g", "nan"), "--lr-g"),

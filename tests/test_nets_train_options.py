@@ -164,3 +164,34 @@ def test_autocast_context_runs_convolutions_in_bf16() -> None:
         assert conv(x).dtype == torch.bfloat16
     with step.Amp(torch.device("cpu"), "fp32")():
         assert conv(x).dtype == torch.float32
+
+
+# ----------------------------------------------------------------------------- lr schedule
+def test_cosine_lr_decays_to_zero_and_depends_on_the_step_only() -> None:
+    opt = torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
+    assert train.set_cosine_lr(opt, 0.004, 0, 100) == pytest.approx(0.004)
+    assert train.set_cosine_lr(opt, 0.004, 50, 100) == pytest.approx(0.002)
+    assert train.set_cosine_lr(opt, 0.004, 100, 100) == pytest.approx(0.0, abs=1e-12)
+    assert opt.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    lrs = [train.set_cosine_lr(opt, 1.0, k, 10) for k in range(11)]
+    assert all(a > b for a, b in zip(lrs, lrs[1:], strict=False))
+
+
+def test_cosine_schedule_run_ends_near_zero(dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "cos"
+    argv = _args(dataset, out, "--lr-schedule", "cosine", "--lr-g", "0.002")
+    assert train.main(argv) == 0
+    last = torch.load(out / "last.pt", weights_only=True)
+    lr = last["extra"]["opt_g"]["param_groups"][0]["lr"]
+    assert 0 < lr < 0.002 / 2  # the last step of the only epoch: well down the curve
+    assert json.loads((out / "config.json").read_text())["lr_schedule"] == "cosine"
+
+
+def test_width_reduced_unet_trains_and_reloads(dataset: Path, tmp_path: Path) -> None:
+    from nets.checkpoint import load_generator
+
+    out = tmp_path / "unet8"
+    assert train.main(_args(dataset, out, "--model", "unet", "--unet-width", "8")) == 0
+    model, info = load_generator(out / "last.pt")
+    assert info["model_name"] == "unet" and model.config.base_channels == 8
+    assert sum(p.numel() for p in model.parameters()) < 1_000_000

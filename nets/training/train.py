@@ -171,6 +171,14 @@ def build_parser() -> argparse.ArgumentParser:
         "dual-input net, default) or unet (original UNet baseline)",
     )
     p.add_argument(
+        "--unet-width",
+        type=int,
+        default=None,
+        metavar="C",
+        help="--model unet only: width of its first level (default 64, the original UNet's "
+        "31 M parameters; 8 gives a width-reduced baseline of about 0.5 M that trains on a CPU)",
+    )
+    p.add_argument(
         "--epochs",
         type=int,
         default=25,
@@ -188,6 +196,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.001,
         help="discriminator Adam learning rate (default: 0.001, the paper's)",
+    )
+    p.add_argument(
+        "--lr-schedule",
+        choices=("constant", "cosine"),
+        default="constant",
+        help="learning rates over the run: constant (default, the paper's) or cosine (both "
+        "decay step by step from --lr-g/--lr-d to 0 at the end of --epochs; suits a short "
+        "fine-tuning run; raising --epochs on resume stretches the rest of the curve)",
     )
     p.add_argument(
         "--beta1",
@@ -482,6 +498,21 @@ class _EpochOrder:
         return self.n
 
 
+def set_cosine_lr(opt: torch.optim.Optimizer, base: float, step: int, total: int) -> float:
+    """Set ``opt``'s learning rate to the cosine schedule's value at ``step`` of ``total``.
+
+    The rate follows ``base * (1 + cos(pi * step / total)) / 2``: ``base`` at step 0, 0 at the
+    end. It is a function of the step alone, so a resumed run continues the same curve.
+
+    Returns:
+        The learning rate set.
+    """
+    lr = base * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / max(total, 1)))
+    for group in opt.param_groups:
+        group["lr"] = lr
+    return lr
+
+
 def dihedral(x: torch.Tensor, y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Apply symmetry ``k`` in 0..7 of the square's dihedral group to a batch.
 
@@ -595,8 +626,12 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
     train_set, val_set, validation = _load_splits(data, args)
     h, w = train_set.size
 
+    if args.unet_width is not None and (args.model != "unet" or not 1 <= args.unet_width <= 256):
+        raise UsageError("--unet-width needs --model unet and a width in 1..256")
     seed_torch(args.seed)
-    G = define_G(args.model)
+    G = define_G(
+        args.model, **({} if args.unet_width is None else {"base_channels": args.unet_width})
+    )
     D = define_D(**({"spectral_norm": True, "norm": "none"} if args.spectral_norm else {}))
     init_from = None
     if args.init_from is not None:
@@ -621,6 +656,7 @@ def prepare(args: argparse.Namespace) -> dict[str, Any]:
         "batch_size": args.batch_size,
         "lr_g": args.lr_g,
         "lr_d": args.lr_d,
+        "lr_schedule": args.lr_schedule,
         "betas": [args.beta1, 0.999],
         "lambda_gan": args.lambda_gan,
         "lambda_l1": args.lambda_l1,
@@ -787,6 +823,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     if start_epoch >= args.epochs:
         print(f"{PROG}: {out} already completed {start_epoch} epochs (>= --epochs {args.epochs})")
 
+    total_steps = args.epochs * len(loader)
     for epoch in range(start_epoch, args.epochs):
         order.epoch = epoch
         G.train()
@@ -804,6 +841,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             file=sys.stderr,
         )
         for x, y in bar:
+            if args.lr_schedule == "cosine":
+                set_cosine_lr(opt_g, args.lr_g, epoch * len(loader) + iters, total_steps)
+                set_cosine_lr(opt_d, args.lr_d, epoch * len(loader) + iters, total_steps)
             if args.augment:
                 x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
             x = x.to(device, non_blocking=pin).contiguous(memory_format=fmt)

@@ -209,7 +209,16 @@ def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> 
         "does not exist": [str(ckpt), "--data", str(tmp_path / "nodata")],
         "manifest": [str(ckpt), "--data", str(tmp_path)],
         "--repeats": [str(ckpt), "--repeats", "0"],
-        "invalid choice": [str(ckpt), "--split", "val"],
+        "invalid choice": [str(ckpt), "--split", "bogus"],
+        "--val-fraction": [
+            str(ckpt),
+            "--data",
+            str(dataset),
+            "--split",
+            "val",
+            "--val-fraction",
+            "1",
+        ],
         "--input-size": [str(ckpt), "--input-size", "100"],
     }
     for needle, argv in cases.items():
@@ -223,3 +232,16 @@ def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> 
     monkeypatch.setattr(evaluate, "DEFAULT_MODEL", tmp_path / "default.pt")
     assert evaluate.main(["--json"]) == 2
     assert "default model" in one_line_error(capsys)
+
+
+def test_eval_val_split_is_the_training_runs_held_out_maps(
+    dataset: Path, tmp_path: Path, capsys
+) -> None:
+    from nets.training.shards import ScenarioDataset, map_ids, split_by_map
+
+    ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"))
+    argv = [str(ckpt), "--data", str(dataset), "--split", "val", "--json", "--repeats", "1"]
+    assert evaluate.main([*argv, "--warmup", "0", "--threads", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    held = split_by_map(map_ids(ScenarioDataset(dataset, "train")), 0.1)[1]
+    assert result["split"] == "val" and result["n"] == len(held) > 0

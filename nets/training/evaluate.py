@@ -45,7 +45,13 @@ from nets.models import UNet, to_model_input
 from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
-from nets.training.shards import ScenarioDataset, ShardError
+from nets.training.shards import (
+    ScenarioDataset,
+    ShardError,
+    map_ids,
+    read_manifest,
+    split_by_map,
+)
 
 #: The shipped default model, relative to the repository root.
 DEFAULT_MODEL: Path = Path(__file__).resolve().parents[2] / "lwplan_ompl/data/models/default.pt"
@@ -224,8 +230,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--split",
         default="test",
-        choices=("train", "test"),
-        help="dataset split to score (default: test)",
+        choices=("train", "val", "test"),
+        help="dataset split to score (default: test); val = the dataset's 'val' split, or "
+        "when it has none the training maps lwplan-train holds out for validation "
+        "(--val-fraction of them, by map, the same rule)",
+    )
+    p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=0.1,
+        metavar="F",
+        help="--split val on a dataset without a 'val' split: the share of training maps "
+        "held out, as lwplan-train's --val-fraction (default: 0.1, its default)",
     )
     p.add_argument(
         "--max",
@@ -311,6 +327,19 @@ def _table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _scored_split(args: argparse.Namespace) -> ScenarioDataset:
+    """The split ``--split`` names; ``val`` without a 'val' split: the held-out training maps."""
+    data = args.data
+    if args.split != "val" or any(
+        e.get("split") == "val" for e in read_manifest(Path(data)).get("shards", [])
+    ):
+        return ScenarioDataset(data, args.split, return_points=True, limit=args.max)
+    if not 0 < args.val_fraction < 1:
+        raise UsageError("--val-fraction must be in (0, 1)")
+    held = split_by_map(map_ids(ScenarioDataset(data, "train")), args.val_fraction)[1]
+    return ScenarioDataset(data, "train", return_points=True, indices=held, limit=args.max)
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """Evaluate per parsed arguments; raises :class:`UsageError` on bad input."""
     for name in ("repeats", "batch_size", "threads"):
@@ -339,7 +368,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         if not Path(args.data).is_dir():
             raise UsageError(f"data directory {args.data} does not exist")
         try:
-            dataset = ScenarioDataset(args.data, args.split, return_points=True, limit=args.max)
+            dataset = _scored_split(args)
         except ShardError as exc:
             raise UsageError(str(exc)) from None
         if len(dataset) == 0:

@@ -28,6 +28,7 @@ from benchmarks.harness import (
     run_all,
 )
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
+from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl.backends import BACKENDS
 
 PROG = "lwplan-bench"
@@ -202,6 +203,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="experiments (task x range setting) run in parallel processes, >= 1 (default: "
         f"{DEFAULT_WORKERS}, one per core up to 2; timings are fairest with 1 worker per free "
         "core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the experiments on a Dask distributed cluster at this scheduler address "
+        "(tcp://host:8786) instead of --workers local processes: each runs in a fresh process "
+        "on a Dask worker with the same seeds, so the results are those of local workers "
+        "(timings aside); the log files come back to --out. Start the workers with "
+        "--nthreads 1 and the same lwplan-ompl installed",
     )
     p.add_argument(
         "--out", metavar="DIR", default=None, help="output folder (default bench_out/<suite>)"
@@ -493,13 +504,26 @@ def main(argv: list[str] | None = None) -> int:
             else Path("bench_out")
             / (suite.replace(":", "-") if key != "maps" else Path(args.maps).name)
         )
-        done = prepare_out(out, _identity(cfg, tasks), args.force)
-    except L.LwplanError as exc:
+        client, owned = connect_dask(args.scheduler) if args.scheduler else (None, False)
+    except (L.LwplanError, SchedulerError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     try:
+        done = prepare_out(out, _identity(cfg, tasks), args.force)
+    except L.LwplanError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        if owned:
+            client.close()
+        return 2
+    try:
         results = run_all(
-            tasks, cfg, out, workers=args.workers, progress=not args.no_progress, skip=done
+            tasks,
+            cfg,
+            out,
+            workers=args.workers,
+            progress=not args.no_progress,
+            skip=done,
+            client=client,
         )
         finish(out, tasks, cfg, results, wall_time=time.perf_counter() - t0)
     except KeyboardInterrupt:
@@ -516,6 +540,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+    finally:
+        if owned:
+            client.close()
     print(
         f"{PROG}: {len(tasks)} tasks in {time.perf_counter() - t0:.1f} s; results in {out} "
         f"(summary.md, benchmark.db, plots/)"

@@ -81,6 +81,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import lwplan_ompl as L
 from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interface)
@@ -365,15 +366,42 @@ def _worker(args) -> TaskResult:
         ) from None
 
 
+def _remote_worker(args) -> tuple[TaskResult, dict[str, bytes]]:
+    """:func:`_worker` on a Dask worker: the files go to a temporary folder there and come
+    back as ``{path relative to the output folder: bytes}`` (the cluster's machines need not
+    share a file system with this one)."""
+    import tempfile
+
+    task, cfg, _, index, setting = args
+    with tempfile.TemporaryDirectory(prefix="lwplan-bench-") as tmp:
+        result = _worker((task, cfg, tmp, index, setting))
+        files = {
+            p.relative_to(tmp).as_posix(): p.read_bytes()
+            for p in sorted(Path(tmp).rglob("*"))
+            if p.is_file()
+        }
+    return result, files
+
+
+def _unpack_remote(result: TaskResult, files: dict[str, bytes], out_dir: Path) -> TaskResult:
+    """Write a remote task's files into ``out_dir`` (each to a temporary name, then renamed)
+    and point its result at them."""
+    from nets.fileio import atomic_write_bytes
+
+    for rel, data in files.items():
+        dest = out_dir / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(dest, data)
+    result.log = str(out_dir / "logs" / Path(result.log).name)
+    result.recordings = [str(out_dir / "recordings" / Path(r).name) for r in result.recordings]
+    return result
+
+
 def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool, setting: str = "default") -> int:
     """Runs one task makes at one range setting (for progress bars)."""
     return cfg.runs * len(
         planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None, setting)
     )
-
-
-def _advance(bar, n: int) -> None:
-    bar.update(n)
 
 
 def run_all(
@@ -383,23 +411,33 @@ def run_all(
     workers: int = 1,
     progress: bool = True,
     skip: set[str] | None = None,
+    client: Any = None,
 ) -> list[TaskResult]:
-    """Run every task in its own fresh (spawned) process, ``workers`` at a time.
+    """Run every task in its own fresh process, ``workers`` at a time or on a Dask cluster.
+
+    Local tasks run in spawned processes (:func:`datagen.executor.imap_unordered` with
+    ``fresh``); with ``client`` each runs in a new process on a Dask worker, with the same
+    seeds, so the results are those of local workers (timings aside). The progress bar moves
+    run by run locally and task by task on a cluster.
 
     Args:
         tasks: the suite.
         cfg: the configuration.
         out_dir: output folder.
-        workers: parallel processes (>= 1).
+        workers: parallel processes (>= 1; ignored with ``client``).
         progress: show a tqdm progress bar on stderr (one step per run).
         skip: job names (``<task>@<setting>``) whose logs are already there (resumed folders).
+        client: a ``distributed.Client`` (:func:`datagen.executor.connect_dask`) or None.
 
     Returns:
         One :class:`TaskResult` per task that ran, in the suite's order.
     """
     from tqdm import tqdm
 
+    from datagen.executor import imap_unordered
+
     skip = skip or set()
+    out_dir = Path(out_dir)
     todo = [
         (t, cfg, str(out_dir), i, st)
         for st in cfg.ranges
@@ -408,40 +446,47 @@ def run_all(
     ]
     if not todo:
         return []
-    total = sum(runs_per_task(cfg, t[0], cfg.model != "off", t[4]) for t in todo)
-    ctx = mp.get_context("spawn")
-    manager = ctx.Manager()
-    q = manager.Queue()
+    counts = [runs_per_task(cfg, t[0], cfg.model != "off", t[4]) for t in todo]
     bar = tqdm(
-        total=total,
+        total=sum(counts),
         unit="run",
         desc="benchmark",
         disable=not progress,
         file=sys.stderr,
         dynamic_ncols=True,
     )
-    results: list[TaskResult] = []
+    results: list[TaskResult | None] = [None] * len(todo)
+    manager = q = None
     try:
-        with ctx.Pool(
-            processes=max(1, workers),
-            initializer=_init_worker,
-            initargs=(q, cfg.inference_threads),
-            maxtasksperchild=1,
-        ) as pool:
-            pending = pool.map_async(_worker, todo, chunksize=1)
-            while True:
+        if client is None:
+            manager = mp.get_context("spawn").Manager()
+            q = manager.Queue()
+
+        def drain() -> None:
+            while q is not None:
                 try:
-                    _advance(bar, q.get(timeout=0.2))
-                except queue_mod.Empty:
-                    if pending.ready():
-                        break
-            while True:
-                try:
-                    _advance(bar, q.get_nowait())
+                    bar.update(q.get_nowait())
                 except queue_mod.Empty:
                     break
-            results = pending.get()
+
+        for i, res in imap_unordered(
+            _worker if client is None else _remote_worker,
+            todo,
+            workers=workers,
+            client=client,
+            fresh=True,
+            initializer=_init_worker,
+            initargs=(q, cfg.inference_threads),
+            poll=drain,
+            key="lwplan-bench-task",
+        ):
+            if client is not None:
+                res = _unpack_remote(*res, out_dir)
+                bar.update(counts[i])
+            results[i] = res
+        drain()
     finally:
         bar.close()
-        manager.shutdown()
-    return results
+        if manager is not None:
+            manager.shutdown()
+    return [r for r in results if r is not None]

@@ -47,6 +47,8 @@ from nets.fileio import atomic_write_json
 from nets.training import shards as fmt
 
 from .errors import DatagenError
+from .executor import SchedulerError, imap_unordered
+from .executor import connect_dask as _connect_dask
 from .scenes import FAMILIES, MIN_SIZE
 from .sources import (
     FILE_MAP_ATTEMPTS,
@@ -776,81 +778,33 @@ class JobResult:
         return self.scenarios_made / self.seconds if self.seconds > 0 else 0.0
 
 
-def _iter_local(
-    params: Params, specs: list[ShardSpec], workers: int, source: MapSource
+def _iter_shards(
+    params: Params, specs: list[ShardSpec], workers: int, client: Any, source: MapSource
 ) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
+    """Make ``specs`` on local workers or the Dask ``client`` (:mod:`datagen.executor`)."""
     pj = params.to_json()
     jobs = [(pj, asdict(s), source.payload(s)) for s in specs]
-    if workers <= 1 or len(specs) <= 1:
-        for job in jobs:
-            yield _shard_task(*job)
-        return
-    import multiprocessing as mp
-
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    pool = mp.get_context("spawn").Pool(min(workers, len(specs)), initializer=_init_worker)
-    try:
-        yield from pool.imap_unordered(_shard_task_star, jobs, chunksize=1)
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
+    workers = workers if len(specs) > 1 else 1  # one shard: in this process
+    if client is None and workers > 1:
+        for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
+    for _, made in imap_unordered(
+        _shard_task_star,
+        jobs,
+        workers=workers,
+        client=client,
+        initializer=_init_worker,
+        key="datagen-shard",
+    ):
+        yield made
 
 
 def connect_dask(scheduler: Any) -> tuple[Any, bool]:
-    """A ``distributed.Client`` for an address (or the given client).
-
-    Args:
-        scheduler: scheduler address such as ``tcp://host:8786``, or a ``Client``.
-
-    Returns:
-        ``(client, owned)``; close an owned client when done.
-
-    Raises:
-        DatagenError: when dask.distributed is missing or the scheduler cannot be reached
-            within 10 s.
-    """
+    """:func:`datagen.executor.connect_dask`, failing with a :class:`DatagenError`."""
     try:
-        from distributed import Client
-    except ImportError:  # pragma: no cover - dask[distributed] is a dependency
-        raise DatagenError(
-            "--scheduler needs dask.distributed (pip install 'dask[distributed]')"
-        ) from None
-    if isinstance(scheduler, Client):
-        return scheduler, False
-    try:
-        return Client(scheduler, timeout="10s"), True
-    except (OSError, TimeoutError, ValueError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise DatagenError(f"cannot reach the Dask scheduler {scheduler}: {msg}") from None
-
-
-def _iter_dask(
-    params: Params, specs: list[ShardSpec], client: Any, source: MapSource
-) -> Iterator[tuple[int, np.ndarray, dict[str, Any]]]:
-    from distributed import as_completed
-
-    pj = params.to_json()
-    futures = [
-        client.submit(
-            _shard_task,
-            pj,
-            asdict(s),
-            source.payload(s),
-            pure=False,
-            key=f"datagen-shard-{s.index}-{os.getpid()}-{time.time_ns()}",
-        )
-        for s in specs
-    ]
-    try:
-        for fut in as_completed(futures):
-            yield fut.result()
-    except BaseException:
-        client.cancel(futures)
-        raise
+        return _connect_dask(scheduler)
+    except SchedulerError as exc:
+        raise DatagenError(str(exc)) from None
 
 
 def run_job(
@@ -945,11 +899,7 @@ def _run_locked(
             smoothing=0.1,
         )
         t0 = time.perf_counter()
-        it = (
-            _iter_dask(params, pending, client, source)
-            if client is not None
-            else _iter_local(params, pending, workers, source)
-        )
+        it = _iter_shards(params, pending, workers, client, source)
         try:
             for index, recs, stats in it:
                 spec = by_index[index]

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -64,3 +66,36 @@ def one_line_error(capsys) -> str:
     assert len(lines) == 1, err
     assert "Traceback" not in err
     return lines[0]
+
+
+def quick_suite_subset(folder: Path, names: tuple[str, ...]) -> Path:
+    """A maps folder holding the quick suite's tasks ``names`` (maps, oracle masks and a
+    ``tasks.json``), for ``lwplan-bench --maps folder --tasks folder/tasks.json``."""
+    from benchmarks.tasks import QUICK_DIR
+
+    folder.mkdir(parents=True)
+    doc = json.loads((QUICK_DIR / "tasks.json").read_text())
+    entries = [e for e in doc["tasks"] if e["name"] in names]
+    for e in entries:
+        shutil.copy(QUICK_DIR / e["map"], folder / e["map"])
+        shutil.copy(QUICK_DIR / e["oracle"], folder / e["oracle"])
+    (folder / "tasks.json").write_text(json.dumps({"tasks": entries}))
+    return folder
+
+
+def tiny_bench_argv(maps: Path, out: Path, *extra: str) -> list[str]:
+    """``lwplan-bench`` arguments for a tiny run (2 runs of 0.25 s, no network, pictures of the
+    first task) of the tasks file of :func:`quick_suite_subset` into ``out``, plus ``extra``."""
+    base = ["--maps", str(maps), "--tasks", str(maps / "tasks.json"), "--out", str(out)]
+    return [
+        *base,
+        "--runs",
+        "2",
+        "--time",
+        "0.25",
+        "--no-progress",
+        "--pictures",
+        "1",
+        "--no-model",
+        *extra,
+    ]

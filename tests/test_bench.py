@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import sqlite3
 
 import cv2
@@ -15,8 +14,9 @@ from benchmarks import cli
 from benchmarks.harness import BenchConfig, planner_specs
 from benchmarks.logdb import convert_value, logs_to_db, parse_log, parse_log_text, read_runs
 from benchmarks.optimal import near_optimal_path
-from benchmarks.tasks import QUICK_DIR, quick_tasks
+from benchmarks.tasks import quick_tasks
 from lwplan_ompl import INFORMED_PLANNERS
+from tests.conftest import quick_suite_subset, tiny_bench_argv
 
 PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM", "BITstar")
 #: Planners with a step size: the only ones of the 'paper' range setting.
@@ -30,35 +30,9 @@ def tiny(tmp_path_factory):
     """2 tasks x 2 runs x (10 planners at OMPL's default range: 5 unguided + 5 oracle; 6 at the
     paper's step), 0.25 s per run."""
     base = tmp_path_factory.mktemp("tiny")
-    maps = base / "maps"
-    maps.mkdir()
-    doc = json.loads((QUICK_DIR / "tasks.json").read_text())
-    entries = [e for e in doc["tasks"] if e["name"] in TINY_TASKS]
-    for e in entries:
-        shutil.copy(QUICK_DIR / e["map"], maps / e["map"])
-        shutil.copy(QUICK_DIR / e["oracle"], maps / e["oracle"])
-    (maps / "tasks.json").write_text(json.dumps({"tasks": entries}))
+    maps = quick_suite_subset(base / "maps", TINY_TASKS)
     out = base / "out"
-    rc = cli.main(
-        [
-            "--maps",
-            str(maps),
-            "--tasks",
-            str(maps / "tasks.json"),
-            "--runs",
-            "2",
-            "--time",
-            "0.25",
-            "--out",
-            str(out),
-            "--no-progress",
-            "--pictures",
-            "1",
-            "--no-model",
-            "--planners",
-            *PLANNERS,
-        ]
-    )
+    rc = cli.main(tiny_bench_argv(maps, out, "--planners", *PLANNERS))
     assert rc == 0
     return out
 

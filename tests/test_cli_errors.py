@@ -179,6 +179,7 @@ CASES = [
     ("lwplan-bench", _bench("--model", "missing.pt"), "not allowed with"),
     ("lwplan-bench", _bench("--inference-threads", "0"), "--inference-threads"),
     ("lwplan-bench", _bench("--workers", "0"), "--workers"),
+    ("lwplan-bench", _bench("--scheduler", "bogus"), "Dask scheduler bogus"),
     ("lwplan-bench", _bench("--pictures", "-1"), "--pictures"),
     ("lwplan-bench", _bench("--range", "0"), "--range"),
     ("lwplan-bench", _bench("--tolerance", "0.5"), "--tolerance"),

@@ -228,7 +228,10 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    from .job import DatagenError, MapSource, Params, load_map_folder, map_params, run_job
+    from .errors import DatagenError
+    from .job import run_job
+    from .params import Params, map_params
+    from .sources import MapSource, load_map_folder
 
     common = dict(
         size=args.size,
@@ -315,7 +318,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     command = argv[0] if argv[0] in COMMANDS else "generate"
     rest = argv[1:] if argv[0] in COMMANDS else argv
-    from .job import DatagenError
+    from .errors import DatagenError
 
     try:
         return _dispatch(command, rest)

@@ -32,7 +32,7 @@ from nets.encoding import DEFAULT_POINT_RADIUS, draw_points
 from nets.fileio import atomic_write_bytes, atomic_writer
 from nets.training import shards as fmt
 
-from .job import DatagenError
+from .errors import DatagenError
 
 WHITE = np.array([255, 255, 255], np.uint8)
 BLACK = np.array([0, 0, 0], np.uint8)

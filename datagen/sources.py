@@ -36,7 +36,8 @@ from .errors import DatagenError
 from .scenes import FAMILIES, generate_map
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .job import Params, ShardSpec
+    from .params import Params
+    from .plan import ShardSpec
 
 #: Map attempts per map id of a scene family before the job gives up (a map is redrawn when it
 #: cannot yield ``tasks_per_map`` tasks whose RRT runs mostly succeed).
@@ -58,7 +59,7 @@ class MapSource(ABC):
     Attributes:
         families: family names in index order (the manifest's ``families``; a record's
             ``family`` field indexes it).
-        max_attempts: attempts per map id before :func:`datagen.job.make_map_records` gives up.
+        max_attempts: attempts per map id before :func:`datagen.records.make_map_records` gives up.
     """
 
     families: tuple[str, ...]

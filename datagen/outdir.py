@@ -138,8 +138,9 @@ def prepare_output(out: Path, params: Params, force: bool, wipe: bool = True) ->
             raise DatagenError(
                 f"{out} already holds {why}; use --force to replace it, or another --out"
             )
-        for f in existing:
-            f.unlink()
+        if wipe:  # only under the lock: another run may be writing here
+            for f in existing:
+                f.unlink()
 
 
 def manifest(

@@ -251,6 +251,21 @@ def test_cli_refuses_other_dataset_unless_force(reference: Path, tmp_path: Path,
     assert code == 2 and "already holds" in err
 
 
+def test_force_deletes_nothing_while_another_run_holds_the_directory(
+    reference: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from datagen.outdir import locked
+
+    out = tmp_path / "ds"
+    shutil.copytree(reference, out)
+    before = _bytes(out)
+    with locked(out), pytest.raises(DatagenError, match="another lwplan-datagen run"):
+        run_job(out, Params(**{**SMALL, "count": 4}), force=True, progress=False)
+    assert _bytes(out) == before
+
+
 def test_cli_corrupt_shard_is_named(reference: Path, tmp_path: Path, capsys) -> None:
     import shutil
 

@@ -73,7 +73,6 @@ on its seed only, whether tasks run one after another or in parallel.
 from __future__ import annotations
 
 import atexit
-import math
 import multiprocessing as mp
 import os
 import queue as queue_mod
@@ -98,7 +97,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     range_cells_of,
     raw_rows,
 )
-from benchmarks.recorder import _atomic_path, _Recorder, _seed_of
+from benchmarks.recorder import TaskGuidance, _atomic_path, _Recorder, _seed_of
 from benchmarks.tasks import Task
 
 
@@ -122,8 +121,6 @@ def model_guidance(
     """
     if mode == "off":
         return None, "model disabled"
-    if not hasattr(L.GuidanceMap, "from_model"):
-        return None, "lwplan_ompl has no GuidanceMap.from_model (no network support)"
     try:
         if mode == "default":
             gm = L.GuidanceMap.from_model(
@@ -189,40 +186,14 @@ def run_task(
     out_dir = Path(out_dir)
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     exp_name = job_name(task, setting)
-    range_cells = range_cells_of(setting)
     rec_dir = None
     if index < cfg.pictures and setting == cfg.ranges[0]:
         rec_dir = out_dir / "recordings"
         rec_dir.mkdir(parents=True, exist_ok=True)
     L.seed_everything(_seed_of(cfg.seed, task.name, setting))
-    gm, note = model_guidance(task, cfg.model, cfg.backend)
-    note = note if cfg.model != "off" else cfg.model_note
-    first_inference = math.nan
-    if gm is not None:
-        # PyTorch's first forward pass in a process pays one-off set-up (kernels, thread pools):
-        # seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference
-        # time is that of a second pass; the first one is kept as `inference_time_first`.
-        first_inference = float(gm.info.inference_time_s)
-        gm, note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
-    guidance: dict[str, L.GuidanceMap] = {}
-    inferences: dict[str, float] = {}
-    inference = 0.0
-    model_name = ""
-    if gm is not None:
-        guidance["guided"] = gm
-        inference = inferences["guided"] = float(gm.info.inference_time_s)
-        model_name = gm.info.source
-        if raw_rows(cfg):
-            raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
-            if raw is not None:
-                guidance["guidedraw"] = raw
-                inferences["guidedraw"] = float(raw.info.inference_time_s)
-    if cfg.oracle and task.oracle is not None:
-        guidance["oracle"] = L.GuidanceMap(
-            task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
-        )
-    specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance, setting)
-    if tick is not None and cfg.model != "off" and "guided" not in guidance:
+    guidance = task_guidance(task, cfg)
+    specs = planner_specs(cfg, guidance.guided is not None, guidance.oracle is not None, setting)
+    if tick is not None and cfg.model != "off" and guidance.guided is None:
         # the parent counted Guided-* runs for this task that will not happen
         tick(
             cfg.runs * len(planner_specs(cfg, True, False, setting))
@@ -237,21 +208,77 @@ def run_task(
         start_yaw=task.start_yaw,
         goal_yaw=task.goal_yaw,
     )
-    si = ss.getSpaceInformation()
     bench = L.ot.Benchmark(ss, exp_name)
-    planners = []
-    for s in specs:
-        p = L.make_planner(
-            s.canon,
-            si,
-            guided=s.kind != "unguided",
-            range_cells=range_cells,
-            resolution=task.grid.resolution,
+    planners = _add_planners(bench, ss, specs, task, range_cells_of(setting))
+    for name, typ, value in experiment_parameters(task, cfg, setting, guidance):
+        bench.addExperimentParameter(name, typ, value)
+    rec = _Recorder(task, cfg, ss, specs, guidance, rec_dir, tick or (lambda: None), setting)
+    bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
+    bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))
+    bench.benchmark(_request(cfg, task))
+    rec.settle()
+    # the step size the tree planners ran with (OMPL's self-configured one in the default
+    # setting; planners are set up by now)
+    ranged = [p for p in planners if hasattr(p, "getRange")]
+    step = (
+        float(ranged[0].getRange()) if ranged else ss.getSpaceInformation().getMaximumExtent() / 5.0
+    )
+    bench.addExperimentParameter("step_size", "REAL", repr(step))
+    # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
+    bench.addExperimentParameter(
+        "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
+    )
+    log = out_dir / "logs" / f"{exp_name}.log"
+    tmp = _atomic_path(log)
+    bench.saveResultsToFile(str(tmp))
+    os.replace(tmp, log)
+    _release(bench, planners, ss)
+    del planners
+    return TaskResult(
+        task=exp_name,
+        log=str(log),
+        model=guidance.model_name,
+        model_note=guidance.note,
+        inference_time=guidance.inference,
+        optimal_length=float(task.optimal_length),
+        recordings=rec.recordings,
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
+    """The guidance maps of one task's experiment (network maps made here, in the worker).
+
+    PyTorch's first forward pass in a process pays one-off set-up (kernels, thread pools):
+    seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference time
+    is that of a second pass; the first one is kept as ``first_inference``.
+    """
+    gm, note = model_guidance(task, cfg.model, cfg.backend)
+    out = TaskGuidance(note=note if cfg.model != "off" else cfg.model_note)
+    if gm is not None:
+        out.first_inference = float(gm.info.inference_time_s)
+        out.guided, out.note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
+        if out.guided is not None and raw_rows(cfg):
+            out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
+    if cfg.oracle and task.oracle is not None:
+        out.oracle = L.GuidanceMap(
+            task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
         )
-        p.setName(s.name)
-        planners.append(p)
-        bench.addPlanner(p)
-    params = [
+    return out
+
+
+def experiment_parameters(
+    task: Task, cfg: BenchConfig, setting: str, guidance: TaskGuidance
+) -> list[tuple[str, str, str]]:
+    """The experiment parameters known before the runs, as (name, OMPL type, value) (their
+    meaning: the module docstring; ``step_size`` and ``lost_runs`` are added after the runs)."""
+    if len(cfg.biases) == 1:
+        bias = ("bias_factor", "REAL", repr(float(cfg.biases[0])))
+    else:
+        bias = ("bias_factor", "TEXT", ",".join(f"{b:g}" for b in cfg.biases))
+    first = repr(guidance.first_inference) if guidance.guided is not None else "0.0"
+    return [
+        bias,
         ("suite", "TEXT", cfg.suite),
         ("map_name", "TEXT", task.map_name or task.grid.name),
         ("family", "TEXT", task.family),
@@ -262,25 +289,35 @@ def run_task(
         ("time_limit", "REAL", repr(float(cfg.time * task.time_factor))),
         ("guidance_mode", "TEXT", "overlapped" if cfg.overlap else "infer-first"),
         ("repair", "TEXT", "on" if cfg.repair else "off"),
-        ("model", "TEXT", model_name or "none"),
-        ("oracle", "TEXT", task.oracle_source if "oracle" in guidance else "none"),
+        ("model", "TEXT", guidance.model_name or "none"),
+        ("oracle", "TEXT", task.oracle_source if guidance.oracle is not None else "none"),
         ("near_optimal_length", "REAL", repr(float(task.optimal_length))),
         ("near_optimal_tolerance", "REAL", repr(float(cfg.tolerance))),
-        ("inference_time", "REAL", repr(inference)),
-        ("inference_time_first", "REAL", repr(first_inference) if gm is not None else "0.0"),
+        ("inference_time", "REAL", repr(guidance.inference)),
+        ("inference_time_first", "REAL", first),
         ("inference_threads", "INTEGER", str(int(cfg.inference_threads))),
     ]
-    if len(cfg.biases) == 1:
-        params.insert(0, ("bias_factor", "REAL", repr(float(cfg.biases[0]))))
-    else:
-        params.insert(0, ("bias_factor", "TEXT", ",".join(f"{b:g}" for b in cfg.biases)))
-    for name, typ, value in params:
-        bench.addExperimentParameter(name, typ, value)
-    rec = _Recorder(
-        task, cfg, ss, specs, guidance, inferences, rec_dir, tick or (lambda: None), setting
-    )
-    bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
-    bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))
+
+
+def _add_planners(bench, ss, specs: list[PlannerSpec], task: Task, range_cells) -> list:
+    """Make the planners of ``specs`` (named as the rows) and add them to ``bench``."""
+    planners = []
+    for s in specs:
+        p = L.make_planner(
+            s.canon,
+            ss.getSpaceInformation(),
+            guided=s.kind != "unguided",
+            range_cells=range_cells,
+            resolution=task.grid.resolution,
+        )
+        p.setName(s.name)
+        planners.append(p)
+        bench.addPlanner(p)
+    return planners
+
+
+def _request(cfg: BenchConfig, task: Task):
+    """The ``ompl.tools.Benchmark.Request`` of one task's experiment."""
     req = L.ot.Benchmark.Request()
     req.maxTime = float(cfg.time * task.time_factor)
     req.maxMem = float(cfg.max_mem)
@@ -291,40 +328,18 @@ def run_task(
     # No path simplification: it is not part of what is compared (raw planner output is), and it
     # would add its time to every run.
     req.simplify = False
-    bench.benchmark(req)
-    rec.settle()
-    # the step size the tree planners ran with (OMPL's self-configured one in the default
-    # setting; planners are set up by now)
-    ranged = [p for p in planners if hasattr(p, "getRange")]
-    step = float(ranged[0].getRange()) if ranged else si.getMaximumExtent() / 5.0
-    bench.addExperimentParameter("step_size", "REAL", repr(step))
-    # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
-    bench.addExperimentParameter(
-        "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
-    )
-    log = out_dir / "logs" / f"{exp_name}.log"
-    tmp = _atomic_path(log)
-    bench.saveResultsToFile(str(tmp))
-    os.replace(tmp, log)
-    # Drop the planners' Python-side objects (guided objective, samplers) while the
-    # interpreter is alive: AIT* otherwise keeps them until static destruction at exit, where
-    # freeing them without the GIL aborts the process.
+    return req
+
+
+def _release(bench, planners: list, ss) -> None:
+    """Drop the planners' Python-side objects (guided objective, samplers) while the
+    interpreter is alive: AIT* otherwise keeps them until static destruction at exit, where
+    freeing them without the GIL aborts the process."""
     for p in planners:
         p.clear()
     bench.clearPlanners()
     ss.clear()
     L.set_objective(ss, "RRT", False)
-    del planners
-    return TaskResult(
-        task=exp_name,
-        log=str(log),
-        model=model_name,
-        model_note=note,
-        inference_time=inference,
-        optimal_length=float(task.optimal_length),
-        recordings=rec.recordings,
-        wall_time=time.perf_counter() - t_start,
-    )
 
 
 # ------------------------------------------------------------------ process pool

@@ -9,7 +9,9 @@ import tempfile
 import time
 import zlib
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +28,77 @@ from benchmarks.config import (
     model_kwargs,
 )
 from benchmarks.tasks import Task
+
+
+@dataclass
+class TaskGuidance:
+    """The guidance maps one task's experiment can use, made before its runs.
+
+    Attributes:
+        guided: the network's map (repaired when ``BenchConfig.repair``), or None.
+        raw: the network's raw map (``GuidedRaw-*`` rows), or None.
+        oracle: the task's perfect guidance (``Oracle-*`` rows), or None.
+        first_inference: seconds of the process's first, cold forward pass (NaN: none).
+        note: why there is no network map (empty when there is one).
+    """
+
+    guided: L.GuidanceMap | None = None
+    raw: L.GuidanceMap | None = None
+    oracle: L.GuidanceMap | None = None
+    first_inference: float = math.nan
+    note: str = ""
+
+    @property
+    def model_name(self) -> str:
+        """The network's name, or "" without one."""
+        return self.guided.info.source if self.guided is not None else ""
+
+    @property
+    def inference(self) -> float:
+        """Seconds the (warm) network map took to make, incl. repair; 0 without one."""
+        return float(self.guided.info.inference_time_s) if self.guided is not None else 0.0
+
+    def map_for(self, kind: str) -> L.GuidanceMap | None:
+        """The map of a row kind ("guided", "guidedraw" or "oracle")."""
+        return {"guided": self.guided, "guidedraw": self.raw, "oracle": self.oracle}[kind]
+
+    def inference_for(self, kind: str) -> float:
+        """Seconds the map of a row kind took to make (0 for the oracle)."""
+        gm = self.map_for(kind) if kind in NETWORK_KINDS else None
+        return float(gm.info.inference_time_s) if gm is not None else 0.0
+
+
+@dataclass
+class _Run:
+    """The run in progress: set by the pre-run event, completed by the post-run event.
+
+    Attributes:
+        spec: its planner row.
+        stats: the project sampler's counters (None: OMPL's own sampler).
+        planner: the OMPL planner.
+        first_stop: the planner stops at its first solution (RRT, PRM).
+        record: its samples are recorded for pictures.
+        future: overlapped inference's pending map, or None.
+        t0: ``time.perf_counter()`` at its start.
+        first: (seconds, samples drawn, cost) of its first solution, from the callback.
+        near_time: seconds until a solution within the tolerance, from the callback.
+        trace: every improved solution as (seconds, cost).
+        posted: its post-run event came.
+        error: what went wrong in the solution callback (raised in the post-run event).
+    """
+
+    spec: PlannerSpec
+    stats: L.SamplerStats | None
+    planner: Any
+    first_stop: bool
+    record: bool
+    future: L.GuidanceFuture | None
+    t0: float
+    first: tuple[float, int | None, float] | None = None
+    near_time: float | None = None
+    trace: list[tuple[float, float]] = field(default_factory=list)
+    posted: bool = False
+    error: str = ""
 
 
 def _seed_of(*parts) -> int:
@@ -60,8 +133,7 @@ class _Recorder:
         cfg: BenchConfig,
         ss,
         specs: list[PlannerSpec],
-        guidance: dict[str, L.GuidanceMap],
-        inference: dict[str, float],
+        guidance: TaskGuidance,
         rec_dir: Path | None,
         tick: Callable[[], None],
         setting: str = "default",
@@ -71,7 +143,6 @@ class _Recorder:
         self.by_name = {s.name: s for s in specs}
         self.guidance = guidance
         self.uniform = L.GuidanceMap.uniform(task.grid)
-        self.inference = inference
         self.rec_dir = rec_dir
         self.tick = tick
         self.pdef = ss.getProblemDefinition()
@@ -81,10 +152,11 @@ class _Recorder:
         # counters cannot be updated from Python), so the fraction is our own run property
         self.motion_validator = L.segment_validator(self.si)
         self.run_index: dict[str, int] = {}
-        self.near = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
+        # cost (metres) that counts as near optimal; -1: judged later, from the best cost
+        self.near_cost = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
         self.recordings: list[str] = []
         self.lost: dict[str, int] = {}
-        self.cur: dict = {}
+        self.cur: _Run | None = None
         self._callback = L.ob.ReportIntermediateSolutionFn(self._on_solution)
 
     # -- events -------------------------------------------------------------------
@@ -93,11 +165,11 @@ class _Recorder:
         run when extracting its results throws (seen with PRM timing out on a large map:
         "There was an error in the extraction of planner results ... No solution path")."""
         c = self.cur
-        if c and not c.get("posted"):
-            name = c["spec"].name
+        if c is not None and not c.posted:
+            name = c.spec.name
             self.run_index[name] = self.run_index.get(name, 0) + 1
             self.lost[name] = self.lost.get(name, 0) + 1
-            c["posted"] = True
+            c.posted = True
             self.tick()
 
     def pre(self, planner) -> None:
@@ -120,7 +192,7 @@ class _Recorder:
             # planners that sample an informed set through OMPL's rejection sampler: the
             # uniform share goes inside the ellipse, guided draws outside it are dropped
             informed = planner if spec.canon in INFORMED else None
-            source = self.guidance[spec.kind]
+            source = self.guidance.map_for(spec.kind)
             if spec.kind in NETWORK_KINDS and self.cfg.overlap:
                 # overlapped inference: planning starts now with uniform sampling, the
                 # samplers switch to the map when it is ready
@@ -147,24 +219,13 @@ class _Recorder:
         self.pdef.setIntermediateSolutionCallback(self._callback)
         if self.motion_validator is not None:
             self.motion_validator.reset_counts()
-        self.cur = {
-            "spec": spec,
-            "stats": stats,
-            "planner": planner,
-            "first": None,
-            "near": None,
-            "first_stop": first_stop,
-            "record": record,
-            "trace": [],
-            "future": future,
-            "t0": time.perf_counter(),
-        }
+        self.cur = _Run(spec, stats, planner, first_stop, record, future, time.perf_counter())
 
     def _samples_now(self) -> int | None:
         c = self.cur
-        if c["stats"] is not None:
-            return int(c["stats"].samples)
-        count = getattr(c["planner"], "numIterations", None)  # BIT* family: none
+        if c.stats is not None:
+            return int(c.stats.samples)
+        count = getattr(c.planner, "numIterations", None)  # BIT* family: none
         return None if count is None else int(count())
 
     def _on_solution(self, planner, states, cost) -> None:
@@ -173,40 +234,40 @@ class _Recorder:
         try:
             self._record_solution(cost)
         except Exception as exc:  # pragma: no cover - kept for the post-run event to report
-            self.cur["error"] = f"{type(exc).__name__}: {exc}"
+            self.cur.error = f"{type(exc).__name__}: {exc}"
 
     def _record_solution(self, cost) -> None:
         c = self.cur
-        t = time.perf_counter() - c["t0"]
+        t = time.perf_counter() - c.t0
         v = float(cost.value())
-        c["trace"].append((t, v))
-        if c["first"] is None:
-            c["first"] = (t, self._samples_now(), v)
-        if c["near"] is None and v <= self.near:
-            c["near"] = t
+        c.trace.append((t, v))
+        if c.first is None:
+            c.first = (t, self._samples_now(), v)
+        if c.near_time is None and v <= self.near_cost:
+            c.near_time = t
 
     def post(self, planner, run) -> None:
         c = self.cur
-        if c.get("error"):
-            raise RuntimeError(f"intermediate-solution callback failed: {c['error']}")
-        spec: PlannerSpec = c["spec"]
+        if c.error:
+            raise RuntimeError(f"intermediate-solution callback failed: {c.error}")
+        spec = c.spec
         props = {e.key(): e.data() for e in run}
         status = int(float(props.get("status ENUM", "-1") or -1))
         success = status == EXACT_SOLUTION
         run_time = float(props.get("time REAL", "nan") or "nan")
         length = float(props.get("solution length REAL", "nan") or "nan") if success else math.nan
-        if c["stats"] is not None:
-            samples, guided = int(c["stats"].samples), int(c["stats"].guided_samples)
+        if c.stats is not None:
+            samples, guided = int(c.stats.samples), int(c.stats.guided_samples)
         else:
             it = props.get("iterations INTEGER", "")
             samples = int(float(it)) if it not in ("", None) else None
             guided = 0
-        if c["first_stop"] or c["first"] is None:
+        if c.first_stop or c.first is None:
             first = (run_time, samples, length) if success else (math.nan, None, math.nan)
         else:
-            first = c["first"]
-        near = c["near"]
-        if near is None and success and c["first_stop"] and length <= self.near:
+            first = c.first
+        near = c.near_time
+        if near is None and success and c.first_stop and length <= self.near_cost:
             near = run_time
         made, ready, repaired, used = self._guidance_facts(spec, run_time)
         inf_t = made if spec.kind in NETWORK_KINDS and not self.cfg.overlap else 0.0
@@ -229,16 +290,16 @@ class _Recorder:
                 None if self.motion_validator is None else self.motion_validator.valid_fraction()
             ),
         }
-        trace = c["trace"] if not c["first_stop"] else []
-        if c["first_stop"] and success:
+        trace = c.trace if not c.first_stop else []
+        if c.first_stop and success:
             trace = [(run_time, length)]
         run["cost trace STRING"] = ",".join(f"{t:.6g}:{v:.8g}" for t, v in trace)
         for k, v in vals.items():
             run[k] = _fmt(v)
-        if c["record"]:
+        if c.record:
             self._save_recording(planner, spec, success, first[1], used)
         self.run_index[spec.name] = self.run_index.get(spec.name, 0) + 1
-        c["posted"] = True
+        c.posted = True
         self.tick()
 
     def _guidance_facts(self, spec: PlannerSpec, run_time: float):
@@ -246,17 +307,17 @@ class _Recorder:
         was ready or None, whether it was repaired, the map) of the current run."""
         if spec.kind == "unguided":
             return 0.0, None, False, None
-        fut = self.cur.get("future")
+        fut = self.cur.future
         if fut is None:
-            gm = self.guidance[spec.kind]
-            made = self.inference.get(spec.kind, 0.0)
+            gm = self.guidance.map_for(spec.kind)
+            made = self.guidance.inference_for(spec.kind)
             return made, (0.0 if made == 0.0 else None), bool(gm.info.repaired), gm
         # wait for a late map outside the timed run, so that it does not slow the next one
         try:
             gm = fut.result(timeout=120.0)
         except Exception as exc:  # noqa: BLE001 - reported as a failed task
             raise RuntimeError(f"overlapped inference failed: {exc}") from None
-        ready = fut.ready_at - self.cur["t0"] if fut.ready_at is not None else None
+        ready = fut.ready_at - self.cur.t0 if fut.ready_at is not None else None
         if ready is not None and ready > run_time:
             ready = None  # arrived after the run
         return float(gm.info.inference_time_s), ready, bool(gm.info.repaired), gm
@@ -269,7 +330,7 @@ class _Recorder:
         first_samples: int | None,
         used: L.GuidanceMap | None = None,
     ) -> None:
-        xy, guided = self.cur["stats"].points()
+        xy, guided = self.cur.stats.points()
         edges = L.planner_graph_edges(planner, self.si)
         path = L.path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
         out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"

@@ -30,6 +30,7 @@ from benchmarks.harness import (
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
 from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl.backends import BACKENDS
+from nets.cliargs import OneLineParser, UsageError
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -41,13 +42,6 @@ REAL_PARTS = ("default", "hard", "all")
 CONFIG_NAME = "config.json"
 #: What this program writes into an output folder (and may delete with --force).
 OUTPUTS = ("logs", "recordings", "plots", "benchmark.db", "summary.md", "summary.json", CONFIG_NAME)
-
-
-class _Parser(argparse.ArgumentParser):
-    """Errors are one line (no usage block), exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _number(text: str) -> float:
@@ -66,7 +60,7 @@ def _integer(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (every option is explained in ``--help``)."""
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         description="Benchmark guided against unguided OMPL planners (RRT, RRT*, Informed RRT*, PRM, "
         "BIT*, ABIT*, AIT*, EIT*) "
@@ -465,7 +459,11 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``lwplan-bench``; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     try:
         key, runs, tlim = _check_args(args)

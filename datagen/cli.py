@@ -20,17 +20,12 @@ import signal
 import sys
 from collections.abc import Sequence
 
+from nets.cliargs import OneLineParser, UsageError
+
 from .scenes import FAMILIES
 
 PROG = "lwplan-datagen"
 COMMANDS = ("generate", "preview", "export")
-
-
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors are one line (no usage block), exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -55,7 +50,7 @@ def _families(text: str) -> tuple[str, ...]:
 
 
 def _generate_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         usage=f"{PROG} [generate] --out DIR (--count N | --maps MAPDIR) [options]",
         description=(
@@ -187,7 +182,7 @@ def _generate_parser() -> argparse.ArgumentParser:
 
 
 def _preview_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog=f"{PROG} preview",
         description="Draw one picture laid out like the paper's dataset table: a row per family with map, points, task, guidance and overview.",
     )
@@ -200,7 +195,7 @@ def _preview_parser() -> argparse.ArgumentParser:
 
 
 def _export_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineParser(
         prog=f"{PROG} export",
         description="Write one scenario as PNGs in the paper's convention (map, points, task, guidance, overview; white free, black obstacle, blue start, red goal, green guidance) plus counts.png and scenario.json.",
     )
@@ -322,8 +317,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return _dispatch(command, rest)
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, already printed)
+    except SystemExit as exc:  # argparse: --help
         return int(exc.code) if isinstance(exc.code, int) else 2
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     except DatagenError as exc:
         return _fail(str(exc))
 

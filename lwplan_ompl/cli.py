@@ -13,19 +13,10 @@ import math
 import sys
 from pathlib import Path
 
+from nets.cliargs import OneLineParser, UsageError
+
 from .backends import BACKENDS
 from .errors import LwplanError
-
-
-class _UsageError(Exception):
-    """A command-line error; :func:`main` prints it as one line and returns 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """Errors are one line (no usage block), exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise _UsageError(f"{self.prog}: error: {message} (see --help)")
 
 
 def _positive_float(text: str) -> float:
@@ -56,7 +47,7 @@ def _seed(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
+    p = OneLineParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
     sub = p.add_subparsers(dest="command", required=True)
     q = sub.add_parser(
         "plan",
@@ -343,8 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except _UsageError as exc:
-        print(exc, file=sys.stderr)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
         if args.command == "plan":

@@ -35,12 +35,13 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import torch
 from torch import nn
 
 from nets.checkpoint import CheckpointError, load_generator
+from nets.cliargs import OneLineParser, UsageError
 from nets.models import UNet, to_model_input
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
@@ -50,15 +51,6 @@ from nets.training.shards import ScenarioDataset, ShardError
 DEFAULT_MODEL: Path = Path(__file__).resolve().parents[1] / "lwplan_ompl/data/models/default.pt"
 
 PROG = "lwplan-eval-net"
-
-
-class UsageError(Exception):
-    """Bad command-line input; reported as one line, exit code 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
 
 
 def evaluate_accuracy(
@@ -172,7 +164,7 @@ def profile_model(
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``lwplan-eval-net`` argument parser."""
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         description="Evaluate a trained guidance-map generator (accuracy, size, CPU/GPU "
         "latency) next to the original-UNet baseline.",

@@ -76,12 +76,13 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 import torch
 
 from nets.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from nets.cliargs import OneLineParser
 from nets.fileio import atomic_write_bytes, atomic_write_json, atomic_write_text
 from nets.training.evaluate import evaluate_accuracy
 from nets.training.factory import GENERATORS, define_D, define_G
@@ -140,9 +141,8 @@ class TrainingError(Exception):
     """Training failed (e.g. diverged); one line on stderr, exit code 1."""
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+class _Parser(OneLineParser):
+    usage_error = UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:

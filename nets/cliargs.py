@@ -1,0 +1,47 @@
+"""The argument-parser base of every console script: a usage error is one line, exit code 2.
+
+``argparse`` prints its usage block and exits 2 on bad input; the project's tools say what is
+wrong on one line instead (``PROG: error: MESSAGE (see --help)``) and return 2 from
+``main(argv)``, so they can be called from Python and tested without catching ``SystemExit``.
+:class:`OneLineParser` raises :class:`UsageError` and each ``main`` prints it.
+
+It lives in :mod:`nets` for the reason :mod:`nets.fileio` does: every package may import
+:mod:`nets` (``lwplan_ompl``, ``nets.training``, ``datagen``, ``benchmarks``) while it imports
+none of them; standard library only.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import NoReturn
+
+__all__ = ["OneLineParser", "UsageError"]
+
+
+class UsageError(Exception):
+    """Bad command-line input; printed as ``PROG: error: MESSAGE`` on one line, exit code 2.
+
+    Attributes:
+        prog: the parser's program name (``"lwplan plan"`` for a sub-command), or "" when
+            raised outside a parser.
+    """
+
+    prog: str = ""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors raise instead of printing usage and exiting.
+
+    ``error(message)`` raises ``usage_error(message + " (see --help)")`` with its ``prog``
+    set to this parser's; sub-command parsers made with ``add_subparsers`` are of the same
+    class. ``--help`` still prints and exits 0 (``SystemExit``).
+    """
+
+    #: The exception raised: :class:`UsageError`, or a tool's own type that its ``main``
+    #: catches.
+    usage_error: type[Exception] = UsageError
+
+    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+        exc = self.usage_error(f"{message} (see --help)")
+        exc.prog = self.prog  # type: ignore[attr-defined]
+        raise exc

@@ -94,8 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--maps",
         metavar="DIR",
-        help="benchmark every map in DIR instead of a suite (PNG/JPG/PGM/BMP/TIF images, "
-        "MP dataset images, ROS .yaml, Moving AI .map, .npy)",
+        help="benchmark every map under DIR, subfolders included, instead of a suite "
+        "(PNG/JPG/PGM/BMP/TIF images, MP dataset images, ROS .yaml, Moving AI .map, .npy; "
+        "hidden files and images a .yaml names are skipped)",
     )
     p.add_argument(
         "--tasks",

@@ -40,7 +40,7 @@ import numpy as np
 
 import lwplan_ompl as L
 from lwplan_ompl import backends
-from lwplan_ompl.maps import MAP_SUFFIXES
+from lwplan_ompl.maps import list_map_files
 from nets.resize import prepare_input
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,7 +53,7 @@ THRESHOLD = 0.1
 
 def random_tasks(maps: Path, n: int, seed: int) -> list[tuple[np.ndarray, tuple, tuple, str]]:
     """``n`` tasks: (free map, start xy, goal xy in cells, map name), maps taken in turn."""
-    files = sorted(p for p in maps.rglob("*") if p.suffix.lower() in MAP_SUFFIXES)
+    files = [maps / rel for rel in list_map_files(maps)]
     if not files:
         raise SystemExit(f"onnx_speed: no map files under {maps}")
     rng = np.random.default_rng(seed)

@@ -10,11 +10,13 @@ Suites:
 * ``quick`` (the default): the tasks of ``benchmarks/suites/quick/tasks.json``, small maps
   shipped with the project, with their oracle masks and near-optimal lengths precomputed.
 * ``paper``: tasks of the test split of a dataset written by ``datagen`` (``--dataset DIR``;
-  the shard format of ``nets/training/shards.py``, read here with numpy only), ``per_family`` tasks of
+  read with :mod:`nets.training.shards`, the format's one reader, numpy only), ``per_family`` tasks of
   each of the five families; the oracle is the dataset's ground-truth mask.
-* a folder of maps (``--maps DIR``): every map file the core can load (PNG/JPG/PGM/BMP/TIF
-  images, ROS ``.yaml``, Moving AI ``.map``, ``.npy``), with ``k`` random solvable tasks per map
-  (seeded) or the tasks of a tasks file.
+* a folder of maps (``--maps DIR``): every map file the core can load under it, subfolders
+  included (PNG/JPG/PGM/BMP/TIF images, ROS ``.yaml``, Moving AI ``.map``, ``.npy``; listed by
+  :func:`lwplan_ompl.maps.list_map_files`, as ``lwplan-datagen --maps`` lists them), with ``k``
+  random solvable tasks per map (seeded) or the tasks of a tasks file. A map's tasks are named
+  after its path without the suffix (``sub_a-0`` for ``sub/a.png``).
 
 Tasks file (JSON; map paths relative to the file's folder, or to ``--maps DIR`` if given)::
 
@@ -43,25 +45,13 @@ import numpy as np
 
 import lwplan_ompl as L
 from benchmarks.optimal import near_optimal_path, oracle_band
+from lwplan_ompl.maps import MAP_SUFFIXES, list_map_files
 
 SUITES = ("quick", "paper", "real")
 QUICK_DIR = Path(__file__).resolve().parent / "suites" / "quick"
 QUICK_TASKS = QUICK_DIR / "tasks.json"
 REAL_DIR = Path(__file__).resolve().parent / "suites" / "real"
 REAL_TASKS = REAL_DIR / "tasks.json"
-MAP_SUFFIXES = (
-    ".png",
-    ".jpg",
-    ".jpeg",
-    ".bmp",
-    ".pgm",
-    ".tif",
-    ".tiff",
-    ".yaml",
-    ".yml",
-    ".map",
-    ".npy",
-)
 #: Oracle band half-width in cells around the near-optimal path (maps without a mask).
 ORACLE_RADIUS = 3.0
 
@@ -293,18 +283,6 @@ def random_tasks(
     return out[:k]
 
 
-def _map_files(folder: Path) -> list[Path]:
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in MAP_SUFFIXES)
-    # images referenced by a ROS .yaml are part of that map, not maps of their own
-    referenced = set()
-    for p in files:
-        if p.suffix.lower() in (".yaml", ".yml"):
-            m = re.search(r"^\s*image\s*:\s*(\S+)", p.read_text(errors="replace"), re.MULTILINE)
-            if m:
-                referenced.add((folder / m.group(1).strip("'\"")).resolve())
-    return [p for p in files if p.resolve() not in referenced]
-
-
 def folder_tasks(
     folder: str | Path,
     k: int | None = 3,
@@ -312,13 +290,13 @@ def folder_tasks(
     seed: int = 0,
     oracle: bool = True,
 ) -> list[Task]:
-    """Tasks on every map of a folder.
+    """Tasks on every map under a folder (:func:`lwplan_ompl.maps.list_map_files`).
 
     Args:
         folder: the maps folder.
         k: random tasks per map (ignored with ``tasks_file``).
         tasks_file: a tasks file whose map paths are relative to ``folder``.
-        seed: seed of the random tasks (map i uses ``(seed, i)``).
+        seed: seed of the random tasks (map i of the sorted listing uses ``(seed, i)``).
         oracle: fill in oracle bands.
 
     Raises:
@@ -329,17 +307,21 @@ def folder_tasks(
         raise L.LwplanError(f"maps folder {folder} does not exist")
     if tasks_file is not None:
         return load_tasks_file(tasks_file, base=folder, oracle=oracle)
-    files = _map_files(folder)
+    files = list_map_files(folder)
     if not files:
-        raise L.LwplanError(f"maps folder {folder} holds no map files ({', '.join(MAP_SUFFIXES)})")
+        raise L.LwplanError(
+            f"maps folder {folder} holds no map files ({', '.join(sorted(MAP_SUFFIXES))})"
+        )
     tasks = []
-    for i, p in enumerate(files):
-        grid = L.load_map(p)
+    for i, rel in enumerate(files):
+        grid = L.load_map(folder / rel)
+        # the path without its suffix: the file's stem for maps directly in the folder
+        label = rel.rsplit(".", 1)[0]
         for j, (s, g, opt) in enumerate(
             random_tasks(grid, k or 1, np.random.default_rng([seed, i]))
         ):
             t = Task(
-                name=safe_name(f"{p.stem}-{j}"),
+                name=safe_name(f"{label}-{j}"),
                 grid=grid,
                 start=s,
                 goal=g,
@@ -382,27 +364,32 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
     Raises:
         LwplanError: no dataset there, no test split, or a family without test scenarios.
     """
+    from nets.training.shards import (
+        MANIFEST_NAME,
+        ShardError,
+        read_manifest,
+        read_shard,
+        split_shards,
+    )
+
     folder = Path(dataset)
-    man_path = folder / "manifest.json"
-    if not man_path.is_file():
+    if not (folder / MANIFEST_NAME).is_file():
         raise L.LwplanError(
-            f"no dataset at {folder}: {man_path.name} is missing (make one with datagen)"
+            f"no dataset at {folder}: {MANIFEST_NAME} is missing (make one with datagen)"
         )
     try:
-        manifest = json.loads(man_path.read_text())
-        families = list(manifest["families"])
-        shards = [s for s in manifest["shards"] if s.get("split") == "test"]
-    except (OSError, ValueError, KeyError, TypeError):
-        raise L.LwplanError(
-            f"dataset manifest {man_path} is unreadable or lacks 'families'/'shards'"
-        ) from None
+        manifest = read_manifest(folder)
+    except ShardError as exc:
+        raise L.LwplanError(f"dataset {folder}: {exc}") from None
+    families = list(manifest["families"])
+    shards = split_shards(manifest, "test")
     if not shards:
         raise L.LwplanError(f"dataset {folder} has no test split")
     picked: dict[int, list] = {i: [] for i in range(len(families))}
     for s in shards:
         try:
-            recs = np.load(folder / s["file"], mmap_mode="r", allow_pickle=False)
-        except (OSError, ValueError) as exc:
+            recs = read_shard(folder / s["file"], manifest["size"])
+        except ShardError as exc:
             raise L.LwplanError(f"cannot read dataset shard {s['file']}: {exc}") from None
         for rec in recs:
             fam = int(rec["family"])

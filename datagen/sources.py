@@ -224,42 +224,6 @@ def source_for(params: Params, spec: ShardSpec | None = None, payload: Any = Non
 
 
 # ------------------------------------------------------------------------------ map folders
-def list_map_files(root: str | os.PathLike[str]) -> list[str]:
-    """The map files under a folder, recursively, as sorted POSIX paths relative to it.
-
-    Files whose suffix :func:`lwplan_ompl.load_map` supports count; hidden files and folders
-    (name starting with ``.``) do not, nor does an image that a ROS ``.yaml`` in the listing
-    names as its ``image`` (it is part of that map).
-
-    Args:
-        root: the folder.
-    """
-    import yaml
-
-    from lwplan_ompl.maps import MAP_SUFFIXES
-
-    rootp = Path(root)
-    found: list[Path] = []
-    for dirpath, dirnames, filenames in os.walk(rootp):
-        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
-        for name in filenames:
-            if not name.startswith(".") and Path(name).suffix.lower() in MAP_SUFFIXES:
-                found.append(Path(dirpath) / name)
-    referenced: set[Path] = set()
-    for p in found:
-        if p.suffix.lower() not in (".yaml", ".yml"):
-            continue
-        try:
-            meta = yaml.safe_load(p.read_text(errors="replace"))
-        except (OSError, yaml.YAMLError):
-            continue  # load_map reports it
-        if isinstance(meta, dict) and isinstance(meta.get("image"), str):
-            image = Path(meta["image"])
-            referenced.add((image if image.is_absolute() else p.parent / image).resolve())
-    keep = [p for p in found if p.resolve() not in referenced]
-    return sorted(p.relative_to(rootp).as_posix() for p in keep)
-
-
 def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, str]:
     """Load every map file of a folder and bring it to the network's ``size`` x ``size``.
 
@@ -280,7 +244,7 @@ def load_map_folder(root: str | os.PathLike[str], size: int) -> tuple[MapFiles, 
             than :data:`MAX_FAMILIES` folders.
     """
     from lwplan_ompl.errors import LwplanError
-    from lwplan_ompl.maps import MAP_SUFFIXES, load_map
+    from lwplan_ompl.maps import MAP_SUFFIXES, list_map_files, load_map
     from nets.resize import to_network_grid
 
     rootp = Path(root)

@@ -24,6 +24,7 @@ bottom line of the image); image files are pictures (top line first) and are fli
 
 from __future__ import annotations
 
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -394,3 +395,38 @@ def load_map(
     if robot_radius:
         grid = grid.inflate(robot_radius)
     return grid
+
+
+def list_map_files(root: str | os.PathLike[str]) -> list[str]:
+    """The map files under a folder, recursively, as sorted POSIX paths relative to it.
+
+    The one map-folder lister (``lwplan-datagen --maps``, ``lwplan-bench --maps``). Files
+    whose suffix :func:`load_map` supports (:data:`MAP_SUFFIXES`) count; hidden files and folders
+    (name starting with ``.``) do not, nor does an image that a ROS ``.yaml`` in the listing
+    names as its ``image`` (it is part of that map).
+
+    Args:
+        root: the folder.
+    """
+    import yaml
+
+    rootp = Path(root)
+    found: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(rootp):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
+        for name in filenames:
+            if not name.startswith(".") and Path(name).suffix.lower() in MAP_SUFFIXES:
+                found.append(Path(dirpath) / name)
+    referenced: set[Path] = set()
+    for p in found:
+        if p.suffix.lower() not in (".yaml", ".yml"):
+            continue
+        try:
+            meta = yaml.safe_load(p.read_text(errors="replace"))
+        except (OSError, yaml.YAMLError):
+            continue  # load_map reports it
+        if isinstance(meta, dict) and isinstance(meta.get("image"), str):
+            image = Path(meta["image"])
+            referenced.add((image if image.is_absolute() else p.parent / image).resolve())
+    keep = [p for p in found if p.resolve() not in referenced]
+    return sorted(p.relative_to(rootp).as_posix() for p in keep)

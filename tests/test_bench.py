@@ -418,3 +418,48 @@ def test_runs_record_the_segment_validators_valid_fraction(tmp_path):
     runs = read_runs(tmp_path / "b" / "benchmark.db")
     fractions = [r.get("segment_valid_fraction") for r in runs]
     assert fractions and all(f is not None and 0.0 < float(f) <= 1.0 for f in fractions)
+
+
+def test_paper_tasks_are_the_test_splits_scenarios(tmp_path):
+    """The paper suite reads a datagen dataset through nets.training.shards: per family the
+    first test scenarios, their start, goal and ground-truth mask as the oracle."""
+    from benchmarks.tasks import paper_tasks
+    from datagen.job import Params, run_job
+    from nets.training.shards import read_manifest, read_shard
+
+    fams = ("maze", "rooms")
+    p = Params(count=4, size=(48, 48), runs=3, tasks_per_map=1, maps_per_shard=2, seed=1,
+               split="test", families=fams)  # fmt: skip
+    run_job(tmp_path, p, progress=False)
+    tasks = paper_tasks(tmp_path, per_family=1)
+    m = read_manifest(tmp_path)
+    recs = np.concatenate([read_shard(tmp_path / s["file"]) for s in m["shards"]])
+    first = {m["families"][int(r["family"])]: r for r in recs[::-1]}  # the first of each
+    assert [t.family for t in tasks] == list(fams)
+    for t in tasks:
+        r = first[t.family]
+        assert t.name == f"{t.family}-{int(r['map_id'])}-{int(r['task_id'])}"
+        assert t.start == tuple(float(v) for v in r["start"])
+        assert t.goal == tuple(float(v) for v in r["goal"])
+        assert np.array_equal(t.oracle != 0, r["mask"] != 0)
+        assert np.array_equal(t.grid.free, r["map"] != 0)
+        assert t.oracle_source == "dataset-mask" and math.isfinite(t.optimal_length)
+
+
+def test_maps_folder_is_listed_like_datagens(tmp_path):
+    """``--maps DIR`` takes every map under DIR, subfolders included, through the one lister
+    (hidden files and the image a ROS .yaml names are no maps); names carry the subfolder."""
+    from benchmarks.tasks import folder_tasks
+    from lwplan_ompl.maps import list_map_files
+
+    free = np.full((32, 32), 255, np.uint8)
+    (tmp_path / "sub").mkdir()
+    for name in ("a.png", "sub/b.png", "sub/office.pgm", ".hidden.png"):
+        cv2.imwrite(str(tmp_path / name), free)
+    (tmp_path / "sub" / "office.yaml").write_text(
+        "image: office.pgm\nresolution: 1.0\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+        "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    )
+    assert list_map_files(tmp_path) == ["a.png", "sub/b.png", "sub/office.yaml"]
+    tasks = folder_tasks(tmp_path, 1, oracle=False)
+    assert [t.name for t in tasks] == ["a-0", "sub_b-0", "sub_office-0"]

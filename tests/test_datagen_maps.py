@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from datagen import cli
-from datagen.sources import TOP_FAMILY, family_name, list_map_files
+from datagen.sources import TOP_FAMILY, family_name
 from datagen.tasks import TaskSampler
 from lwplan_ompl import load_map
+from lwplan_ompl.maps import list_map_files
 from nets.resize import to_network_grid
 from nets.training import shards as fmt
 

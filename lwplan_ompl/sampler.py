@@ -26,6 +26,8 @@ import math
 import time
 import warnings
 import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,6 +42,27 @@ BATCH = 4096
 #: Batch length while the guidance map is still being made: short, so that the samplers switch
 #: to the map within a few dozen samples of its arrival.
 PENDING_BATCH = 64
+
+
+@dataclass
+class _BatchRecord:
+    """One recorded batch of served samples (``SamplerStats(record=True)``).
+
+    Attributes:
+        xy: (N, 2) world (x, y) of the batch.
+        guided: (N,) bool, drawn from the guidance map.
+        served: how many were served: a callable while the sampler is live, then an int.
+        skip: the first index served after the last :meth:`SamplerStats.reset`.
+    """
+
+    xy: np.ndarray
+    guided: np.ndarray
+    served: Callable[[], int] | int
+    skip: int = 0
+
+    def served_now(self) -> int:
+        """How many of the batch were served so far."""
+        return self.served() if callable(self.served) else self.served
 
 
 class SamplerStats:
@@ -71,8 +94,8 @@ class SamplerStats:
         self._done = 0  # served by samplers that are gone or batches that are used up
         self._done_guided = 0
         self._live: weakref.WeakSet = weakref.WeakSet()
-        self._zero = (0, 0)
-        self._batches: list[list] = []
+        self._at_reset = (0, 0)
+        self._batches: list[_BatchRecord] = []
 
     def _totals(self) -> tuple[int, int]:
         n, g = self._done, self._done_guided
@@ -80,31 +103,31 @@ class SamplerStats:
             i = smp._i
             n += i
             if i:
-                g += smp._gcum[i - 1]
+                g += smp._guided_cum[i - 1]
         return n, g
 
     @property
     def samples(self) -> int:
-        return self._totals()[0] - self._zero[0]
+        return self._totals()[0] - self._at_reset[0]
 
     @property
     def guided_samples(self) -> int:
-        return self._totals()[1] - self._zero[1]
+        return self._totals()[1] - self._at_reset[1]
 
     @property
     def guided_share(self) -> float:
         """guided_samples / samples (NaN before the first sample)."""
         n, g = self._totals()
-        n -= self._zero[0]
-        return (g - self._zero[1]) / n if n else math.nan
+        n -= self._at_reset[0]
+        return (g - self._at_reset[1]) / n if n else math.nan
 
     def reset(self) -> None:
         """Start counting from zero again and drop recorded points (allocations are kept)."""
-        self._zero = self._totals()
+        self._at_reset = self._totals()
         self.near_samples = 0
         for b in self._batches:
-            b[3] = b[2]() if callable(b[2]) else b[2]
-        self._batches = [b for b in self._batches if callable(b[2])]
+            b.skip = b.served_now()
+        self._batches = [b for b in self._batches if callable(b.served)]
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """Recorded samples since the last reset (needs ``record=True``).
@@ -113,10 +136,10 @@ class SamplerStats:
             ((N, 2) world (x, y) metres, (N,) bool guided flag).
         """
         xs, gs = [], []
-        for xy, guided, served, skip in self._batches:
-            n = served() if callable(served) else served
-            xs.append(xy[skip:n])
-            gs.append(guided[skip:n])
+        for b in self._batches:
+            n = b.served_now()
+            xs.append(b.xy[b.skip : n])
+            gs.append(b.guided[b.skip : n])
         if not xs:
             return np.zeros((0, 2)), np.zeros(0, dtype=bool)
         return np.concatenate(xs), np.concatenate(gs)
@@ -124,7 +147,7 @@ class SamplerStats:
     def __repr__(self) -> str:
         n, g = self._totals()
         return (
-            f"SamplerStats(samples={n - self._zero[0]}, guided_samples={g - self._zero[1]}, "
+            f"SamplerStats(samples={n - self._at_reset[0]}, guided_samples={g - self._at_reset[1]}, "
             f"near_samples={self.near_samples}, allocations={self.allocations})"
         )
 
@@ -159,7 +182,7 @@ class _BatchedHybrid:
     """Mixin: pre-drawn batches of hybrid samples served by index.
 
     After :meth:`_refill`, ``_x``, ``_y``, ``_yaw`` are Python lists (fast to index),
-    ``_gcum[i]`` is the number of guided draws among the first i + 1, ``_extra`` holds the
+    ``_guided_cum[i]`` is the number of guided draws among the first i + 1, ``_extra`` holds the
     extra RealVector dimensions, ``_i`` is the next index and ``_n`` the batch length.
     """
 
@@ -185,18 +208,18 @@ class _BatchedHybrid:
         self._x: list[float] = []
         self._y: list[float] = []
         self._yaw: list[float] = []
-        self._gcum = np.zeros(0, dtype=np.int64)
+        self._guided_cum = np.zeros(0, dtype=np.int64)
         self._extra: np.ndarray | None = None
-        self._batch_rec: list | None = None
+        self._batch_rec: _BatchRecord | None = None
         stats._live.add(self)
 
     def _refill(self) -> None:
         st = self._stats
         if self._n:  # retire the used-up batch
             st._done += self._n
-            st._done_guided += int(self._gcum[-1])
+            st._done_guided += int(self._guided_cum[-1])
             if self._batch_rec is not None:
-                self._batch_rec[2] = self._n
+                self._batch_rec.served = self._n
         gm = self._guidance if self._pending is None else self._arrived()
         cost = math.inf if self._informed is None else self._informed.best_cost()
         if self._tuner is not None:
@@ -235,7 +258,7 @@ class _BatchedHybrid:
         self._x = xy[:, 0].tolist()
         self._y = xy[:, 1].tolist()
         self._yaw = yaw.tolist()
-        self._gcum = np.cumsum(guided)
+        self._guided_cum = np.cumsum(guided)
         self._extra = extra
         self._n = len(xy)
         self._i = 0
@@ -244,12 +267,10 @@ class _BatchedHybrid:
 
             def served(ref=ref):
                 smp = ref()
-                return smp._i if smp is not None else rec[3]
+                return smp._i if smp is not None else rec.skip
 
-            rec = [xy, guided, served, 0]
-            # [xy, guided, served count (callable while live), first index after a reset]
+            rec = _BatchRecord(xy, guided, served)
             self._batch_rec = rec
-            rec[2] = served
             st._batches.append(rec)
 
     def _uniform_xy(self, n: int, cost: float, rng: np.random.Generator) -> np.ndarray:
@@ -312,10 +333,10 @@ class _BatchedHybrid:
         i = self._i
         st._done += i
         if i:
-            st._done_guided += int(self._gcum[i - 1])
+            st._done_guided += int(self._guided_cum[i - 1])
         st._live.discard(self)
         if self._batch_rec is not None:
-            self._batch_rec[2] = i
+            self._batch_rec.served = i
         self._stats = None
 
     def __del__(self) -> None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from nets.encoding import DEFAULT_POINT_RADIUS, draw_points
 from nets.fileio import atomic_write_bytes, atomic_writer
-from nets.training import shards as fmt
+from nets.training.shards import SPLITS, ShardError, read_manifest, read_shard, split_shards
 
 from .errors import DatagenError
 
@@ -114,8 +114,8 @@ def open_dataset(directory: str | os.PathLike[str]) -> dict[str, Any]:
         The manifest.
     """
     try:
-        return fmt.read_manifest(directory)
-    except fmt.ShardError as exc:
+        return read_manifest(directory)
+    except ShardError as exc:
         raise DatagenError(str(exc)) from None
 
 
@@ -138,8 +138,8 @@ def iter_records(
             continue
         path = Path(directory) / entry["file"]
         try:
-            arr = fmt.read_shard(path, size)
-        except fmt.ShardError as exc:
+            arr = read_shard(path, size)
+        except ShardError as exc:
             raise DatagenError(str(exc)) from None
         if len(arr) != int(entry["count"]):
             raise DatagenError(
@@ -159,13 +159,13 @@ def get_record(directory: str | os.PathLike[str], index: int, split: str = "trai
         raise DatagenError(f"--index must be >= 0, got {index}")
     m = open_dataset(directory)
     offset = 0
-    for entry in fmt.split_shards(m, split):
+    for entry in split_shards(m, split):
         n = int(entry["count"])
         if index < offset + n:
             path = Path(directory) / entry["file"]
             try:
-                arr = fmt.read_shard(path, m["size"])
-            except fmt.ShardError as exc:
+                arr = read_shard(path, m["size"])
+            except ShardError as exc:
                 raise DatagenError(str(exc)) from None
             if len(arr) != n:
                 raise DatagenError(
@@ -197,8 +197,8 @@ def export_scenario(
     Returns:
         The written files.
     """
-    if split not in fmt.SPLITS:
-        raise DatagenError(f"--split must be one of {', '.join(fmt.SPLITS)}, got {split!r}")
+    if split not in SPLITS:
+        raise DatagenError(f"--split must be one of {', '.join(SPLITS)}, got {split!r}")
     m = open_dataset(directory)
     rec = get_record(directory, index, split)
     outp = Path(out)

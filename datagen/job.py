@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from nets.fileio import atomic_write_json
-from nets.training import shards as fmt
+from nets.training.shards import write_manifest, write_shard
 
 from .errors import DatagenError
 from .executor import SchedulerError, imap_unordered
@@ -241,7 +241,7 @@ def _run_locked(
             with contextlib.suppress(OSError):
                 tmp.unlink()
         done = {s.index for s in plan if shard_ok(outp, params, s)}
-        fmt.write_manifest(outp, manifest(params, plan, done, source))
+        write_manifest(outp, manifest(params, plan, done, source))
         pending = [s for s in plan if s.index not in done]
         result = JobResult(outp, len(plan), len(done), 0, 0, 0.0)
         if not pending:
@@ -263,9 +263,9 @@ def _run_locked(
         try:
             for index, recs, stats in it:
                 spec = by_index[index]
-                fmt.write_shard(outp / spec.file, recs)
+                write_shard(outp / spec.file, recs)
                 done.add(index)
-                fmt.write_manifest(outp, manifest(params, plan, done, source))
+                write_manifest(outp, manifest(params, plan, done, source))
                 result.shards_made += 1
                 result.scenarios_made += spec.n_scenarios
                 result.stats.add(ShardStats(**stats))

@@ -12,7 +12,14 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from nets.training import shards as fmt
+from nets.training.shards import (
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    SPLITS,
+    ShardError,
+    read_manifest,
+    read_shard,
+)
 
 from .errors import DatagenError
 from .params import GENERATOR_VERSION, Params
@@ -33,7 +40,7 @@ def _read_json(path: Path) -> dict[str, Any] | None:
 
 
 def _dataset_files(out: Path) -> list[Path]:
-    files = [out / JOB_FILE, out / fmt.MANIFEST_NAME]
+    files = [out / JOB_FILE, out / MANIFEST_NAME]
     sd = out / "shards"
     if sd.is_dir():
         files += sorted(sd.glob("*.npy")) + sorted(sd.glob(".*.tmp"))
@@ -153,15 +160,15 @@ def manifest(
     """
     order = sorted(
         (s for s in plan if s.index in done),
-        key=lambda s: (fmt.SPLITS.index(s.split), s.split_index),
+        key=lambda s: (SPLITS.index(s.split), s.split_index),
     )
-    counts = {split: dict.fromkeys(source.families, 0) for split in fmt.SPLITS}
+    counts = {split: dict.fromkeys(source.families, 0) for split in SPLITS}
     for s in order:
         for fam, n in shard_family_counts(params, s, source).items():
             counts[s.split][fam] += n
-    planned = {split: sum(s.n_scenarios for s in plan if s.split == split) for split in fmt.SPLITS}
+    planned = {split: sum(s.n_scenarios for s in plan if s.split == split) for split in SPLITS}
     return {
-        "format_version": fmt.FORMAT_VERSION,
+        "format_version": FORMAT_VERSION,
         "generator_version": GENERATOR_VERSION,
         "seed": params.seed,
         "params": params.to_json(),
@@ -183,8 +190,8 @@ def shard_ok(out: Path, params: Params, spec: ShardSpec) -> bool:
     if not path.exists():
         return False
     try:
-        arr = fmt.read_shard(path, params.size)
-    except fmt.ShardError as exc:
+        arr = read_shard(path, params.size)
+    except ShardError as exc:
         print(f"lwplan-datagen: warning: {exc}; making it again", file=sys.stderr)
         return False
     if len(arr) != spec.n_scenarios:
@@ -202,7 +209,7 @@ def dataset_status(out: str | os.PathLike[str]) -> dict[str, Any]:
     Raises:
         nets.training.shards.ShardError: when the manifest is missing or unreadable.
     """
-    m = fmt.read_manifest(out)
+    m = read_manifest(out)
     planned = m.get("planned", {})
     return {
         "complete": bool(m.get("complete", True)),

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from nets.training import shards as fmt
+from nets.training.shards import shard_filename
 
 from .params import Params
 from .sources import MapSource, SceneFamilies
@@ -35,7 +35,7 @@ class ShardSpec:
     @property
     def file(self) -> str:
         """Path relative to the dataset directory."""
-        return fmt.shard_filename(self.split, self.split_index)
+        return shard_filename(self.split, self.split_index)
 
 
 def tasks_on_map(params: Params, map_id: int) -> int:

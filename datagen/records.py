@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from nets.training import shards as fmt
+from nets.training.shards import empty_records
 
 from .errors import DatagenError
 from .params import Params
@@ -79,7 +79,7 @@ def make_map_records(
         )
         free = source.draw(map_id, attempt, rng)
         sampler = TaskSampler(free, min_dist)
-        recs = fmt.empty_records(n_tasks, h, w)
+        recs = empty_records(n_tasks, h, w)
         k = 0
         for _ in range(3 * n_tasks + 2):
             if k == n_tasks:
@@ -176,7 +176,7 @@ def make_shard(
             make_map_records(params, j, stats, source)
             for j in range(spec.first_map, spec.first_map + spec.n_maps)
         ]
-        recs = np.concatenate(parts) if parts else fmt.empty_records(0, *params.size)
+        recs = np.concatenate(parts) if parts else empty_records(0, *params.size)
         stats.seconds = time.perf_counter() - t0
         assert len(recs) == spec.n_scenarios
         return recs, stats

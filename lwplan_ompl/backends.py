@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nets import onnx_format as fmt
+from nets import onnx_format
 
 from .errors import LwplanError
 
@@ -108,26 +108,26 @@ def _onnx_session(path: str, device: str, threads: int):
         raise LwplanError(f"ONNX model {path}: not a valid ONNX model ({_one_line(exc)})") from None
     inputs, outputs = sess.get_inputs(), sess.get_outputs()
     names = [i.name for i in inputs]
-    if names != [fmt.INPUT_NAME] or [o.name for o in outputs] != [fmt.OUTPUT_NAME]:
+    if names != [onnx_format.INPUT_NAME] or [o.name for o in outputs] != [onnx_format.OUTPUT_NAME]:
         raise LwplanError(
             f"ONNX model {path}: inputs {names} / outputs {[o.name for o in outputs]} are not "
-            f"an lwplan guidance network's (['{fmt.INPUT_NAME}'] / ['{fmt.OUTPUT_NAME}'])"
+            f"an lwplan guidance network's (['{onnx_format.INPUT_NAME}'] / ['{onnx_format.OUTPUT_NAME}'])"
         )
     meta = sess.get_modelmeta().custom_metadata_map
-    if meta.get(fmt.META_KIND) != fmt.KIND:
+    if meta.get(onnx_format.META_KIND) != onnx_format.KIND:
         raise LwplanError(
-            f"ONNX model {path}: not an lwplan guidance network (no '{fmt.META_KIND}' = "
-            f"'{fmt.KIND}' metadata; export checkpoints with lwplan-export-onnx)"
+            f"ONNX model {path}: not an lwplan guidance network (no '{onnx_format.META_KIND}' = "
+            f"'{onnx_format.KIND}' metadata; export checkpoints with lwplan-export-onnx)"
         )
-    input_kind = meta.get(fmt.META_INPUT_KIND, "dual")
+    input_kind = meta.get(onnx_format.META_INPUT_KIND, "dual")
     shape = inputs[0].shape
-    want = fmt.channels_of(input_kind)
+    want = onnx_format.channels_of(input_kind)
     if len(shape) != 4 or shape[1] != want:
         raise LwplanError(
             f"ONNX model {path}: input shape {shape} does not take {want} channel(s) "
             f"(batch, {want}, H, W) for its '{input_kind}' encoding"
         )
-    return sess, input_kind, meta.get(fmt.META_SOURCE_SHA256, "")
+    return sess, input_kind, meta.get(onnx_format.META_SOURCE_SHA256, "")
 
 
 @lru_cache(maxsize=8)
@@ -135,9 +135,9 @@ def _onnx_runner(path: Path, device: str, threads: int) -> Runner:
     sess, input_kind, _ = _onnx_session(str(path), device, threads)
 
     def run(x: np.ndarray) -> np.ndarray:
-        return sess.run(None, {fmt.INPUT_NAME: x})[0]
+        return sess.run(None, {onnx_format.INPUT_NAME: x})[0]
 
-    x = np.zeros((1, fmt.channels_of(input_kind), INPUT_SIZE, INPUT_SIZE), np.float32)
+    x = np.zeros((1, onnx_format.channels_of(input_kind), INPUT_SIZE, INPUT_SIZE), np.float32)
     try:
         run(x)  # warm-up (see load_torch_model); also proves the model runs on our input
     except Exception as exc:  # noqa: BLE001 - a model that cannot run on our input is not ours
@@ -172,7 +172,7 @@ def load_torch_model(path: str, device: str):
         raise LwplanError(str(exc)) from None
     # warm-up: the first forward pass of a process pays one-off kernel set-up (seconds on a
     # busy CPU); do it here so that reported inference times are the steady per-query cost
-    c = fmt.channels_of(getattr(model, "input_kind", "dual"))
+    c = onnx_format.channels_of(getattr(model, "input_kind", "dual"))
     with torch.inference_mode():
         model(torch.zeros(1, c, INPUT_SIZE, INPUT_SIZE, device=device))
     return model, info
@@ -192,7 +192,7 @@ def _torch_runner(path: Path, device: str) -> Runner:
 
 @lru_cache(maxsize=16)
 def _sha256(path: str, mtime_ns: int, size: int) -> str:
-    return fmt.file_sha256(path)
+    return onnx_format.file_sha256(path)
 
 
 def _matching_export(pt: Path, onnx_path: Path, device: str) -> bool:

@@ -315,8 +315,8 @@ def load_generator(
             f"checkpoint {name}: weights do not match the {data['model_name']} architecture "
             f"({_one_line(exc)})"
         ) from None
-    fmt = torch.channels_last if channels_last else torch.contiguous_format
-    model.to(device=dev, memory_format=fmt).eval()
+    layout = torch.channels_last if channels_last else torch.contiguous_format
+    model.to(device=dev, memory_format=layout).eval()
     info = {
         k: data.get(k)
         for k in ("model_name", "model_config", "input_kind", "train_config", "metrics", "epoch")

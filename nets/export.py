@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nets import onnx_format as fmt
+from nets import onnx_format
 from nets.encoding import encode_single_image, encode_task
 from nets.fileio import atomic_path
 
@@ -159,8 +159,8 @@ def export_onnx(
                 model,
                 (example,),
                 None,
-                input_names=[fmt.INPUT_NAME],
-                output_names=[fmt.OUTPUT_NAME],
+                input_names=[onnx_format.INPUT_NAME],
+                output_names=[onnx_format.OUTPUT_NAME],
                 opset_version=OPSET,
                 dynamo=True,
                 dynamic_shapes=(dims,),
@@ -172,10 +172,10 @@ def export_onnx(
             f"checkpoint {checkpoint}: cannot export to ONNX ({_one_line(exc)})"
         ) from None
     meta = program.model.metadata_props
-    meta[fmt.META_KIND] = fmt.KIND
-    meta[fmt.META_INPUT_KIND] = input_kind
-    meta[fmt.META_MODEL_NAME] = str(info.get("model_name") or "")
-    meta[fmt.META_SOURCE_SHA256] = fmt.file_sha256(checkpoint)
+    meta[onnx_format.META_KIND] = onnx_format.KIND
+    meta[onnx_format.META_INPUT_KIND] = input_kind
+    meta[onnx_format.META_MODEL_NAME] = str(info.get("model_name") or "")
+    meta[onnx_format.META_SOURCE_SHA256] = onnx_format.file_sha256(checkpoint)
     with atomic_path(out) as tmp:  # published only once it matches PyTorch
         program.save(str(tmp), external_data=False)
         opts = ort.SessionOptions()
@@ -185,7 +185,7 @@ def export_onnx(
         with torch.inference_mode():
             for x in tasks:
                 ref = model(torch.from_numpy(x)).numpy()
-                got = sess.run(None, {fmt.INPUT_NAME: x})[0]
+                got = sess.run(None, {onnx_format.INPUT_NAME: x})[0]
                 if got.shape != ref.shape:
                     raise ExportError(
                         f"ONNX output shape {got.shape} differs from PyTorch's {ref.shape}"
@@ -225,7 +225,7 @@ def export_beside(checkpoint: str | os.PathLike[str], prog: str = "lwplan-train"
     """
     pt = Path(checkpoint)
     dst = pt.with_suffix(".onnx")
-    if dst.is_file() and _source_sha256(dst) == fmt.file_sha256(pt):
+    if dst.is_file() and _source_sha256(dst) == onnx_format.file_sha256(pt):
         return dst
     try:
         res = export_onnx(pt, dst)
@@ -243,7 +243,7 @@ def _source_sha256(path: Path) -> str:
         model = onnx.load(str(path), load_external_data=False)
     except Exception:  # noqa: BLE001 - unreadable means "not a matching export"
         return ""
-    return {p.key: p.value for p in model.metadata_props}.get(fmt.META_SOURCE_SHA256, "")
+    return {p.key: p.value for p in model.metadata_props}.get(onnx_format.META_SOURCE_SHA256, "")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from datagen.groundtruth import ground_truth, rasterise_path
 from datagen.job import DatagenError, Params, plan_shards, run_job
 from datagen.scenes import FAMILIES, MIN_SIZE, generate_map
 from datagen.tasks import TaskSampler, default_min_distance
-from nets.training import shards as fmt
+from nets.training import shards
 
 SMALL = dict(count=6, size=(48, 48), runs=5, tasks_per_map=2, maps_per_shard=1, seed=3)
 
@@ -114,21 +114,21 @@ def test_plan_split_is_by_map_and_exact() -> None:
 
 
 def test_reference_dataset(reference: Path) -> None:
-    m = fmt.read_manifest(reference)
+    m = shards.read_manifest(reference)
     assert m["complete"] is True
-    assert m["families"] == list(FAMILIES) == list(fmt.FAMILIES)
+    assert m["families"] == list(FAMILIES) == list(shards.FAMILIES)
     assert m["size"] == [48, 48] and m["runs"] == 5
     total = sum(sum(c.values()) for c in m["counts"].values())
     assert total == SMALL["count"] == sum(e["count"] for e in m["shards"])
     ids = {"train": set(), "test": set()}
     for e in m["shards"]:
-        arr = fmt.read_shard(reference / e["file"], m["size"])
+        arr = shards.read_shard(reference / e["file"], m["size"])
         assert len(arr) == e["count"]
         ids[e["split"]].update(int(v) for v in arr["map_id"])
         assert (arr["counts"] <= 5).all() and (arr["successes"] >= 3).all()
         assert not ((arr["mask"] != 0) & (arr["map"] == 0)).any()
     assert ids["test"] and not ids["train"] & ids["test"]
-    train = fmt.ScenarioDataset(reference, "train")
+    train = shards.ScenarioDataset(reference, "train")
     assert len(train) == m["counts"]["train"]["maze"] + sum(
         v for k, v in m["counts"]["train"].items() if k != "maze"
     )
@@ -151,7 +151,7 @@ def test_resume_after_interruption_gives_same_bytes(reference: Path, tmp_path: P
 
     with pytest.raises(KeyboardInterrupt):
         run_job(out, Params(**SMALL), workers=1, progress=False, on_shard=interrupt)
-    m = fmt.read_manifest(out)
+    m = shards.read_manifest(out)
     assert m["complete"] is False and len(m["shards"]) == 1
     # a half-written shard left by a killed process is never counted or read
     stale = out / "shards" / ".train-00001.npy.abc123.tmp"
@@ -166,7 +166,7 @@ def test_resume_after_interruption_gives_same_bytes(reference: Path, tmp_path: P
 def test_truncated_shard_is_made_again(reference: Path, tmp_path: Path) -> None:
     out = tmp_path / "ds"
     run_job(out, Params(**SMALL), workers=1, progress=False)
-    victim = out / fmt.read_manifest(out)["shards"][0]["file"]
+    victim = out / shards.read_manifest(out)["shards"][0]["file"]
     victim.write_bytes(victim.read_bytes()[:500])
     run_job(out, Params(**SMALL), workers=1, progress=False)
     assert _bytes(out) == _bytes(reference)
@@ -243,7 +243,7 @@ def test_cli_refuses_other_dataset_unless_force(reference: Path, tmp_path: Path,
     assert _bytes(out) == before
     code, _, _ = _run_cli([*base, "--count", "3", "--force"], capsys)
     assert code == 0
-    m = fmt.read_manifest(out)
+    m = shards.read_manifest(out)
     assert m["params"]["count"] == 3 and sum(e["count"] for e in m["shards"]) == 3
     assert len(list((out / "shards").glob("*.npy"))) == 3  # old shards gone, never mixed
     # a foreign dataset (no job file) is refused too
@@ -271,7 +271,7 @@ def test_cli_corrupt_shard_is_named(reference: Path, tmp_path: Path, capsys) -> 
 
     ds = tmp_path / "ds"
     shutil.copytree(reference, ds)
-    shard = ds / fmt.read_manifest(ds)["shards"][0]["file"]
+    shard = ds / shards.read_manifest(ds)["shards"][0]["file"]
     shard.write_bytes(shard.read_bytes()[:1000])
     code, _, err = _run_cli(["preview", str(ds), "--out", str(tmp_path / "p.png")], capsys)
     assert code == 2 and str(shard) in err and len(err.strip().splitlines()) == 1
@@ -290,7 +290,7 @@ def test_export_and_preview(reference: Path, tmp_path: Path, capsys) -> None:
     )
     assert code == 0
     meta = json.loads((tmp_path / "e" / "scenario.json").read_text())
-    rec = fmt.ScenarioDataset(reference, "train").record(1)
+    rec = shards.ScenarioDataset(reference, "train").record(1)
     assert meta["start"] == [float(v) for v in rec["start"]]
     guide = cv2.imread(str(tmp_path / "e" / "guidance.png"))[..., ::-1]
     mp = cv2.imread(str(tmp_path / "e" / "map.png"), cv2.IMREAD_GRAYSCALE)
@@ -358,9 +358,9 @@ def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
     try:
         while time.monotonic() < deadline and proc.poll() is None:
             try:
-                if len(fmt.read_manifest(out)["shards"]) >= 2:
+                if len(shards.read_manifest(out)["shards"]) >= 2:
                     break
-            except fmt.ShardError:
+            except shards.ShardError:
                 pass
             time.sleep(0.005)
         was_running = proc.poll() is None
@@ -368,10 +368,10 @@ def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
     finally:
         proc.wait()
     assert was_running, "the job finished before it could be killed"
-    m = fmt.read_manifest(out)
+    m = shards.read_manifest(out)
     assert m["complete"] is False and 2 <= len(m["shards"]) < 8
     for e in m["shards"]:  # whatever the manifest lists is complete
-        fmt.read_shard(out / e["file"], m["size"])
+        shards.read_shard(out / e["file"], m["size"])
     code = subprocess.run(
         [sys.executable, "-m", "datagen", "--out", str(out), *args], cwd=repo, env=env
     ).returncode
@@ -414,9 +414,9 @@ def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
         try:
-            if len(fmt.read_manifest(out)["shards"]) >= 1:
+            if len(shards.read_manifest(out)["shards"]) >= 1:
                 break
-        except fmt.ShardError:
+        except shards.ShardError:
             pass
         time.sleep(0.005)
     assert proc.poll() is None, "the job finished before it could be interrupted"
@@ -424,7 +424,7 @@ def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
-    m = fmt.read_manifest(out)
+    m = shards.read_manifest(out)
     assert not m["complete"] and len(m["shards"]) < 8
     assert subprocess.run(cmd, cwd=repo, env=env).returncode == 0
-    assert fmt.read_manifest(out)["complete"] is True
+    assert shards.read_manifest(out)["complete"] is True

@@ -17,7 +17,7 @@ from datagen.tasks import TaskSampler
 from lwplan_ompl import load_map
 from lwplan_ompl.maps import list_map_files
 from nets.resize import to_network_grid
-from nets.training import shards as fmt
+from nets.training.shards import SPLITS, read_manifest, read_shard
 
 SIZE = 32
 ARGS = ["--size", str(SIZE), "--runs", "3", "--tasks-per-map", "1", "--quiet"]
@@ -57,8 +57,8 @@ def _bytes(directory: Path) -> dict[str, bytes]:
 
 
 def _records(directory: Path) -> tuple[dict, np.ndarray]:
-    m = fmt.read_manifest(directory)
-    recs = [np.asarray(fmt.read_shard(directory / s["file"])) for s in m["shards"]]
+    m = read_manifest(directory)
+    recs = [np.asarray(read_shard(directory / s["file"])) for s in m["shards"]]
     return m, np.concatenate(recs)
 
 
@@ -96,7 +96,7 @@ def test_manifest_names_families_and_files(ref: Path) -> None:
     assert sorted(recs["map_id"].tolist()) == [0, 1, 2, 3]
     for rec in recs:
         assert m["families"][rec["family"]] == family_name(m["map_files"][rec["map_id"]])
-    for split in fmt.SPLITS:
+    for split in SPLITS:
         n = sum(s["count"] for s in m["shards"] if s["split"] == split)
         assert sum(m["counts"][split].values()) == n
 
@@ -184,7 +184,7 @@ def test_resume_and_parameters_check(maps: Path, tmp_path: Path, capsys) -> None
     assert cli.main(args) == 2
     assert "1 removed (e.g. open.png)" in capsys.readouterr().err
     assert cli.main([*args, "--force"]) == 0
-    assert fmt.read_manifest(out)["map_files"][1] == "renamed.png"
+    assert read_manifest(out)["map_files"][1] == "renamed.png"
 
 
 def _bad_folder(tmp: Path, kind: str, maps: Path) -> Path:

@@ -16,7 +16,7 @@ from onnx import TensorProto, helper
 import lwplan_ompl as L
 from lwplan_ompl import backends
 from lwplan_ompl.cli import main as lwplan_main
-from nets import onnx_format as fmt
+from nets import onnx_format
 from nets.export import check_tasks
 from nets.resize import prepare_input
 
@@ -38,8 +38,11 @@ def _one_line(err: str) -> str:
 
 def test_shipped_onnx_is_an_export_of_the_shipped_checkpoint() -> None:
     meta = {p.key: p.value for p in onnx.load(str(backends.DEFAULT_ONNX)).metadata_props}
-    assert meta[fmt.META_KIND] == fmt.KIND and meta[fmt.META_INPUT_KIND] == "dual"
-    assert meta[fmt.META_SOURCE_SHA256] == fmt.file_sha256(backends.DEFAULT_MODEL)
+    assert (
+        meta[onnx_format.META_KIND] == onnx_format.KIND
+        and meta[onnx_format.META_INPUT_KIND] == "dual"
+    )
+    assert meta[onnx_format.META_SOURCE_SHA256] == onnx_format.file_sha256(backends.DEFAULT_MODEL)
     onx = backends.load_runner(backend="onnx")
     pt = backends.load_runner(backend="torch")
     assert (onx.backend, pt.backend) == ("onnx", "torch")
@@ -169,14 +172,18 @@ def test_missing_onnxruntime() -> None:
 def _foreign_model(path: Path, in_name: str, channels: int, ours: bool) -> Path:
     """A valid ONNX graph (identity) that is not an lwplan network in some respect."""
     x = helper.make_tensor_value_info(in_name, TensorProto.FLOAT, [1, channels, "h", "w"])
-    y = helper.make_tensor_value_info(fmt.OUTPUT_NAME, TensorProto.FLOAT, [1, channels, "h", "w"])
+    y = helper.make_tensor_value_info(
+        onnx_format.OUTPUT_NAME, TensorProto.FLOAT, [1, channels, "h", "w"]
+    )
     graph = helper.make_graph(
-        [helper.make_node("Identity", [in_name], [fmt.OUTPUT_NAME])], "g", [x], [y]
+        [helper.make_node("Identity", [in_name], [onnx_format.OUTPUT_NAME])], "g", [x], [y]
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
     model.ir_version = 9
     if ours:
-        helper.set_model_props(model, {fmt.META_KIND: fmt.KIND, fmt.META_INPUT_KIND: "dual"})
+        helper.set_model_props(
+            model, {onnx_format.META_KIND: onnx_format.KIND, onnx_format.META_INPUT_KIND: "dual"}
+        )
     onnx.save(model, str(path))
     return path
 
@@ -186,8 +193,11 @@ def _foreign_model(path: Path, in_name: str, channels: int, ours: bool) -> Path:
     [
         (lambda p: p.write_bytes(b"\x08\x07not a protobuf" * 50) and p, "not a valid ONNX model"),
         (lambda p: _foreign_model(p, "x", 2, ours=True), "not an lwplan guidance network's"),
-        (lambda p: _foreign_model(p, fmt.INPUT_NAME, 3, ours=True), "2 channel(s)"),
-        (lambda p: _foreign_model(p, fmt.INPUT_NAME, 2, ours=False), "not an lwplan guidance"),
+        (lambda p: _foreign_model(p, onnx_format.INPUT_NAME, 3, ours=True), "2 channel(s)"),
+        (
+            lambda p: _foreign_model(p, onnx_format.INPUT_NAME, 2, ours=False),
+            "not an lwplan guidance",
+        ),
     ],
     ids=["corrupt", "input-names", "channels", "not-ours"],
 )
@@ -220,7 +230,7 @@ def test_backend_mismatches_are_one_line(tmp_path: Path, capsys) -> None:
     # a stale .onnx beside it (exported from another file) is not taken either
     stale = tmp_path / "copy.onnx"
     stale.write_bytes(
-        _foreign_model(tmp_path / "x.onnx", fmt.INPUT_NAME, 2, ours=True).read_bytes()
+        _foreign_model(tmp_path / "x.onnx", onnx_format.INPUT_NAME, 2, ours=True).read_bytes()
     )
     assert (
         L.GuidanceMap.from_model(grid, (10, 10), (118, 118), checkpoint=pt).info.backend == "torch"

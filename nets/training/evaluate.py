@@ -111,9 +111,9 @@ def measure_latency(
         Median latency in ms.
     """
     device = torch.device(device)
-    fmt = torch.channels_last
-    model = model.to(device=device, memory_format=fmt).eval()
-    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=fmt)
+    layout = torch.channels_last
+    model = model.to(device=device, memory_format=layout).eval()
+    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=layout)
     cuda = device.type == "cuda"
     times: list[float] = []
     with torch.inference_mode():

@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 import lwplan_ompl as L  # noqa: E402
 from benchmarks.logdb import read_progress, read_runs  # noqa: E402
-from benchmarks.summary import _order, planner_label, run_figures, split_label  # noqa: E402
+from benchmarks.summary import _order, label_from_db, run_figures, split_label  # noqa: E402
 
 COLOURS = {
     "unguided": "#8c8c8c",
@@ -64,7 +64,7 @@ def _save(fig, path: Path) -> Path:
 def _by_planner(runs: list[dict]) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = defaultdict(list)
     for r in runs:
-        out[planner_label(r["planner"])].append(run_figures(r))
+        out[label_from_db(r["planner"])].append(run_figures(r))
     return dict(sorted(out.items(), key=lambda kv: _order(kv[0])))
 
 
@@ -157,7 +157,7 @@ def convergence_curves(
         r = info.get(rid)
         if r is None:
             continue
-        label = planner_label(r["planner"])
+        label = label_from_db(r["planner"])
         if "RRTstar" not in label:
             continue
         opt = r.get("exp_near_optimal_length") or math.nan

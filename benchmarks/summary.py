@@ -55,7 +55,7 @@ KIND_PREFIXES = (("GuidedRaw-", "guidedraw"), ("Guided-", "guided"), ("Oracle-",
 KINDS = ("unguided", "guided", "guidedraw", "oracle")
 
 
-def planner_label(db_name: str) -> str:
+def label_from_db(db_name: str) -> str:
     """``geometric_Guided-RRTstar`` -> ``Guided-RRTstar``."""
     return db_name.split("_", 1)[1] if db_name.startswith("geometric_") else db_name
 
@@ -211,7 +211,7 @@ def _run_trace(r: dict, progress: dict[int, list[tuple[float, float]]]):
         return None
     if r.get("cost_trace"):
         return parse_trace(r["cost_trace"])
-    base = split_label(planner_label(r["planner"]))[1]
+    base = split_label(label_from_db(r["planner"]))[1]
     if base in FIRST_STOP or not r.get("success"):
         return []
     return progress.get(r["id"], [])
@@ -271,7 +271,7 @@ def summarise(db_path: str | Path) -> dict:
             order.append(st)
         ref = refs.get(r["experiment"], math.nan)
         f = run_figures(r, ref if math.isfinite(ref) else None, None, traces[r["id"]])
-        label = planner_label(r["planner"])
+        label = label_from_db(r["planner"])
         fam = r.get("exp_family") or "other"
         pooled[st]["all"][label].append(f)
         pooled[st][f"family:{fam}"][label].append(f)

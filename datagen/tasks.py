@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 
-class Task(NamedTuple):
+class StartGoal(NamedTuple):
     """A start and a goal, ``(x, y)`` in cells."""
 
     start: tuple[float, float]
@@ -80,7 +80,7 @@ class TaskSampler:
                 return True
         return False
 
-    def sample(self, rng: np.random.Generator, tries: int = 32) -> Task | None:
+    def sample(self, rng: np.random.Generator, tries: int = 32) -> StartGoal | None:
         """One task, or None when no pair at least ``min_distance`` apart was found.
 
         Args:
@@ -88,7 +88,7 @@ class TaskSampler:
             tries: number of start cells to try.
 
         Returns:
-            A :class:`Task` with both points at cell centres in one component.
+            A :class:`StartGoal` with both points at cell centres in one component.
         """
         n = len(self._rows)
         if n < 2:
@@ -102,7 +102,7 @@ class TaskSampler:
             if idx.size == 0:
                 continue
             j = int(idx[int(rng.integers(idx.size))])
-            return Task(
+            return StartGoal(
                 start=(float(c) + 0.5, float(r) + 0.5),
                 goal=(float(self._cols[j]) + 0.5, float(self._rows[j]) + 0.5),
             )

@@ -18,7 +18,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import lwplan_ompl as L
 from benchmarks.harness import (
     BenchConfig,
     WorkerError,
@@ -29,6 +28,7 @@ from benchmarks.harness import (
 )
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
 from datagen.executor import SchedulerError, connect_dask
+from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
 from nets.cliargs import OneLineParser, UsageError
 
@@ -115,9 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--planners",
         nargs="+",
-        default=list(L.PLANNERS),
+        default=list(PLANNERS),
         metavar="NAME",
-        help=f"planners to run (default all: {' '.join(L.PLANNERS)}); each also runs "
+        help=f"planners to run (default all: {' '.join(PLANNERS)}); each also runs "
         "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)",
     )
     p.add_argument(
@@ -251,49 +251,47 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
     """Validate numbers and names; returns (suite key, runs, time)."""
     key = "maps" if args.maps else args.suite
     if not args.maps and args.suite not in SUITES:
-        raise L.LwplanError(
+        raise LwplanError(
             f"unknown suite {args.suite!r}; choose {' or '.join(SUITES)}, or use --maps DIR"
         )
     runs, t = SUITE_DEFAULTS[key]
     runs = runs if args.runs is None else args.runs
     t = t if args.time is None else args.time
     if runs < 1:
-        raise L.LwplanError(f"--runs must be >= 1, got {runs}")
+        raise LwplanError(f"--runs must be >= 1, got {runs}")
     if not (math.isfinite(t) and t > 0):
-        raise L.LwplanError(f"--time must be a positive number of seconds, got {t:g}")
+        raise LwplanError(f"--time must be a positive number of seconds, got {t:g}")
     if args.inference_threads < 1:
-        raise L.LwplanError(f"--inference-threads must be >= 1, got {args.inference_threads}")
+        raise LwplanError(f"--inference-threads must be >= 1, got {args.inference_threads}")
     if args.workers < 1:
-        raise L.LwplanError(f"--workers must be >= 1, got {args.workers}")
+        raise LwplanError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
-        raise L.LwplanError(f"--seed must be >= 0, got {args.seed}")
+        raise LwplanError(f"--seed must be >= 0, got {args.seed}")
     if args.pictures < 0:
-        raise L.LwplanError(f"--pictures must be >= 0, got {args.pictures}")
+        raise LwplanError(f"--pictures must be >= 0, got {args.pictures}")
     for r in args.ranges:
         try:
             range_cells_of(r)
-        except L.LwplanError:
-            raise L.LwplanError(
+        except LwplanError:
+            raise LwplanError(
                 f"--range {r}: use 'default', 'paper' or a number of cells > 0"
             ) from None
     if args.no_repair and args.no_model:
-        raise L.LwplanError(
-            "--no-repair applies to the network's guidance, but --no-model has none"
-        )
+        raise LwplanError("--no-repair applies to the network's guidance, but --no-model has none")
     if len(set(args.ranges)) != len(args.ranges):
-        raise L.LwplanError("--range lists a setting twice")
+        raise LwplanError("--range lists a setting twice")
     if args.part != "default" and (args.maps or args.suite != "real"):
-        raise L.LwplanError("--part applies to --suite real only")
+        raise LwplanError("--part applies to --suite real only")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 1):
-        raise L.LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
+        raise LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
     for b in args.bias:
         if not (0.0 <= b <= 1.0):
-            raise L.LwplanError(f"--bias must be in [0, 1], got {b:g}")
+            raise LwplanError(f"--bias must be in [0, 1], got {b:g}")
     if len(set(args.bias)) != len(args.bias):
-        raise L.LwplanError("--bias lists a value twice")
-    names = [L.canonical_planner_name(n) for n in args.planners]
+        raise LwplanError("--bias lists a value twice")
+    names = [canonical_planner_name(n) for n in args.planners]
     if len(set(names)) != len(names):
-        raise L.LwplanError("--planners lists a planner twice")
+        raise LwplanError("--planners lists a planner twice")
     args.planners = names
     return key, runs, t
 
@@ -306,21 +304,21 @@ def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
             if args.tasks.strip().lstrip("-").isdigit():
                 k = int(args.tasks)
                 if k < 1:
-                    raise L.LwplanError(f"--tasks must be >= 1 tasks per map, got {k}")
+                    raise LwplanError(f"--tasks must be >= 1 tasks per map, got {k}")
             else:
                 file = Path(args.tasks)
                 if not file.is_file():
-                    raise L.LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
+                    raise LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
         return folder_tasks(args.maps, k, file, seed=args.seed, oracle=oracle)
     if args.tasks is not None and key in ("quick", "real"):
-        raise L.LwplanError(f"--tasks applies to --maps and --suite paper, not to the {key} suite")
+        raise LwplanError(f"--tasks applies to --maps and --suite paper, not to the {key} suite")
     if key == "real":
         return real_tasks(oracle=oracle, part=args.part)
     if key == "paper":
         k = 2
         if args.tasks is not None:
             if not args.tasks.strip().isdigit() or int(args.tasks) < 1:
-                raise L.LwplanError(
+                raise LwplanError(
                     f"--tasks with --suite paper must be a number of tasks per family >= 1, got {args.tasks!r}"
                 )
             k = int(args.tasks)
@@ -382,7 +380,7 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
             same = False
     if have_results and not same:
         if not force:
-            raise L.LwplanError(
+            raise LwplanError(
                 f"--out {out} holds results of a different configuration; use another folder or "
                 "--force to replace them"
             )
@@ -423,7 +421,7 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
     logs = job_logs(out, tasks, cfg)
     missing = [p.name for p in logs if not p.is_file()]
     if missing:
-        raise L.LwplanError(f"logs missing after the run: {', '.join(missing)}")
+        raise LwplanError(f"logs missing after the run: {', '.join(missing)}")
     db = logs_to_db(logs, out / "benchmark.db")
     t_max = cfg.time * max(t.time_factor for t in tasks)
     make_plots(
@@ -473,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
         if key == "real" and args.part != "default":
             suite = f"real:{args.part}"
         if args.model is not None and not Path(args.model).is_file():
-            raise L.LwplanError(f"--model {args.model}: no such file")
+            raise LwplanError(f"--model {args.model}: no such file")
         requested = (
             "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
         )
@@ -504,12 +502,12 @@ def main(argv: list[str] | None = None) -> int:
             / (suite.replace(":", "-") if key != "maps" else Path(args.maps).name)
         )
         client, owned = connect_dask(args.scheduler) if args.scheduler else (None, False)
-    except (L.LwplanError, SchedulerError) as exc:
+    except (LwplanError, SchedulerError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     try:
         done = prepare_out(out, _identity(cfg, tasks), args.force)
-    except L.LwplanError as exc:
+    except LwplanError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         if owned:
             client.close()
@@ -528,7 +526,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
-    except L.LwplanError as exc:
+    except LwplanError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except WorkerError as exc:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-import lwplan_ompl as L
 from benchmarks.tasks import Task
+from lwplan_ompl import INFORMED_PLANNERS, PLANNERS, LwplanError
 from lwplan_ompl.planners import RANGED
 
 ORACLE_PREFIX = "Oracle-"
@@ -25,7 +25,7 @@ UNGUIDED_ONLY = {
     "AITstar": "guided AIT* can loop in OMPL's RejectionInfSampler past its time limit",
 }
 #: Planners that sample an informed set through OMPL's rejection sampler when guided.
-INFORMED = L.INFORMED_PLANNERS
+INFORMED = INFORMED_PLANNERS
 EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
 #: Planners whose run 0 is recorded for the sampling pictures (Fig. 9).
 PICTURE_PLANNERS = ("RRT", "RRTstar")
@@ -69,7 +69,7 @@ class BenchConfig:
     """
 
     suite: str = "quick"
-    planners: tuple[str, ...] = L.PLANNERS
+    planners: tuple[str, ...] = PLANNERS
     runs: int = 3
     time: float = 1.0
     seed: int = 0
@@ -116,7 +116,7 @@ def range_cells_of(setting: str) -> float | None:
     except ValueError:
         v = math.nan
     if not (math.isfinite(v) and v > 0):
-        raise L.LwplanError(
+        raise LwplanError(
             f"range setting {setting!r}: use 'default', 'paper' or a number of cells > 0"
         )
     return v

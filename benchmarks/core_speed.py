@@ -35,24 +35,33 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
+from lwplan_ompl import (
+    GuidanceMap,
+    LwplanError,
+    OccupancyGrid,
+    load_map,
+    make_planner,
+    make_setup,
+    seed_everything,
+    use_guidance,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MAP = ROOT / "lwplan_ompl" / "data" / "maps" / "demo_rooms.png"
 START, GOAL = (10.0, 10.0), (118.0, 118.0)
 
 
-def _guidance(grid: L.OccupancyGrid) -> L.GuidanceMap:
+def _guidance(grid: OccupancyGrid) -> GuidanceMap:
     """A band guidance along the free space diagonal (any mass will do for a speed test)."""
     prob = np.zeros(grid.shape, np.float32)
     h, w = grid.shape
     yy, xx = np.mgrid[0:h, 0:w]
     prob[np.abs(yy - xx * h / w) < 12] = 1.0
-    return L.GuidanceMap(prob, grid)
+    return GuidanceMap(prob, grid)
 
 
 def iterations_per_s(
-    grid: L.OccupancyGrid, planner: str, sampler: str, motion: str, seconds: float, seed: int
+    grid: OccupancyGrid, planner: str, sampler: str, motion: str, seconds: float, seed: int
 ) -> float:
     """Iterations (RRT*) or milestones (PRM) per second of one run.
 
@@ -66,17 +75,17 @@ def iterations_per_s(
     The maps are used as given (``repair=False``): this measures the sampler, and the route
     band of the connected-guidance repair would change what is sampled.
     """
-    L.seed_everything(seed)
-    ss = L.make_setup(grid, START, GOAL, motion=motion)
+    seed_everything(seed)
+    ss = make_setup(grid, START, GOAL, motion=motion)
     if sampler == "guided":
-        L.use_guidance(ss, _guidance(grid), 0.9, seed=seed, valid_sampler=False, repair=False)
+        use_guidance(ss, _guidance(grid), 0.9, seed=seed, valid_sampler=False, repair=False)
     elif sampler == "guided_flat":
-        L.use_guidance(
-            ss, L.GuidanceMap.uniform(grid), 0.9, seed=seed, valid_sampler=False, repair=False
+        use_guidance(
+            ss, GuidanceMap.uniform(grid), 0.9, seed=seed, valid_sampler=False, repair=False
         )
     elif sampler == "hybrid0":
-        L.use_guidance(ss, _guidance(grid), 0.0, seed=seed, valid_sampler=False, repair=False)
-    p = L.make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
+        use_guidance(ss, _guidance(grid), 0.0, seed=seed, valid_sampler=False, repair=False)
+    p = make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
     ss.setPlanner(p)
     t0 = time.perf_counter()
     ss.solve(seconds)
@@ -112,8 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         print("core_speed: error: --time must be > 0 and --repeats >= 1", file=sys.stderr)
         return 2
     try:
-        grid = L.load_map(args.map)
-    except L.LwplanError as exc:
+        grid = load_map(args.map)
+    except LwplanError as exc:
         print(f"core_speed: error: {exc}", file=sys.stderr)
         return 2
     configs = {

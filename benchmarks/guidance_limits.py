@@ -60,9 +60,19 @@ from pathlib import Path
 import numpy as np
 from skimage.graph import MCP_Geometric
 
-import lwplan_ompl as L
 from benchmarks.optimal import grid_path, oracle_band
 from benchmarks.tasks import random_tasks
+from lwplan_ompl import (
+    GuidanceMap,
+    OccupancyGrid,
+    load_map,
+    make_setup,
+    ob,
+    og,
+    path_xy,
+    seed_everything,
+    use_guidance,
+)
 from lwplan_ompl.validity import SegmentMotionValidator
 
 #: ``shared/data/movingai`` beside the checkout (or beside the worktrees' folder).
@@ -175,7 +185,7 @@ class TaskInfo:
     """One task and its oracle bands."""
 
     name: str
-    grid: L.OccupancyGrid
+    grid: OccupancyGrid
     start: tuple[float, float]
     goal: tuple[float, float]
     optimal: float
@@ -216,7 +226,7 @@ class CountingValidator(SegmentMotionValidator):
     """The project's segment validator, counting calls, checked length (cells) and the wall
     time spent in it (two ``perf_counter`` reads per call, about 0.2 us)."""
 
-    def __init__(self, si, grid: L.OccupancyGrid) -> None:
+    def __init__(self, si, grid: OccupancyGrid) -> None:
         super().__init__(si, grid)
         self.calls = 0
         self.length = 0.0
@@ -231,7 +241,7 @@ class CountingValidator(SegmentMotionValidator):
         return ok
 
 
-def polyline_in_band(grid: L.OccupancyGrid, path: np.ndarray, band: np.ndarray) -> float:
+def polyline_in_band(grid: OccupancyGrid, path: np.ndarray, band: np.ndarray) -> float:
     """Share of the length of ``path`` ((N, 2) world metres) whose points lie in band cells
     (sampled every 0.1 cell)."""
     inside, total = 0.0, 0.0
@@ -250,7 +260,7 @@ def polyline_in_band(grid: L.OccupancyGrid, path: np.ndarray, band: np.ndarray) 
 
 def make_task(root: Path, name: str, index: int) -> TaskInfo:
     """The map's far-apart random task with its bands."""
-    grid = L.load_map(root / f"{name}.map")
+    grid = load_map(root / f"{name}.map")
     s, g, opt = random_tasks(grid, 1, np.random.default_rng([0, index]))[0]
     _, cells = grid_path(grid.free, grid.world_to_cell(*s), grid.world_to_cell(*g))
     poly = np.array([grid.cell_to_world(r, c) for r, c in cells], float)
@@ -268,7 +278,7 @@ def make_task(root: Path, name: str, index: int) -> TaskInfo:
 def route_progress(task: TaskInfo, planner, si) -> tuple[int, float]:
     """(tree vertices, how far the tree got towards the goal): 1 - (least geodesic distance
     from a tree vertex to the goal) / (the start's), so 0 = no progress, 1 = reached."""
-    pd = L.ob.PlannerData(si)
+    pd = ob.PlannerData(si)
     planner.getPlannerData(pd)
     n = pd.numVertices()
     if n == 0:
@@ -292,17 +302,16 @@ def _prop(planner, prefix: str) -> str:
 
 def _iterations(planner) -> int:
     """RRT* iterations; for BIT* the edge collision checks (it has no iteration counter)."""
-    if isinstance(planner, L.og.InformedRRTstar):
+    if isinstance(planner, og.InformedRRTstar):
         return int(_prop(planner, "iterations"))
     return int(_prop(planner, "edge collision checks"))
 
 
 def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResult:
     """One solve; see the module docstring for the figures."""
-    ob, og = L.ob, L.og
-    L.seed_everything(seed)
+    seed_everything(seed)
     grid = task.grid
-    ss = L.make_setup(grid, task.start, task.goal, check=False)
+    ss = make_setup(grid, task.start, task.goal, check=False)
     si = ss.getSpaceInformation()
     mv = CountingValidator(si, grid)
     si.setMotionValidator(mv)
@@ -324,8 +333,8 @@ def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResu
     band = task.bands.get(cfg.guidance) if cfg.guidance else None
     stats = None
     if cfg.sampler == "python":
-        gm = L.GuidanceMap(band, grid) if band is not None else L.GuidanceMap.uniform(grid)
-        stats = L.use_guidance(
+        gm = GuidanceMap(band, grid) if band is not None else GuidanceMap.uniform(grid)
+        stats = use_guidance(
             ss,
             gm,
             cfg.bias if band is not None else 0.0,
@@ -370,7 +379,7 @@ def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResu
     best = math.inf
     final_in = math.nan
     if ss.haveExactSolutionPath():
-        path = L.path_xy(ss.getSolutionPath())
+        path = path_xy(ss.getSolutionPath())
         best = float(np.sum(np.hypot(*np.diff(path, axis=0).T))) / task.optimal
         final_in = polyline_in_band(
             grid, path, task.bands["grid3" if band is None else cfg.guidance] > 0

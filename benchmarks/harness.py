@@ -82,7 +82,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import lwplan_ompl as L
 from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interface)
     GUIDED_PREFIX,
     GUIDEDRAW_PREFIX,
@@ -99,11 +98,21 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
 )
 from benchmarks.recorder import TaskGuidance, _atomic_path, _Recorder, _seed_of
 from benchmarks.tasks import Task
+from lwplan_ompl import (
+    GuidanceMap,
+    InferenceInfo,
+    LwplanError,
+    make_planner,
+    make_setup,
+    ot,
+    seed_everything,
+    set_objective,
+)
 
 
 def model_guidance(
     task: Task, mode: str = "default", backend: str = "auto", repair: bool = True
-) -> tuple[L.GuidanceMap | None, str]:
+) -> tuple[GuidanceMap | None, str]:
     """The network's guidance for a task.
 
     Uses ``lwplan_ompl.GuidanceMap.from_model(grid, start, goal[, checkpoint=...])``, which
@@ -123,14 +132,14 @@ def model_guidance(
         return None, "model disabled"
     try:
         if mode == "default":
-            gm = L.GuidanceMap.from_model(
+            gm = GuidanceMap.from_model(
                 task.grid, task.start, task.goal, backend=backend, repair=repair
             )
         else:
-            gm = L.GuidanceMap.from_model(
+            gm = GuidanceMap.from_model(
                 task.grid, task.start, task.goal, checkpoint=mode, backend=backend, repair=repair
             )
-    except L.LwplanError as exc:
+    except LwplanError as exc:
         return None, f"no model: {exc}"
     return gm, ""
 
@@ -155,7 +164,7 @@ def resolve_model(requested: str, probe: Task, backend: str = "auto") -> tuple[s
     gm, note = model_guidance(probe, mode, backend)
     if gm is None:
         if requested != "auto" or backend != "auto":
-            raise L.LwplanError(f"--model {requested} --backend {backend}: {note}")
+            raise LwplanError(f"--model {requested} --backend {backend}: {note}")
         return "off", note
     return mode, ""
 
@@ -190,7 +199,7 @@ def run_task(
     if index < cfg.pictures and setting == cfg.ranges[0]:
         rec_dir = out_dir / "recordings"
         rec_dir.mkdir(parents=True, exist_ok=True)
-    L.seed_everything(_seed_of(cfg.seed, task.name, setting))
+    seed_everything(_seed_of(cfg.seed, task.name, setting))
     guidance = task_guidance(task, cfg)
     specs = planner_specs(cfg, guidance.guided is not None, guidance.oracle is not None, setting)
     if tick is not None and cfg.model != "off" and guidance.guided is None:
@@ -199,7 +208,7 @@ def run_task(
             cfg.runs * len(planner_specs(cfg, True, False, setting))
             - cfg.runs * len(planner_specs(cfg, False, False, setting))
         )
-    ss = L.make_setup(
+    ss = make_setup(
         task.grid,
         task.start,
         task.goal,
@@ -208,13 +217,13 @@ def run_task(
         start_yaw=task.start_yaw,
         goal_yaw=task.goal_yaw,
     )
-    bench = L.ot.Benchmark(ss, exp_name)
+    bench = ot.Benchmark(ss, exp_name)
     planners = _add_planners(bench, ss, specs, task, range_cells_of(setting))
     for name, typ, value in experiment_parameters(task, cfg, setting, guidance):
         bench.addExperimentParameter(name, typ, value)
     rec = _Recorder(task, cfg, ss, specs, guidance, rec_dir, tick or (lambda: None), setting)
-    bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
-    bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))
+    bench.setPreRunEvent(ot.PreSetupEvent(rec.pre))
+    bench.setPostRunEvent(ot.PostSetupEvent(rec.post))
     bench.benchmark(_request(cfg, task))
     rec.settle()
     # the step size the tree planners ran with (OMPL's self-configured one in the default
@@ -261,8 +270,8 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
         if out.guided is not None and raw_rows(cfg):
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
     if cfg.oracle and task.oracle is not None:
-        out.oracle = L.GuidanceMap(
-            task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
+        out.oracle = GuidanceMap(
+            task.oracle, task.grid, info=InferenceInfo(source=f"oracle:{task.oracle_source}")
         )
     return out
 
@@ -303,7 +312,7 @@ def _add_planners(bench, ss, specs: list[PlannerSpec], task: Task, range_cells) 
     """Make the planners of ``specs`` (named as the rows) and add them to ``bench``."""
     planners = []
     for s in specs:
-        p = L.make_planner(
+        p = make_planner(
             s.canon,
             ss.getSpaceInformation(),
             guided=s.kind != "unguided",
@@ -318,7 +327,7 @@ def _add_planners(bench, ss, specs: list[PlannerSpec], task: Task, range_cells) 
 
 def _request(cfg: BenchConfig, task: Task):
     """The ``ompl.tools.Benchmark.Request`` of one task's experiment."""
-    req = L.ot.Benchmark.Request()
+    req = ot.Benchmark.Request()
     req.maxTime = float(cfg.time * task.time_factor)
     req.maxMem = float(cfg.max_mem)
     req.runCount = int(cfg.runs)
@@ -339,7 +348,7 @@ def _release(bench, planners: list, ss) -> None:
         p.clear()
     bench.clearPlanners()
     ss.clear()
-    L.set_objective(ss, "RRT", False)
+    set_objective(ss, "RRT", False)
 
 
 # ------------------------------------------------------------------ process pool
@@ -371,7 +380,7 @@ def _worker(args) -> TaskResult:
     task, cfg, out_dir, index, setting = args
     try:
         return run_task(task, cfg, out_dir, index, _tick, setting)
-    except L.LwplanError:
+    except LwplanError:
         raise
     except Exception as exc:  # OMPL's Boost.Python errors cannot be pickled back
         import traceback

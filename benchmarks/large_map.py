@@ -115,8 +115,15 @@ class _Peak:
 
 def run_phases(yaml_path: str) -> dict:
     """All phases in this interpreter; returns {phase: {"s": seconds, "mb": peak MB above}}."""
-    import lwplan_ompl as L
-    from lwplan_ompl import model as M
+    from lwplan_ompl import (
+        GuidanceMap,
+        load_map,
+        make_planner,
+        make_setup,
+        seed_everything,
+        use_guidance,
+    )
+    from lwplan_ompl.model import load_model
 
     peak = _Peak()
     out: dict = {}
@@ -130,17 +137,15 @@ def run_phases(yaml_path: str) -> dict:
         out[name] = {"s": round(dt, 3), "cpu_s": round(cpu, 3), "mb": round(peak.peak - base, 1)}
         return value
 
-    phase("model", lambda: M.load_model())
-    grid = phase("load", lambda: L.load_map(yaml_path))
+    phase("model", lambda: load_model())
+    grid = phase("load", lambda: load_map(yaml_path))
     out["load"]["map_shape"] = list(grid.shape)
-    ss = phase("setup", lambda: L.make_setup(grid, START, GOAL))
-    gm = phase("guidance", lambda: L.GuidanceMap.from_model(grid, START, GOAL))
-    stats = phase("install", lambda: L.use_guidance(ss, gm, bias_factor=0.9, seed=0))
+    ss = phase("setup", lambda: make_setup(grid, START, GOAL))
+    gm = phase("guidance", lambda: GuidanceMap.from_model(grid, START, GOAL))
+    stats = phase("install", lambda: use_guidance(ss, gm, bias_factor=0.9, seed=0))
     si = ss.getSpaceInformation()
-    ss.setPlanner(
-        L.make_planner("RRTstar", si, guided=True, range_cells=RANGE_CELLS, resolution=RES)
-    )
-    L.seed_everything(0)
+    ss.setPlanner(make_planner("RRTstar", si, guided=True, range_cells=RANGE_CELLS, resolution=RES))
+    seed_everything(0)
     phase("plan", lambda: ss.solve(1.0))
     out["plan"].update(
         solved=bool(ss.haveExactSolutionPath()),

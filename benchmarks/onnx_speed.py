@@ -38,8 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
-from lwplan_ompl import backends
+from lwplan_ompl import backends, load_map
 from lwplan_ompl.maps import list_map_files
 from nets.resize import prepare_input
 
@@ -60,7 +59,7 @@ def random_tasks(maps: Path, n: int, seed: int) -> list[tuple[np.ndarray, tuple,
     tasks = []
     for i in range(n):
         path = files[i % len(files)]
-        free = L.load_map(path).free
+        free = load_map(path).free
         cells = np.argwhere(free)
         min_d = 0.25 * float(np.hypot(*free.shape))
         for _ in range(1000):

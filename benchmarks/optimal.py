@@ -37,7 +37,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-import lwplan_ompl as L
+from lwplan_ompl import OccupancyGrid, SegmentChecker
 
 #: Offset of a corner vertex into free space, in cells.
 EPS = 1e-3
@@ -84,7 +84,7 @@ def _move_cells(dr: int, dc: int) -> list[tuple[int, int]]:
         for c in range(size):
             free = np.ones((size, size), dtype=bool)
             free[r, c] = False
-            chk = L.SegmentChecker(L.OccupancyGrid(free))
+            chk = SegmentChecker(OccupancyGrid(free))
             if (r, c) in ((o, o), (o + dr, o + dc)):
                 crossed.append((r - o, c - o))
                 continue
@@ -172,7 +172,7 @@ def reflex_corners(free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _visibility_path(
-    checker: L.SegmentChecker, pts: np.ndarray, quads: np.ndarray, to_world
+    checker: SegmentChecker, pts: np.ndarray, quads: np.ndarray, to_world
 ) -> tuple[float, list[int]]:
     """Shortest path from vertex 0 (start) to vertex 1 (goal) in the visibility graph.
 
@@ -211,7 +211,7 @@ def _visibility_path(
 
 
 def near_optimal_path(
-    grid: L.OccupancyGrid,
+    grid: OccupancyGrid,
     start: tuple[float, float],
     goal: tuple[float, float],
     band: float = DEFAULT_BAND,
@@ -234,7 +234,7 @@ def near_optimal_path(
     gx, gy = grid.world_to_cells_float(*goal)
     sc = grid.world_to_cell(*start)
     gc = grid.world_to_cell(*goal)
-    checker = L.SegmentChecker(grid)
+    checker = SegmentChecker(grid)
 
     def to_world(x, y):
         return ox + np.asarray(x) * res, oy + np.asarray(y) * res
@@ -287,7 +287,7 @@ def near_optimal_path(
     return OptimalPath(length * res, path, grid_len, nv, b)
 
 
-def oracle_band(grid: L.OccupancyGrid, path: np.ndarray, radius_cells: float = 3.0) -> np.ndarray:
+def oracle_band(grid: OccupancyGrid, path: np.ndarray, radius_cells: float = 3.0) -> np.ndarray:
     """ "Perfect guidance": 1.0 on free cells whose centre lies within ``radius_cells`` of the
     polyline ``path`` (world metres), 0 elsewhere.
 

@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
+from lwplan_ompl import GuidanceMap, load_map, make_setup, og, seed_everything, use_guidance
 
 
 def task_maps(root: Path) -> list[Path]:
@@ -41,10 +41,10 @@ def task_maps(root: Path) -> list[Path]:
 
 def rrtstar_run(grid, s, g, guidance, bias: float, seed: int, limit: float) -> tuple:
     """(samples drawn, seconds until the map reached the samplers or None)."""
-    L.seed_everything(seed)
-    ss = L.make_setup(grid, s, g, check=False)
-    stats = L.use_guidance(ss, guidance, bias, seed=seed)
-    planner = L.og.RRTstar(ss.getSpaceInformation())  # OMPL's default range
+    seed_everything(seed)
+    ss = make_setup(grid, s, g, check=False)
+    stats = use_guidance(ss, guidance, bias, seed=seed)
+    planner = og.RRTstar(ss.getSpaceInformation())  # OMPL's default range
     planner.setKNearest(False)
     ss.setPlanner(planner)
     ss.setup()
@@ -70,21 +70,21 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
     for i, path in enumerate(task_maps(args.maps_root)):
-        grid = L.load_map(path)
+        grid = load_map(path)
         ((s, g, _),) = random_tasks(grid, 1, np.random.default_rng([2, i]))
         kw = {"backend": args.backend}
-        gm = L.GuidanceMap.from_model(grid, s, g, **kw)  # warm-up
+        gm = GuidanceMap.from_model(grid, s, g, **kw)  # warm-up
         alone, arrival, base_n, over_n = [], [], [], []
         for k in range(args.runs):
             t0 = time.perf_counter()
-            L.GuidanceMap.from_model(grid, s, g, **kw)
+            GuidanceMap.from_model(grid, s, g, **kw)
             alone.append(time.perf_counter() - t0)
-            fut = L.GuidanceMap.from_model_async(grid, s, g, **kw)
+            fut = GuidanceMap.from_model_async(grid, s, g, **kw)
             _, ready = rrtstar_run(grid, s, g, fut, 0.9, k, args.window)
             fut.result()
             arrival.append(np.inf if ready is None else ready)
-            n0, _ = rrtstar_run(grid, s, g, L.GuidanceMap.uniform(grid), 0.0, k, args.window)
-            fut = L.GuidanceMap.from_model_async(grid, s, g, **kw)
+            n0, _ = rrtstar_run(grid, s, g, GuidanceMap.uniform(grid), 0.0, k, args.window)
+            fut = GuidanceMap.from_model_async(grid, s, g, **kw)
             n1, _ = rrtstar_run(grid, s, g, fut, 0.0, k, args.window)
             fut.result()
             base_n.append(n0)

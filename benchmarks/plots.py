@@ -28,9 +28,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-import lwplan_ompl as L  # noqa: E402
 from benchmarks.logdb import read_progress, read_runs  # noqa: E402
 from benchmarks.summary import _order, label_from_db, run_figures, split_label  # noqa: E402
+from lwplan_ompl import GuidanceMap, render_plan  # noqa: E402
 
 COLOURS = {
     "unguided": "#8c8c8c",
@@ -250,7 +250,7 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
             d = np.load(recordings[label])
             gm = None
             if "guidance" in d.files and d["guidance"].shape == task.grid.shape:
-                gm = L.GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
+                gm = GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
             n_all = len(d["samples"])
             n = n_all
             if (
@@ -259,7 +259,7 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
                 and 0 < int(d["first_samples"]) < n_all
             ):
                 n = int(d["first_samples"])  # RRT*: the samples up to its first solution
-            img = L.render_plan(
+            img = render_plan(
                 task.grid,
                 task.start,
                 task.goal,

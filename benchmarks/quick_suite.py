@@ -25,9 +25,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import QUICK_DIR
+from lwplan_ompl import load_map, validate_task
 
 #: Map side in cells, and the generator's seed.
 SIZE = 64
@@ -103,10 +103,10 @@ def build(folder: Path = QUICK_DIR, seed: int = SEED) -> dict:
             folder / f"{name}_oracle.png",
             np.where(np.asarray(rec["mask"]) != 0, 255, 0).astype(np.uint8),
         )
-        grid = L.load_map(folder / f"{family}.png")
+        grid = load_map(folder / f"{family}.png")
         start = tuple(float(v) for v in rec["start"])
         goal = tuple(float(v) for v in rec["goal"])
-        L.validate_task(grid, start, goal)
+        validate_task(grid, start, goal)
         opt = near_optimal_path(grid, start, goal)
         entries.append(
             {

@@ -37,9 +37,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import REAL_DIR
+from lwplan_ompl import LwplanError, OccupancyGrid, load_map
 
 #: (source file under the data folder, suite name, family, time factor, parts, space).
 MAPS = (
@@ -74,7 +74,7 @@ def _inner_free(free: np.ndarray) -> np.ndarray:
     return inner
 
 
-def draw_task(grid: L.OccupancyGrid, rng: np.random.Generator, frac: float = 0.5):
+def draw_task(grid: OccupancyGrid, rng: np.random.Generator, frac: float = 0.5):
     """A solvable (start, goal, near-optimal path) at least ``frac`` x the diagonal apart."""
     cand = np.argwhere(_inner_free(grid.free))
     labels = grid.component_labels
@@ -88,14 +88,14 @@ def draw_task(grid: L.OccupancyGrid, rng: np.random.Generator, frac: float = 0.5
         opt = near_optimal_path(grid, s, g)
         if math.isfinite(opt.length):
             return s, g, opt
-    raise L.LwplanError(f"map {grid.name}: no solvable far-apart task")
+    raise LwplanError(f"map {grid.name}: no solvable far-apart task")
 
 
 def _write_png(free: np.ndarray, path: Path) -> None:
     img = np.where(free, 255, 0).astype(np.uint8)
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_BILEVEL, 1])
     if not ok:
-        raise L.LwplanError(f"cannot encode {path}")
+        raise LwplanError(f"cannot encode {path}")
     path.write_bytes(buf.tobytes())
 
 
@@ -103,10 +103,10 @@ def build(data: Path, out: Path = REAL_DIR, seed: int = SEED) -> dict:
     """Write the maps and ``tasks.json``; returns the tasks document."""
     out.mkdir(parents=True, exist_ok=True)
     tasks = []
-    grids: dict[str, L.OccupancyGrid] = {}
+    grids: dict[str, OccupancyGrid] = {}
     for i, (src, name, family, factor, parts) in enumerate(MAPS):
-        _write_png(L.load_map(data / src).free, out / f"{name}.png")
-        grid = L.load_map(out / f"{name}.png")  # tasks are drawn on what the suite loads
+        _write_png(load_map(data / src).free, out / f"{name}.png")
+        grid = load_map(out / f"{name}.png")  # tasks are drawn on what the suite loads
         grids[name] = grid
         s, goal, opt = draw_task(grid, np.random.default_rng([seed, i]))
         tasks.append(

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.config import (
     COUNTED_UNGUIDED,
     EXACT_SOLUTION,
@@ -28,6 +27,17 @@ from benchmarks.config import (
     model_kwargs,
 )
 from benchmarks.tasks import Task
+from lwplan_ompl import (
+    GuidanceFuture,
+    GuidanceMap,
+    SamplerStats,
+    ob,
+    path_xy,
+    planner_graph_edges,
+    segment_validator,
+    set_objective,
+    use_guidance,
+)
 
 
 @dataclass
@@ -42,9 +52,9 @@ class TaskGuidance:
         note: why there is no network map (empty when there is one).
     """
 
-    guided: L.GuidanceMap | None = None
-    raw: L.GuidanceMap | None = None
-    oracle: L.GuidanceMap | None = None
+    guided: GuidanceMap | None = None
+    raw: GuidanceMap | None = None
+    oracle: GuidanceMap | None = None
     first_inference: float = math.nan
     note: str = ""
 
@@ -58,7 +68,7 @@ class TaskGuidance:
         """Seconds the (warm) network map took to make, incl. repair; 0 without one."""
         return float(self.guided.info.inference_time_s) if self.guided is not None else 0.0
 
-    def map_for(self, kind: str) -> L.GuidanceMap | None:
+    def map_for(self, kind: str) -> GuidanceMap | None:
         """The map of a row kind ("guided", "guidedraw" or "oracle")."""
         return {"guided": self.guided, "guidedraw": self.raw, "oracle": self.oracle}[kind]
 
@@ -88,11 +98,11 @@ class _Run:
     """
 
     spec: PlannerSpec
-    stats: L.SamplerStats | None
+    stats: SamplerStats | None
     planner: Any
     first_stop: bool
     record: bool
-    future: L.GuidanceFuture | None
+    future: GuidanceFuture | None
     t0: float
     first: tuple[float, int | None, float] | None = None
     near_time: float | None = None
@@ -142,7 +152,7 @@ class _Recorder:
         self.setting = setting
         self.by_name = {s.name: s for s in specs}
         self.guidance = guidance
-        self.uniform = L.GuidanceMap.uniform(task.grid)
+        self.uniform = GuidanceMap.uniform(task.grid)
         self.rec_dir = rec_dir
         self.tick = tick
         self.pdef = ss.getProblemDefinition()
@@ -150,14 +160,14 @@ class _Recorder:
         self.si = ss.getSpaceInformation()
         # our segment validator: OMPL's own "valid segment fraction" stays 0 with it (its
         # counters cannot be updated from Python), so the fraction is our own run property
-        self.motion_validator = L.segment_validator(self.si)
+        self.motion_validator = segment_validator(self.si)
         self.run_index: dict[str, int] = {}
         # cost (metres) that counts as near optimal; -1: judged later, from the best cost
         self.near_cost = cfg.tolerance * task.optimal_length if task.reference == "grid" else -1.0
         self.recordings: list[str] = []
         self.lost: dict[str, int] = {}
         self.cur: _Run | None = None
-        self._callback = L.ob.ReportIntermediateSolutionFn(self._on_solution)
+        self._callback = ob.ReportIntermediateSolutionFn(self._on_solution)
 
     # -- events -------------------------------------------------------------------
     def settle(self) -> None:
@@ -182,10 +192,10 @@ class _Recorder:
         future = None
         seed = _seed_of(self.cfg.seed, self.task.name, name, k)
         # the guided BIT* family needs its own objective; every other run OMPL's path length
-        self.objective = L.set_objective(self.ss, spec.canon, spec.kind != "unguided")
+        self.objective = set_objective(self.ss, spec.canon, spec.kind != "unguided")
         if spec.kind == "unguided":
             if spec.canon in COUNTED_UNGUIDED:
-                stats = L.use_guidance(
+                stats = use_guidance(
                     self.ss, self.uniform, 0.0, seed=seed, record=record, repair=False
                 )
         else:
@@ -196,7 +206,7 @@ class _Recorder:
             if spec.kind in NETWORK_KINDS and self.cfg.overlap:
                 # overlapped inference: planning starts now with uniform sampling, the
                 # samplers switch to the map when it is ready
-                future = L.GuidanceMap.from_model_async(
+                future = GuidanceMap.from_model_async(
                     self.task.grid,
                     self.task.start,
                     self.task.goal,
@@ -204,7 +214,7 @@ class _Recorder:
                     **model_kwargs(self.cfg),
                 )
                 source = future
-            stats = L.use_guidance(
+            stats = use_guidance(
                 self.ss,
                 source,
                 spec.bias,
@@ -215,7 +225,7 @@ class _Recorder:
                 planner=planner,  # RRT*, Informed RRT*: rewiring radius for guided samples
             )
         first_stop = spec.canon in ("RRT", "PRM")
-        self.objective.setCostThreshold(L.ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
+        self.objective.setCostThreshold(ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
         self.pdef.setIntermediateSolutionCallback(self._callback)
         if self.motion_validator is not None:
             self.motion_validator.reset_counts()
@@ -328,11 +338,11 @@ class _Recorder:
         spec: PlannerSpec,
         success: bool,
         first_samples: int | None,
-        used: L.GuidanceMap | None = None,
+        used: GuidanceMap | None = None,
     ) -> None:
         xy, guided = self.cur.stats.points()
-        edges = L.planner_graph_edges(planner, self.si)
-        path = L.path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
+        edges = planner_graph_edges(planner, self.si)
+        path = path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
         out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"
         tmp = _atomic_path(out.with_suffix(".npz.tmp"))
         extra = {}

@@ -34,9 +34,19 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
+from lwplan_ompl import (
+    GuidanceMap,
+    OccupancyGrid,
+    RepairConfig,
+    load_map,
+    make_setup,
+    ob,
+    og,
+    seed_everything,
+    use_guidance,
+)
 from lwplan_ompl.repair import connect, find_route, paint_band, task_cells
 
 OPTIONS = (
@@ -62,30 +72,30 @@ def real_maps(root: Path, per_family: int) -> list[Path]:
     return out
 
 
-def variant(name: str, raw: L.GuidanceMap, s, g) -> L.GuidanceMap | None:
+def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
     """The guidance map of option ``name`` (None = unguided)."""
     if name == "uniform":
         return None
     if name == "raw":
         return raw
     grid = raw.grid
-    rep = connect(raw.prob, raw.support, grid, s, g, L.RepairConfig())
+    rep = connect(raw.prob, raw.support, grid, s, g, RepairConfig())
     if name.startswith("always-"):
-        return raw.connected(s, g, L.RepairConfig(route_share=float(name[7:]), always=True))
+        return raw.connected(s, g, RepairConfig(route_share=float(name[7:]), always=True))
     if rep.connected_before:
         return raw
     if name == "max":
-        return L.GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
+        return GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
     if name.startswith("share-"):
-        return raw.connected(s, g, L.RepairConfig(route_share=float(name[6:]), always=False))
+        return raw.connected(s, g, RepairConfig(route_share=float(name[6:]), always=False))
     if name == "wide":
-        return raw.connected(s, g, L.RepairConfig(band_cells=7.0, always=False))
+        return raw.connected(s, g, RepairConfig(band_cells=7.0, always=False))
     if name == "corridor":
         sc, gc = task_cells(grid, s, g)
-        route = find_route(raw.prob, grid.free, sc, gc, L.RepairConfig())
+        route = find_route(raw.prob, grid.free, sc, gc, RepairConfig())
         corridor = paint_band(route, grid.free, 17.0)
         prob = np.where(corridor, raw.prob, 0.0)
-        return L.GuidanceMap(prob, grid, band=rep.band, route_share=0.5)
+        return GuidanceMap(prob, grid, band=rep.band, route_share=0.5)
     raise ValueError(name)
 
 
@@ -93,17 +103,17 @@ def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit:
     """RRT: samples to its first solution; RRT*: seconds until its best path is within 1.05 x
     the task's near-optimal length. Inf when the run does not get there within ``limit``."""
     grid, s, g, opt = task
-    L.seed_everything(seed)
-    ss = L.make_setup(grid, s, g, check=False)
-    stats = L.use_guidance(
+    seed_everything(seed)
+    ss = make_setup(grid, s, g, check=False)
+    stats = use_guidance(
         ss,
-        gm if gm is not None else L.GuidanceMap.uniform(grid),
+        gm if gm is not None else GuidanceMap.uniform(grid),
         bias if gm is not None else 0.0,
         seed=seed,
         repair=False,
     )
     si = ss.getSpaceInformation()
-    p = L.og.RRT(si) if planner == "RRT" else L.og.RRTstar(si)
+    p = og.RRT(si) if planner == "RRT" else og.RRTstar(si)
     if range_cells is not None:
         p.setRange(range_cells * grid.resolution)
     if planner == "RRT":
@@ -113,7 +123,7 @@ def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit:
     p.setKNearest(False)
     ss.setPlanner(p)
     pdef = ss.getProblemDefinition()
-    pdef.getOptimizationObjective().setCostThreshold(L.ob.Cost(1.05 * opt))
+    pdef.getOptimizationObjective().setCostThreshold(ob.Cost(1.05 * opt))
     t0 = time.perf_counter()
     hit = []
 
@@ -121,14 +131,14 @@ def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit:
         if not hit and cost.value() <= 1.05 * opt:
             hit.append(time.perf_counter() - t0)
 
-    pdef.setIntermediateSolutionCallback(L.ob.ReportIntermediateSolutionFn(on_solution))
+    pdef.setIntermediateSolutionCallback(ob.ReportIntermediateSolutionFn(on_solution))
     ss.solve(limit)
     return hit[0] if hit else math.inf
 
 
-def measure(name: str, grid: L.OccupancyGrid, s, g, opt: float, args) -> dict:
+def measure(name: str, grid: OccupancyGrid, s, g, opt: float, args) -> dict:
     """One task's figures for every option at both ranges."""
-    raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
+    raw = GuidanceMap.from_model(grid, s, g, repair=False)
     rep = connect(raw.prob, raw.support, grid, s, g)
     row = {
         "task": name,
@@ -193,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
     for i, path in enumerate(real_maps(args.maps_root, args.per_family)):
-        grid = L.load_map(path)
+        grid = load_map(path)
         for j, (s, g, _opt) in enumerate(
             random_tasks(grid, args.tasks_per_map, np.random.default_rng([0, i]))
         ):

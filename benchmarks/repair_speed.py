@@ -22,9 +22,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
+from lwplan_ompl import GuidanceMap, OccupancyGrid, RepairConfig, load_map
 
 TARGET_MS = {128: 5.0, 512: 60.0}
 
@@ -59,21 +59,21 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
     for i, (size, path) in enumerate(maps(args.maps_root)):
-        src = L.load_map(path)
+        src = load_map(path)
         free = (
             cv2.resize(src.free.astype(np.uint8), (size, size), interpolation=cv2.INTER_NEAREST) > 0
         )
-        grid = L.OccupancyGrid(free, name=path.stem)
+        grid = OccupancyGrid(free, name=path.stem)
         ((s, g, _),) = random_tasks(grid, 1, np.random.default_rng([1, i]))
-        raw = L.GuidanceMap.from_model(grid, s, g, repair=False)
+        raw = GuidanceMap.from_model(grid, s, g, repair=False)
 
         def check(raw=raw, s=s, g=g):
-            return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig(always=False))
+            return GuidanceMap(raw.prob, raw.grid).connected(s, g, RepairConfig(always=False))
 
         def repair(raw=raw, s=s, g=g):
-            return L.GuidanceMap(raw.prob, raw.grid).connected(s, g, L.RepairConfig(always=True))
+            return GuidanceMap(raw.prob, raw.grid).connected(s, g, RepairConfig(always=True))
 
-        base = timed(lambda raw=raw: L.GuidanceMap(raw.prob, raw.grid), args.repeats)
+        base = timed(lambda raw=raw: GuidanceMap(raw.prob, raw.grid), args.repeats)
         row = {
             "map": f"{path.parent.name}/{path.name}",
             "size": size,

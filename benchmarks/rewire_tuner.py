@@ -20,9 +20,18 @@ import warnings
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.probe_io import probe_parser, write_result
 from benchmarks.tasks import random_tasks
+from lwplan_ompl import (
+    INFORMED_PLANNERS,
+    GuidanceMap,
+    load_map,
+    make_planner,
+    make_setup,
+    ob,
+    seed_everything,
+    use_guidance,
+)
 
 MAPS = (
     "movingai/warehouse-10-20-10-2-2.map",
@@ -36,24 +45,24 @@ MODES = ("unguided", "guided", "guided+tuner")
 def time_to_near_optimal(task, gm, canon: str, tune: bool, seed: int, limit: float) -> float:
     """Seconds until the planner's best path is within 1.05 x the near-optimal length."""
     grid, s, g, opt = task
-    L.seed_everything(seed)
-    ss = L.make_setup(grid, s, g)
-    p = L.make_planner(canon, ss.getSpaceInformation(), guided=gm is not None, range_cells=None)
+    seed_everything(seed)
+    ss = make_setup(grid, s, g)
+    p = make_planner(canon, ss.getSpaceInformation(), guided=gm is not None, range_cells=None)
     if gm is not None:
-        informed = p if canon in L.INFORMED_PLANNERS else None
-        L.use_guidance(
+        informed = p if canon in INFORMED_PLANNERS else None
+        use_guidance(
             ss, gm, 0.9, seed=seed, repair=False, informed=informed, planner=p if tune else None
         )
     ss.setPlanner(p)
     pdef = ss.getProblemDefinition()
-    pdef.getOptimizationObjective().setCostThreshold(L.ob.Cost(1.05 * opt))
+    pdef.getOptimizationObjective().setCostThreshold(ob.Cost(1.05 * opt))
     hit: list[float] = []
 
     def on_solution(planner, states, cost) -> None:
         if not hit and cost.value() <= 1.05 * opt:
             hit.append(time.perf_counter() - t0)
 
-    pdef.setIntermediateSolutionCallback(L.ob.ReportIntermediateSolutionFn(on_solution))
+    pdef.setIntermediateSolutionCallback(ob.ReportIntermediateSolutionFn(on_solution))
     t0 = time.perf_counter()
     ss.solve(limit)
     return hit[0] if hit else math.inf
@@ -76,9 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
     for i, path in enumerate(paths):
-        grid = L.load_map(path)
+        grid = load_map(path)
         ((s, g, opt),) = random_tasks(grid, 1, np.random.default_rng([0, i]))
-        gm = L.GuidanceMap.from_model(grid, s, g)
+        gm = GuidanceMap.from_model(grid, s, g)
         task = (grid, s, g, opt.length)
         row = {"map": MAPS[i], "near_optimal_length": opt.length, "seconds": {}}
         for canon in ("RRTstar", "InformedRRTstar"):

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.logdb import read_progress, read_runs
+from lwplan_ompl import PLANNERS
 
 #: (key, label, unit) of every summarised figure, in table order.
 FIGURES = (
@@ -387,7 +387,7 @@ def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
 
 def _order(label: str) -> tuple:
     kind, base, suffix = split_label(label)
-    bases = L.PLANNERS
+    bases = PLANNERS
     return (
         bases.index(base) if base in bases else 99,
         base,

@@ -43,8 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
 from benchmarks.optimal import near_optimal_path, oracle_band
+from lwplan_ompl import GuidanceMap, LwplanError, OccupancyGrid, load_map, validate_task
 from lwplan_ompl.maps import MAP_SUFFIXES, list_map_files
 
 SUITES = ("quick", "paper", "real")
@@ -81,7 +81,7 @@ class Task:
     """
 
     name: str
-    grid: L.OccupancyGrid
+    grid: OccupancyGrid
     start: tuple[float, float]
     goal: tuple[float, float]
     family: str = "other"
@@ -110,11 +110,11 @@ def finish_task(task: Task, oracle: bool = True) -> Task:
     Raises:
         LwplanError: start or goal off the map, in an obstacle, or no collision-free path.
     """
-    L.validate_task(task.grid, task.start, task.goal)
+    validate_task(task.grid, task.start, task.goal)
     if not math.isfinite(task.optimal_length) or len(task.optimal_path) < 2:
         opt = near_optimal_path(task.grid, task.start, task.goal)
         if not math.isfinite(opt.length):
-            raise L.LwplanError(
+            raise LwplanError(
                 f"task {task.name}: no collision-free path from start {tuple(task.start)} to goal "
                 f"{tuple(task.goal)} (a passage is blocked where obstacles touch at a corner)"
             )
@@ -132,7 +132,7 @@ def _point(value, what: str, where: str) -> tuple[float, float]:
     try:
         x, y = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise L.LwplanError(f"{where}: {what} must be [x, y], got {value!r}") from None
+        raise LwplanError(f"{where}: {what} must be [x, y], got {value!r}") from None
     return x, y
 
 
@@ -154,36 +154,36 @@ def load_tasks_file(
     try:
         doc = json.loads(path.read_text())
     except OSError as exc:
-        raise L.LwplanError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
+        raise LwplanError(f"cannot read tasks file {path}: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:
-        raise L.LwplanError(
+        raise LwplanError(
             f"tasks file {path} is not valid JSON: {exc.msg} (line {exc.lineno})"
         ) from None
     entries = doc.get("tasks") if isinstance(doc, dict) else doc
     if not isinstance(entries, list) or not entries:
-        raise L.LwplanError(f'tasks file {path} has no tasks (expected {{"tasks": [...]}})')
+        raise LwplanError(f'tasks file {path} has no tasks (expected {{"tasks": [...]}})')
     tasks: list[Task] = []
-    grids: dict[tuple, L.OccupancyGrid] = {}
-    sources: dict[tuple, L.OccupancyGrid] = {}
+    grids: dict[tuple, OccupancyGrid] = {}
+    sources: dict[tuple, OccupancyGrid] = {}
     seen: set[str] = set()
     for i, e in enumerate(entries):
         where = f"tasks file {path}, task {i}"
         if not isinstance(e, dict) or "map" not in e or "start" not in e or "goal" not in e:
-            raise L.LwplanError(f"{where}: needs 'map', 'start' and 'goal'")
+            raise LwplanError(f"{where}: needs 'map', 'start' and 'goal'")
         res = e.get("resolution")
         up = e.get("upscale", 1)
         if not isinstance(up, int) or up < 1:
-            raise L.LwplanError(f"{where}: upscale must be an integer >= 1, got {up!r}")
+            raise LwplanError(f"{where}: upscale must be an integer >= 1, got {up!r}")
         key = (str(e["map"]), res, up)
         if key not in grids:
-            g = L.load_map(base / str(e["map"]), resolution=res)
+            g = load_map(base / str(e["map"]), resolution=res)
             grids[key] = upscale_grid(g, up) if up > 1 else g
             sources[key] = g
         grid = grids[key]
         space = str(e.get("space", "realvector"))
         name = safe_name(str(e.get("name") or f"{grid.name}-{i}"))
         if name in seen:
-            raise L.LwplanError(f"{where}: duplicate task name {name!r}")
+            raise LwplanError(f"{where}: duplicate task name {name!r}")
         seen.add(name)
         t = Task(
             name=name,
@@ -201,11 +201,11 @@ def load_tasks_file(
             reference=str(e.get("reference", "grid" if space == "realvector" else "best")),
         )
         if t.reference not in ("grid", "best") or not t.time_factor > 0:
-            raise L.LwplanError(f"{where}: reference must be grid or best, time_factor > 0")
+            raise LwplanError(f"{where}: reference must be grid or best, time_factor > 0")
         if up > 1:
             # the enlarged map has the same free space in world coordinates: its near-optimal
             # path is the source map's (a 16-connected search on 4 M cells would take minutes)
-            L.validate_task(grid, t.start, t.goal)
+            validate_task(grid, t.start, t.goal)
             opt = near_optimal_path(sources[key], t.start, t.goal)
             t.optimal_path = opt.path
             if not math.isfinite(t.optimal_length):
@@ -214,20 +214,20 @@ def load_tasks_file(
                 t.oracle = oracle_band(grid, opt.path, ORACLE_RADIUS * up)
                 t.oracle_source = f"band-{ORACLE_RADIUS:g}-source-cells"
         if oracle and e.get("oracle"):
-            gm = L.GuidanceMap.from_file(base / str(e["oracle"]), grid)
+            gm = GuidanceMap.from_file(base / str(e["oracle"]), grid)
             t.oracle = gm.prob
             t.oracle_source = str(e.get("oracle_kind") or f"file:{e['oracle']}")
         tasks.append(finish_task(t, oracle))
     return tasks
 
 
-def upscale_grid(grid: L.OccupancyGrid, factor: int) -> L.OccupancyGrid:
+def upscale_grid(grid: OccupancyGrid, factor: int) -> OccupancyGrid:
     """The same map at ``factor`` times the resolution (each cell -> factor x factor cells).
 
     World coordinates are kept: the new cells are ``resolution / factor`` metres.
     """
     free = np.repeat(np.repeat(grid.free, factor, axis=0), factor, axis=1)
-    return L.OccupancyGrid(
+    return OccupancyGrid(
         free,
         resolution=grid.resolution / factor,
         origin=grid.origin,
@@ -237,7 +237,7 @@ def upscale_grid(grid: L.OccupancyGrid, factor: int) -> L.OccupancyGrid:
 
 # ------------------------------------------------------------------ random tasks
 def random_tasks(
-    grid: L.OccupancyGrid, k: int, rng: np.random.Generator, attempts: int = 200
+    grid: OccupancyGrid, k: int, rng: np.random.Generator, attempts: int = 200
 ) -> list[tuple]:
     """``k`` random solvable (start, goal) pairs on a map.
 
@@ -276,7 +276,7 @@ def random_tasks(
             if len(out) >= k:
                 break
     if not out:
-        raise L.LwplanError(
+        raise LwplanError(
             f"map {grid.name!r} has no solvable task: no two free cells in one free component "
             "far enough apart with a collision-free path between them"
         )
@@ -304,17 +304,17 @@ def folder_tasks(
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise L.LwplanError(f"maps folder {folder} does not exist")
+        raise LwplanError(f"maps folder {folder} does not exist")
     if tasks_file is not None:
         return load_tasks_file(tasks_file, base=folder, oracle=oracle)
     files = list_map_files(folder)
     if not files:
-        raise L.LwplanError(
+        raise LwplanError(
             f"maps folder {folder} holds no map files ({', '.join(sorted(MAP_SUFFIXES))})"
         )
     tasks = []
     for i, rel in enumerate(files):
-        grid = L.load_map(folder / rel)
+        grid = load_map(folder / rel)
         # the path without its suffix: the file's stem for maps directly in the folder
         label = rel.rsplit(".", 1)[0]
         for j, (s, g, opt) in enumerate(
@@ -374,23 +374,23 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
 
     folder = Path(dataset)
     if not (folder / MANIFEST_NAME).is_file():
-        raise L.LwplanError(
+        raise LwplanError(
             f"no dataset at {folder}: {MANIFEST_NAME} is missing (make one with datagen)"
         )
     try:
         manifest = read_manifest(folder)
     except ShardError as exc:
-        raise L.LwplanError(f"dataset {folder}: {exc}") from None
+        raise LwplanError(f"dataset {folder}: {exc}") from None
     families = list(manifest["families"])
     shards = split_shards(manifest, "test")
     if not shards:
-        raise L.LwplanError(f"dataset {folder} has no test split")
+        raise LwplanError(f"dataset {folder} has no test split")
     picked: dict[int, list] = {i: [] for i in range(len(families))}
     for s in shards:
         try:
             recs = read_shard(folder / s["file"], manifest["size"])
         except ShardError as exc:
-            raise L.LwplanError(f"cannot read dataset shard {s['file']}: {exc}") from None
+            raise LwplanError(f"cannot read dataset shard {s['file']}: {exc}") from None
         for rec in recs:
             fam = int(rec["family"])
             if fam in picked and len(picked[fam]) < per_family:
@@ -399,7 +399,7 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
             break
     missing = [families[i] for i, v in picked.items() if not v]
     if len(missing) == len(families):
-        raise L.LwplanError(f"dataset {folder}: its test split holds no scenarios")
+        raise LwplanError(f"dataset {folder}: its test split holds no scenarios")
     if missing:
         print(
             f"lwplan-bench: warning: dataset {folder} has no test scenarios of "
@@ -411,7 +411,7 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
         for rec in recs:
             fname = families[fam]
             mname = f"{fname}-{int(rec['map_id'])}"
-            grid = L.OccupancyGrid(np.asarray(rec["map"]) != 0, name=mname)
+            grid = OccupancyGrid(np.asarray(rec["map"]) != 0, name=mname)
             t = Task(
                 name=safe_name(f"{mname}-{int(rec['task_id'])}"),
                 grid=grid,

@@ -14,7 +14,6 @@ import math
 import os
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
 from nets.cliargs import OneLineParser, UsageError
+from nets.fileio import atomic_write_text
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -348,15 +348,6 @@ def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
     }
 
 
-def _write_json(path: Path, doc: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(doc, f, indent=1)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
     """Check the output folder against this configuration.
 
@@ -392,7 +383,7 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
                 p.unlink()
     out.mkdir(parents=True, exist_ok=True)
     if not same:
-        _write_json(cfg_path, identity)
+        atomic_write_text(cfg_path, json.dumps(identity, indent=1) + "\n")
         return set()
     logs = out / "logs"
     return {p.stem for p in logs.glob("*.log")} if logs.is_dir() else set()

@@ -29,7 +29,6 @@ import os
 import platform
 import statistics
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -45,6 +44,7 @@ from lwplan_ompl import (
     seed_everything,
     use_guidance,
 )
+from nets.fileio import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_MAP = ROOT / "lwplan_ompl" / "data" / "maps" / "demo_rooms.png"
@@ -95,12 +95,7 @@ def iterations_per_s(
 
 
 def _atomic_json(path: Path, obj: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(obj, indent=2) + "\n", make_parents=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,10 +48,8 @@ import argparse
 import cProfile
 import json
 import math
-import os
 import pstats
 import sys
-import tempfile
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, replace
@@ -74,6 +72,7 @@ from lwplan_ompl import (
     use_guidance,
 )
 from lwplan_ompl.validity import SegmentMotionValidator
+from nets.fileio import atomic_write_text
 
 #: ``shared/data/movingai`` beside the checkout (or beside the worktrees' folder).
 DEFAULT_ROOT = next(
@@ -499,11 +498,7 @@ def _clean(obj):
 
 def write_json(path: Path, doc: dict) -> None:
     """Write atomically (temp file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(_clean(doc), f, indent=1)
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(_clean(doc), indent=1), make_parents=True)
 
 
 def merge_results(files: list[Path], out: Path) -> int:

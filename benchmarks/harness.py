@@ -96,7 +96,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     range_cells_of,
     raw_rows,
 )
-from benchmarks.recorder import TaskGuidance, _atomic_path, _Recorder, _seed_of
+from benchmarks.recorder import TaskGuidance, _Recorder, _seed_of
 from benchmarks.tasks import Task
 from lwplan_ompl import (
     GuidanceMap,
@@ -108,6 +108,7 @@ from lwplan_ompl import (
     seed_everything,
     set_objective,
 )
+from nets.fileio import atomic_path
 
 
 def model_guidance(
@@ -238,9 +239,8 @@ def run_task(
         "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
     )
     log = out_dir / "logs" / f"{exp_name}.log"
-    tmp = _atomic_path(log)
-    bench.saveResultsToFile(str(tmp))
-    os.replace(tmp, log)
+    with atomic_path(log) as tmp:
+        bench.saveResultsToFile(str(tmp))
     _release(bench, planners, ss)
     del planners
     return TaskResult(

@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nets.fileio import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "benchmarks" / "results" / "large_map.json"
 SIZE, RES, ORIGIN = 4000, 0.05, (-100.0, -100.0)
@@ -242,12 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         "setup_mb": setup["mb"] <= 500,
         "plan_solved": result["this_branch"]["plan"]["solved"],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=".large_map.", suffix=".tmp", dir=args.out.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(result, f, indent=2)
-        f.write("\n")
-    os.replace(tmp_name, args.out)
+    atomic_write_text(args.out, json.dumps(result, indent=2) + "\n", make_parents=True)
     print(json.dumps({k: result[k] for k in ("this_branch", "met")}, indent=1))
     if theirs:
         print(json.dumps(result["compare"], indent=1)[:3000])

@@ -33,13 +33,13 @@ on). The database is written to a temporary file and renamed.
 from __future__ import annotations
 
 import functools
-import os
 import sqlite3
 import sys
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from nets.fileio import atomic_path
 
 _SQL_TYPES = {
     "INTEGER": "INTEGER",
@@ -479,9 +479,7 @@ def logs_to_db(logs: Iterable[str | Path], db_path: str | Path) -> Path:
     """
     db_path = Path(db_path)
     parsed = [parse_log(p) for p in logs]
-    fd, tmp = tempfile.mkstemp(prefix=f".{db_path.name}.", suffix=".tmp", dir=db_path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(db_path) as tmp:
         conn = sqlite3.connect(tmp)
         try:
             c = conn.cursor()
@@ -492,11 +490,6 @@ def logs_to_db(logs: Iterable[str | Path], db_path: str | Path) -> Path:
             conn.commit()
         finally:
             conn.close()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, db_path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return db_path
 
 

@@ -40,6 +40,7 @@ import numpy as np
 
 from lwplan_ompl import backends, load_map
 from lwplan_ompl.maps import list_map_files
+from nets.fileio import atomic_write_text
 from nets.resize import prepare_input
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -322,13 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(light_dir, ignore_errors=True)
     result["machine"]["loadavg_end"] = os.getloadavg()
     result["wall_s"] = time.perf_counter() - t_start
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{args.out.name}.", dir=args.out.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(result, fh, indent=2)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, args.out)
+    atomic_write_text(args.out, json.dumps(result, indent=2) + "\n", make_parents=True)
     print(f"wrote {args.out} ({result['wall_s']:.0f} s)")
     return 0
 

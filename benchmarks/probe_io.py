@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
 import subprocess
-import tempfile
 from pathlib import Path
+
+from nets.fileio import atomic_write_text
 
 #: The real maps from outside the project (MP dataset images, Moving AI maps).
 DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -38,11 +38,7 @@ def probe_parser(prog: str, doc: str | None, default_out: str | None) -> argpars
 
 def write_result(path: Path, obj: dict) -> None:
     """Write ``obj`` as indented JSON to ``path`` through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=1)
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(obj, indent=1), make_parents=True)
 
 
 def git_commit(repo: Path) -> str:

@@ -17,7 +17,6 @@ length of every task, :mod:`benchmarks.optimal`).
 from __future__ import annotations
 
 import json
-import os
 import sys
 import tempfile
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import QUICK_DIR
 from lwplan_ompl import load_map, validate_task
+from nets.fileio import atomic_write_bytes, atomic_write_text
 
 #: Map side in cells, and the generator's seed.
 SIZE = 64
@@ -78,11 +78,7 @@ def _write_png(path: Path, img: np.ndarray) -> None:
     ok, buf = cv2.imencode(".png", img)
     if not ok:
         raise RuntimeError(f"cannot encode {path}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "wb") as f:
-        f.write(buf.tobytes())
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
+    atomic_write_bytes(path, buf.tobytes())
 
 
 def build(folder: Path = QUICK_DIR, seed: int = SEED) -> dict:
@@ -133,12 +129,7 @@ def build(folder: Path = QUICK_DIR, seed: int = SEED) -> dict:
         ),
         "tasks": entries,
     }
-    fd, tmp = tempfile.mkstemp(prefix=".tasks.json.", suffix=".tmp", dir=folder)
-    with os.fdopen(fd, "w") as f:
-        json.dump(doc, f, indent=1)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, folder / "tasks.json")
+    atomic_write_text(folder / "tasks.json", json.dumps(doc, indent=1) + "\n")
     return doc
 
 

@@ -29,9 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import cv2
@@ -40,6 +38,7 @@ import numpy as np
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import REAL_DIR
 from lwplan_ompl import LwplanError, OccupancyGrid, load_map
+from nets.fileio import atomic_write_text
 
 #: (source file under the data folder, suite name, family, time factor, parts, space).
 MAPS = (
@@ -155,12 +154,7 @@ def build(data: Path, out: Path = REAL_DIR, seed: int = SEED) -> dict:
             }
         )
     doc = {"tasks": tasks}
-    fd, tmp = tempfile.mkstemp(prefix=".tasks.", suffix=".tmp", dir=out)
-    with os.fdopen(fd, "w") as f:
-        json.dump(doc, f, indent=1)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out / "tasks.json")
+    atomic_write_text(out / "tasks.json", json.dumps(doc, indent=1) + "\n")
     return doc
 
 

@@ -4,8 +4,6 @@ run gets, and the run properties it adds (see :mod:`benchmarks.harness` for thei
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import time
 import zlib
 from collections.abc import Callable
@@ -38,6 +36,7 @@ from lwplan_ompl import (
     set_objective,
     use_guidance,
 )
+from nets.fileio import atomic_writer
 
 
 @dataclass
@@ -126,12 +125,6 @@ def _fmt(v: float | int | None) -> str:
     if math.isnan(v):
         return ""
     return repr(float(v)) if math.isfinite(v) else "inf"
-
-
-def _atomic_path(path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
 
 
 class _Recorder:
@@ -344,11 +337,10 @@ class _Recorder:
         edges = planner_graph_edges(planner, self.si)
         path = path_xy(self.pdef.getSolutionPath()) if success else np.zeros((0, 2))
         out = self.rec_dir / f"{job_name(self.task, self.setting)}__{spec.name}.npz"
-        tmp = _atomic_path(out.with_suffix(".npz.tmp"))
         extra = {}
         if used is not None:
             extra["guidance"] = used.prob.astype(np.float16)
-        with open(tmp, "wb") as f:
+        with atomic_writer(out) as f:
             np.savez_compressed(
                 f,
                 samples=xy.astype(np.float32),
@@ -360,5 +352,4 @@ class _Recorder:
                 first_samples=-1 if first_samples is None else int(first_samples),
                 **extra,
             )
-        os.replace(tmp, out)
         self.recordings.append(str(out))

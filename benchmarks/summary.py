@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +32,7 @@ import numpy as np
 
 from benchmarks.logdb import read_progress, read_runs
 from lwplan_ompl import PLANNERS
+from nets.fileio import atomic_write_text
 
 #: (key, label, unit) of every summarised figure, in table order.
 FIGURES = (
@@ -495,14 +494,6 @@ def check_targets(all_group: dict) -> list[dict]:
 
 
 # ------------------------------------------------------------------ writing
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def _json_safe(x):
     if isinstance(x, float):
         return None if math.isnan(x) else (x if math.isfinite(x) else "inf")
@@ -518,8 +509,8 @@ def write_summary(db_path: str | Path, out_dir: str | Path, meta: dict) -> dict:
     out_dir = Path(out_dir)
     doc = summarise(db_path)
     full = _json_safe({"meta": meta, **doc})
-    _atomic_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
+    atomic_write_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
     from benchmarks.report import to_markdown
 
-    _atomic_text(out_dir / "summary.md", to_markdown(doc, meta))
+    atomic_write_text(out_dir / "summary.md", to_markdown(doc, meta))
     return full

@@ -8,10 +8,10 @@ from dataclasses import asdict, dataclass, field
 
 from benchmarks.tasks import Task
 from lwplan_ompl import INFORMED_PLANNERS, PLANNERS, LwplanError
-from lwplan_ompl.planners import RANGED
+from lwplan_ompl.planners import GUIDED_PREFIX, RANGED
 
+#: Row-name prefixes (``Guided-`` is the plugin's own, :func:`lwplan_ompl.planner_label`).
 ORACLE_PREFIX = "Oracle-"
-GUIDED_PREFIX = "Guided-"
 GUIDEDRAW_PREFIX = "GuidedRaw-"
 #: Row kinds guided by the network (the others: "unguided", "oracle").
 NETWORK_KINDS = ("guided", "guidedraw")

@@ -28,6 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.config import GUIDED_PREFIX, ORACLE_PREFIX  # noqa: E402
 from benchmarks.logdb import read_progress, read_runs  # noqa: E402
 from benchmarks.summary import _order, label_from_db, run_figures, split_label  # noqa: E402
 from lwplan_ompl import GuidanceMap, render_plan  # noqa: E402
@@ -232,7 +233,8 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
     rows = []
     for base in ("RRT", "RRTstar"):
         guided = next(
-            (lab for lab in (f"Guided-{base}", f"Oracle-{base}") if lab in recordings), None
+            (lab for lab in (GUIDED_PREFIX + base, ORACLE_PREFIX + base) if lab in recordings),
+            None,
         )
         if base in recordings and guided:
             rows.append((base, guided))

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.config import GUIDED_PREFIX, GUIDEDRAW_PREFIX, ORACLE_PREFIX
 from benchmarks.logdb import read_progress, read_runs
 from lwplan_ompl import PLANNERS
 from nets.fileio import atomic_write_text
@@ -50,7 +51,11 @@ RATIO_FIGURES = ("first_samples", "first_time", "final_length", "near_time")
 
 
 #: Row-name prefixes and their kinds (GuidedRaw- before Guided-).
-KIND_PREFIXES = (("GuidedRaw-", "guidedraw"), ("Guided-", "guided"), ("Oracle-", "oracle"))
+KIND_PREFIXES = (
+    (GUIDEDRAW_PREFIX, "guidedraw"),
+    (GUIDED_PREFIX, "guided"),
+    (ORACLE_PREFIX, "oracle"),
+)
 KINDS = ("unguided", "guided", "guidedraw", "oracle")
 
 
@@ -399,7 +404,8 @@ def check_targets(all_group: dict) -> list[dict]:
     """The issue's targets, checked on the pooled numbers.
 
     Uses Guided-* planners, or Oracle-* ones (marked ``stand_in``) when no network ran."""
-    prefix = "Guided-" if any(k.startswith("Guided-") for k in all_group) else "Oracle-"
+    guided = any(k.startswith(GUIDED_PREFIX) for k in all_group)
+    prefix = GUIDED_PREFIX if guided else ORACLE_PREFIX
 
     def med(label, key):
         e = all_group.get(label)
@@ -416,7 +422,7 @@ def check_targets(all_group: dict) -> list[dict]:
                 "limit": limit,
                 "pass": None if ok is None else bool(ok),
                 "planner_kind": prefix.rstrip("-"),
-                "stand_in": prefix == "Oracle-",
+                "stand_in": prefix == ORACLE_PREFIX,
                 "note": note,
             }
         )

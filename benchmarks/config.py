@@ -99,8 +99,6 @@ class BenchConfig:
 
 #: Named range settings -> cells (None: OMPL's self-configuration).
 RANGE_SETTINGS: dict[str, float | None] = {"default": None, "paper": 2.0}
-#: Unguided planners that draw through the project's bias-0 sampler (the others keep OMPL's).
-COUNTED_UNGUIDED = ("RRT", "RRTstar", "PRM")
 
 
 def range_cells_of(setting: str) -> float | None:

@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from benchmarks.config import (
-    COUNTED_UNGUIDED,
     EXACT_SOLUTION,
     INFORMED,
     NETWORK_KINDS,
@@ -36,6 +35,7 @@ from lwplan_ompl import (
     set_objective,
     use_guidance,
 )
+from lwplan_ompl.planners import COUNTED_UNGUIDED
 from nets.fileio import atomic_writer
 
 

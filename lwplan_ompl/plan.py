@@ -16,7 +16,13 @@ from ._ompl import ob, ou
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceFuture, GuidanceMap
-from .planners import INFORMED_PLANNERS, canonical_planner_name, make_planner, set_objective
+from .planners import (
+    COUNTED_UNGUIDED,
+    INFORMED_PLANNERS,
+    canonical_planner_name,
+    make_planner,
+    set_objective,
+)
 from .problem import SPACES, make_setup, path_xy, validate_task
 from .sampler import check_bias_factor, use_guidance
 from .seeding import seed_everything
@@ -172,7 +178,7 @@ def plan(
             informed=informed,
             planner=p,
         )
-    elif canon not in INFORMED_PLANNERS:
+    elif canon in COUNTED_UNGUIDED:
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
     ss.setPlanner(p)
     t0 = time.perf_counter()

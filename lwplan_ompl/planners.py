@@ -70,6 +70,10 @@ OBJECTIVE_GUIDED = ("BITstar", "ABITstar", "AITstar", "EITstar")
 INFORMED_PLANNERS = ("InformedRRTstar", *OBJECTIVE_GUIDED)
 #: Planners with a step size (``setRange``).
 RANGED = ("RRT", "RRTstar", "InformedRRTstar")
+#: Planners that, unguided, draw through the project's sampler at bias 0 (uniform, counted, the
+#: same per-sample overhead as guided); the informed ones keep OMPL's direct informed samplers
+#: (the strongest unguided baselines), whose "samples" are their iteration counts.
+COUNTED_UNGUIDED = tuple(p for p in PLANNERS if p not in INFORMED_PLANNERS)
 _ALIASES = {
     "rrt": "RRT",
     "rrtstar": "RRTstar",

@@ -20,7 +20,6 @@ from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceFuture, GuidanceMap, InferenceInfo
 from .maps import load_map
-from .plan import PlanResult, plan, planner_graph_edges
 from .planners import (
     INFORMED_PLANNERS,
     PLANNERS,
@@ -30,6 +29,7 @@ from .planners import (
     planner_label,
     set_objective,
 )
+from .planning import PlanResult, plan, planner_graph_edges
 from .problem import make_setup, make_space, make_state, path_xy, validate_task
 from .render import render_plan
 from .repair import RepairConfig

@@ -257,7 +257,7 @@ def _check_args(args) -> Path | None:
 def _cmd_plan(args) -> int:
     from .guidance import GuidanceFuture
     from .maps import load_map
-    from .plan import plan
+    from .planning import plan
     from .problem import validate_task
     from .render import render_plan, write_image_atomic
 

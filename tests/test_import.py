@@ -10,7 +10,7 @@ from lwplan_ompl._ompl import check_ompl_version
 
 def test_import_and_exit_cleanly():
     """The 1.7.0 wheel segfaults at exit unless dll_loader is disabled; we must exit 0."""
-    code = "import lwplan_ompl, lwplan_ompl.plan; from lwplan_ompl import og; print(og.RRT)"
+    code = "import lwplan_ompl, lwplan_ompl.planning; from lwplan_ompl import og; print(og.RRT)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "RRT" in proc.stdout

@@ -29,7 +29,7 @@ from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_task
 from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
-from nets.cliargs import OneLineParser, UsageError
+from nets.cliargs import OneLineParser, UsageError, integer, number
 from nets.fileio import atomic_write_text
 
 PROG = "lwplan-bench"
@@ -42,20 +42,6 @@ REAL_PARTS = ("default", "hard", "all")
 CONFIG_NAME = "config.json"
 #: What this program writes into an output folder (and may delete with --force).
 OUTPUTS = ("logs", "recordings", "plots", "benchmark.db", "summary.md", "summary.json", CONFIG_NAME)
-
-
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -122,22 +108,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--runs",
-        type=_integer,
+        type=integer,
         default=None,
         help="runs per planner and task, >= 1 (default: quick 3, paper 50, real 3, --maps 10)",
     )
     p.add_argument(
         "--time",
-        type=_number,
+        type=number,
         default=None,
         help="time limit per run in seconds, > 0 (default: quick 0.5, paper 4, real 1, --maps 2); "
         "the real suite scales it per task with the map's size (its tasks.json's time_factor). "
         "RRT and PRM stop at their first solution; the RRT* and BIT* families use all of it",
     )
-    p.add_argument("--seed", type=_integer, default=0, help="master random seed, >= 0 (default 0)")
+    p.add_argument("--seed", type=integer, default=0, help="master random seed, >= 0 (default 0)")
     p.add_argument(
         "--bias",
-        type=_number,
+        type=number,
         nargs="+",
         default=[0.9],
         metavar="B",
@@ -186,14 +172,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--inference-threads",
-        type=_integer,
+        type=integer,
         default=1,
         help="CPU threads of the network's forward pass, >= 1 (default 1: steadiest "
         "timings when cores are shared)",
     )
     p.add_argument(
         "--workers",
-        type=_integer,
+        type=integer,
         default=DEFAULT_WORKERS,
         help="experiments (task x range setting) run in parallel processes, >= 1 (default: "
         f"{DEFAULT_WORKERS}, one per core up to 2; timings are fairest with 1 worker per free "
@@ -219,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--pictures",
-        type=_integer,
+        type=integer,
         default=2,
         help="number of tasks (the first ones) drawn as guided-vs-unguided sampling "
         "pictures (default 2)",
@@ -238,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--tolerance",
-        type=_number,
+        type=number,
         default=1.05,
         help="'near optimal' means a path at most this factor longer than the task's "
         "near-optimal length, >= 1 (default 1.05)",

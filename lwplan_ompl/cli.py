@@ -13,34 +13,21 @@ import math
 import sys
 from pathlib import Path
 
-from nets.cliargs import OneLineParser, UsageError
+from nets.cliargs import OneLineParser, UsageError, integer, number
 
 from .backends import BACKENDS
 from .errors import LwplanError
 
 
 def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    v = number(text)
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
     return v
 
 
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
 def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    v = integer(text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
     return v
@@ -63,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--start",
         nargs=2,
-        type=_number,
+        type=number,
         required=True,
         metavar=("X", "Y"),
         help="start position in world units (metres; cells for images, x = column, y = row)",
@@ -71,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--goal",
         nargs=2,
-        type=_number,
+        type=number,
         required=True,
         metavar=("X", "Y"),
         help="goal position in world units",
@@ -115,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--bias",
-        type=_number,
+        type=number,
         default=0.9,
         help="BiasFactor: probability of drawing from the guidance map, in [0, 1] (default 0.9)",
     )
@@ -146,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--robot-radius",
-        type=_number,
+        type=number,
         default=0.0,
         help="inflate obstacles by this radius in metres (default 0)",
     )

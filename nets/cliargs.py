@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
-__all__ = ["OneLineParser", "UsageError"]
+__all__ = ["OneLineParser", "UsageError", "integer", "number"]
 
 
 class UsageError(Exception):
@@ -45,3 +45,20 @@ class OneLineParser(argparse.ArgumentParser):
         exc = self.usage_error(f"{message} (see --help)")
         exc.prog = self.prog  # type: ignore[attr-defined]
         raise exc
+
+
+def number(text: str) -> float:
+    """``type=`` for a float option: "not a number: 'x'" instead of argparse's wording. Range
+    checks belong to the tool (they name the option)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def integer(text: str) -> int:
+    """``type=`` for an integer option: "not an integer: 'x'"."""
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None

@@ -46,6 +46,7 @@ if str(REPO) not in sys.path:
 from benchmarks.probe_io import cpu_model, git_commit  # noqa: E402
 from datagen.job import Params, run_job  # noqa: E402
 from datagen.scenes import FAMILIES  # noqa: E402
+from nets.fileio import atomic_write_text  # noqa: E402
 
 #: scenarios/s of the landed generator on the idle machine (the shipped model's training
 #: set, benchmarks/results/datagen_train128.json).
@@ -284,10 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     for n, hours in result["projection_hours"].items():
         print(f"projected {n:>6s} scenarios ({validators[-1]}): {hours} h")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(out)
+    atomic_write_text(out, json.dumps(result, indent=2) + "\n", make_parents=True)
     print(out)
     return 0
 

@@ -45,11 +45,12 @@ if str(REPO) not in sys.path:
 import torch  # noqa: E402
 
 from benchmarks.probe_io import cpu_model, git_commit  # noqa: E402
+from nets.fileio import atomic_write_text  # noqa: E402
 from nets.training import step  # noqa: E402
 from nets.training import train as tr  # noqa: E402
 from nets.training.factory import define_D, define_G  # noqa: E402
 from nets.training.losses import GANLoss, GeneratorObjective, LossWeights  # noqa: E402
-from nets.training.seeding import seed_torch as seed_everything  # noqa: E402
+from nets.training.seeding import seed_torch  # noqa: E402
 from nets.training.shards import ScenarioDataset  # noqa: E402
 from nets.training.synthetic import make_synthetic_dataset  # noqa: E402
 
@@ -81,7 +82,7 @@ def _time_steps(
 ) -> tuple[float, float]:
     """Mean (wall, CPU) seconds per step over ``steps`` steps after 2 warm-up steps (fresh
     networks)."""
-    seed_everything(seed)
+    seed_torch(seed)
     G = define_G("lwnet").to(device=device, memory_format=torch.channels_last)
     D = define_D().to(device=device, memory_format=torch.channels_last)
     opt_g = torch.optim.Adam(G.parameters(), lr=0.005, betas=(0.5, 0.999))
@@ -303,10 +304,7 @@ def main(argv: list[str] | None = None) -> int:
             }
     result["machine"]["load_avg_at_end"] = [round(v, 2) for v in os.getloadavg()]
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_out = out.with_name(out.name + ".tmp")
-    tmp_out.write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
-    tmp_out.replace(out)
+    atomic_write_text(out, json.dumps(result, indent=2) + "\n", make_parents=True)
     print(out)
     return 0
 

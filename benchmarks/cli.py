@@ -193,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(tcp://host:8786) instead of --workers local processes: each runs in a fresh process "
         "on a Dask worker with the same seeds, so the results are those of local workers "
         "(timings aside); the log files come back to --out. Start the workers with "
-        "--nthreads 1 and the same lwplan-ompl installed",
+        "--nthreads 1 and the same lwplan-ompl installed (a --model file must be at the same "
+        "path on them; maps and tasks travel with the jobs)",
     )
     p.add_argument(
         "--out", metavar="DIR", default=None, help="output folder (default bench_out/<suite>)"

@@ -14,11 +14,9 @@ import math
 import os
 import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import lwplan_ompl as L
 from benchmarks.harness import (
     BenchConfig,
     WorkerError,
@@ -28,7 +26,11 @@ from benchmarks.harness import (
     run_all,
 )
 from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_tasks, real_tasks
+from datagen.executor import SchedulerError, connect_dask
+from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
+from nets.cliargs import OneLineParser, UsageError, integer, number
+from nets.fileio import atomic_write_text
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -42,30 +44,9 @@ CONFIG_NAME = "config.json"
 OUTPUTS = ("logs", "recordings", "plots", "benchmark.db", "summary.md", "summary.json", CONFIG_NAME)
 
 
-class _Parser(argparse.ArgumentParser):
-    """Errors are one line (no usage block), exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
-
-
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
-def _integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (every option is explained in ``--help``)."""
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         description="Benchmark guided against unguided OMPL planners (RRT, RRT*, Informed RRT*, PRM, "
         "BIT*, ABIT*, AIT*, EIT*) "
@@ -99,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--maps",
         metavar="DIR",
-        help="benchmark every map in DIR instead of a suite (PNG/JPG/PGM/BMP/TIF images, "
-        "MP dataset images, ROS .yaml, Moving AI .map, .npy)",
+        help="benchmark every map under DIR, subfolders included, instead of a suite "
+        "(PNG/JPG/PGM/BMP/TIF images, MP dataset images, ROS .yaml, Moving AI .map, .npy; "
+        "hidden files and images a .yaml names are skipped)",
     )
     p.add_argument(
         "--tasks",
@@ -119,29 +101,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--planners",
         nargs="+",
-        default=list(L.PLANNERS),
+        default=list(PLANNERS),
         metavar="NAME",
-        help=f"planners to run (default all: {' '.join(L.PLANNERS)}); each also runs "
+        help=f"planners to run (default all: {' '.join(PLANNERS)}); each also runs "
         "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)",
     )
     p.add_argument(
         "--runs",
-        type=_integer,
+        type=integer,
         default=None,
         help="runs per planner and task, >= 1 (default: quick 3, paper 50, real 3, --maps 10)",
     )
     p.add_argument(
         "--time",
-        type=_number,
+        type=number,
         default=None,
         help="time limit per run in seconds, > 0 (default: quick 0.5, paper 4, real 1, --maps 2); "
         "the real suite scales it per task with the map's size (its tasks.json's time_factor). "
         "RRT and PRM stop at their first solution; the RRT* and BIT* families use all of it",
     )
-    p.add_argument("--seed", type=_integer, default=0, help="master random seed, >= 0 (default 0)")
+    p.add_argument("--seed", type=integer, default=0, help="master random seed, >= 0 (default 0)")
     p.add_argument(
         "--bias",
-        type=_number,
+        type=number,
         nargs="+",
         default=[0.9],
         metavar="B",
@@ -190,18 +172,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--inference-threads",
-        type=_integer,
+        type=integer,
         default=1,
         help="CPU threads of the network's forward pass, >= 1 (default 1: steadiest "
         "timings when cores are shared)",
     )
     p.add_argument(
         "--workers",
-        type=_integer,
+        type=integer,
         default=DEFAULT_WORKERS,
         help="experiments (task x range setting) run in parallel processes, >= 1 (default: "
         f"{DEFAULT_WORKERS}, one per core up to 2; timings are fairest with 1 worker per free "
         "core)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the experiments on a Dask distributed cluster at this scheduler address "
+        "(tcp://host:8786) instead of --workers local processes: each runs in a fresh process "
+        "on a Dask worker with the same seeds, so the results are those of local workers "
+        "(timings aside); the log files come back to --out. Start the workers with "
+        "--nthreads 1 and the same lwplan-ompl installed (a --model file must be at the same "
+        "path on them; maps and tasks travel with the jobs)",
     )
     p.add_argument(
         "--out", metavar="DIR", default=None, help="output folder (default bench_out/<suite>)"
@@ -213,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--pictures",
-        type=_integer,
+        type=integer,
         default=2,
         help="number of tasks (the first ones) drawn as guided-vs-unguided sampling "
         "pictures (default 2)",
@@ -232,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--tolerance",
-        type=_number,
+        type=number,
         default=1.05,
         help="'near optimal' means a path at most this factor longer than the task's "
         "near-optimal length, >= 1 (default 1.05)",
@@ -245,49 +238,47 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
     """Validate numbers and names; returns (suite key, runs, time)."""
     key = "maps" if args.maps else args.suite
     if not args.maps and args.suite not in SUITES:
-        raise L.LwplanError(
+        raise LwplanError(
             f"unknown suite {args.suite!r}; choose {' or '.join(SUITES)}, or use --maps DIR"
         )
     runs, t = SUITE_DEFAULTS[key]
     runs = runs if args.runs is None else args.runs
     t = t if args.time is None else args.time
     if runs < 1:
-        raise L.LwplanError(f"--runs must be >= 1, got {runs}")
+        raise LwplanError(f"--runs must be >= 1, got {runs}")
     if not (math.isfinite(t) and t > 0):
-        raise L.LwplanError(f"--time must be a positive number of seconds, got {t:g}")
+        raise LwplanError(f"--time must be a positive number of seconds, got {t:g}")
     if args.inference_threads < 1:
-        raise L.LwplanError(f"--inference-threads must be >= 1, got {args.inference_threads}")
+        raise LwplanError(f"--inference-threads must be >= 1, got {args.inference_threads}")
     if args.workers < 1:
-        raise L.LwplanError(f"--workers must be >= 1, got {args.workers}")
+        raise LwplanError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
-        raise L.LwplanError(f"--seed must be >= 0, got {args.seed}")
+        raise LwplanError(f"--seed must be >= 0, got {args.seed}")
     if args.pictures < 0:
-        raise L.LwplanError(f"--pictures must be >= 0, got {args.pictures}")
+        raise LwplanError(f"--pictures must be >= 0, got {args.pictures}")
     for r in args.ranges:
         try:
             range_cells_of(r)
-        except L.LwplanError:
-            raise L.LwplanError(
+        except LwplanError:
+            raise LwplanError(
                 f"--range {r}: use 'default', 'paper' or a number of cells > 0"
             ) from None
     if args.no_repair and args.no_model:
-        raise L.LwplanError(
-            "--no-repair applies to the network's guidance, but --no-model has none"
-        )
+        raise LwplanError("--no-repair applies to the network's guidance, but --no-model has none")
     if len(set(args.ranges)) != len(args.ranges):
-        raise L.LwplanError("--range lists a setting twice")
+        raise LwplanError("--range lists a setting twice")
     if args.part != "default" and (args.maps or args.suite != "real"):
-        raise L.LwplanError("--part applies to --suite real only")
+        raise LwplanError("--part applies to --suite real only")
     if not (math.isfinite(args.tolerance) and args.tolerance >= 1):
-        raise L.LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
+        raise LwplanError(f"--tolerance must be >= 1, got {args.tolerance:g}")
     for b in args.bias:
         if not (0.0 <= b <= 1.0):
-            raise L.LwplanError(f"--bias must be in [0, 1], got {b:g}")
+            raise LwplanError(f"--bias must be in [0, 1], got {b:g}")
     if len(set(args.bias)) != len(args.bias):
-        raise L.LwplanError("--bias lists a value twice")
-    names = [L.canonical_planner_name(n) for n in args.planners]
+        raise LwplanError("--bias lists a value twice")
+    names = [canonical_planner_name(n) for n in args.planners]
     if len(set(names)) != len(names):
-        raise L.LwplanError("--planners lists a planner twice")
+        raise LwplanError("--planners lists a planner twice")
     args.planners = names
     return key, runs, t
 
@@ -300,21 +291,21 @@ def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
             if args.tasks.strip().lstrip("-").isdigit():
                 k = int(args.tasks)
                 if k < 1:
-                    raise L.LwplanError(f"--tasks must be >= 1 tasks per map, got {k}")
+                    raise LwplanError(f"--tasks must be >= 1 tasks per map, got {k}")
             else:
                 file = Path(args.tasks)
                 if not file.is_file():
-                    raise L.LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
+                    raise LwplanError(f"--tasks {args.tasks}: neither a number nor a tasks file")
         return folder_tasks(args.maps, k, file, seed=args.seed, oracle=oracle)
     if args.tasks is not None and key in ("quick", "real"):
-        raise L.LwplanError(f"--tasks applies to --maps and --suite paper, not to the {key} suite")
+        raise LwplanError(f"--tasks applies to --maps and --suite paper, not to the {key} suite")
     if key == "real":
         return real_tasks(oracle=oracle, part=args.part)
     if key == "paper":
         k = 2
         if args.tasks is not None:
             if not args.tasks.strip().isdigit() or int(args.tasks) < 1:
-                raise L.LwplanError(
+                raise LwplanError(
                     f"--tasks with --suite paper must be a number of tasks per family >= 1, got {args.tasks!r}"
                 )
             k = int(args.tasks)
@@ -344,15 +335,6 @@ def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
     }
 
 
-def _write_json(path: Path, doc: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        json.dump(doc, f, indent=1)
-        f.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
     """Check the output folder against this configuration.
 
@@ -376,7 +358,7 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
             same = False
     if have_results and not same:
         if not force:
-            raise L.LwplanError(
+            raise LwplanError(
                 f"--out {out} holds results of a different configuration; use another folder or "
                 "--force to replace them"
             )
@@ -388,7 +370,7 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
                 p.unlink()
     out.mkdir(parents=True, exist_ok=True)
     if not same:
-        _write_json(cfg_path, identity)
+        atomic_write_text(cfg_path, json.dumps(identity, indent=1) + "\n")
         return set()
     logs = out / "logs"
     return {p.stem for p in logs.glob("*.log")} if logs.is_dir() else set()
@@ -417,7 +399,7 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
     logs = job_logs(out, tasks, cfg)
     missing = [p.name for p in logs if not p.is_file()]
     if missing:
-        raise L.LwplanError(f"logs missing after the run: {', '.join(missing)}")
+        raise LwplanError(f"logs missing after the run: {', '.join(missing)}")
     db = logs_to_db(logs, out / "benchmark.db")
     t_max = cfg.time * max(t.time_factor for t in tasks)
     make_plots(
@@ -454,7 +436,11 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``lwplan-bench``; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     try:
         key, runs, tlim = _check_args(args)
@@ -463,7 +449,7 @@ def main(argv: list[str] | None = None) -> int:
         if key == "real" and args.part != "default":
             suite = f"real:{args.part}"
         if args.model is not None and not Path(args.model).is_file():
-            raise L.LwplanError(f"--model {args.model}: no such file")
+            raise LwplanError(f"--model {args.model}: no such file")
         requested = (
             "off" if args.no_model else (str(Path(args.model).resolve()) if args.model else "auto")
         )
@@ -493,19 +479,32 @@ def main(argv: list[str] | None = None) -> int:
             else Path("bench_out")
             / (suite.replace(":", "-") if key != "maps" else Path(args.maps).name)
         )
-        done = prepare_out(out, _identity(cfg, tasks), args.force)
-    except L.LwplanError as exc:
+        client, owned = connect_dask(args.scheduler) if args.scheduler else (None, False)
+    except (LwplanError, SchedulerError) as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     try:
+        done = prepare_out(out, _identity(cfg, tasks), args.force)
+    except LwplanError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        if owned:
+            client.close()
+        return 2
+    try:
         results = run_all(
-            tasks, cfg, out, workers=args.workers, progress=not args.no_progress, skip=done
+            tasks,
+            cfg,
+            out,
+            workers=args.workers,
+            progress=not args.no_progress,
+            skip=done,
+            client=client,
         )
         finish(out, tasks, cfg, results, wall_time=time.perf_counter() - t0)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
-    except L.LwplanError as exc:
+    except LwplanError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except WorkerError as exc:
@@ -516,6 +515,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+    finally:
+        if owned:
+            client.close()
     print(
         f"{PROG}: {len(tasks)} tasks in {time.perf_counter() - t0:.1f} s; results in {out} "
         f"(summary.md, benchmark.db, plots/)"

@@ -6,12 +6,12 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
-import lwplan_ompl as L
 from benchmarks.tasks import Task
-from lwplan_ompl.planners import RANGED
+from lwplan_ompl import INFORMED_PLANNERS, PLANNERS, LwplanError
+from lwplan_ompl.planners import GUIDED_PREFIX, RANGED
 
+#: Row-name prefixes (``Guided-`` is the plugin's own, :func:`lwplan_ompl.planner_label`).
 ORACLE_PREFIX = "Oracle-"
-GUIDED_PREFIX = "Guided-"
 GUIDEDRAW_PREFIX = "GuidedRaw-"
 #: Row kinds guided by the network (the others: "unguided", "oracle").
 NETWORK_KINDS = ("guided", "guidedraw")
@@ -25,7 +25,7 @@ UNGUIDED_ONLY = {
     "AITstar": "guided AIT* can loop in OMPL's RejectionInfSampler past its time limit",
 }
 #: Planners that sample an informed set through OMPL's rejection sampler when guided.
-INFORMED = L.INFORMED_PLANNERS
+INFORMED = INFORMED_PLANNERS
 EXACT_SOLUTION = 6  # ompl::base::PlannerStatus::EXACT_SOLUTION in the log's status enum
 #: Planners whose run 0 is recorded for the sampling pictures (Fig. 9).
 PICTURE_PLANNERS = ("RRT", "RRTstar")
@@ -69,7 +69,7 @@ class BenchConfig:
     """
 
     suite: str = "quick"
-    planners: tuple[str, ...] = L.PLANNERS
+    planners: tuple[str, ...] = PLANNERS
     runs: int = 3
     time: float = 1.0
     seed: int = 0
@@ -99,8 +99,6 @@ class BenchConfig:
 
 #: Named range settings -> cells (None: OMPL's self-configuration).
 RANGE_SETTINGS: dict[str, float | None] = {"default": None, "paper": 2.0}
-#: Unguided planners that draw through the project's bias-0 sampler (the others keep OMPL's).
-COUNTED_UNGUIDED = ("RRT", "RRTstar", "PRM")
 
 
 def range_cells_of(setting: str) -> float | None:
@@ -116,7 +114,7 @@ def range_cells_of(setting: str) -> float | None:
     except ValueError:
         v = math.nan
     if not (math.isfinite(v) and v > 0):
-        raise L.LwplanError(
+        raise LwplanError(
             f"range setting {setting!r}: use 'default', 'paper' or a number of cells > 0"
         )
     return v

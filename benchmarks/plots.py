@@ -17,20 +17,21 @@ Every file is written to a temporary name and renamed.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
 
+from nets.fileio import atomic_path
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-import lwplan_ompl as L  # noqa: E402
+from benchmarks.config import GUIDED_PREFIX, ORACLE_PREFIX  # noqa: E402
 from benchmarks.logdb import read_progress, read_runs  # noqa: E402
-from benchmarks.summary import _order, planner_label, run_figures, split_label  # noqa: E402
+from benchmarks.summary import _order, label_from_db, run_figures, split_label  # noqa: E402
+from lwplan_ompl import GuidanceMap, render_plan  # noqa: E402
 
 COLOURS = {
     "unguided": "#8c8c8c",
@@ -47,15 +48,9 @@ KIND_NAMES = {
 
 
 def _save(fig, path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     finally:
         plt.close(fig)
     return path
@@ -64,7 +59,7 @@ def _save(fig, path: Path) -> Path:
 def _by_planner(runs: list[dict]) -> dict[str, list[dict]]:
     out: dict[str, list[dict]] = defaultdict(list)
     for r in runs:
-        out[planner_label(r["planner"])].append(run_figures(r))
+        out[label_from_db(r["planner"])].append(run_figures(r))
     return dict(sorted(out.items(), key=lambda kv: _order(kv[0])))
 
 
@@ -157,7 +152,7 @@ def convergence_curves(
         r = info.get(rid)
         if r is None:
             continue
-        label = planner_label(r["planner"])
+        label = label_from_db(r["planner"])
         if "RRTstar" not in label:
             continue
         opt = r.get("exp_near_optimal_length") or math.nan
@@ -238,7 +233,8 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
     rows = []
     for base in ("RRT", "RRTstar"):
         guided = next(
-            (lab for lab in (f"Guided-{base}", f"Oracle-{base}") if lab in recordings), None
+            (lab for lab in (GUIDED_PREFIX + base, ORACLE_PREFIX + base) if lab in recordings),
+            None,
         )
         if base in recordings and guided:
             rows.append((base, guided))
@@ -250,7 +246,7 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
             d = np.load(recordings[label])
             gm = None
             if "guidance" in d.files and d["guidance"].shape == task.grid.shape:
-                gm = L.GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
+                gm = GuidanceMap(d["guidance"].astype(np.float32), task.grid, threshold=0.0)
             n_all = len(d["samples"])
             n = n_all
             if (
@@ -259,7 +255,7 @@ def plot_sampling(task, recordings: dict[str, Path], path: Path) -> Path | None:
                 and 0 < int(d["first_samples"]) < n_all
             ):
                 n = int(d["first_samples"])  # RRT*: the samples up to its first solution
-            img = L.render_plan(
+            img = render_plan(
                 task.grid,
                 task.start,
                 task.goal,

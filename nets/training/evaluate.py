@@ -35,12 +35,13 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import torch
 from torch import nn
 
 from nets.checkpoint import CheckpointError, load_generator
+from nets.cliargs import OneLineParser, UsageError
 from nets.models import UNet, to_model_input
 from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
 from nets.training.flops import model_cost
@@ -57,15 +58,6 @@ from nets.training.shards import (
 DEFAULT_MODEL: Path = Path(__file__).resolve().parents[2] / "lwplan_ompl/data/models/default.pt"
 
 PROG = "lwplan-eval-net"
-
-
-class UsageError(Exception):
-    """Bad command-line input; reported as one line, exit code 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
 
 
 def evaluate_accuracy(
@@ -153,9 +145,9 @@ def measure_latency(
         Median latency in ms.
     """
     device = torch.device(device)
-    fmt = torch.channels_last
-    model = model.to(device=device, memory_format=fmt).eval()
-    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=fmt)
+    layout = torch.channels_last
+    model = model.to(device=device, memory_format=layout).eval()
+    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=layout)
     cuda = device.type == "cuda"
     times: list[float] = []
     with torch.inference_mode():
@@ -210,7 +202,7 @@ def profile_model(
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``lwplan-eval-net`` argument parser."""
-    p = _Parser(
+    p = OneLineParser(
         prog=PROG,
         description="Evaluate a trained guidance-map generator (accuracy, size, CPU/GPU "
         "latency) next to the original-UNet baseline.",

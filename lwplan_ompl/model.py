@@ -43,7 +43,7 @@ def load_model(checkpoint: str | Path | None = None, device: str = "cpu"):
         device: "cpu" or "cuda".
 
     Returns:
-        (model in eval mode, info dict from the checkpoint).
+        (model in eval mode, the checkpoint's metadata dict: model name and config, input kind, training config, metrics, epoch).
 
     Raises:
         LwplanError: missing, corrupt or mismatched checkpoint, or no PyTorch (one line).
@@ -101,7 +101,7 @@ def predict_guidance(
     prob = restore_output(runner.run(inp.x), inp)
     elapsed = time.perf_counter() - t0
     shape = (int(inp.x.shape[-2]), int(inp.x.shape[-1]))
-    info = InferenceInfo(
+    made = InferenceInfo(
         f"model:{runner.path.name}", elapsed, backend=runner.backend, input_shape=shape
     )
-    return GuidanceMap(prob, grid, info=info)
+    return GuidanceMap(prob, grid, info=made)

@@ -1,6 +1,7 @@
 """One training step of ``lwplan-train`` and the precision it runs in.
 
-:func:`train_step` is the pix2pix step (discriminator step, then generator step) with the
+:func:`train_step` is the pix2pix step -- :func:`discriminator_step`, then
+:func:`generator_step`, kept apart as pix2pix keeps ``backward_D`` and ``backward_G`` -- with the
 cGAN remedies of :class:`DiscriminatorSchedule`; :class:`Amp` and :func:`resolve_precision`
 choose float32 or bfloat16 autocast for the forward passes (CPUs with AVX512-BF16 or
 AMX-BF16, CUDA devices with bf16). ``benchmarks/train_speed.py`` times this very step.
@@ -25,6 +26,8 @@ __all__ = [
     "autocast",
     "bf16_supported",
     "cpu_has_bf16",
+    "discriminator_step",
+    "generator_step",
     "resolve_precision",
     "train_step",
 ]
@@ -127,6 +130,86 @@ def _noisy(pair: torch.Tensor, sigma: float) -> torch.Tensor:
     return pair + noise
 
 
+def discriminator_step(
+    D: nn.Module,
+    opt_d: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    fake: torch.Tensor,
+    gan_loss: GANLoss,
+    *,
+    amp: Amp,
+    noise: float = 0.0,
+) -> float:
+    """The discriminator's step (pix2pix's ``backward_D``): real pairs against generated ones.
+
+    D learns to tell the real pair ``(x, y)`` from the generated pair ``(x, fake)``; ``fake``
+    is detached, so no gradient reaches the generator. The loss is the mean of the two
+    halves, ``0.5 * (gan_loss(D(x, y), real) + gan_loss(D(x, fake), fake))``.
+
+    Args:
+        D: the discriminator; opt_d: its optimiser (takes one step).
+        x: (B, C, H, W) inputs; y: (B, 1, H, W) targets; fake: (B, 1, H, W) generator output
+            (float32).
+        gan_loss: the adversarial loss.
+        amp: precision of the forward passes.
+        noise: standard deviation of the instance noise on the guidance channel of both pairs.
+
+    Returns:
+        The discriminator loss.
+    """
+    _set_requires_grad(D, True)
+    opt_d.zero_grad(set_to_none=True)
+    with amp():
+        d_real = D(_noisy(torch.cat([x, y], dim=1), noise))
+        d_fake = D(_noisy(torch.cat([x, fake.detach()], dim=1), noise))
+    ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
+    ld.backward()
+    opt_d.step()
+    return float(ld.detach())
+
+
+def generator_step(
+    D: nn.Module | None,
+    opt_g: torch.optim.Optimizer,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    fake: torch.Tensor,
+    objective: GeneratorObjective,
+    *,
+    amp: Amp,
+    noise: float = 0.0,
+) -> dict[str, float]:
+    """The generator's step (pix2pix's ``backward_G``): minimise the generator objective.
+
+    With D frozen, the adversarial term comes from D's verdict on ``(x, fake)``; the gradient
+    flows through ``fake`` back into the generator that produced it.
+
+    Args:
+        D: the discriminator, or None to train without the adversarial term.
+        opt_g: the generator's optimiser (takes one step).
+        x: (B, C, H, W) inputs; y: (B, 1, H, W) targets; fake: (B, 1, H, W) generator output
+            (float32, not detached).
+        objective: :class:`nets.training.losses.GeneratorObjective`.
+        amp: precision of D's forward pass.
+        noise: instance noise on the guidance channel of the pair D judges.
+
+    Returns:
+        The objective's parts (``total``, ``gan``, ``l1``, ``dice``, ``cldice``).
+    """
+    fake_logits = None
+    if D is not None:
+        _set_requires_grad(D, False)  # fool the frozen discriminator
+        with amp():
+            fake_logits = D(_noisy(torch.cat([x, fake], dim=1), noise))
+        fake_logits = fake_logits.float()
+    opt_g.zero_grad(set_to_none=True)
+    total, parts = objective(fake, y, fake_logits)
+    total.backward()
+    opt_g.step()
+    return parts
+
+
 def train_step(
     G: nn.Module,
     D: nn.Module,
@@ -141,14 +224,12 @@ def train_step(
     amp: Amp,
     schedule: DiscriminatorSchedule | None = None,
 ) -> tuple[float, dict[str, float]]:
-    """One pix2pix step on a batch: the discriminator step, then the generator step.
+    """One pix2pix step on a batch: the generator's forward pass, then
+    :func:`discriminator_step`, then :func:`generator_step`.
 
-    The discriminator learns real pairs ``(x, y)`` against the detached generated pair
-    ``(x, G(x))``; then, with D frozen, the generator minimises
-    :class:`nets.training.losses.GeneratorObjective` (adversarial term from ``D(x, G(x))``). The
-    forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast to
-    float32 before every loss, so the losses, gradients of the loss and optimiser state stay
-    float32.
+    The forward passes run under ``amp`` (bf16 autocast or none); network outputs are cast
+    to float32 before every loss, so the losses, gradients of the loss and optimiser state
+    stay float32.
 
     Args:
         G, D: generator and discriminator (on ``x``'s device).
@@ -161,31 +242,17 @@ def train_step(
             no noise). Without an update D still judges the generated pair for G's loss.
 
     Returns:
-        ``(loss_d, parts)``: the discriminator loss (0 without D) and the objective's parts.
+        ``(loss_d, parts)``: the discriminator loss (0 without D or without an update) and
+        the objective's parts.
     """
     with amp():
         fake = G(to_model_input(x, G.input_kind))
     fake = fake.float()
-    fake_logits = None
-    loss_d = 0.0
     sched = schedule or DiscriminatorSchedule()
-    if use_d:
-        if sched.update:
-            _set_requires_grad(D, True)
-            opt_d.zero_grad(set_to_none=True)
-            with amp():
-                d_real = D(_noisy(torch.cat([x, y], dim=1), sched.noise))
-                d_fake = D(_noisy(torch.cat([x, fake.detach()], dim=1), sched.noise))
-            ld = 0.5 * (gan_loss(d_real.float(), True) + gan_loss(d_fake.float(), False))
-            ld.backward()
-            opt_d.step()
-            loss_d = float(ld.detach())
-        _set_requires_grad(D, False)  # generator step: fool the frozen discriminator
-        with amp():
-            fake_logits = D(_noisy(torch.cat([x, fake], dim=1), sched.noise))
-        fake_logits = fake_logits.float()
-    opt_g.zero_grad(set_to_none=True)
-    total, parts = objective(fake, y, fake_logits)
-    total.backward()
-    opt_g.step()
+    loss_d = 0.0
+    if use_d and sched.update:
+        loss_d = discriminator_step(D, opt_d, x, y, fake, gan_loss, amp=amp, noise=sched.noise)
+    parts = generator_step(
+        D if use_d else None, opt_g, x, y, fake, objective, amp=amp, noise=sched.noise
+    )
     return loss_d, parts

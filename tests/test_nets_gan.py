@@ -153,11 +153,11 @@ def test_gan_options_train_from_a_warm_start(dataset: Path, tmp_path: Path, caps
         "1",
     )
     # the warm start loads the L1 + Dice generator's weights
-    ctx = train.prepare(train.build_parser().parse_args(argv))
+    setup = train.prepare(train.parse_config(argv))
     want = torch.load(base / "best.pt", weights_only=True)["state_dict"]
-    got = ctx["G"].state_dict()
+    got = setup.G.state_dict()
     assert all(torch.equal(want[k], got[k]) for k in want)
-    assert ctx["D"].config.spectral_norm and ctx["D"].config.norm == "none"
+    assert setup.D.config.spectral_norm and setup.D.config.norm == "none"
     assert train.main(argv) == 0
     cfg = json.loads((gan / "config.json").read_text())
     assert cfg["gan_mode"] == "lsgan" and cfg["d_every"] == 2 and cfg["spectral_norm"] is True

@@ -1,0 +1,156 @@
+"""The configuration of a training run: :class:`TrainConfig`, one field per ``lwplan-train``
+option (the option's ``dest``), and the one home of the options' defaults.
+
+``lwplan-train``'s parser takes its defaults from here, so ``train(TrainConfig(data=...,
+out=...))`` from Python and ``lwplan-train --data ... --out ...`` run the same training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from dataclasses import MISSING, dataclass, fields
+from typing import Any
+
+from nets.training.factory import GENERATORS
+from nets.training.losses import LossWeights
+
+__all__ = ["PRECISIONS", "PROG", "TrainConfig", "TrainingError", "UsageError", "defaults"]
+
+#: The program these options belong to (named in its messages).
+PROG = "lwplan-train"
+
+#: ``--precision`` choices.
+PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
+
+
+class UsageError(Exception):
+    """Bad input; reported as one line on stderr with exit code 2."""
+
+
+class TrainingError(Exception):
+    """Training failed (e.g. diverged); one line on stderr, exit code 1."""
+
+
+@dataclass
+class TrainConfig:
+    """What to train, how, and where (``lwplan-train --help`` explains each option).
+
+    Attributes:
+        data: dataset directory (``manifest.json`` and ``shards/``).
+        out: run directory (``log.csv``, ``curves.png``, ``best.pt``, ``last.pt``,
+            ``config.json``).
+        model: generator name (``lwnet`` or ``unet``).
+        unet_width: ``unet`` only: channels of its first level (None: the UNet's 64).
+        epochs: number of epochs; may be raised when resuming.
+        batch_size: scenarios per batch.
+        lr_g, lr_d: Adam learning rates of generator and discriminator.
+        lr_schedule: ``constant`` or ``cosine`` (per-step decay to 0 at the end of ``epochs``).
+        beta1: Adam beta1 of both networks (beta2 is 0.999).
+        lambda_gan, lambda_l1, lambda_dice, lambda_cldice: weights of the generator
+            objective's terms; ``lambda_gan`` 0 trains without a discriminator.
+        gan_mode: adversarial loss, one of :data:`nets.training.losses.GAN_MODES`.
+        d_every: the discriminator updates on every ``d_every``-th batch.
+        label_smoothing: one-sided: D's target for real pairs is ``1 - label_smoothing``.
+        instance_noise: standard deviation of the noise on the guidance map D sees, decaying
+            linearly to 0 over the epochs.
+        spectral_norm: spectral normalisation (and no batch norm) in the discriminator.
+        init_from: checkpoint to warm-start the generator from (None: random init).
+        augment: random dihedral symmetry (quarter turns, flips) of each batch.
+        device: ``auto``, ``cpu`` or ``cuda``.
+        precision: one of :data:`PRECISIONS`.
+        seed: random seed in ``[0, 2**32)``.
+        val_fraction: share of the training maps held out for validation when the dataset
+            has no ``val`` split (0: refuse such a dataset).
+        max_train, max_val: use only the first N training / validation scenarios (None: all).
+        workers: DataLoader worker processes (0: load in the main process).
+        threads: torch CPU threads (0: torch's default).
+        resume: continue the run in ``out`` from ``last.pt`` if there is one.
+        force: discard an existing run in ``out`` and start over.
+        progress: tqdm progress bar (None: only on a terminal).
+    """
+
+    data: str | os.PathLike[str]
+    out: str | os.PathLike[str]
+    model: str = "lwnet"
+    unet_width: int | None = None
+    epochs: int = 25
+    batch_size: int = 16
+    lr_g: float = 0.005
+    lr_d: float = 0.001
+    lr_schedule: str = "constant"
+    beta1: float = 0.5
+    lambda_gan: float = LossWeights.gan
+    lambda_l1: float = LossWeights.l1
+    gan_mode: str = "bce"
+    d_every: int = 1
+    label_smoothing: float = 0.0
+    instance_noise: float = 0.0
+    spectral_norm: bool = False
+    init_from: str | None = None
+    lambda_cldice: float = 0.0
+    augment: bool = True
+    lambda_dice: float = LossWeights.dice
+    device: str = "auto"
+    precision: str = "auto"
+    seed: int = 0
+    val_fraction: float = 0.1
+    max_train: int | None = None
+    max_val: int | None = None
+    workers: int = 0
+    threads: int = 0
+    resume: bool = True
+    force: bool = False
+    progress: bool | None = None
+
+    @classmethod
+    def from_namespace(cls, args: argparse.Namespace) -> TrainConfig:
+        """The configuration ``lwplan-train``'s parsed arguments describe."""
+        return cls(**vars(args))
+
+    def check(self) -> None:
+        """Refuse values no run can use (the checks that need no file).
+
+        Raises:
+            UsageError: one line naming the first bad option, as ``--option``.
+        """
+        if self.model not in GENERATORS:
+            raise UsageError(
+                f"unknown model {self.model!r}; expected one of {', '.join(GENERATORS)}"
+            )
+        if self.epochs < 1:
+            raise UsageError("--epochs must be >= 1")
+        if self.batch_size < 1:
+            raise UsageError("--batch-size must be >= 1")
+        for name in ("lr_g", "lr_d"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise UsageError(f"--{name.replace('_', '-')} must be a positive number")
+        if self.d_every < 1:
+            raise UsageError("--d-every must be >= 1")
+        if not (math.isfinite(self.label_smoothing) and 0 <= self.label_smoothing < 1):
+            raise UsageError("--label-smoothing must be in [0, 1)")
+        if not (math.isfinite(self.instance_noise) and self.instance_noise >= 0):
+            raise UsageError("--instance-noise must be >= 0")
+        for name in ("lambda_gan", "lambda_l1", "lambda_dice", "lambda_cldice"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
+        if not 0 <= self.beta1 < 1:
+            raise UsageError("--beta1 must be in [0, 1)")
+        if not (math.isfinite(self.val_fraction) and 0 <= self.val_fraction < 1):
+            raise UsageError("--val-fraction must be in [0, 1)")
+        for name in ("max_train", "max_val"):
+            v = getattr(self, name)
+            if v is not None and v < 1:
+                raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
+        if self.workers < 0 or self.threads < 0:
+            raise UsageError("--workers and --threads must be >= 0")
+        if not 0 <= self.seed < 2**32:
+            raise UsageError(f"--seed must be an integer in [0, 2^32), got {self.seed}")
+
+
+def defaults() -> dict[str, Any]:
+    """Each optional field's default, by field name (what the parser's options default to)."""
+    return {f.name: f.default for f in fields(TrainConfig) if f.default is not MISSING}

@@ -1,0 +1,325 @@
+"""Before a training run: check its inputs and assemble what it needs, writing nothing.
+
+:func:`prepare` turns a :class:`nets.training.config.TrainConfig` into a
+:class:`TrainingSetup` (networks, datasets, device, the run's ``config.json`` record and the
+state to resume from) or refuses with a one-line :class:`nets.training.config.UsageError`.
+Checks run in a fixed order (options, RUNDIR, data, device, splits, networks, an existing
+run), so the same bad input always names the same problem.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from nets.checkpoint import CheckpointError, load_checkpoint
+from nets.training.config import PROG, TrainConfig, UsageError
+from nets.training.factory import define_D, define_G
+from nets.training.losses import LossWeights
+from nets.training.seeding import seed_torch
+from nets.training.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
+from nets.training.step import resolve_precision
+
+__all__ = ["RESUMABLE_KEYS", "RUN_FILES", "TrainingSetup", "check_out_dir", "prepare"]
+
+#: Configuration keys that may change between a run and its resumption.
+RESUMABLE_KEYS: frozenset[str] = frozenset(
+    {"epochs", "workers", "device", "data", "threads", "result", "progress", "precision"}
+)
+
+#: Files a run owns inside RUNDIR.
+RUN_FILES: tuple[str, ...] = ("last.pt", "best.pt", "log.csv", "curves.png", "config.json")
+
+
+@dataclass
+class TrainingSetup:
+    """Everything a run needs, checked and built by :func:`prepare` (nothing written yet).
+
+    Attributes:
+        config: the run's record for ``config.json`` and the checkpoints' ``train_config``
+            (options, network configurations, dataset identity, resolved device/precision).
+        G: the generator (seeded initialisation, or the ``init_from`` weights).
+        D: the discriminator (built even when the GAN weight is 0, so checkpoints agree).
+        train_set: training scenarios (map, points, target).
+        val_set: validation scenarios (with points, for the connectivity metric).
+        device: where to train.
+        out: the run directory.
+        resume: the contents of ``out/last.pt`` to continue from, or None to start fresh.
+        discard: whether ``out`` holds a run that ``force`` discards before training.
+    """
+
+    config: dict[str, Any]
+    G: nn.Module
+    D: nn.Module
+    train_set: ScenarioDataset
+    val_set: ScenarioDataset
+    device: torch.device
+    out: Path
+    resume: dict[str, Any] | None
+    discard: bool
+
+
+def _resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UsageError("--device cuda requested but no CUDA device is available")
+    return torch.device(name)
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse a RUNDIR that cannot be created or written, before any work.
+
+    Finds the nearest existing directory on the path (a file there is an error), then
+    creates and removes a temporary directory in it: the one test that also holds for root
+    and for pseudo file systems such as ``/proc``. Leaves nothing behind.
+
+    Raises:
+        UsageError: one line naming the problem.
+    """
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        if probe == out:
+            raise UsageError(f"--out {out} exists and is not a directory")
+        raise UsageError(f"--out {out}: {probe} is a file, not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".lwplan-train-probe-", dir=probe))
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise UsageError(f"--out {out}: cannot create a directory in {probe} ({why})") from None
+
+
+def _identity(config: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in config.items() if k not in RESUMABLE_KEYS}
+
+
+def _diff(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def _load_splits(
+    data: Path, cfg: TrainConfig
+) -> tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]]:
+    """The training and validation sets and how validation was chosen (for ``config.json``).
+
+    A dataset's ``val`` split when it has one, else ``cfg.val_fraction`` of the training maps,
+    held out by map (:func:`nets.training.shards.split_by_map`). The test split is never read.
+    """
+    try:
+        manifest = read_manifest(data)
+        has_val = any(e.get("split") == "val" for e in manifest.get("shards", []))
+        full = ScenarioDataset(data, "train")
+        if len(full) == 0:
+            raise UsageError(f"dataset {data} has no train scenarios")
+        h, w = full.size
+        if h % 16 or w % 16:
+            raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
+        if has_val:
+            keep, held = np.arange(len(full)), None
+            val_set = ScenarioDataset(data, "val", return_points=True, limit=cfg.max_val)
+            validation = {"split": "val", "maps_held_out": None}
+        else:
+            if cfg.val_fraction <= 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
+                    "out F of its training maps for validation"
+                )
+            ids = map_ids(full)
+            keep, held = split_by_map(ids, cfg.val_fraction)
+            if len(held) == 0 or len(keep) == 0:
+                raise UsageError(
+                    f"dataset {data} has no 'val' split and only one training map: nothing "
+                    "to hold out for validation"
+                )
+            val_set = ScenarioDataset(
+                data, "train", return_points=True, indices=held, limit=cfg.max_val
+            )
+            validation = {
+                "split": "train maps held out",
+                "maps_held_out": int(len(np.unique(ids[held]))),
+            }
+        train_set = ScenarioDataset(data, "train", indices=keep, limit=cfg.max_train)
+    except ShardError as exc:
+        raise UsageError(str(exc)) from None
+    if len(val_set) == 0:
+        raise UsageError(f"dataset {data} has an empty 'val' split")
+    return train_set, val_set, validation
+
+
+def _networks(cfg: TrainConfig) -> tuple[nn.Module, nn.Module, str | None]:
+    """The seeded generator and discriminator, and the resolved ``init_from`` path (if any)
+    whose weights the generator now holds."""
+    if cfg.unet_width is not None and (cfg.model != "unet" or not 1 <= cfg.unet_width <= 256):
+        raise UsageError("--unet-width needs --model unet and a width in 1..256")
+    seed_torch(cfg.seed)
+    G = define_G(cfg.model, **({} if cfg.unet_width is None else {"base_channels": cfg.unet_width}))
+    D = define_D(**({"spectral_norm": True, "norm": "none"} if cfg.spectral_norm else {}))
+    init_from = None
+    if cfg.init_from is not None:
+        init_from = str(Path(cfg.init_from).resolve())
+        try:
+            warm = load_checkpoint(cfg.init_from, map_location="cpu")
+        except CheckpointError as exc:
+            raise UsageError(f"--init-from: {exc}") from None
+        if warm.get("model_name") != cfg.model or warm.get("model_config") != G.config.to_dict():
+            raise UsageError(
+                f"--init-from {cfg.init_from}: holds a {warm.get('model_name')!r} generator "
+                f"with another configuration than --model {cfg.model}"
+            )
+        G.load_state_dict(warm["state_dict"])
+    return G, D, init_from
+
+
+def _run_record(
+    cfg: TrainConfig,
+    G: nn.Module,
+    D: nn.Module,
+    init_from: str | None,
+    splits: tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]],
+    data: Path,
+    device: torch.device,
+) -> dict[str, Any]:
+    """The run's ``config.json`` record (before its ``result``)."""
+    train_set, val_set, validation = splits
+    manifest = train_set.manifest
+    return {
+        "model": cfg.model,
+        "model_config": G.config.to_dict(),
+        "input_kind": G.input_kind,
+        "disc_config": D.config.to_dict(),
+        "epochs": cfg.epochs,
+        "batch_size": cfg.batch_size,
+        "lr_g": cfg.lr_g,
+        "lr_d": cfg.lr_d,
+        "lr_schedule": cfg.lr_schedule,
+        "betas": [cfg.beta1, 0.999],
+        "lambda_gan": cfg.lambda_gan,
+        "lambda_l1": cfg.lambda_l1,
+        "lambda_dice": cfg.lambda_dice,
+        "lambda_cldice": cfg.lambda_cldice,
+        "gan_mode": cfg.gan_mode,
+        "d_every": cfg.d_every,
+        "label_smoothing": cfg.label_smoothing,
+        "instance_noise": cfg.instance_noise,
+        "spectral_norm": cfg.spectral_norm,
+        "init_from": init_from,
+        "augment": cfg.augment,
+        "dice_smooth": LossWeights.dice_smooth,
+        "point_radius": train_set.point_radius,
+        "target": "mask",
+        "seed": cfg.seed,
+        "max_train": cfg.max_train,
+        "max_val": cfg.max_val,
+        "val_fraction": cfg.val_fraction,
+        "validation": validation,
+        "dataset": {
+            "generator_version": manifest.get("generator_version"),
+            "seed": manifest.get("seed"),
+            "size": list(train_set.size),
+            "runs": manifest.get("runs"),
+            "n_train": len(train_set),
+            "n_val": len(val_set),
+        },
+        "data": str(data.resolve()),
+        "device": device.type,
+        "precision": resolve_precision(cfg.precision, device, PROG),
+        "workers": cfg.workers,
+        "threads": cfg.threads,
+    }
+
+
+def _resume_state(out: Path, config: dict[str, Any]) -> dict[str, Any] | None:
+    """``out/last.pt`` when the run there may be continued with ``config``; None when there
+    is nothing to continue (no ``last.pt``, or ``force``). Refuses another run's RUNDIR."""
+    old_path = out / "config.json"
+    if old_path.is_file():
+        try:
+            old = json.loads(old_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise UsageError(f"{old_path}: unreadable ({exc}); use --force to start over") from None
+        diff = _diff(_identity(old), _identity(config))
+        if diff:
+            raise UsageError(
+                f"{out} holds a run with a different configuration "
+                f"({', '.join(diff)}); use --force to discard it"
+            )
+    last = out / "last.pt"
+    if not last.is_file():
+        return None
+    try:
+        state = load_checkpoint(last, map_location="cpu")
+    except CheckpointError as exc:
+        raise UsageError(f"{exc}; use --force to start over") from None
+    stored = state.get("train_config") or {}
+    diff = _diff(_identity(stored), _identity(config))
+    if diff:
+        raise UsageError(
+            f"{last} was trained with a different configuration "
+            f"({', '.join(diff)}); use --force to discard it"
+        )
+    extra = state.get("extra") or {}
+    for key in ("disc_state_dict", "opt_g", "opt_d", "rng", "history"):
+        if key not in extra:
+            raise UsageError(
+                f"{last}: not a resumable checkpoint (no {key}); use --force to start over"
+            )
+    return state
+
+
+def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
+    """Validate inputs and assemble everything a run needs; writes nothing.
+
+    Seeds the RNGs (``cfg.seed``) before building the networks, so their initialisation is
+    the seed's.
+
+    Args:
+        cfg: the run's configuration (an ``lwplan-train`` argument namespace is accepted too).
+
+    Raises:
+        UsageError: one line naming the problem (bad option, data, RUNDIR or existing run).
+    """
+    if isinstance(cfg, argparse.Namespace):
+        cfg = TrainConfig.from_namespace(cfg)
+    cfg.check()
+    out = Path(cfg.out)
+    check_out_dir(out)
+    data = Path(cfg.data)
+    if not data.is_dir():
+        raise UsageError(f"data directory {data} does not exist")
+    device = _resolve_device(cfg.device)
+    splits = _load_splits(data, cfg)
+    G, D, init_from = _networks(cfg)
+    config = _run_record(cfg, G, D, init_from, splits, data, device)
+
+    resume_state = None
+    has_run = out.is_dir() and any((out / f).exists() for f in RUN_FILES)
+    if has_run and not cfg.force:
+        if not cfg.resume:
+            raise UsageError(
+                f"{out} already holds a run; use --resume to continue it or --force to discard it"
+            )
+        resume_state = _resume_state(out, config)
+    return TrainingSetup(
+        config=config,
+        G=G,
+        D=D,
+        train_set=splits[0],
+        val_set=splits[1],
+        device=device,
+        out=out,
+        resume=resume_state,
+        discard=has_run and cfg.force,
+    )

@@ -73,7 +73,6 @@ on its seed only, whether tasks run one after another or in parallel.
 from __future__ import annotations
 
 import atexit
-import math
 import multiprocessing as mp
 import os
 import queue as queue_mod
@@ -81,8 +80,8 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-import lwplan_ompl as L
 from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interface)
     GUIDED_PREFIX,
     GUIDEDRAW_PREFIX,
@@ -97,13 +96,24 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     range_cells_of,
     raw_rows,
 )
-from benchmarks.recorder import _atomic_path, _Recorder, _seed_of
+from benchmarks.recorder import TaskGuidance, _Recorder, _seed_of
 from benchmarks.tasks import Task
+from lwplan_ompl import (
+    GuidanceMap,
+    InferenceInfo,
+    LwplanError,
+    make_planner,
+    make_setup,
+    ot,
+    seed_everything,
+    set_objective,
+)
+from nets.fileio import atomic_path
 
 
 def model_guidance(
     task: Task, mode: str = "default", backend: str = "auto", repair: bool = True
-) -> tuple[L.GuidanceMap | None, str]:
+) -> tuple[GuidanceMap | None, str]:
     """The network's guidance for a task.
 
     Uses ``lwplan_ompl.GuidanceMap.from_model(grid, start, goal[, checkpoint=...])``, which
@@ -121,18 +131,16 @@ def model_guidance(
     """
     if mode == "off":
         return None, "model disabled"
-    if not hasattr(L.GuidanceMap, "from_model"):
-        return None, "lwplan_ompl has no GuidanceMap.from_model (no network support)"
     try:
         if mode == "default":
-            gm = L.GuidanceMap.from_model(
+            gm = GuidanceMap.from_model(
                 task.grid, task.start, task.goal, backend=backend, repair=repair
             )
         else:
-            gm = L.GuidanceMap.from_model(
+            gm = GuidanceMap.from_model(
                 task.grid, task.start, task.goal, checkpoint=mode, backend=backend, repair=repair
             )
-    except L.LwplanError as exc:
+    except LwplanError as exc:
         return None, f"no model: {exc}"
     return gm, ""
 
@@ -157,7 +165,7 @@ def resolve_model(requested: str, probe: Task, backend: str = "auto") -> tuple[s
     gm, note = model_guidance(probe, mode, backend)
     if gm is None:
         if requested != "auto" or backend != "auto":
-            raise L.LwplanError(f"--model {requested} --backend {backend}: {note}")
+            raise LwplanError(f"--model {requested} --backend {backend}: {note}")
         return "off", note
     return mode, ""
 
@@ -188,46 +196,20 @@ def run_task(
     out_dir = Path(out_dir)
     (out_dir / "logs").mkdir(parents=True, exist_ok=True)
     exp_name = job_name(task, setting)
-    range_cells = range_cells_of(setting)
     rec_dir = None
     if index < cfg.pictures and setting == cfg.ranges[0]:
         rec_dir = out_dir / "recordings"
         rec_dir.mkdir(parents=True, exist_ok=True)
-    L.seed_everything(_seed_of(cfg.seed, task.name, setting))
-    gm, note = model_guidance(task, cfg.model, cfg.backend)
-    note = note if cfg.model != "off" else cfg.model_note
-    first_inference = math.nan
-    if gm is not None:
-        # PyTorch's first forward pass in a process pays one-off set-up (kernels, thread pools):
-        # seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference
-        # time is that of a second pass; the first one is kept as `inference_time_first`.
-        first_inference = float(gm.info.inference_time_s)
-        gm, note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
-    guidance: dict[str, L.GuidanceMap] = {}
-    inferences: dict[str, float] = {}
-    inference = 0.0
-    model_name = ""
-    if gm is not None:
-        guidance["guided"] = gm
-        inference = inferences["guided"] = float(gm.info.inference_time_s)
-        model_name = gm.info.source
-        if raw_rows(cfg):
-            raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
-            if raw is not None:
-                guidance["guidedraw"] = raw
-                inferences["guidedraw"] = float(raw.info.inference_time_s)
-    if cfg.oracle and task.oracle is not None:
-        guidance["oracle"] = L.GuidanceMap(
-            task.oracle, task.grid, info=L.InferenceInfo(source=f"oracle:{task.oracle_source}")
-        )
-    specs = planner_specs(cfg, "guided" in guidance, "oracle" in guidance, setting)
-    if tick is not None and cfg.model != "off" and "guided" not in guidance:
+    seed_everything(_seed_of(cfg.seed, task.name, setting))
+    guidance = task_guidance(task, cfg)
+    specs = planner_specs(cfg, guidance.guided is not None, guidance.oracle is not None, setting)
+    if tick is not None and cfg.model != "off" and guidance.guided is None:
         # the parent counted Guided-* runs for this task that will not happen
         tick(
             cfg.runs * len(planner_specs(cfg, True, False, setting))
             - cfg.runs * len(planner_specs(cfg, False, False, setting))
         )
-    ss = L.make_setup(
+    ss = make_setup(
         task.grid,
         task.start,
         task.goal,
@@ -236,21 +218,76 @@ def run_task(
         start_yaw=task.start_yaw,
         goal_yaw=task.goal_yaw,
     )
-    si = ss.getSpaceInformation()
-    bench = L.ot.Benchmark(ss, exp_name)
-    planners = []
-    for s in specs:
-        p = L.make_planner(
-            s.canon,
-            si,
-            guided=s.kind != "unguided",
-            range_cells=range_cells,
-            resolution=task.grid.resolution,
+    bench = ot.Benchmark(ss, exp_name)
+    planners = _add_planners(bench, ss, specs, task, range_cells_of(setting))
+    for name, typ, value in experiment_parameters(task, cfg, setting, guidance):
+        bench.addExperimentParameter(name, typ, value)
+    rec = _Recorder(task, cfg, ss, specs, guidance, rec_dir, tick or (lambda: None), setting)
+    bench.setPreRunEvent(ot.PreSetupEvent(rec.pre))
+    bench.setPostRunEvent(ot.PostSetupEvent(rec.post))
+    bench.benchmark(_request(cfg, task))
+    rec.settle()
+    # the step size the tree planners ran with (OMPL's self-configured one in the default
+    # setting; planners are set up by now)
+    ranged = [p for p in planners if hasattr(p, "getRange")]
+    step = (
+        float(ranged[0].getRange()) if ranged else ss.getSpaceInformation().getMaximumExtent() / 5.0
+    )
+    bench.addExperimentParameter("step_size", "REAL", repr(step))
+    # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
+    bench.addExperimentParameter(
+        "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
+    )
+    log = out_dir / "logs" / f"{exp_name}.log"
+    with atomic_path(log) as tmp:
+        bench.saveResultsToFile(str(tmp))
+    _release(bench, planners, ss)
+    del planners
+    return TaskResult(
+        task=exp_name,
+        log=str(log),
+        model=guidance.model_name,
+        model_note=guidance.note,
+        inference_time=guidance.inference,
+        optimal_length=float(task.optimal_length),
+        recordings=rec.recordings,
+        wall_time=time.perf_counter() - t_start,
+    )
+
+
+def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
+    """The guidance maps of one task's experiment (network maps made here, in the worker).
+
+    PyTorch's first forward pass in a process pays one-off set-up (kernels, thread pools):
+    seconds on a CPU. A deployed planner keeps its model warm, so the recorded inference time
+    is that of a second pass; the first one is kept as ``first_inference``.
+    """
+    gm, note = model_guidance(task, cfg.model, cfg.backend)
+    out = TaskGuidance(note=note if cfg.model != "off" else cfg.model_note)
+    if gm is not None:
+        out.first_inference = float(gm.info.inference_time_s)
+        out.guided, out.note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
+        if out.guided is not None and raw_rows(cfg):
+            out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
+    if cfg.oracle and task.oracle is not None:
+        out.oracle = GuidanceMap(
+            task.oracle, task.grid, info=InferenceInfo(source=f"oracle:{task.oracle_source}")
         )
-        p.setName(s.name)
-        planners.append(p)
-        bench.addPlanner(p)
-    params = [
+    return out
+
+
+def experiment_parameters(
+    task: Task, cfg: BenchConfig, setting: str, guidance: TaskGuidance
+) -> list[tuple[str, str, str]]:
+    """The experiment parameters known before the runs, as (name, OMPL type, value) (their
+    meaning: the module docstring; ``step_size`` and ``lost_runs`` are added after the runs)."""
+    if len(cfg.biases) == 1:
+        bias = ("bias_factor", "REAL", repr(float(cfg.biases[0])))
+    else:
+        bias = ("bias_factor", "TEXT", ",".join(f"{b:g}" for b in cfg.biases))
+    first = repr(guidance.first_inference) if guidance.guided is not None else "0.0"
+    return [
+        bias,
         ("suite", "TEXT", cfg.suite),
         ("map_name", "TEXT", task.map_name or task.grid.name),
         ("family", "TEXT", task.family),
@@ -261,26 +298,36 @@ def run_task(
         ("time_limit", "REAL", repr(float(cfg.time * task.time_factor))),
         ("guidance_mode", "TEXT", "overlapped" if cfg.overlap else "infer-first"),
         ("repair", "TEXT", "on" if cfg.repair else "off"),
-        ("model", "TEXT", model_name or "none"),
-        ("oracle", "TEXT", task.oracle_source if "oracle" in guidance else "none"),
+        ("model", "TEXT", guidance.model_name or "none"),
+        ("oracle", "TEXT", task.oracle_source if guidance.oracle is not None else "none"),
         ("near_optimal_length", "REAL", repr(float(task.optimal_length))),
         ("near_optimal_tolerance", "REAL", repr(float(cfg.tolerance))),
-        ("inference_time", "REAL", repr(inference)),
-        ("inference_time_first", "REAL", repr(first_inference) if gm is not None else "0.0"),
+        ("inference_time", "REAL", repr(guidance.inference)),
+        ("inference_time_first", "REAL", first),
         ("inference_threads", "INTEGER", str(int(cfg.inference_threads))),
     ]
-    if len(cfg.biases) == 1:
-        params.insert(0, ("bias_factor", "REAL", repr(float(cfg.biases[0]))))
-    else:
-        params.insert(0, ("bias_factor", "TEXT", ",".join(f"{b:g}" for b in cfg.biases)))
-    for name, typ, value in params:
-        bench.addExperimentParameter(name, typ, value)
-    rec = _Recorder(
-        task, cfg, ss, specs, guidance, inferences, rec_dir, tick or (lambda: None), setting
-    )
-    bench.setPreRunEvent(L.ot.PreSetupEvent(rec.pre))
-    bench.setPostRunEvent(L.ot.PostSetupEvent(rec.post))
-    req = L.ot.Benchmark.Request()
+
+
+def _add_planners(bench, ss, specs: list[PlannerSpec], task: Task, range_cells) -> list:
+    """Make the planners of ``specs`` (named as the rows) and add them to ``bench``."""
+    planners = []
+    for s in specs:
+        p = make_planner(
+            s.canon,
+            ss.getSpaceInformation(),
+            guided=s.kind != "unguided",
+            range_cells=range_cells,
+            resolution=task.grid.resolution,
+        )
+        p.setName(s.name)
+        planners.append(p)
+        bench.addPlanner(p)
+    return planners
+
+
+def _request(cfg: BenchConfig, task: Task):
+    """The ``ompl.tools.Benchmark.Request`` of one task's experiment."""
+    req = ot.Benchmark.Request()
     req.maxTime = float(cfg.time * task.time_factor)
     req.maxMem = float(cfg.max_mem)
     req.runCount = int(cfg.runs)
@@ -290,40 +337,18 @@ def run_task(
     # No path simplification: it is not part of what is compared (raw planner output is), and it
     # would add its time to every run.
     req.simplify = False
-    bench.benchmark(req)
-    rec.settle()
-    # the step size the tree planners ran with (OMPL's self-configured one in the default
-    # setting; planners are set up by now)
-    ranged = [p for p in planners if hasattr(p, "getRange")]
-    step = float(ranged[0].getRange()) if ranged else si.getMaximumExtent() / 5.0
-    bench.addExperimentParameter("step_size", "REAL", repr(step))
-    # runs OMPL dropped (see _Recorder.settle), so that readers can count them as failures
-    bench.addExperimentParameter(
-        "lost_runs", "TEXT", ",".join(f"{k}:{v}" for k, v in sorted(rec.lost.items())) or "none"
-    )
-    log = out_dir / "logs" / f"{exp_name}.log"
-    tmp = _atomic_path(log)
-    bench.saveResultsToFile(str(tmp))
-    os.replace(tmp, log)
-    # Drop the planners' Python-side objects (guided objective, samplers) while the
-    # interpreter is alive: AIT* otherwise keeps them until static destruction at exit, where
-    # freeing them without the GIL aborts the process.
+    return req
+
+
+def _release(bench, planners: list, ss) -> None:
+    """Drop the planners' Python-side objects (guided objective, samplers) while the
+    interpreter is alive: AIT* otherwise keeps them until static destruction at exit, where
+    freeing them without the GIL aborts the process."""
     for p in planners:
         p.clear()
     bench.clearPlanners()
     ss.clear()
-    L.set_objective(ss, "RRT", False)
-    del planners
-    return TaskResult(
-        task=exp_name,
-        log=str(log),
-        model=model_name,
-        model_note=note,
-        inference_time=inference,
-        optimal_length=float(task.optimal_length),
-        recordings=rec.recordings,
-        wall_time=time.perf_counter() - t_start,
-    )
+    set_objective(ss, "RRT", False)
 
 
 # ------------------------------------------------------------------ process pool
@@ -355,7 +380,7 @@ def _worker(args) -> TaskResult:
     task, cfg, out_dir, index, setting = args
     try:
         return run_task(task, cfg, out_dir, index, _tick, setting)
-    except L.LwplanError:
+    except LwplanError:
         raise
     except Exception as exc:  # OMPL's Boost.Python errors cannot be pickled back
         import traceback
@@ -365,15 +390,42 @@ def _worker(args) -> TaskResult:
         ) from None
 
 
+def _remote_worker(args) -> tuple[TaskResult, dict[str, bytes]]:
+    """:func:`_worker` on a Dask worker: the files go to a temporary folder there and come
+    back as ``{path relative to the output folder: bytes}`` (the cluster's machines need not
+    share a file system with this one)."""
+    import tempfile
+
+    task, cfg, _, index, setting = args
+    with tempfile.TemporaryDirectory(prefix="lwplan-bench-") as tmp:
+        result = _worker((task, cfg, tmp, index, setting))
+        files = {
+            p.relative_to(tmp).as_posix(): p.read_bytes()
+            for p in sorted(Path(tmp).rglob("*"))
+            if p.is_file()
+        }
+    return result, files
+
+
+def _unpack_remote(result: TaskResult, files: dict[str, bytes], out_dir: Path) -> TaskResult:
+    """Write a remote task's files into ``out_dir`` (each to a temporary name, then renamed)
+    and point its result at them."""
+    from nets.fileio import atomic_write_bytes
+
+    for rel, data in files.items():
+        dest = out_dir / rel
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(dest, data)
+    result.log = str(out_dir / "logs" / Path(result.log).name)
+    result.recordings = [str(out_dir / "recordings" / Path(r).name) for r in result.recordings]
+    return result
+
+
 def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool, setting: str = "default") -> int:
     """Runs one task makes at one range setting (for progress bars)."""
     return cfg.runs * len(
         planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None, setting)
     )
-
-
-def _advance(bar, n: int) -> None:
-    bar.update(n)
 
 
 def run_all(
@@ -383,23 +435,33 @@ def run_all(
     workers: int = 1,
     progress: bool = True,
     skip: set[str] | None = None,
+    client: Any = None,
 ) -> list[TaskResult]:
-    """Run every task in its own fresh (spawned) process, ``workers`` at a time.
+    """Run every task in its own fresh process, ``workers`` at a time or on a Dask cluster.
+
+    Local tasks run in spawned processes (:func:`datagen.executor.imap_unordered` with
+    ``fresh``); with ``client`` each runs in a new process on a Dask worker, with the same
+    seeds, so the results are those of local workers (timings aside). The progress bar moves
+    run by run locally and task by task on a cluster.
 
     Args:
         tasks: the suite.
         cfg: the configuration.
         out_dir: output folder.
-        workers: parallel processes (>= 1).
+        workers: parallel processes (>= 1; ignored with ``client``).
         progress: show a tqdm progress bar on stderr (one step per run).
         skip: job names (``<task>@<setting>``) whose logs are already there (resumed folders).
+        client: a ``distributed.Client`` (:func:`datagen.executor.connect_dask`) or None.
 
     Returns:
         One :class:`TaskResult` per task that ran, in the suite's order.
     """
     from tqdm import tqdm
 
+    from datagen.executor import imap_unordered
+
     skip = skip or set()
+    out_dir = Path(out_dir)
     todo = [
         (t, cfg, str(out_dir), i, st)
         for st in cfg.ranges
@@ -408,40 +470,47 @@ def run_all(
     ]
     if not todo:
         return []
-    total = sum(runs_per_task(cfg, t[0], cfg.model != "off", t[4]) for t in todo)
-    ctx = mp.get_context("spawn")
-    manager = ctx.Manager()
-    q = manager.Queue()
+    counts = [runs_per_task(cfg, t[0], cfg.model != "off", t[4]) for t in todo]
     bar = tqdm(
-        total=total,
+        total=sum(counts),
         unit="run",
         desc="benchmark",
         disable=not progress,
         file=sys.stderr,
         dynamic_ncols=True,
     )
-    results: list[TaskResult] = []
+    results: list[TaskResult | None] = [None] * len(todo)
+    manager = q = None
     try:
-        with ctx.Pool(
-            processes=max(1, workers),
-            initializer=_init_worker,
-            initargs=(q, cfg.inference_threads),
-            maxtasksperchild=1,
-        ) as pool:
-            pending = pool.map_async(_worker, todo, chunksize=1)
-            while True:
+        if client is None:
+            manager = mp.get_context("spawn").Manager()
+            q = manager.Queue()
+
+        def drain() -> None:
+            while q is not None:
                 try:
-                    _advance(bar, q.get(timeout=0.2))
-                except queue_mod.Empty:
-                    if pending.ready():
-                        break
-            while True:
-                try:
-                    _advance(bar, q.get_nowait())
+                    bar.update(q.get_nowait())
                 except queue_mod.Empty:
                     break
-            results = pending.get()
+
+        for i, res in imap_unordered(
+            _worker if client is None else _remote_worker,
+            todo,
+            workers=workers,
+            client=client,
+            fresh=True,
+            initializer=_init_worker,
+            initargs=(q, cfg.inference_threads),
+            poll=drain,
+            key="lwplan-bench-task",
+        ):
+            if client is not None:
+                res = _unpack_remote(*res, out_dir)
+                bar.update(counts[i])
+            results[i] = res
+        drain()
     finally:
         bar.close()
-        manager.shutdown()
-    return results
+        if manager is not None:
+            manager.shutdown()
+    return [r for r in results if r is not None]

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
-from lwplan_ompl import backends
-from lwplan_ompl.maps import MAP_SUFFIXES
+from lwplan_ompl import backends, load_map
+from lwplan_ompl.maps import list_map_files
+from nets.fileio import atomic_write_text
 from nets.resize import prepare_input
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,14 +53,14 @@ THRESHOLD = 0.1
 
 def random_tasks(maps: Path, n: int, seed: int) -> list[tuple[np.ndarray, tuple, tuple, str]]:
     """``n`` tasks: (free map, start xy, goal xy in cells, map name), maps taken in turn."""
-    files = sorted(p for p in maps.rglob("*") if p.suffix.lower() in MAP_SUFFIXES)
+    files = [maps / rel for rel in list_map_files(maps)]
     if not files:
         raise SystemExit(f"onnx_speed: no map files under {maps}")
     rng = np.random.default_rng(seed)
     tasks = []
     for i in range(n):
         path = files[i % len(files)]
-        free = L.load_map(path).free
+        free = load_map(path).free
         cells = np.argwhere(free)
         min_d = 0.25 * float(np.hypot(*free.shape))
         for _ in range(1000):
@@ -323,13 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(light_dir, ignore_errors=True)
     result["machine"]["loadavg_end"] = os.getloadavg()
     result["wall_s"] = time.perf_counter() - t_start
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{args.out.name}.", dir=args.out.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(result, fh, indent=2)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, args.out)
+    atomic_write_text(args.out, json.dumps(result, indent=2) + "\n", make_parents=True)
     print(f"wrote {args.out} ({result['wall_s']:.0f} s)")
     return 0
 

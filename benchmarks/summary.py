@@ -24,16 +24,16 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-import lwplan_ompl as L
+from benchmarks.config import GUIDED_PREFIX, GUIDEDRAW_PREFIX, ORACLE_PREFIX
 from benchmarks.logdb import read_progress, read_runs
+from lwplan_ompl import PLANNERS
+from nets.fileio import atomic_write_text
 
 #: (key, label, unit) of every summarised figure, in table order.
 FIGURES = (
@@ -51,11 +51,15 @@ RATIO_FIGURES = ("first_samples", "first_time", "final_length", "near_time")
 
 
 #: Row-name prefixes and their kinds (GuidedRaw- before Guided-).
-KIND_PREFIXES = (("GuidedRaw-", "guidedraw"), ("Guided-", "guided"), ("Oracle-", "oracle"))
+KIND_PREFIXES = (
+    (GUIDEDRAW_PREFIX, "guidedraw"),
+    (GUIDED_PREFIX, "guided"),
+    (ORACLE_PREFIX, "oracle"),
+)
 KINDS = ("unguided", "guided", "guidedraw", "oracle")
 
 
-def planner_label(db_name: str) -> str:
+def label_from_db(db_name: str) -> str:
     """``geometric_Guided-RRTstar`` -> ``Guided-RRTstar``."""
     return db_name.split("_", 1)[1] if db_name.startswith("geometric_") else db_name
 
@@ -211,7 +215,7 @@ def _run_trace(r: dict, progress: dict[int, list[tuple[float, float]]]):
         return None
     if r.get("cost_trace"):
         return parse_trace(r["cost_trace"])
-    base = split_label(planner_label(r["planner"]))[1]
+    base = split_label(label_from_db(r["planner"]))[1]
     if base in FIRST_STOP or not r.get("success"):
         return []
     return progress.get(r["id"], [])
@@ -271,7 +275,7 @@ def summarise(db_path: str | Path) -> dict:
             order.append(st)
         ref = refs.get(r["experiment"], math.nan)
         f = run_figures(r, ref if math.isfinite(ref) else None, None, traces[r["id"]])
-        label = planner_label(r["planner"])
+        label = label_from_db(r["planner"])
         fam = r.get("exp_family") or "other"
         pooled[st]["all"][label].append(f)
         pooled[st][f"family:{fam}"][label].append(f)
@@ -387,7 +391,7 @@ def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
 
 def _order(label: str) -> tuple:
     kind, base, suffix = split_label(label)
-    bases = L.PLANNERS
+    bases = PLANNERS
     return (
         bases.index(base) if base in bases else 99,
         base,
@@ -400,7 +404,8 @@ def check_targets(all_group: dict) -> list[dict]:
     """The issue's targets, checked on the pooled numbers.
 
     Uses Guided-* planners, or Oracle-* ones (marked ``stand_in``) when no network ran."""
-    prefix = "Guided-" if any(k.startswith("Guided-") for k in all_group) else "Oracle-"
+    guided = any(k.startswith(GUIDED_PREFIX) for k in all_group)
+    prefix = GUIDED_PREFIX if guided else ORACLE_PREFIX
 
     def med(label, key):
         e = all_group.get(label)
@@ -417,7 +422,7 @@ def check_targets(all_group: dict) -> list[dict]:
                 "limit": limit,
                 "pass": None if ok is None else bool(ok),
                 "planner_kind": prefix.rstrip("-"),
-                "stand_in": prefix == "Oracle-",
+                "stand_in": prefix == ORACLE_PREFIX,
                 "note": note,
             }
         )
@@ -495,14 +500,6 @@ def check_targets(all_group: dict) -> list[dict]:
 
 
 # ------------------------------------------------------------------ writing
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def _json_safe(x):
     if isinstance(x, float):
         return None if math.isnan(x) else (x if math.isfinite(x) else "inf")
@@ -518,8 +515,8 @@ def write_summary(db_path: str | Path, out_dir: str | Path, meta: dict) -> dict:
     out_dir = Path(out_dir)
     doc = summarise(db_path)
     full = _json_safe({"meta": meta, **doc})
-    _atomic_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
+    atomic_write_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
     from benchmarks.report import to_markdown
 
-    _atomic_text(out_dir / "summary.md", to_markdown(doc, meta))
+    atomic_write_text(out_dir / "summary.md", to_markdown(doc, meta))
     return full

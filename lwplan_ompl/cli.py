@@ -13,50 +13,28 @@ import math
 import sys
 from pathlib import Path
 
+from nets.cliargs import OneLineParser, UsageError, integer, number
+
 from .backends import BACKENDS
 from .errors import LwplanError
 
 
-class _UsageError(Exception):
-    """A command-line error; :func:`main` prints it as one line and returns 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """Errors are one line (no usage block), exit code 2."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        raise _UsageError(f"{self.prog}: error: {message} (see --help)")
-
-
 def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    v = number(text)
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
     return v
 
 
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-
-
 def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    v = integer(text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
     return v
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
+    p = OneLineParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
     sub = p.add_subparsers(dest="command", required=True)
     q = sub.add_parser(
         "plan",
@@ -72,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--start",
         nargs=2,
-        type=_number,
+        type=number,
         required=True,
         metavar=("X", "Y"),
         help="start position in world units (metres; cells for images, x = column, y = row)",
@@ -80,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--goal",
         nargs=2,
-        type=_number,
+        type=number,
         required=True,
         metavar=("X", "Y"),
         help="goal position in world units",
@@ -124,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--bias",
-        type=_number,
+        type=number,
         default=0.9,
         help="BiasFactor: probability of drawing from the guidance map, in [0, 1] (default 0.9)",
     )
@@ -155,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--robot-radius",
-        type=_number,
+        type=number,
         default=0.0,
         help="inflate obstacles by this radius in metres (default 0)",
     )
@@ -295,7 +273,7 @@ def _check_args(args) -> Path | None:
 def _cmd_plan(args) -> int:
     from .guidance import GuidanceFuture
     from .maps import load_map
-    from .plan import plan
+    from .planning import plan
     from .problem import validate_task
     from .render import render_plan, write_image_atomic
 
@@ -372,8 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-    except _UsageError as exc:
-        print(exc, file=sys.stderr)
+    except UsageError as exc:
+        print(f"{exc.prog}: error: {exc}", file=sys.stderr)
         return 2
     try:
         if args.command == "plan":

@@ -73,8 +73,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
+from nets.cliargs import OneLineParser
 from nets.training.config import (
     PRECISIONS,
     PROG,
@@ -118,9 +118,8 @@ AUTO_PRECISION_NOTE = (
 )
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+class _Parser(OneLineParser):
+    usage_error = UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -410,7 +410,16 @@ def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
     out = tmp_path / "ds"
     env = {**os.environ, "PYTHONPATH": str(repo)}
     cmd = [sys.executable, "-m", "datagen", "--out", str(out), *args]
-    proc = subprocess.Popen(cmd, cwd=repo, env=env, stderr=subprocess.PIPE, text=True)
+    # a background job of a non-interactive shell starts with SIGINT ignored, and a child would
+    # inherit that: give the generator the default disposition, as a terminal would
+    proc = subprocess.Popen(
+        cmd,
+        cwd=repo,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:
         try:

@@ -2,14 +2,17 @@
 
 Usage::
 
-    lwplan-eval-net [CKPT] [--data DIR] [--split test] [--max N] [--json]
-                    [--repeats 30] [--warmup 5] [--threads 2] [--baseline CKPT]
+    lwplan-eval-net [CKPT] [--data DIR] [--split train|val|test] [--val-fraction 0.1]
+                    [--max N] [--json] [--repeats 30] [--warmup 5] [--threads 2]
+                    [--baseline CKPT] [--input-size 128] [--native]
 
 For the generator in ``CKPT`` (default: the shipped model
 ``lwplan_ompl/data/models/default.pt`` of this repository) it reports
 
 * ``miou``, ``mdice``, ``connectivity`` on a dataset split (``--data``; see
-  :mod:`nets.training.metrics` for the definitions; ``null`` without ``--data``);
+  :mod:`nets.training.metrics` for the definitions; ``null`` without ``--data``), each
+  prediction made as the run-time plugin makes it (``--input-size``, ``--native``) and scored
+  on the dataset's own grid;
 * ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
   128x128 forward; see :mod:`nets.training.flops`) and ``gmacs_128``;
 * ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,

@@ -9,6 +9,7 @@ running, 2 bad input (one line on stderr, nothing written), 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -202,7 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--force",
         action="store_true",
-        help="replace results of a different configuration in --out (they are deleted)",
+        help="start over in --out: delete the results there (of a different configuration, "
+        "or of this one, to run it again) instead of refusing or resuming",
     )
     p.add_argument(
         "--pictures",
@@ -313,10 +315,26 @@ def _load_tasks(args: argparse.Namespace, key: str) -> list[Task]:
     return quick_tasks(oracle=oracle)
 
 
+def _model_digest(model: str) -> str | None:
+    """SHA-256 of the model file(s) a configuration runs, so that results made with another
+    model (e.g. after retraining the shipped one) are never resumed as this one's."""
+    if model == "off":
+        return None
+    from lwplan_ompl.backends import DEFAULT_MODEL, DEFAULT_ONNX
+
+    files = [DEFAULT_MODEL, DEFAULT_ONNX] if model == "default" else [Path(model)]
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
     return {
         "format": 1,
         "config": cfg.to_json(),
+        "model_sha256": _model_digest(cfg.model),
         "tasks": [
             {
                 "name": t.name,
@@ -338,6 +356,9 @@ def _identity(cfg: BenchConfig, tasks: list[Task]) -> dict:
 def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
     """Check the output folder against this configuration.
 
+    The configuration's identity includes the model files' SHA-256, so results made with
+    another model are never resumed; ``force`` deletes whatever results the folder holds.
+
     Returns:
         Names of tasks whose logs can be kept (a resumed run of the same configuration).
 
@@ -356,8 +377,8 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
             same = json.loads(cfg_path.read_text()) == identity
         except (OSError, ValueError):
             same = False
-    if have_results and not same:
-        if not force:
+    if have_results and (force or not same):
+        if not same and not force:
             raise LwplanError(
                 f"--out {out} holds results of a different configuration; use another folder or "
                 "--force to replace them"
@@ -369,7 +390,7 @@ def prepare_out(out: Path, identity: dict, force: bool) -> set[str]:
             elif p.exists():
                 p.unlink()
     out.mkdir(parents=True, exist_ok=True)
-    if not same:
+    if force or not same:
         atomic_write_text(cfg_path, json.dumps(identity, indent=1) + "\n")
         return set()
     logs = out / "logs"

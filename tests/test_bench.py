@@ -463,3 +463,27 @@ def test_maps_folder_is_listed_like_datagens(tmp_path):
     assert list_map_files(tmp_path) == ["a.png", "sub/b.png", "sub/office.yaml"]
     tasks = folder_tasks(tmp_path, 1, oracle=False)
     assert [t.name for t in tasks] == ["a-0", "sub_b-0", "sub_office-0"]
+
+
+def test_results_of_another_model_are_not_resumed_and_force_starts_over(tmp_path):
+    from lwplan_ompl import LwplanError
+
+    bench_cli = cli
+    ckpt = tmp_path / "m.pt"
+    ckpt.write_bytes(b"weights one")
+    first = bench_cli._model_digest(str(ckpt))
+    ckpt.write_bytes(b"weights two")  # retrained: same path, other contents
+    assert bench_cli._model_digest(str(ckpt)) != first
+    assert bench_cli._model_digest("off") is None
+    assert bench_cli._model_digest("default") == bench_cli._model_digest("default")
+
+    out = tmp_path / "out"
+    ident = {"format": 1, "model_sha256": first}
+    assert bench_cli.prepare_out(out, ident, force=False) == set()
+    (out / "logs").mkdir()
+    (out / "logs" / "t@default.log").write_text("done")
+    assert bench_cli.prepare_out(out, ident, force=False) == {"t@default"}  # resumed
+    with pytest.raises(LwplanError, match="different configuration"):
+        bench_cli.prepare_out(out, {**ident, "model_sha256": "other"}, force=False)
+    assert bench_cli.prepare_out(out, ident, force=True) == set()  # same config, run again
+    assert not (out / "logs").exists()

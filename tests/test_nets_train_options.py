@@ -81,6 +81,24 @@ def test_training_uses_a_val_split_when_there_is_one(tmp_path: Path) -> None:
     assert cfg["dataset"]["n_train"] == 16 and cfg["dataset"]["n_val"] == 8
 
 
+def test_val_data_validates_on_another_dataset(dataset: Path, tmp_path: Path, capsys) -> None:
+    other = make_synthetic_dataset(tmp_path / "other", n_train=8, n_test=4, size=32, seed=7)
+    out = tmp_path / "run"
+    assert train.main(_args(dataset, out, "--val-data", str(other))) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["validation"]["split"] == "--val-data train"
+    assert cfg["val_data"] == str(other.resolve())
+    # all of --data's training maps train; the other dataset's 8 training scenarios validate
+    assert cfg["dataset"]["n_train"] == 20 and cfg["dataset"]["n_val"] == 8
+    # the one-line refusals, before anything is written
+    small = make_synthetic_dataset(tmp_path / "small", n_train=4, n_test=2, size=16)
+    for val, needle in ((tmp_path / "none", "does not exist"), (small, "16x16 cells")):
+        bad = tmp_path / "bad"
+        assert train.main(_args(dataset, bad, "--val-data", str(val))) == 2
+        assert needle in one_line_error(capsys)
+        assert not bad.exists()
+
+
 def test_no_validation_split_and_fraction_zero_is_refused(
     dataset: Path, tmp_path: Path, capsys
 ) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 
 from nets.training.factory import GENERATORS
 from nets.training.losses import LossWeights
+from nets.training.multiscale import DEFAULT_SIDES
 
 __all__ = ["PRECISIONS", "PROG", "TrainConfig", "TrainingError", "UsageError", "defaults"]
 
@@ -58,11 +59,18 @@ class TrainConfig:
         spectral_norm: spectral normalisation (and no batch norm) in the discriminator.
         init_from: checkpoint to warm-start the generator from (None: random init).
         augment: random dihedral symmetry (quarter turns, flips) of each batch.
+        multiscale: share in [0, 1] of the training batches rescaled to a map side drawn
+            from ``multiscale_sides`` (:mod:`nets.training.multiscale`; 0: off).
+        multiscale_sides: the map sides, cells, a rescaled batch is brought to.
         device: ``auto``, ``cpu`` or ``cuda``.
         precision: one of :data:`PRECISIONS`.
         seed: random seed in ``[0, 2**32)``.
+        val_data: another dataset to validate on (its ``val`` split if it has one, else
+            its ``train`` split); then every scenario of ``data``'s training split trains.
+            For maps kept apart from every model trained on ``data`` before (e.g. a
+            dataset that has grown since, which moves the held-out maps).
         val_fraction: share of the training maps held out for validation when the dataset
-            has no ``val`` split (0: refuse such a dataset).
+            has no ``val`` split and no ``val_data`` is given (0: refuse such a dataset).
         max_train, max_val: use only the first N training / validation scenarios (None: all).
         workers: DataLoader worker processes (0: load in the main process).
         threads: torch CPU threads (0: torch's default).
@@ -91,10 +99,13 @@ class TrainConfig:
     init_from: str | None = None
     lambda_cldice: float = 0.0
     augment: bool = True
+    multiscale: float = 0.0
+    multiscale_sides: tuple[int, ...] = DEFAULT_SIDES
     lambda_dice: float = LossWeights.dice
     device: str = "auto"
     precision: str = "auto"
     seed: int = 0
+    val_data: str | None = None
     val_fraction: float = 0.1
     max_train: int | None = None
     max_val: int | None = None
@@ -145,6 +156,8 @@ class TrainConfig:
             v = getattr(self, name)
             if v is not None and v < 1:
                 raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
+        if not (math.isfinite(self.multiscale) and 0 <= self.multiscale <= 1):
+            raise UsageError("--multiscale must be in [0, 1]")
         if self.workers < 0 or self.threads < 0:
             raise UsageError("--workers and --threads must be >= 0")
         if not 0 <= self.seed < 2**32:

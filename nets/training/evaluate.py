@@ -52,9 +52,9 @@ from nets.training.metrics import MetricAccumulator
 from nets.training.shards import (
     ScenarioDataset,
     ShardError,
-    map_ids,
+    has_split,
+    held_out_maps,
     read_manifest,
-    split_by_map,
 )
 
 #: The shipped default model, relative to the repository root.
@@ -325,13 +325,11 @@ def _table(result: dict[str, Any]) -> str:
 def _scored_split(args: argparse.Namespace) -> ScenarioDataset:
     """The split ``--split`` names; ``val`` without a 'val' split: the held-out training maps."""
     data = args.data
-    if args.split != "val" or any(
-        e.get("split") == "val" for e in read_manifest(Path(data)).get("shards", [])
-    ):
+    if args.split != "val" or has_split(read_manifest(Path(data)), "val"):
         return ScenarioDataset(data, args.split, return_points=True, limit=args.max)
     if not 0 < args.val_fraction < 1:
         raise UsageError("--val-fraction must be in (0, 1)")
-    held = split_by_map(map_ids(ScenarioDataset(data, "train")), args.val_fraction)[1]
+    held = held_out_maps(ScenarioDataset(data, "train"), args.val_fraction)[1]
     return ScenarioDataset(data, "train", return_points=True, indices=held, limit=args.max)
 
 

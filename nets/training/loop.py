@@ -30,6 +30,7 @@ from nets.fileio import atomic_write_json
 from nets.training.config import PROG, TrainConfig, TrainingError, UsageError
 from nets.training.evaluate import evaluate_accuracy
 from nets.training.losses import GANLoss, GeneratorObjective, LossWeights
+from nets.training.multiscale import rescale_batch
 from nets.training.runlog import plot_curves, write_log
 from nets.training.setup import RUN_FILES, TrainingSetup, prepare
 from nets.training.step import Amp, DiscriminatorSchedule, _set_requires_grad, train_step
@@ -250,7 +251,8 @@ def train_epoch(
     """One pass over the training set (epoch ``epoch``, 0-based): a training step per batch.
 
     Per batch, in this order (the RNG draws a resumed run repeats): the cosine learning rates
-    (``cfg.lr_schedule``), a random dihedral symmetry (``cfg.augment``), then
+    (``cfg.lr_schedule``), a random rescaling (``cfg.multiscale``), a random dihedral
+    symmetry (``cfg.augment``), then
     :func:`nets.training.step.train_step` with this batch's discriminator schedule.
 
     Returns:
@@ -270,6 +272,7 @@ def train_epoch(
         ("loss_d", "loss_g", "loss_gan", "loss_l1", "loss_dice", "loss_cldice"), 0.0
     )
     iters = 0
+    point_radius = float(loader.dataset.point_radius)
     bar = tqdm(
         loader,
         desc=f"epoch {epoch + 1}/{cfg.epochs}",
@@ -277,10 +280,15 @@ def train_epoch(
         disable=None if cfg.progress is None else not cfg.progress,
         file=sys.stderr,
     )
-    for x, y in bar:
+    for batch in bar:
+        x, y = batch[0], batch[1]
         if cfg.lr_schedule == "cosine":
             set_cosine_lr(nets.opt_g, cfg.lr_g, epoch * len(loader) + iters, total_steps)
             set_cosine_lr(nets.opt_d, cfg.lr_d, epoch * len(loader) + iters, total_steps)
+        # no draw when off, so runs without --multiscale keep their RNG streams
+        if cfg.multiscale > 0 and float(torch.rand(())) < cfg.multiscale:
+            side = cfg.multiscale_sides[int(torch.randint(len(cfg.multiscale_sides), ()))]
+            x, y = rescale_batch(x, y, batch[2], batch[3], side, point_radius)
         if cfg.augment:
             x, y = dihedral(x, y, int(torch.randint(0, 8, (1,)).item()))
         x = x.to(device, non_blocking=pin).contiguous(memory_format=CHANNELS_LAST)

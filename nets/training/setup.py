@@ -26,7 +26,14 @@ from nets.training.config import PROG, TrainConfig, UsageError
 from nets.training.factory import define_D, define_G
 from nets.training.losses import LossWeights
 from nets.training.seeding import seed_torch
-from nets.training.shards import ScenarioDataset, ShardError, map_ids, read_manifest, split_by_map
+from nets.training.shards import (
+    ScenarioDataset,
+    ShardError,
+    has_split,
+    held_out_maps,
+    map_ids,
+    read_manifest,
+)
 from nets.training.step import resolve_precision
 
 __all__ = ["RESUMABLE_KEYS", "RUN_FILES", "TrainingSetup", "check_out_dir", "prepare"]
@@ -115,30 +122,31 @@ def _load_splits(
 ) -> tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]]:
     """The training and validation sets and how validation was chosen (for ``config.json``).
 
-    A dataset's ``val`` split when it has one, else ``cfg.val_fraction`` of the training maps,
-    held out by map (:func:`nets.training.shards.split_by_map`). The test split is never read.
+    ``cfg.val_data``'s ``val`` split (else its ``train`` split) when it is given; else the
+    dataset's ``val`` split when it has one; else ``cfg.val_fraction`` of the training maps,
+    held out by map (:func:`nets.training.shards.held_out_maps`). No test split is read.
     """
     try:
         manifest = read_manifest(data)
-        has_val = any(e.get("split") == "val" for e in manifest.get("shards", []))
         full = ScenarioDataset(data, "train")
         if len(full) == 0:
             raise UsageError(f"dataset {data} has no train scenarios")
         h, w = full.size
         if h % 16 or w % 16:
             raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
-        if has_val:
-            keep, held = np.arange(len(full)), None
+        keep: np.ndarray | None = None
+        if cfg.val_data is not None:
+            val_set, validation = _other_val_set(Path(cfg.val_data), full.size, cfg)
+        elif has_split(manifest, "val"):
             val_set = ScenarioDataset(data, "val", return_points=True, limit=cfg.max_val)
             validation = {"split": "val", "maps_held_out": None}
         else:
             if cfg.val_fraction <= 0:
                 raise UsageError(
                     f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
-                    "out F of its training maps for validation"
+                    "out F of its training maps for validation, or --val-data DIR"
                 )
-            ids = map_ids(full)
-            keep, held = split_by_map(ids, cfg.val_fraction)
+            keep, held = held_out_maps(full, cfg.val_fraction)
             if len(held) == 0 or len(keep) == 0:
                 raise UsageError(
                     f"dataset {data} has no 'val' split and only one training map: nothing "
@@ -149,14 +157,41 @@ def _load_splits(
             )
             validation = {
                 "split": "train maps held out",
-                "maps_held_out": int(len(np.unique(ids[held]))),
+                "maps_held_out": int(len(np.unique(map_ids(full)[held]))),
             }
-        train_set = ScenarioDataset(data, "train", indices=keep, limit=cfg.max_train)
+        train_set = ScenarioDataset(
+            data,
+            "train",
+            indices=keep,
+            limit=cfg.max_train,
+            return_points=cfg.multiscale > 0,  # a rescaled batch draws its discs again
+        )
     except ShardError as exc:
         raise UsageError(str(exc)) from None
     if len(val_set) == 0:
         raise UsageError(f"dataset {data} has an empty 'val' split")
     return train_set, val_set, validation
+
+
+def _other_val_set(
+    path: Path, size: tuple[int, int], cfg: TrainConfig
+) -> tuple[ScenarioDataset, dict[str, Any]]:
+    """``--val-data``: that dataset's ``val`` split, else its ``train`` split."""
+    if not path.is_dir():
+        raise UsageError(f"--val-data directory {path} does not exist")
+    try:
+        split = "val" if has_split(read_manifest(path), "val") else "train"
+        val_set = ScenarioDataset(path, split, return_points=True, limit=cfg.max_val)
+    except ShardError as exc:
+        raise UsageError(f"--val-data: {exc}") from None
+    if val_set.size != size:
+        raise UsageError(
+            f"--val-data {path}: maps of {val_set.size[0]}x{val_set.size[1]} cells, but the "
+            f"training maps are {size[0]}x{size[1]}"
+        )
+    if len(val_set) == 0:
+        raise UsageError(f"--val-data {path} has no {split} scenarios")
+    return val_set, {"split": f"--val-data {split}", "maps_held_out": None}
 
 
 def _networks(cfg: TrainConfig) -> tuple[nn.Module, nn.Module, str | None]:
@@ -217,6 +252,8 @@ def _run_record(
         "spectral_norm": cfg.spectral_norm,
         "init_from": init_from,
         "augment": cfg.augment,
+        "multiscale": cfg.multiscale,
+        "multiscale_sides": list(cfg.multiscale_sides),
         "dice_smooth": LossWeights.dice_smooth,
         "point_radius": train_set.point_radius,
         "target": "mask",
@@ -224,6 +261,7 @@ def _run_record(
         "max_train": cfg.max_train,
         "max_val": cfg.max_val,
         "val_fraction": cfg.val_fraction,
+        "val_data": None if cfg.val_data is None else str(Path(cfg.val_data).resolve()),
         "validation": validation,
         "dataset": {
             "generator_version": manifest.get("generator_version"),

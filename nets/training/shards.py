@@ -443,6 +443,18 @@ def map_ids(dataset: ScenarioDataset) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, np.int64)
 
 
+def has_split(manifest: dict[str, Any], split: str) -> bool:
+    """Whether ``manifest`` lists at least one shard of ``split``."""
+    return any(e.get("split") == split for e in manifest.get("shards", []))
+
+
+def held_out_maps(train: ScenarioDataset, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(keep, held_out)`` positions in ``train``: ``fraction`` of its maps held out for
+    validation by :func:`split_by_map` (the rule ``lwplan-train`` and ``lwplan-eval-net
+    --split val`` share, so both see the same validation maps)."""
+    return split_by_map(map_ids(train), fraction)
+
+
 def split_by_map(ids: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
     """Split scenarios into two parts by map, so that no map is in both.
 

@@ -6,11 +6,11 @@ Usage::
                  [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
                  [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
                  [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
-                 [--val-fraction 0.1] [--max-train N] [--max-val N]
+                 [--val-data DIR | --val-fraction 0.1] [--max-train N] [--max-val N]
                  [--workers 0] [--threads N] [--resume/--no-resume] [--force]
                  [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
                  [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
-                 [--lambda-cldice W]
+                 [--lambda-cldice W] [--multiscale P] [--multiscale-sides S,S,...]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
@@ -26,13 +26,21 @@ cGAN remedies (all off by default, so the paper's recipe is unchanged): ``--init
 batch only), ``--label-smoothing`` (one-sided), ``--instance-noise`` (on the guidance map
 D sees, decaying to 0), ``--spectral-norm`` (in D, without its batch norm); and
 ``--lambda-cldice`` adds the soft-skeleton clDice connectivity term to the generator's
-objective. None of them has been trained to a shipped model yet.
+objective. The warm start, LSGAN with spectral norm and clDice were compared on the
+validation maps (MODEL_CARD.md); the shipped model is warm-started and has no GAN term.
+
+Multi-scale (``--multiscale P``, off by default): a share ``P`` of the batches is brought to
+a map side drawn from ``--multiscale-sides`` (:mod:`nets.training.multiscale`), so that the
+model also serves maps run at their own resolution (``native=True`` at run time).
+Validation stays at the dataset's size.
 
 Validation picks the epoch, never the test split: a dataset's ``val`` split when it has
 one, else ``--val-fraction`` (default 10 %) of the *training maps*, held out by map
 (:func:`nets.training.shards.split_by_map`: evenly spaced over the sorted map ids, so the same maps
 in every run on that dataset; no map is in both parts). The test split is left for
-``lwplan-eval-net``.
+``lwplan-eval-net``. ``--val-data DIR`` validates on another dataset instead (its ``val``
+split, else its ``train`` split), e.g. one made with another seed, so that the validation
+maps are apart from everything an earlier model (a warm start) trained on.
 
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
@@ -85,6 +93,7 @@ from nets.training.config import (
 )
 from nets.training.loop import dihedral, set_cosine_lr, train
 from nets.training.losses import GAN_MODES
+from nets.training.multiscale import parse_sides
 from nets.training.runlog import LOG_COLUMNS
 from nets.training.setup import TrainingSetup, check_out_dir, prepare
 from nets.training.step import cpu_has_bf16
@@ -120,6 +129,13 @@ AUTO_PRECISION_NOTE = (
 
 class _Parser(OneLineParser):
     usage_error = UsageError
+
+
+def _sides(text: str) -> tuple[int, ...]:
+    try:
+        return parse_sides(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -265,6 +281,25 @@ def build_parser() -> argparse.ArgumentParser:
         "and target together; default on)",
     )
     p.add_argument(
+        "--multiscale",
+        type=float,
+        default=_D["multiscale"],
+        metavar="P",
+        help="share in [0, 1] of the training batches rescaled to another map side (map, "
+        "start/goal discs and target together, so the network also learns maps run at their "
+        "own resolution; validation stays at the dataset's size) "
+        f"(default: {_D['multiscale']:g} = off)",
+    )
+    p.add_argument(
+        "--multiscale-sides",
+        type=_sides,
+        default=_D["multiscale_sides"],
+        metavar="S,S,...",
+        help="the longer map sides, cells (multiples of 16), a rescaled batch is brought to, "
+        "one drawn at random per batch (default: "
+        f"{','.join(str(v) for v in _D['multiscale_sides'])})",
+    )
+    p.add_argument(
         "--lambda-dice",
         type=float,
         default=_D["lambda_dice"],
@@ -286,6 +321,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--seed", type=int, default=_D["seed"], help=f"random seed (default: {_D['seed']})"
+    )
+    p.add_argument(
+        "--val-data",
+        default=_D["val_data"],
+        metavar="DIR",
+        help="validate on another dataset of the same map size (its 'val' split if it has "
+        "one, else its 'train' split; never its test split), and train on all of --data's "
+        "training split; e.g. maps no earlier model trained on (default: validate on --data)",
     )
     p.add_argument(
         "--val-fraction",

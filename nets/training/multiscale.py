@@ -17,7 +17,8 @@ make at that resolution:
   network's resolution;
 * **target**: the generator draws every path ``thickness`` cells wide at any map size, so a
   resampled band would be ``thickness * f`` wide. Enlarged targets are eroded by
-  ``floor((thickness * f - thickness) / 2)`` cells, shrunk ones keep any cell at least a
+  ``round((thickness * f - thickness) / 2)`` cells on each side (the nearest to the
+  generator's width), shrunk ones keep any cell at least a
   quarter covered (a thinner band would break); then only free cells are kept. This is an
   approximation of the target a native-resolution run of RRT would give, not that target.
 
@@ -27,7 +28,6 @@ made by the caller from torch's generator, so a resumed run repeats them.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -122,7 +122,7 @@ def rescale_batch(
         free2 = F.interpolate(free, size=(h2, w2), mode="nearest")
         y2 = F.interpolate(target, size=(h2, w2), mode="nearest")
         f = min(fx, fy)
-        y2 = _erode(y2, math.floor((thickness * f - thickness) / 2))
+        y2 = _erode(y2, round((thickness * f - thickness) / 2))
     y2 = y2 * free2
     scale = np.array([fx, fy], dtype=np.float64)
     s_np = start.detach().cpu().numpy().astype(np.float64) * scale

@@ -54,8 +54,15 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
         "torch",
         "onnx",
     )
-    assert np.abs(auto.prob - torch_.prob).max() <= 1e-4
     assert np.array_equal(auto.prob, direct.prob)
+    # the networks agree; compared before the repair, whose threshold can turn a 1e-7
+    # difference into a different route band for this barely trained model (seen on an
+    # AMD EPYC: raw maps 6e-8 apart, repaired maps 0.52 apart in 30 cells)
+    raw = [
+        L.GuidanceMap.from_model(*task, checkpoint=pt, backend=b, repair=False).prob
+        for b in ("onnx", "torch")
+    ]
+    assert np.abs(raw[0] - raw[1]).max() <= 1e-4
     # an export that disagrees beyond the tolerance is refused and leaves nothing behind
     other = tmp_path / "strict.onnx"
     assert export.main([str(pt), "--out", str(other), "--tolerance", "1e-30"]) == 2

@@ -12,6 +12,8 @@ import torch
 from nets.training import step, train
 from nets.training.shards import (
     ScenarioDataset,
+    ScenarioUnion,
+    ShardError,
     map_ids,
     read_manifest,
     split_by_map,
@@ -97,6 +99,52 @@ def test_val_data_validates_on_another_dataset(dataset: Path, tmp_path: Path, ca
         assert train.main(_args(dataset, bad, "--val-data", str(val))) == 2
         assert needle in one_line_error(capsys)
         assert not bad.exists()
+
+
+def test_several_datasets_train_together(dataset: Path, tmp_path: Path, capsys) -> None:
+    other = make_synthetic_dataset(tmp_path / "other", n_train=12, n_test=4, size=32, seed=5)
+    out = tmp_path / "run"
+    assert train.main(_args(dataset, out, "--data", str(dataset), str(other))) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["data"] == [str(dataset.resolve()), str(other.resolve())]
+    # each dataset holds out its own maps: 2 of the first's 20, 1 of the other's 12
+    assert cfg["validation"]["split"] == "each --data dataset's own"
+    assert [p["maps_held_out"] for p in cfg["validation"]["parts"]] == [2, 1]
+    assert [p["n_train"] for p in cfg["dataset"]["parts"]] == [18, 11]
+    assert [p["seed"] for p in cfg["dataset"]["parts"]] == [0, 5]
+    assert cfg["dataset"]["n_train"] == 29 and cfg["dataset"]["n_val"] == 3
+    # with --val-data every training scenario of both trains; --max-train counts over both
+    run2 = tmp_path / "run2"
+    both = ("--data", str(dataset), str(other), "--val-data", str(other), "--max-train", "25")
+    assert train.main(_args(dataset, run2, *both)) == 0
+    cfg = json.loads((run2 / "config.json").read_text())
+    assert cfg["dataset"]["n_train"] == 25 and cfg["dataset"]["n_val"] == 12
+    # refusals: one line, exit 2, nothing written
+    small = make_synthetic_dataset(tmp_path / "small", n_train=4, n_test=2, size=16)
+    refusals = (
+        ((str(dataset), str(small)), "16x16 cells"),
+        ((str(dataset), str(dataset)), "twice"),
+        ((str(dataset), str(tmp_path / "none")), "does not exist"),
+    )
+    for dirs, needle in refusals:
+        bad = tmp_path / "bad"
+        assert train.main(_args(dataset, bad, "--data", *dirs)) == 2
+        assert needle in one_line_error(capsys)
+        assert not bad.exists()
+
+
+def test_scenario_union_reads_its_parts_in_order(dataset: Path, tmp_path: Path) -> None:
+    other = make_synthetic_dataset(tmp_path / "other", n_train=12, n_test=4, size=32, seed=5)
+    a, b = ScenarioDataset(dataset, "train"), ScenarioDataset(other, "train")
+    union = ScenarioUnion([a, b], limit=25)
+    assert len(union) == 25 and union.size == (32, 32)
+    for i, (part, j) in {0: (a, 0), 19: (a, 19), 20: (b, 0), 24: (b, 4), -1: (b, 4)}.items():
+        assert all(np.array_equal(u, p) for u, p in zip(union[i], part[j], strict=True))
+    with pytest.raises(IndexError):
+        union[25]
+    with pytest.raises(ShardError, match="16x16"):
+        small = make_synthetic_dataset(tmp_path / "small", n_train=4, n_test=2, size=16)
+        ScenarioUnion([a, ScenarioDataset(small, "train")])
 
 
 def test_no_validation_split_and_fraction_zero_is_refused(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
@@ -39,7 +40,8 @@ class TrainConfig:
     """What to train, how, and where (``lwplan-train --help`` explains each option).
 
     Attributes:
-        data: dataset directory (``manifest.json`` and ``shards/``).
+        data: dataset directory (``manifest.json`` and ``shards/``), or several of one map
+            size, trained on together (:class:`nets.training.shards.ScenarioUnion`).
         out: run directory (``log.csv``, ``curves.png``, ``best.pt``, ``last.pt``,
             ``config.json``).
         model: generator name (``lwnet`` or ``unet``).
@@ -79,7 +81,7 @@ class TrainConfig:
         progress: tqdm progress bar (None: only on a terminal).
     """
 
-    data: str | os.PathLike[str]
+    data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
     out: str | os.PathLike[str]
     model: str = "lwnet"
     unet_width: int | None = None
@@ -117,8 +119,13 @@ class TrainConfig:
 
     @classmethod
     def from_namespace(cls, args: argparse.Namespace) -> TrainConfig:
-        """The configuration ``lwplan-train``'s parsed arguments describe."""
-        return cls(**vars(args))
+        """The configuration ``lwplan-train``'s parsed arguments describe (one ``--data``
+        directory as a path, several as a list)."""
+        values = vars(args).copy()
+        data = values.get("data")
+        if isinstance(data, list) and len(data) == 1:
+            values["data"] = data[0]
+        return cls(**values)
 
     def check(self) -> None:
         """Refuse values no run can use (the checks that need no file).

@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from nets.training.losses import LossWeights
 from nets.training.seeding import seed_torch
 from nets.training.shards import (
     ScenarioDataset,
+    ScenarioUnion,
     ShardError,
     has_split,
     held_out_maps,
@@ -37,6 +39,9 @@ from nets.training.shards import (
 from nets.training.step import resolve_precision
 
 __all__ = ["RESUMABLE_KEYS", "RUN_FILES", "TrainingSetup", "check_out_dir", "prepare"]
+
+#: What a run trains or validates on: one dataset's split, or a union of several.
+TrainSet = ScenarioDataset | ScenarioUnion
 
 #: Configuration keys that may change between a run and its resumption.
 RESUMABLE_KEYS: frozenset[str] = frozenset(
@@ -56,7 +61,8 @@ class TrainingSetup:
             (options, network configurations, dataset identity, resolved device/precision).
         G: the generator (seeded initialisation, or the ``init_from`` weights).
         D: the discriminator (built even when the GAN weight is 0, so checkpoints agree).
-        train_set: training scenarios (map, points, target).
+        train_set: training scenarios (map, points, target): one dataset's, or the union of
+            several ``--data`` datasets'.
         val_set: validation scenarios (with points, for the connectivity metric).
         device: where to train.
         out: the run directory.
@@ -67,8 +73,8 @@ class TrainingSetup:
     config: dict[str, Any]
     G: nn.Module
     D: nn.Module
-    train_set: ScenarioDataset
-    val_set: ScenarioDataset
+    train_set: TrainSet
+    val_set: TrainSet
     device: torch.device
     out: Path
     resume: dict[str, Any] | None
@@ -117,60 +123,127 @@ def _diff(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
     return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
 
 
-def _load_splits(
-    data: Path, cfg: TrainConfig
-) -> tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]]:
-    """The training and validation sets and how validation was chosen (for ``config.json``).
+def _data_dirs(data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]) -> list[Path]:
+    """``--data``'s directories: each must exist, none may be named twice."""
+    items = [data] if isinstance(data, (str, os.PathLike)) else list(data)
+    if not items:
+        raise UsageError("--data needs at least one dataset directory")
+    dirs, seen = [], set()
+    for item in items:
+        d = Path(item)
+        if not d.is_dir():
+            raise UsageError(f"data directory {d} does not exist")
+        if d.resolve() in seen:
+            raise UsageError(f"--data names {d} twice")
+        seen.add(d.resolve())
+        dirs.append(d)
+    return dirs
 
-    ``cfg.val_data``'s ``val`` split (else its ``train`` split) when it is given; else the
-    dataset's ``val`` split when it has one; else ``cfg.val_fraction`` of the training maps,
-    held out by map (:func:`nets.training.shards.held_out_maps`). No test split is read.
-    """
-    try:
-        manifest = read_manifest(data)
-        full = ScenarioDataset(data, "train")
-        if len(full) == 0:
-            raise UsageError(f"dataset {data} has no train scenarios")
-        h, w = full.size
-        if h % 16 or w % 16:
-            raise UsageError(f"dataset map size {h}x{w} is not divisible by 16")
-        keep: np.ndarray | None = None
-        if cfg.val_data is not None:
-            val_set, validation = _other_val_set(Path(cfg.val_data), full.size, cfg)
-        elif has_split(manifest, "val"):
-            val_set = ScenarioDataset(data, "val", return_points=True, limit=cfg.max_val)
-            validation = {"split": "val", "maps_held_out": None}
-        else:
-            if cfg.val_fraction <= 0:
-                raise UsageError(
-                    f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
-                    "out F of its training maps for validation, or --val-data DIR"
-                )
-            keep, held = held_out_maps(full, cfg.val_fraction)
-            if len(held) == 0 or len(keep) == 0:
-                raise UsageError(
-                    f"dataset {data} has no 'val' split and only one training map: nothing "
-                    "to hold out for validation"
-                )
-            val_set = ScenarioDataset(
-                data, "train", return_points=True, indices=held, limit=cfg.max_val
+
+@dataclass
+class _Part:
+    """One ``--data`` dataset's share of a run: its training scenarios, and its own
+    validation scenarios unless ``--val-data`` validates the run."""
+
+    directory: Path
+    manifest: dict[str, Any]
+    train: ScenarioDataset
+    val: ScenarioDataset | None
+    validation: dict[str, Any] | None
+
+
+def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Part:
+    """``data``'s training scenarios and (``own_val``) its validation scenarios: its ``val``
+    split when it has one, else ``cfg.val_fraction`` of its training maps, held out by map
+    (:func:`nets.training.shards.held_out_maps`). ``limits``: apply ``--max-train`` and
+    ``--max-val`` here (one dataset) rather than to the union. No test split is read."""
+    manifest = read_manifest(data)
+    full = ScenarioDataset(data, "train")
+    if len(full) == 0:
+        raise UsageError(f"dataset {data} has no train scenarios")
+    h, w = full.size
+    if h % 16 or w % 16:
+        raise UsageError(f"dataset {data}: map size {h}x{w} is not divisible by 16")
+    keep: np.ndarray | None = None
+    val_set: ScenarioDataset | None = None
+    validation: dict[str, Any] | None = None
+    max_val = cfg.max_val if limits else None
+    if not own_val:
+        pass
+    elif has_split(manifest, "val"):
+        val_set = ScenarioDataset(data, "val", return_points=True, limit=max_val)
+        validation = {"split": "val", "maps_held_out": None}
+        if len(val_set) == 0:
+            raise UsageError(f"dataset {data} has an empty 'val' split")
+    else:
+        if cfg.val_fraction <= 0:
+            raise UsageError(
+                f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
+                "out F of its training maps for validation, or --val-data DIR"
             )
+        keep, held = held_out_maps(full, cfg.val_fraction)
+        if len(held) == 0 or len(keep) == 0:
+            raise UsageError(
+                f"dataset {data} has no 'val' split and only one training map: nothing "
+                "to hold out for validation"
+            )
+        val_set = ScenarioDataset(data, "train", return_points=True, indices=held, limit=max_val)
+        validation = {
+            "split": "train maps held out",
+            "maps_held_out": int(len(np.unique(map_ids(full)[held]))),
+        }
+    train_set = ScenarioDataset(
+        data,
+        "train",
+        indices=keep,
+        limit=cfg.max_train if limits else None,
+        return_points=cfg.multiscale > 0,  # a rescaled batch draws its discs again
+    )
+    return _Part(data, manifest, train_set, val_set, validation)
+
+
+def _load_splits(
+    dirs: list[Path], cfg: TrainConfig
+) -> tuple[list[_Part], TrainSet, TrainSet, dict[str, Any]]:
+    """The parts, the training and validation sets, and how validation was chosen (for
+    ``config.json``).
+
+    One ``--data`` directory gives its :class:`ScenarioDataset` splits as before. Several
+    give :class:`nets.training.shards.ScenarioUnion` of their training scenarios (all of one
+    map size) and, without ``--val-data``, of each one's own validation scenarios (its
+    ``val`` split, else its held-out training maps); ``--max-train`` / ``--max-val`` then
+    count over the union. ``cfg.val_data``'s ``val`` split (else its ``train`` split)
+    validates when it is given, and every training scenario trains.
+    """
+    single = len(dirs) == 1
+    own_val = cfg.val_data is None
+    try:
+        parts = [_load_part(d, cfg, own_val, limits=single) for d in dirs]
+        for part in parts[1:]:
+            if part.train.size != parts[0].train.size:
+                (h, w), (h0, w0) = part.train.size, parts[0].train.size
+                raise UsageError(
+                    f"--data {part.directory}: maps of {h}x{w} cells, but {dirs[0]}'s are "
+                    f"{h0}x{w0} (one run trains on one map size)"
+                )
+        if single:
+            train_set: TrainSet = parts[0].train
+        else:
+            train_set = ScenarioUnion([p.train for p in parts], limit=cfg.max_train)
+        if not own_val:
+            val_set, validation = _other_val_set(Path(cfg.val_data), train_set.size, cfg)
+        elif single:
+            val_set, validation = parts[0].val, dict(parts[0].validation or {})
+        else:
+            val_set = ScenarioUnion([p.val for p in parts], limit=cfg.max_val)
             validation = {
-                "split": "train maps held out",
-                "maps_held_out": int(len(np.unique(map_ids(full)[held]))),
+                "split": "each --data dataset's own",
+                "maps_held_out": sum(p.validation["maps_held_out"] or 0 for p in parts),
+                "parts": [p.validation for p in parts],
             }
-        train_set = ScenarioDataset(
-            data,
-            "train",
-            indices=keep,
-            limit=cfg.max_train,
-            return_points=cfg.multiscale > 0,  # a rescaled batch draws its discs again
-        )
     except ShardError as exc:
         raise UsageError(str(exc)) from None
-    if len(val_set) == 0:
-        raise UsageError(f"dataset {data} has an empty 'val' split")
-    return train_set, val_set, validation
+    return parts, train_set, val_set, validation
 
 
 def _other_val_set(
@@ -223,13 +296,27 @@ def _run_record(
     G: nn.Module,
     D: nn.Module,
     init_from: str | None,
-    splits: tuple[ScenarioDataset, ScenarioDataset, dict[str, Any]],
-    data: Path,
+    splits: tuple[list[_Part], TrainSet, TrainSet, dict[str, Any]],
     device: torch.device,
 ) -> dict[str, Any]:
-    """The run's ``config.json`` record (before its ``result``)."""
-    train_set, val_set, validation = splits
-    manifest = train_set.manifest
+    """The run's ``config.json`` record (before its ``result``). With one ``--data``
+    dataset, ``data`` is its path and ``dataset`` its identity; with several, ``data``
+    lists the paths and ``dataset["parts"]`` gives each one's identity."""
+    parts, train_set, val_set, validation = splits
+
+    def identity(part: _Part) -> dict[str, Any]:
+        m = part.manifest
+        return {k: m.get(k) for k in ("generator_version", "seed")} | {
+            "size": list(part.train.size),
+            "runs": m.get("runs"),
+        }
+
+    totals = {"n_train": len(train_set), "n_val": len(val_set)}
+    if len(parts) == 1:
+        dataset = identity(parts[0]) | totals
+    else:
+        parts_ids = [identity(p) | {"n_train": len(p.train)} for p in parts]
+        dataset = {"size": list(train_set.size)} | totals | {"parts": parts_ids}
     return {
         "model": cfg.model,
         "model_config": G.config.to_dict(),
@@ -263,15 +350,12 @@ def _run_record(
         "val_fraction": cfg.val_fraction,
         "val_data": None if cfg.val_data is None else str(Path(cfg.val_data).resolve()),
         "validation": validation,
-        "dataset": {
-            "generator_version": manifest.get("generator_version"),
-            "seed": manifest.get("seed"),
-            "size": list(train_set.size),
-            "runs": manifest.get("runs"),
-            "n_train": len(train_set),
-            "n_val": len(val_set),
-        },
-        "data": str(data.resolve()),
+        "dataset": dataset,
+        "data": (
+            str(parts[0].directory.resolve())
+            if len(parts) == 1
+            else [str(p.directory.resolve()) for p in parts]
+        ),
         "device": device.type,
         "precision": resolve_precision(cfg.precision, device, PROG),
         "workers": cfg.workers,
@@ -334,13 +418,11 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
     cfg.check()
     out = Path(cfg.out)
     check_out_dir(out)
-    data = Path(cfg.data)
-    if not data.is_dir():
-        raise UsageError(f"data directory {data} does not exist")
+    dirs = _data_dirs(cfg.data)
     device = _resolve_device(cfg.device)
-    splits = _load_splits(data, cfg)
+    splits = _load_splits(dirs, cfg)
     G, D, init_from = _networks(cfg)
-    config = _run_record(cfg, G, D, init_from, splits, data, device)
+    config = _run_record(cfg, G, D, init_from, splits, device)
 
     resume_state = None
     has_run = out.is_dir() and any((out / f).exists() for f in RUN_FILES)
@@ -354,8 +436,8 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
         config=config,
         G=G,
         D=D,
-        train_set=splits[0],
-        val_set=splits[1],
+        train_set=splits[1],
+        val_set=splits[2],
         device=device,
         out=out,
         resume=resume_state,

@@ -57,6 +57,7 @@ API:
   :class:`ShardError`
 * :func:`write_manifest` ``(dir, manifest)`` (atomic) and :func:`read_manifest` ``(dir)``
 * :class:`ScenarioDataset` ``(dir, split)`` -- map-style dataset over a split
+* :class:`ScenarioUnion` ``(parts)`` -- several datasets of one map size read as one
 """
 
 from __future__ import annotations
@@ -432,6 +433,56 @@ class ScenarioDataset:
     def __iter__(self) -> Iterator[tuple[np.ndarray, ...]]:
         for i in range(len(self)):
             yield self[i]
+
+
+class ScenarioUnion:
+    """Several :class:`ScenarioDataset` parts of one map size read as one, in order.
+
+    ``lwplan-train --data A B ...`` trains on all of them (e.g. generated scenes and your
+    own maps, or datasets made in several jobs). Items are the parts' items; index ``i`` is
+    part ``k``'s item ``i - offset[k]``.
+
+    Args:
+        parts: at least one dataset, all with one ``size`` and one item layout
+            (``encoding``, ``soft_target``, ``return_points``, ``point_radius``).
+        limit: use only the first ``limit`` scenarios of the concatenation (None: all).
+
+    Raises:
+        ShardError: no parts, or parts of different map sizes or item layouts.
+    """
+
+    def __init__(self, parts: Sequence[ScenarioDataset], *, limit: int | None = None) -> None:
+        if not parts:
+            raise ShardError("a union of datasets needs at least one dataset")
+        first = parts[0]
+        for part in parts[1:]:
+            if part.size != first.size:
+                raise ShardError(
+                    f"dataset {part.directory}: maps of {part.size[0]}x{part.size[1]} cells, but "
+                    f"{first.directory}'s are {first.size[0]}x{first.size[1]}"
+                )
+            layout = ("encoding", "soft_target", "return_points", "point_radius")
+            if any(getattr(part, a) != getattr(first, a) for a in layout):
+                raise ShardError(f"dataset {part.directory}: items of another layout")
+        self.parts: list[ScenarioDataset] = list(parts)
+        self.size: tuple[int, int] = first.size
+        self.point_radius: float = first.point_radius
+        self.return_points: bool = first.return_points
+        self._offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts], dtype=np.int64)])
+        total = int(self._offsets[-1])
+        self._len = total if limit is None else max(0, min(total, int(limit)))
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __getitem__(self, index: int) -> tuple[np.ndarray, ...]:
+        index = int(index)
+        if index < 0:
+            index += self._len
+        if not 0 <= index < self._len:
+            raise IndexError(f"index {index} out of range for {self._len} scenarios")
+        k = int(np.searchsorted(self._offsets, index, side="right") - 1)
+        return self.parts[k][index - int(self._offsets[k])]
 
 
 def map_ids(dataset: ScenarioDataset) -> np.ndarray:

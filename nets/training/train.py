@@ -2,7 +2,7 @@
 
 Usage::
 
-    lwplan-train --data DIR --out RUNDIR [--model lwnet|unet] [--epochs 25]
+    lwplan-train --data DIR [DIR ...] --out RUNDIR [--model lwnet|unet] [--epochs 25]
                  [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
                  [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
                  [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
@@ -41,6 +41,12 @@ in every run on that dataset; no map is in both parts). The test split is left f
 ``lwplan-eval-net``. ``--val-data DIR`` validates on another dataset instead (its ``val``
 split, else its ``train`` split), e.g. one made with another seed, so that the validation
 maps are apart from everything an earlier model (a warm start) trained on.
+
+Several datasets (``--data A B ...``, all of one map size) train together, in the order
+given (:class:`nets.training.shards.ScenarioUnion`): e.g. the generated scenes and a dataset
+made from your own maps with ``lwplan-datagen --maps``, or datasets made by several jobs.
+Without ``--val-data`` each one validates on its own ``val`` split or held-out maps and the
+run picks its epoch on all of them together.
 
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
@@ -148,8 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--data",
         required=True,
+        nargs="+",
         metavar="DIR",
-        help="dataset directory holding manifest.json and shards/",
+        help="dataset directory holding manifest.json and shards/; several (all of one map "
+        "size) train together, e.g. generated scenes and a dataset of your own maps: each "
+        "one validates on its own 'val' split or held-out maps unless --val-data is given, "
+        "and --max-train / --max-val count over all of them in the order given",
     )
     p.add_argument(
         "--out",

@@ -93,20 +93,29 @@ class Headline:
     def to_json(self) -> dict:
         """A JSON-ready dict (inf as "inf", NaN as None)."""
         return {
-            "median_over_tasks": _j(self.median),
+            "median_over_tasks": json_safe(self.median),
             "worst_task": self.worst_task,
-            "worst": _j(self.worst),
+            "worst": json_safe(self.worst),
             "tasks": self.tasks,
             "both_never": self.both_never,
-            "pooled": _j(self.pooled),
-            "per_task": {k: _j(v) for k, v in self.per_task.items()},
+            "pooled": json_safe(self.pooled),
+            "per_task": {k: json_safe(v) for k, v in self.per_task.items()},
         }
 
 
-def _j(x: float):
-    if math.isnan(x):
-        return None
-    return x if math.isfinite(x) else "inf"
+def json_safe(obj):
+    """``obj`` with every float JSON can hold: NaN -> None, +-inf -> ``"inf"`` / ``"-inf"``
+    (never, in the benchmarks' terms), through dicts, lists and tuples (as lists). The one
+    home of this rule for every benchmark result file."""
+    if isinstance(obj, float):
+        if math.isnan(obj):
+            return None
+        return obj if math.isfinite(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
 
 
 def headline(per_task: dict[str, float], pooled: float = math.nan) -> Headline:

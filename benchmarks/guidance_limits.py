@@ -52,12 +52,14 @@ import pstats
 import sys
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 from skimage.graph import MCP_Geometric
 
+from benchmarks.aggregate import json_safe
+from benchmarks.limits_setups import EXPERIMENT_NAMES, Config, experiments
 from benchmarks.optimal import grid_path, oracle_band
 from benchmarks.tasks import random_tasks
 from lwplan_ompl import (
@@ -86,97 +88,6 @@ DEFAULT_ROOT = next(
 DEFAULT_MAPS = ("maze512-16-1", "maze512-4-1", "warehouse-10-20-10-2-2", "Paris_1_256")
 DEFAULT_OUT = Path("benchmarks/results/guidance_limits.json")
 TOLERANCE = 1.05
-
-
-@dataclass(frozen=True)
-class Config:
-    """One planner set-up.
-
-    Attributes:
-        name: label in the result file.
-        planner: "irrt" (og.InformedRRTstar) or "bitstar" (og.BITstar).
-        sampler: "cpp" (OMPL's own informed sampler, unguided) or "python" (our hybrid
-            sampler through OMPL's rejection sampler).
-        guidance: None (uniform), "grid3", "vis3" or "vis8" (see the module docstring).
-        bias: guided share of the draws.
-        informed: pass the planner to ``use_guidance(informed=...)``.
-        range_cells: step size in cells; None = OMPL's default.
-        rewire_scale: multiply OMPL's rewire factor by sqrt(band area / free area).
-        knearest: k-nearest instead of r-disc rewiring.
-        stop: stop at 1.05 x optimum (False: run the whole CPU limit).
-    """
-
-    name: str
-    planner: str = "irrt"
-    sampler: str = "cpp"
-    guidance: str | None = None
-    bias: float = 0.9
-    informed: bool = True
-    range_cells: float | None = None
-    rewire_scale: bool = False
-    knearest: bool = False
-    stop: bool = True
-
-
-UNGUIDED = Config("unguided")
-PY0_REJ = Config("python-bias0-rejection", sampler="python", bias=0.0, informed=False)
-PY0_INF = Config("python-bias0-informed", sampler="python", bias=0.0)
-G3_REJ = Config("grid3-rejection", sampler="python", guidance="grid3", informed=False)
-G3_INF = Config("grid3-informed", sampler="python", guidance="grid3")
-V3_INF = Config("vis3-informed", sampler="python", guidance="vis3")
-V8_INF = Config("vis8-informed", sampler="python", guidance="vis8")
-
-
-def _exp_range(short: float) -> list[Config]:
-    return [
-        replace(UNGUIDED, name=f"unguided-range{short:g}", range_cells=short),
-        replace(V3_INF, name=f"vis3-informed-range{short:g}", range_cells=short),
-        replace(
-            V3_INF,
-            name=f"vis3-informed-range{short:g}-rewire",
-            range_cells=short,
-            rewire_scale=True,
-        ),
-    ]
-
-
-def _exp_long(short: float) -> list[Config]:
-    rw8 = replace(V8_INF, name="vis8-informed-rewire", rewire_scale=True)
-    return [
-        UNGUIDED,
-        V3_INF,
-        rw8,
-        replace(rw8, name=f"vis8-informed-rewire-range{short:g}", range_cells=short),
-        replace(UNGUIDED, name=f"unguided-range{short:g}", range_cells=short),
-    ]
-
-
-EXPERIMENTS: dict[str, list[Config]] = {
-    "throughput": [
-        replace(c, name=c.name, stop=False) for c in (UNGUIDED, PY0_REJ, PY0_INF, G3_REJ, V3_INF)
-    ],
-    "band": [UNGUIDED, G3_REJ, G3_INF, V3_INF, V8_INF],
-    "radius": [
-        UNGUIDED,
-        replace(V3_INF, name="vis3-informed-rewire", rewire_scale=True),
-        replace(V8_INF, name="vis8-informed-rewire", rewire_scale=True),
-        replace(V3_INF, name="vis3-informed-knearest", knearest=True),
-        replace(UNGUIDED, name="unguided-knearest", knearest=True),
-    ],
-    "range": [],  # filled from --short-range
-    "long": [],  # filled from --short-range
-    "bias": [
-        replace(V3_INF, name="vis3-informed-bias0.5", bias=0.5),
-        replace(V3_INF, name="vis3-informed-bias0.5-rewire", bias=0.5, rewire_scale=True),
-    ],
-    "bitstar": [
-        Config("bitstar", planner="bitstar"),
-        Config("bitstar-vis3", planner="bitstar", sampler="python", guidance="vis3"),
-        Config(
-            "bitstar-vis3-bias0.5", planner="bitstar", sampler="python", guidance="vis3", bias=0.5
-        ),
-    ],
-}
 
 
 @dataclass
@@ -484,21 +395,9 @@ def summarize(runs: list[RunResult]) -> dict:
     return out
 
 
-def _clean(obj):
-    if isinstance(obj, float):
-        return (
-            obj if math.isfinite(obj) else ("inf" if obj > 0 else "nan" if obj != obj else "-inf")
-        )
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    return obj
-
-
 def write_json(path: Path, doc: dict) -> None:
     """Write atomically (temp file in the same folder, then rename)."""
-    atomic_write_text(path, json.dumps(_clean(doc), indent=1), make_parents=True)
+    atomic_write_text(path, json.dumps(json_safe(doc), indent=1), make_parents=True)
 
 
 def merge_results(files: list[Path], out: Path) -> int:
@@ -541,9 +440,9 @@ def main(argv: list[str] | None = None) -> int:
         "--experiments",
         nargs="+",
         default=["throughput", "band"],
-        choices=list(EXPERIMENTS),
+        choices=EXPERIMENT_NAMES,
         metavar="EXP",
-        help=f"experiments to run, of {' '.join(EXPERIMENTS)} (default: throughput band)",
+        help=f"experiments to run, of {' '.join(EXPERIMENT_NAMES)} (default: throughput band)",
     )
     ap.add_argument("--seeds", type=int, default=3, help="runs per configuration (default 3)")
     ap.add_argument(
@@ -595,8 +494,7 @@ def main(argv: list[str] | None = None) -> int:
             f"guidance_limits: error: no {missing[0]}.map under {args.maps_root}", file=sys.stderr
         )
         return 2
-    EXPERIMENTS["range"] = _exp_range(args.short_range)
-    EXPERIMENTS["long"] = _exp_long(args.short_range)
+    setups = experiments(args.short_range)
     warnings.simplefilter("ignore", RuntimeWarning)
     doc: dict = {}
     if args.out.is_file():
@@ -631,9 +529,9 @@ def main(argv: list[str] | None = None) -> int:
                 task.grid, task.grid_poly, task.bands["vis3"] > 0
             ),
         }
-        print(name, json.dumps(_clean(entry["task"])), flush=True)
+        print(name, json.dumps(json_safe(entry["task"])), flush=True)
         for exp in args.experiments:
-            cfgs = EXPERIMENTS[exp]
+            cfgs = setups[exp]
             cpu = 1.0 if exp == "throughput" else limit
             runs = []
             for seed in range(args.seeds):

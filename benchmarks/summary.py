@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.aggregate import json_safe
 from benchmarks.config import GUIDED_PREFIX, GUIDEDRAW_PREFIX, ORACLE_PREFIX
 from benchmarks.logdb import read_progress, read_runs
 from lwplan_ompl import PLANNERS
@@ -140,15 +141,14 @@ def run_figures(
     }
 
 
+_QUARTILES = (("median", 50), ("q1", 25), ("q3", 75))
+
+
 def _stats(values: list[float]) -> dict:
     a = np.sort(np.array([v for v in values if not math.isnan(v)], dtype=float))
     if a.size == 0:
         return {"n": 0, "median": None, "q1": None, "q3": None}
-
-    def j(x: float):
-        return x if math.isfinite(x) else "inf"
-
-    return {"n": int(a.size), "median": j(_pct(a, 50)), "q1": j(_pct(a, 25)), "q3": j(_pct(a, 75))}
+    return {"n": int(a.size), **{k: json_safe(_pct(a, q)) for k, q in _QUARTILES}}
 
 
 def _pct(s: np.ndarray, q: float) -> float:
@@ -500,21 +500,13 @@ def check_targets(all_group: dict) -> list[dict]:
 
 
 # ------------------------------------------------------------------ writing
-def _json_safe(x):
-    if isinstance(x, float):
-        return None if math.isnan(x) else (x if math.isfinite(x) else "inf")
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_json_safe(v) for v in x]
-    return x
 
 
 def write_summary(db_path: str | Path, out_dir: str | Path, meta: dict) -> dict:
     """Write ``summary.json`` and ``summary.md`` into ``out_dir``; returns the document."""
     out_dir = Path(out_dir)
     doc = summarise(db_path)
-    full = _json_safe({"meta": meta, **doc})
+    full = json_safe({"meta": meta, **doc})
     atomic_write_text(out_dir / "summary.json", json.dumps(full, indent=1) + "\n")
     from benchmarks.report import to_markdown
 

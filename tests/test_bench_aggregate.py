@@ -11,7 +11,7 @@ import pytest
 from benchmarks import aggregate as A
 from benchmarks.logdb import logs_to_db
 from benchmarks.report import to_markdown
-from benchmarks.summary import _json_safe, summarise
+from benchmarks.summary import summarise
 
 PROPS = (
     ("status", "ENUM"),
@@ -120,7 +120,7 @@ def doc(tmp_path_factory):
         p = d / f"{t}.log"
         p.write_text(_log(f"{t}@default", t, planners))
         logs.append(p)
-    return _json_safe(summarise(logs_to_db(logs, d / "agg.db")))  # as summary.json holds it
+    return A.json_safe(summarise(logs_to_db(logs, d / "agg.db")))  # as summary.json holds it
 
 
 def test_median_and_ratio_rules():
@@ -178,3 +178,8 @@ def test_targets_and_markdown(doc):
     assert "| Guided-RRTstar / RRTstar | 0.500 (worst b: never), 1 both never | 0.667 |" in md
     assert "| planner | a | b | c | d |" in md
     assert "FAIL: range default: worst task of Guided-RRTstar" in md
+
+
+def test_json_safe_keeps_never_and_drops_undefined() -> None:
+    doc = {"t": [1.5, math.inf, -math.inf, math.nan], "n": (2.0,), "s": "inf"}
+    assert A.json_safe(doc) == {"t": [1.5, "inf", "-inf", None], "n": [2.0], "s": "inf"}

@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -13,6 +14,7 @@ import nets.training.evaluate as evaluate
 from nets.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from nets.training import train
 from nets.training.factory import define_G
+from nets.training.shards import ScenarioDataset, read_manifest, write_manifest
 from nets.training.synthetic import make_synthetic_dataset
 from tests.conftest import one_line_error, train_argv
 
@@ -193,11 +195,38 @@ def test_eval_json(tmp_path: Path, dataset: Path, capsys) -> None:
     for key in keys:
         assert key in result and key in result["baseline"], key
     assert result["n"] == 3 and result["cpu_threads"] == 1
+    # the breakdown per family: the three scenarios' families, the worst of them named
+    fams = ScenarioDataset(dataset, "test").manifest["families"]
+    want = sorted(
+        {fams[int(ScenarioDataset(dataset, "test").record(i)["family"])] for i in range(3)}
+    )
+    per = result["per_family"]
+    assert sorted(per) == want and sum(v["n"] for v in per.values()) == 3
+    assert result["worst_family"] == min(per, key=lambda k: (per[k]["miou"], k))
+    assert "per_map" not in result  # generated scenes have no map files
     assert 0.0 <= result["miou"] <= 1.0 and 0.0 <= result["baseline"]["mdice"] <= 1.0
     assert result["params"] < 4.42e6 and result["gflops_128"] < 3.22
     assert result["baseline"]["model"] == "unet" and result["baseline"]["checkpoint"]
     if torch.cuda.is_available():
         assert "cuda_ms_128" in result and "cuda_ms_256" in result["baseline"]
+
+
+def test_eval_groups_name_each_scenarios_map_file(tmp_path: Path) -> None:
+    data = make_synthetic_dataset(tmp_path / "ds", n_train=4, n_test=6, size=32, seed=3)
+    m = read_manifest(data)
+    m["families"] = ["a", "b", "c", "d", "e"]
+    m["map_files"] = [f"m{i}.png" for i in range(10)]  # index = map_id, as --maps writes
+    write_manifest(data, m)
+    ds = ScenarioDataset(data, "test", return_points=True)
+    groups = evaluate.scenario_groups(ds)
+    recs = [ds.record(i) for i in range(len(ds))]
+    assert groups["map"] == [f"m{int(r['map_id'])}.png" for r in recs]
+    assert groups["family"] == ["abcde"[int(r["family"])] for r in recs]
+    model = define_G("lwnet")
+    res = evaluate.evaluate_accuracy(model, ds, groups=groups)
+    assert sum(v["n"] for v in res["per_map"].values()) == len(ds) == res["n"]
+    means = np.mean([v["miou"] * v["n"] for v in res["per_map"].values()]) * len(res["per_map"])
+    assert means / len(ds) == pytest.approx(res["miou"])
 
 
 def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> None:

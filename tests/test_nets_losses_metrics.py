@@ -100,6 +100,13 @@ def test_accumulator_means() -> None:
     m = acc.compute()
     assert m["miou"] == pytest.approx(0.5) and m["mdice"] == pytest.approx(0.5)
     assert m["connectivity"] == pytest.approx(1.0) and m["n"] == 2
+    # per group: the perfect sample and the wrong one apart, in the order they were added
+    per = acc.by_group(["rooms", "maze"])
+    assert list(per) == ["maze", "rooms"]
+    assert per["rooms"]["miou"] == 1.0 and per["maze"]["miou"] == 0.0
+    assert per["maze"]["n"] == 1 and per["maze"]["connectivity"] == 1.0
+    with pytest.raises(ValueError, match="3 labels for 2 samples"):
+        acc.by_group(["a", "b", "c"])
 
 
 def test_training_steps_lower_loss(tmp_path) -> None:

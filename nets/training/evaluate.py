@@ -12,7 +12,9 @@ For the generator in ``CKPT`` (default: the shipped model
 * ``miou``, ``mdice``, ``connectivity`` on a dataset split (``--data``; see
   :mod:`nets.training.metrics` for the definitions; ``null`` without ``--data``), each
   prediction made as the run-time plugin makes it (``--input-size``, ``--native``) and scored
-  on the dataset's own grid;
+  on the dataset's own grid; ``per_family`` (and, for a dataset made from map files,
+  ``per_map``): the same three figures and ``n`` per scene family (map file), with
+  ``worst_family`` (``worst_map``), the one of lowest mIoU;
 * ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
   128x128 forward; see :mod:`nets.training.flops`) and ``gmacs_128``;
 * ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,
@@ -50,6 +52,7 @@ from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restor
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
 from nets.training.shards import (
+    FAMILIES,
     ScenarioDataset,
     ShardError,
     has_split,
@@ -71,7 +74,8 @@ def evaluate_accuracy(
     workers: int = 0,
     input_size: int = DEFAULT_INPUT_SIZE,
     native: bool = False,
-) -> dict[str, float]:
+    groups: dict[str, Sequence[str]] | None = None,
+) -> dict[str, Any]:
     """mIoU, mDice and connectivity of ``model`` on ``dataset``.
 
     Each scenario goes to the network as the run-time plugin sends it
@@ -91,9 +95,13 @@ def evaluate_accuracy(
         input_size: fixed: the side of the square input; native: the largest longer side
             kept at its own resolution; cells, a multiple of 16.
         native: native-resolution mode (see :mod:`nets.resize`).
+        groups: optional labellings of the scenarios, one label per scenario in dataset
+            order (e.g. :func:`scenario_groups`); each adds ``"per_<name>"``: the same
+            figures per label.
 
     Returns:
-        ``{"miou", "mdice", "connectivity", "n"}`` (NaN for an empty dataset).
+        ``{"miou", "mdice", "connectivity", "n"}`` (NaN for an empty dataset), plus
+        ``"per_<name>": {label: {"miou", "mdice", "connectivity", "n"}}`` per group.
     """
     from torch.utils.data import DataLoader
 
@@ -125,7 +133,33 @@ def evaluate_accuracy(
                 acc.update(pred, y, start, goal)
     finally:
         model.train(was_training)
-    return acc.compute()
+    result: dict[str, Any] = dict(acc.compute())
+    for name, labels in (groups or {}).items():
+        result[f"per_{name}"] = acc.by_group(labels)
+    return result
+
+
+def scenario_groups(dataset: ScenarioDataset) -> dict[str, list[str]]:
+    """Each scenario's family name (``"family"``) and, for a dataset made from map files
+    (``lwplan-datagen --maps``), its map file (``"map"``), in dataset order: the breakdowns
+    ``lwplan-eval-net`` reports, so a user sees the worst family or map, not just the mean."""
+    manifest = dataset.manifest
+    families = list(manifest.get("families") or FAMILIES)
+    files = manifest.get("map_files")
+    out: dict[str, list[str]] = {"family": []}
+    if files:
+        out["map"] = []
+    for i in range(len(dataset)):
+        rec = dataset.record(i)
+        out["family"].append(families[int(rec["family"])])
+        if files:
+            out["map"].append(str(files[int(rec["map_id"])]))
+    return out
+
+
+def worst(per_group: dict[str, dict[str, float]]) -> str | None:
+    """The label with the lowest mIoU (ties: the first in sorted order)."""
+    return min(per_group, key=lambda k: (per_group[k]["miou"], k)) if per_group else None
 
 
 def measure_latency(
@@ -182,11 +216,21 @@ def profile_model(
     acc_device = "cuda" if torch.cuda.is_available() else "cpu"
     if dataset is not None and with_accuracy:
         model.to(acc_device)
+        groups = scenario_groups(dataset)
         metrics = evaluate_accuracy(
-            model, dataset, acc_device, batch_size, input_size=input_size, native=native
+            model,
+            dataset,
+            acc_device,
+            batch_size,
+            input_size=input_size,
+            native=native,
+            groups=groups,
         )
         out.update({k: metrics[k] for k in ("miou", "mdice", "connectivity")})
         out["n"] = int(metrics["n"])
+        for name in groups:
+            out[f"per_{name}"] = metrics[f"per_{name}"]
+            out[f"worst_{name}"] = worst(metrics[f"per_{name}"])
     else:
         out.update({"miou": None, "mdice": None, "connectivity": None, "n": 0})
     model.to("cpu")
@@ -315,6 +359,15 @@ def _table(result: dict[str, Any]) -> str:
     lines = [head]
     for name, r in rows:
         lines.append(f"{name:<16}" + "".join(f"{_fmt(r.get(c), s):>14}" for c, s in cols))
+    for group in ("family", "map"):
+        per = result.get(f"per_{group}") or {}
+        if group == "map" and len(per) > 12:
+            lines.append(f"per map: {len(per)} maps in --json; worst {result['worst_map']}")
+            continue
+        width = max((len(label) for label in per), default=0)
+        for label, r in per.items():
+            figures = "".join(f"{_fmt(r.get(c), s):>14}" for c, s in cols[:3])
+            lines.append(f"  {group} {label:<{width}}   {figures}   n={int(r['n'])}")
     lines.append(
         f"checkpoint {result['checkpoint']}; split {result['split']} (n={result['n']}); "
         f"CPU threads {result['cpu_threads']}; median of {result['repeats']} runs"

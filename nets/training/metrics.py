@@ -22,6 +22,7 @@ Inputs may be numpy arrays or torch tensors of shape ``(B, 1, H, W)``, ``(B, H, 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import cv2
@@ -170,6 +171,30 @@ class MetricAccumulator:
     def count(self) -> int:
         """Number of samples seen."""
         return int(sum(len(a) for a in self._iou))
+
+    def by_group(self, labels: Sequence[str]) -> dict[str, dict[str, float]]:
+        """:meth:`compute` per label, for samples labelled in the order they were added
+        (e.g. each scenario's family); labels sorted.
+
+        Raises:
+            ValueError: ``labels`` is not one label per sample seen.
+        """
+        lab = np.asarray(labels, dtype=object)
+        if len(lab) != self.count:
+            raise ValueError(f"{len(lab)} labels for {self.count} samples")
+        cat = {k: np.concatenate(v) if v else None for k, v in self._per_sample().items()}
+        out: dict[str, dict[str, float]] = {}
+        for name in sorted(set(lab.tolist())):
+            pick = lab == name
+            out[name] = {
+                k: (float(a[pick].mean()) if a is not None else float("nan"))
+                for k, a in cat.items()
+            }
+            out[name]["n"] = float(pick.sum())
+        return out
+
+    def _per_sample(self) -> dict[str, list[np.ndarray]]:
+        return {"miou": self._iou, "mdice": self._dice, "connectivity": self._conn}
 
     def compute(self) -> dict[str, float]:
         """``{"miou", "mdice", "connectivity", "n"}``; NaN where nothing was seen."""

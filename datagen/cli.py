@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 from nets.cliargs import OneLineParser, UsageError
 
-from .scenes import FAMILIES
+from .scenes import DEFAULT_FAMILIES, FAMILIES
 
 PROG = "lwplan-datagen"
 COMMANDS = ("generate", "preview", "export")
@@ -83,7 +83,9 @@ def _generate_parser() -> argparse.ArgumentParser:
         type=_families,
         default=None,
         metavar="F1,F2,..",
-        help=f"scene families, cycled map by map (default all: {','.join(FAMILIES)})",
+        help=f"scene families, cycled map by map, of {','.join(FAMILIES)} (default: "
+        f"{','.join(DEFAULT_FAMILIES)}; shelves, a warehouse floor with aisles as narrow as "
+        "one cell, is drawn only when named)",
     )
     source.add_argument(
         "--maps",
@@ -260,7 +262,7 @@ def _generate(args: argparse.Namespace) -> int:
     else:
         if args.count is None:
             raise DatagenError("--count N (scenarios to make) or --maps MAPDIR is required")
-        params = Params(count=args.count, families=args.families or FAMILIES, **common)
+        params = Params(count=args.count, families=args.families or DEFAULT_FAMILIES, **common)
     old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = run_job(

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from .errors import DatagenError
-from .scenes import FAMILIES, MIN_SIZE
+from .scenes import DEFAULT_FAMILIES, FAMILIES, MIN_SIZE
 from .sources import MAX_FAMILIES, MapFiles, family_name
 from .tasks import default_min_distance
 
@@ -54,7 +54,7 @@ class Params:
 
     count: int
     size: tuple[int, int] = (128, 128)
-    families: tuple[str, ...] = FAMILIES
+    families: tuple[str, ...] = DEFAULT_FAMILIES
     runs: int = 50
     seed: int = 0
     tasks_per_map: int = 4

@@ -1,4 +1,4 @@
-"""Randomised scene families: maze, corridor, rooms, junction, objects.
+"""Randomised scene families: maze, corridor, rooms, junction, objects, shelves.
 
 Every generator is a pure function of its numpy ``Generator`` and the map size, so a map is
 reproduced exactly from its seed. Maps are ``(H, W)`` bool arrays, True where the cell is free
@@ -22,6 +22,8 @@ Families:
   X, T and L junctions, sometimes a diagonal road or a roundabout.
 * ``objects``: open space with scattered columns (discs), squares, rectangles, triangles,
   diamonds, regular polygons and crosses, rotated at random, 10-35 % of the map covered.
+* ``shelves`` (not in the default ``--families``): a warehouse floor, rack blocks with
+  aisles as narrow as one cell, cross aisles and open floor around them.
 """
 
 from __future__ import annotations
@@ -34,10 +36,17 @@ import numpy as np
 
 # Family names in index order: their home is the shard format, whose ``family`` field indexes
 # this tuple (one definition; re-exported here because the generators are keyed by it).
-from nets.training.shards import FAMILIES
+from nets.training.shards import DEFAULT_FAMILIES, FAMILIES  # noqa: F401 (re-exported)
 
 #: Smallest map side (cells) each family can be drawn at.
-MIN_SIZE: dict[str, int] = {"maze": 24, "corridor": 32, "rooms": 32, "junction": 32, "objects": 16}
+MIN_SIZE: dict[str, int] = {
+    "maze": 24,
+    "corridor": 32,
+    "rooms": 32,
+    "junction": 32,
+    "objects": 16,
+    "shelves": 32,
+}
 
 
 def _scale(h: int, w: int) -> float:
@@ -472,12 +481,74 @@ def objects(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
     return occ == 0
 
 
+# ------------------------------------------------------------------------------- shelves
+def shelves(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
+    """A warehouse floor: blocks of storage racks in rows with narrow aisles.
+
+    One to three rack blocks side by side, separated by main aisles (3-10 cells) and
+    surrounded by open floor (docks); in a block, racks 1-3 cells thick and 4-16 long stand in
+    rows 1-3 cells apart, broken by cross aisles 1-3 cells wide, sometimes back to back. The
+    narrow aisles, unlike the other families' passages, may be as thin as one cell (Moving
+    AI's warehouse maps are such lattices); the cell widths are not scaled with the map, the
+    lengths are. Every free cell is reachable: the aisles open onto the cross aisles and the
+    floor around the blocks.
+
+    Args:
+        h: map height in cells (>= 32).
+        w: map width in cells (>= 32).
+        rng: the random generator.
+
+    Returns:
+        (h, w) bool, True = free.
+    """
+    transpose = bool(rng.random() < 0.5)
+    if transpose:
+        h, w = w, h
+    s = _scale(h, w)
+    free = np.ones((h, w), dtype=bool)
+    n_blocks = int(rng.integers(1, 4))
+    margin_r = _span(rng, 3, 16, s, 3)
+    margin_c = _span(rng, 3, 20, s, 3)
+    main = _span(rng, 3, 10, s, 3)
+    inner = w - 2 * margin_c - (n_blocks - 1) * main
+    if inner < 8 * n_blocks:
+        n_blocks, inner = 1, w - 2 * margin_c
+    block_w = inner // n_blocks
+    thick = int(rng.integers(1, 4))
+    aisle = int(rng.integers(1, 4))
+    cross = int(rng.integers(1, 4))
+    length = _span(rng, 4, 16, s, 3)
+    back_to_back = bool(rng.random() < 0.3)
+    for b in range(n_blocks):
+        c0 = margin_c + b * (block_w + main)
+        c1 = c0 + block_w
+        r = margin_r
+        while r + thick <= h - margin_r:
+            rows = 2 * thick if back_to_back else thick
+            rows = min(rows, h - margin_r - r)
+            c = c0
+            while c < c1:
+                seg = min(length, c1 - c)
+                _fill_rect(free, r, r + rows, c, c + seg, False)
+                c += seg + cross
+            r += rows + aisle
+    # a few pallets on the open floor, never in an aisle mouth
+    for _ in range(int(rng.integers(0, 7))):
+        ph, pw = _span(rng, 1, 4, s, 1), _span(rng, 1, 4, s, 1)
+        pr, pc = int(rng.integers(0, h - ph)), int(rng.integers(0, w - pw))
+        pad = free[max(0, pr - 2) : pr + ph + 2, max(0, pc - 2) : pc + pw + 2]
+        if pad.all():
+            free[pr : pr + ph, pc : pc + pw] = False
+    return free.T.copy() if transpose else free
+
+
 GENERATORS: dict[str, Callable[[int, int, np.random.Generator], np.ndarray]] = {
     "maze": maze,
     "corridor": corridor,
     "rooms": rooms,
     "junction": junction,
     "objects": objects,
+    "shelves": shelves,
 }
 
 

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import DatagenError
-from .scenes import FAMILIES, generate_map
+from .scenes import DEFAULT_FAMILIES, FAMILIES, generate_map
 
 if TYPE_CHECKING:  # pragma: no cover
     from .params import Params
@@ -107,11 +107,13 @@ class SceneFamilies(MapSource):
         params: the job's parameters.
     """
 
-    families = FAMILIES
     max_attempts = MAX_MAP_ATTEMPTS
 
     def __init__(self, params: Params) -> None:
         self.params = params
+        # index order; a job of the default families lists just those, as before shelves
+        extra = set(params.families) - set(DEFAULT_FAMILIES)
+        self.families: tuple[str, ...] = FAMILIES if extra else DEFAULT_FAMILIES
 
     def n_maps(self) -> int:
         """``ceil(count / tasks_per_map)``."""

@@ -6,13 +6,14 @@ import json
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from datagen import cli
 from datagen.groundtruth import ground_truth, rasterise_path
 from datagen.job import DatagenError, Params, plan_shards, run_job
-from datagen.scenes import FAMILIES, MIN_SIZE, generate_map
+from datagen.scenes import DEFAULT_FAMILIES, FAMILIES, MIN_SIZE, generate_map
 from datagen.tasks import TaskSampler, default_min_distance
 from nets.training import shards
 
@@ -41,6 +42,7 @@ FREE_RANGE = {
     "rooms": (0.7, 0.97),
     "junction": (0.08, 0.6),
     "objects": (0.6, 0.93),
+    "shelves": (0.4, 0.95),
 }
 
 
@@ -86,6 +88,30 @@ def test_families_are_seeded_and_distinct() -> None:
         assert generate_map(family, (40, 72), np.random.default_rng(1)).shape == (40, 72)
 
 
+def test_shelves_have_aisles_one_cell_wide_and_one_floor() -> None:
+    narrow = 0
+    for k in range(12):
+        free = generate_map("shelves", (128, 128), np.random.default_rng([3, k]))
+        n, _ = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
+        assert n - 1 == 1, f"shelves map {k}: {n - 1} free components"
+        # a free cell between two rack cells: an aisle or cross aisle one cell wide
+        rows = free[1:-1, :] & ~free[:-2, :] & ~free[2:, :]
+        cols = free[:, 1:-1] & ~free[:, :-2] & ~free[:, 2:]
+        narrow += bool(rows.any() or cols.any())
+    assert narrow >= 3  # width 1 is one of the three aisle widths drawn
+
+
+def test_shelves_job_lists_every_family(tmp_path: Path) -> None:
+    out = tmp_path / "sh"
+    params = Params(**{**SMALL, "count": 4, "families": ("shelves",), "maps_per_shard": 1})
+    run_job(out, params, workers=1, progress=False)
+    m = shards.read_manifest(out)
+    assert m["families"] == list(FAMILIES) and FAMILIES[-1] == "shelves"
+    fam = np.concatenate([shards.read_shard(out / e["file"])["family"] for e in m["shards"]])
+    assert set(fam.tolist()) == {FAMILIES.index("shelves")}
+    assert sum(m["counts"]["train"].values()) + sum(m["counts"]["test"].values()) == 4
+
+
 def test_rasterise_path_thickness_and_clipping() -> None:
     free = np.ones((20, 20), bool)
     free[:, 10] = False
@@ -116,7 +142,8 @@ def test_plan_split_is_by_map_and_exact() -> None:
 def test_reference_dataset(reference: Path) -> None:
     m = shards.read_manifest(reference)
     assert m["complete"] is True
-    assert m["families"] == list(FAMILIES) == list(shards.FAMILIES)
+    # a job of the default families records just those five, as before shelves existed
+    assert m["families"] == list(DEFAULT_FAMILIES) == list(shards.FAMILIES[:5])
     assert m["size"] == [48, 48] and m["runs"] == 5
     total = sum(sum(c.values()) for c in m["counts"].values())
     assert total == SMALL["count"] == sum(e["count"] for e in m["shards"])

@@ -78,7 +78,12 @@ FORMAT_VERSION: int = 1
 
 #: Scenario family names in index order (``family`` field indexes this list); the one
 #: definition: ``datagen.scenes`` draws these families and imports this tuple.
-FAMILIES: tuple[str, ...] = ("maze", "corridor", "rooms", "junction", "objects")
+FAMILIES: tuple[str, ...] = ("maze", "corridor", "rooms", "junction", "objects", "shelves")
+
+#: The families a generated dataset draws by default (``lwplan-datagen --families``), and
+#: all that a manifest lists unless the job draws another: a dataset of these five is
+#: recorded exactly as before ``shelves`` existed.
+DEFAULT_FAMILIES: tuple[str, ...] = FAMILIES[:5]
 
 #: Dataset splits.
 SPLITS: tuple[str, ...] = ("train", "test")
@@ -531,7 +536,9 @@ def split_by_map(ids: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarr
     return np.flatnonzero(~held), np.flatnonzero(held)
 
 
-def family_counts(records: np.ndarray, families: Sequence[str] = FAMILIES) -> dict[str, int]:
+def family_counts(
+    records: np.ndarray, families: Sequence[str] = DEFAULT_FAMILIES
+) -> dict[str, int]:
     """Count records per family name (helper for the manifest's ``counts``).
 
     Args:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from nets.training.shards import (
-    FAMILIES,
+    DEFAULT_FAMILIES,
     empty_records,
     family_counts,
     shard_filename,
@@ -65,7 +65,7 @@ def make_synthetic_dataset(
     counts: dict[str, dict[str, int]] = {}
     task_id = 0
     for split, n in (("train", n_train), ("test", n_test)):
-        split_counts = dict.fromkeys(FAMILIES, 0)
+        split_counts = dict.fromkeys(DEFAULT_FAMILIES, 0)
         for index, lo in enumerate(range(0, n, shard_size)):
             k = min(shard_size, n - lo)
             rec = empty_records(k, size, size)
@@ -88,7 +88,7 @@ def make_synthetic_dataset(
                 rec[i]["goal"] = goal
                 rec[i]["mask"] = mask
                 rec[i]["counts"] = mask * runs
-                rec[i]["family"] = int(rng.integers(0, len(FAMILIES)))
+                rec[i]["family"] = int(rng.integers(0, len(DEFAULT_FAMILIES)))
                 rec[i]["map_id"] = task_id
                 rec[i]["task_id"] = task_id
                 rec[i]["successes"] = runs
@@ -108,7 +108,7 @@ def make_synthetic_dataset(
             "params": {"line_radius": line_radius, "kind": "synthetic"},
             "size": [size, size],
             "runs": runs,
-            "families": list(FAMILIES),
+            "families": list(DEFAULT_FAMILIES),
             "shards": shards,
             "counts": counts,
         },

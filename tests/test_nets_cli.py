@@ -6,7 +6,6 @@ import csv
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
@@ -196,10 +195,8 @@ def test_eval_json(tmp_path: Path, dataset: Path, capsys) -> None:
         assert key in result and key in result["baseline"], key
     assert result["n"] == 3 and result["cpu_threads"] == 1
     # the breakdown per family: the three scenarios' families, the worst of them named
-    fams = ScenarioDataset(dataset, "test").manifest["families"]
-    want = sorted(
-        {fams[int(ScenarioDataset(dataset, "test").record(i)["family"])] for i in range(3)}
-    )
+    test = ScenarioDataset(dataset, "test")
+    want = sorted({test.manifest["families"][int(test.record(i)["family"])] for i in range(3)})
     per = result["per_family"]
     assert sorted(per) == want and sum(v["n"] for v in per.values()) == 3
     assert result["worst_family"] == min(per, key=lambda k: (per[k]["miou"], k))
@@ -225,8 +222,8 @@ def test_eval_groups_name_each_scenarios_map_file(tmp_path: Path) -> None:
     model = define_G("lwnet")
     res = evaluate.evaluate_accuracy(model, ds, groups=groups)
     assert sum(v["n"] for v in res["per_map"].values()) == len(ds) == res["n"]
-    means = np.mean([v["miou"] * v["n"] for v in res["per_map"].values()]) * len(res["per_map"])
-    assert means / len(ds) == pytest.approx(res["miou"])
+    weighted = sum(v["miou"] * v["n"] for v in res["per_map"].values()) / len(ds)
+    assert weighted == pytest.approx(res["miou"])  # the groups split the same scores
 
 
 def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> None:

@@ -168,14 +168,12 @@ def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Pa
     val_set: ScenarioDataset | None = None
     validation: dict[str, Any] | None = None
     max_val = cfg.max_val if limits else None
-    if not own_val:
-        pass
-    elif has_split(manifest, "val"):
+    if own_val and has_split(manifest, "val"):
         val_set = ScenarioDataset(data, "val", return_points=True, limit=max_val)
         validation = {"split": "val", "maps_held_out": None}
         if len(val_set) == 0:
             raise UsageError(f"dataset {data} has an empty 'val' split")
-    else:
+    elif own_val:
         if cfg.val_fraction <= 0:
             raise UsageError(
                 f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "

@@ -4,6 +4,8 @@
   a custom sampler only through OMPL's rejection sampler (Informed RRT*, the BIT* family).
 * :func:`planner_best_cost`: a planner's best cost so far, from its progress properties.
 * :class:`RewireTuner`: an RRT*-family planner's rewiring radius sized for guided samples.
+* :func:`uses_k_nearest`: whether a planner rewires over its k nearest neighbours (the tuner then
+  leaves it alone).
 
 Measurements behind them: ``benchmarks/results/guidance_limits.md``.
 """
@@ -66,6 +68,21 @@ class InformedSet:
         return ds + dg <= c
 
 
+def uses_k_nearest(planner) -> bool:
+    """Whether ``planner`` rewires over its k nearest neighbours rather than an r-disc.
+
+    OMPL's k-nearest RRT* family takes ``k = rewire factor * k_rrt * log(n)`` neighbours,
+    whatever the sample density, so scaling the factor for guided samples would only cut the
+    neighbour count. Read from ``getKNearest`` (RRT*, Informed RRT*, RRTX, SORRT*) or
+    ``getUseKNearest`` (BIT*, ABIT*, AIT*); False for planners that have neither.
+    """
+    for name in ("getKNearest", "getUseKNearest"):
+        fn = getattr(planner, name, None)
+        if fn is not None:
+            return bool(fn())
+    return False
+
+
 def planner_best_cost(planner) -> Callable[[], float]:
     """A function returning ``planner``'s best solution cost so far (inf before the first),
     read from its "best cost" progress property (RRT*, Informed RRT*, BIT*, ABIT*, AIT*, EIT*
@@ -105,6 +122,11 @@ class RewireTuner:
     sampling, OMPL also stops shrinking the radius with the informed set ("pruned measure",
     which it allows only with its own informed sampler); the tuner puts that back, a factor
     ``sqrt(min(1, A_ellipse / A_space))`` from the best cost.
+
+    Only the r-disc neighbourhood is scaled: a planner set to k-nearest rewiring
+    (:func:`uses_k_nearest`, OMPL's default for ``og.RRTstar``; :func:`~lwplan_ompl.make_planner`
+    builds the r-disc version) takes k neighbours whatever the density, so its factor stays
+    OMPL's (checked at every update, so switching it after :func:`use_guidance` is honoured).
 
     The scaled radius shrinks at OMPL's rate and the ``1 - b`` uniform share keeps sampling
     everywhere, so the planner stays probabilistically complete; OMPL's asymptotic-optimality
@@ -148,15 +170,20 @@ class RewireTuner:
         self._density = math.sqrt(self._bias * share + (1.0 - self._bias))
 
     def update(self, cost: float) -> None:
-        """Set the planner's rewire factor for the current map and best cost."""
+        """Set the planner's rewire factor for the current map and best cost (OMPL's own
+        factor for a k-nearest planner)."""
+        planner = self._planner()
+        if planner is None:
+            return
         factor = self._base * self._density
-        if self._informed and math.isfinite(cost):
+        if uses_k_nearest(planner):
+            factor = self._base
+        elif self._informed and math.isfinite(cost):
             (sx, sy), (gx, gy) = self._foci
             d = math.hypot(gx - sx, gy - sy)
             if cost > d:
                 ellipse = math.pi / 4.0 * cost * math.sqrt(cost * cost - d * d)
                 factor *= math.sqrt(min(1.0, ellipse / self._space_area))
-        planner = self._planner()
-        if planner is not None and abs(factor - self._last) > 0.01 * self._last:
+        if abs(factor - self._last) > 0.01 * self._last:
             planner.setRewireFactor(factor)
             self._last = factor

@@ -438,7 +438,7 @@ def use_guidance(
         planner: the setup's planner: if it has a rewire factor (RRT*, Informed RRT*, BIT*,
             ABIT*, AIT*), its rewiring radius is sized for the guided samples
             (:class:`~lwplan_ompl.informed.RewireTuner`; with ``informed`` also for the informed set). Other planners,
-            and bias 0, are left alone.
+            k-nearest rewiring (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map

@@ -280,6 +280,33 @@ def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     assert q.getRewireFactor() == pytest.approx(base)
 
 
+def test_rewire_tuner_leaves_k_nearest_planners_alone():
+    import lwplan_ompl as L
+    from lwplan_ompl.informed import uses_k_nearest
+    from lwplan_ompl.sampler import BATCH
+
+    grid = L.OccupancyGrid(np.ones((60, 60), bool))
+    ss = L.make_setup(grid, (2.5, 2.5), (57.5, 57.5))
+    prob = np.zeros(grid.shape, np.float32)
+    prob[:15, :] = 1.0
+    gm = L.GuidanceMap(prob, grid)
+    p = L.og.RRTstar(ss.getSpaceInformation())  # OMPL's default: k-nearest rewiring
+    assert uses_k_nearest(p)
+    base = p.getRewireFactor()
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base)  # k does not depend on the density
+    p.setKNearest(False)  # switched to r-disc after use_guidance: the next batch scales it
+    _draw(ss, BATCH + 10)
+    assert not uses_k_nearest(p)
+    assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
+    bit = L.og.BITstar(ss.getSpaceInformation())
+    assert uses_k_nearest(bit)
+    bit.setUseKNearest(False)
+    assert not uses_k_nearest(bit)
+    assert not uses_k_nearest(L.og.RRT(ss.getSpaceInformation()))
+
+
 def test_rewire_tuner_shrinks_with_the_informed_ellipse():
     import lwplan_ompl as L
 

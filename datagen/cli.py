@@ -119,6 +119,16 @@ def _generate_parser() -> argparse.ArgumentParser:
         help="run the shards on a Dask distributed cluster at this scheduler address (tcp://host:8786) instead of local workers; start its workers with --nthreads 1",
     )
     p.add_argument(
+        "--shards",
+        metavar="A:B",
+        type=_shard_range,
+        default=None,
+        help="make only the shards of the plan numbered A to B-1 (0-based over both splits; "
+        "A or B may be left out: 300: means from 300 to the end), e.g. to split one job "
+        "over machines or make a later part first; the shards are the same as in a full "
+        "run, manifest.json lists those that exist (default: all)",
+    )
+    p.add_argument(
         "--force",
         action="store_true",
         help="replace a dataset made with other parameters in DIR (it is deleted)",
@@ -215,6 +225,21 @@ def _export_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _shard_range(text: str) -> tuple[int | None, int | None]:
+    """``A:B`` (either side may be empty) -> (A, B); argparse turns a ValueError into exit 2."""
+    a, sep, b = text.partition(":")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected A:B (e.g. 300:500 or 300:), got {text!r}")
+    try:
+        lo = int(a) if a.strip() else None
+        hi = int(b) if b.strip() else None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers in A:B, got {text!r}") from None
+    if (lo is not None and lo < 0) or (lo is not None and hi is not None and hi <= lo):
+        raise argparse.ArgumentTypeError(f"need 0 <= A < B, got {text!r}")
+    return lo, hi
+
+
 def _fail(message: str) -> int:
     print(f"{PROG}: error: {message}", file=sys.stderr)
     return 2
@@ -273,6 +298,7 @@ def _generate(args: argparse.Namespace) -> int:
             force=args.force,
             progress=not args.quiet,
             source=source,
+            shards=args.shards,
         )
     except KeyboardInterrupt:
         print(
@@ -283,8 +309,9 @@ def _generate(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, old)
     if result.shards_made == 0:
+        what = "complete" if args.shards is None else "complete in --shards"
         print(
-            f"{args.out}: already complete ({result.shards_total} shards, {params.count} scenarios)"
+            f"{args.out}: already {what} ({result.shards_total} shards, {params.count} scenarios)"
         )
     else:
         s = result.stats

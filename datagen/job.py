@@ -30,6 +30,11 @@ shards that exist completely, with ``"complete": false`` until the last one is d
 same command again skips the finished shards; a directory holding a dataset made with other
 parameters is refused unless ``force`` (which deletes that dataset first), so two datasets are
 never mixed. Only the coordinating process writes files; workers return records.
+
+Windows. ``shards=(first, end)`` (``--shards A:B``) makes only the missing shards with plan
+indices in that range: the same files a full run makes, so one job can be split over machines
+(copy the shard files together; the next run lists them all in the manifest) or its later part
+made first.
 """
 
 from __future__ import annotations
@@ -159,6 +164,21 @@ def _iter_shards(
         yield made
 
 
+def _shard_window(
+    params: Params, source: MapSource, shards: tuple[int | None, int | None] | None
+) -> range:
+    """The plan indices to make (all without ``shards``); refuses a window outside the plan."""
+    n = len(plan_shards(params, source))
+    if shards is None:
+        return range(n)
+    lo, hi = shards
+    lo = 0 if lo is None else lo
+    hi = n if hi is None else hi
+    if not 0 <= lo < hi <= n:
+        raise DatagenError(f"--shards {lo}:{hi} is outside the plan's shards 0:{n}")
+    return range(lo, hi)
+
+
 def connect_dask(scheduler: Any) -> tuple[Any, bool]:
     """:func:`datagen.executor.connect_dask`, failing with a :class:`DatagenError`."""
     try:
@@ -177,6 +197,7 @@ def run_job(
     progress: bool = True,
     on_shard: Callable[[ShardSpec], None] | None = None,
     source: MapSource | None = None,
+    shards: tuple[int | None, int | None] | None = None,
 ) -> JobResult:
     """Make (or finish) a dataset.
 
@@ -190,6 +211,9 @@ def run_job(
         on_shard: called after each shard is written (tests use it to interrupt a job).
         source: the maps; needed (a :class:`MapFiles` from :func:`load_map_folder`) when
             ``params.map_files`` is set, else None = the scene families.
+        shards: ``(first, end)`` plan indices (None = open side): make only those missing
+            shards; the others are neither made nor touched (the manifest lists every shard
+            that exists). None = all.
 
     Returns:
         A :class:`JobResult`.
@@ -210,11 +234,12 @@ def run_job(
     else:
         source = source if source is not None else SceneFamilies(params)
     check_maps(params, source)
+    wanted = _shard_window(params, source, shards)
     outp = Path(out)
     prepare_output(outp, params, force, wipe=False)  # refuse before anything is written
     client, owned = connect_dask(scheduler) if scheduler is not None else (None, False)
     try:
-        return _run_locked(outp, params, workers, client, force, progress, on_shard, source)
+        return _run_locked(outp, params, workers, client, force, progress, on_shard, source, wanted)
     finally:
         if owned:
             client.close()
@@ -229,6 +254,7 @@ def _run_locked(
     progress: bool,
     on_shard: Callable[[ShardSpec], None] | None,
     source: MapSource,
+    wanted: range,
 ) -> JobResult:
     with locked(outp):
         prepare_output(outp, params, force)  # again, now that no one else can write
@@ -242,7 +268,7 @@ def _run_locked(
                 tmp.unlink()
         done = {s.index for s in plan if shard_ok(outp, params, s)}
         write_manifest(outp, manifest(params, plan, done, source))
-        pending = [s for s in plan if s.index not in done]
+        pending = [s for s in plan if s.index not in done and s.index in wanted]
         result = JobResult(outp, len(plan), len(done), 0, 0, 0.0)
         if not pending:
             return result
@@ -250,8 +276,8 @@ def _run_locked(
 
         by_index = {s.index: s for s in plan}
         bar = tqdm(
-            total=params.count,
-            initial=sum(s.n_scenarios for s in plan if s.index in done),
+            total=sum(s.n_scenarios for s in plan if s.index in wanted),
+            initial=sum(s.n_scenarios for s in plan if s.index in done and s.index in wanted),
             unit="scen",
             desc="lwplan-datagen",
             disable=not progress,

@@ -190,6 +190,34 @@ def test_resume_after_interruption_gives_same_bytes(reference: Path, tmp_path: P
     assert run_job(out, Params(**SMALL), workers=1, progress=False).shards_made == 0
 
 
+def test_shard_window_makes_the_same_shards_in_any_order(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    params = Params(**SMALL)
+    assert len(plan_shards(params)) == 3
+    r = run_job(out, params, workers=1, progress=False, shards=(2, None))
+    assert r.shards_made == 1
+    m = shards.read_manifest(out)
+    assert m["complete"] is False and len(m["shards"]) == 1
+    f = m["shards"][0]["file"]
+    assert (out / f).read_bytes() == (reference / f).read_bytes()
+    assert run_job(out, params, workers=1, progress=False, shards=(2, None)).shards_made == 0
+    assert run_job(out, params, workers=1, progress=False, shards=(None, 2)).shards_made == 2
+    assert _bytes(out) == _bytes(reference)
+    with pytest.raises(DatagenError, match="outside the plan"):
+        run_job(out, params, workers=1, progress=False, shards=(1, 9))
+
+
+@pytest.mark.parametrize("window", ["3:9", "2:1", "x", "1-2", ":0"])
+def test_cli_refuses_a_bad_shard_window_before_writing(window: str, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "ds"
+    args = ["--out", str(out), "--count", "6", "--size", "48", "--runs", "5"]
+    args += ["--tasks-per-map", "2", "--maps-per-shard", "1", "--workers", "1", "--quiet"]
+    assert cli.main([*args, "--shards", window]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--shards" in err
+    assert not out.exists()
+
+
 def test_truncated_shard_is_made_again(reference: Path, tmp_path: Path) -> None:
     out = tmp_path / "ds"
     run_job(out, Params(**SMALL), workers=1, progress=False)

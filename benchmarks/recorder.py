@@ -215,7 +215,7 @@ class _Recorder:
                 record=record,
                 repair=False,  # the maps are made repaired (Guided-*) or raw already
                 informed=informed,
-                planner=planner,  # RRT*, Informed RRT*: rewiring radius for guided samples
+                planner=planner,  # guided Informed RRT*: its radius shrinks with the informed set
             )
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(ob.Cost(math.inf if spec.canon == "PRM" else 0.0))

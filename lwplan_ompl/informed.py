@@ -3,7 +3,8 @@
 * :class:`InformedSet`: the informed ellipse of a path-length problem, for planners that reach
   a custom sampler only through OMPL's rejection sampler (Informed RRT*, the BIT* family).
 * :func:`planner_best_cost`: a planner's best cost so far, from its progress properties.
-* :class:`RewireTuner`: an RRT*-family planner's rewiring radius sized for guided samples.
+* :class:`RewireTuner`: an RRT*-family planner's rewiring radius sized for the informed set
+  (and, opt-in, for the density of guided samples).
 * :func:`uses_k_nearest`: whether a planner rewires over its k nearest neighbours (the tuner then
   leaves it alone).
 
@@ -111,38 +112,56 @@ def planner_best_cost(planner) -> Callable[[], float]:
 class RewireTuner:
     """Keeps an RRT*-family planner's rewiring radius sized for the samples it really gets.
 
-    OMPL sizes RRT*'s r-disc rewiring radius for samples spread uniformly over the space. A
-    guided sampler packs a share ``b`` of them into the guidance support (area ``A_s`` of the
-    free area ``A_f``), which makes it ``b A_f / A_s`` times denser there: each new state then
-    has that many more neighbours to check, and a probe on real maps measured 1.5-9x fewer
-    iterations per second (``benchmarks/results/guidance_limits.md``). The tuner scales the
-    rewire factor by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1 becomes
-    about 0.4-0.6 for a band), which brought the motion checks per iteration back to the
-    unguided level there. For informed planners that reach our sampler through rejection
-    sampling, OMPL also stops shrinking the radius with the informed set ("pruned measure",
-    which it allows only with its own informed sampler); the tuner puts that back, a factor
-    ``sqrt(min(1, A_ellipse / A_space))`` from the best cost.
+    Informed set (on whenever the planner samples one through our sampler): for informed
+    planners that reach our sampler through rejection sampling, OMPL stops shrinking the radius
+    with the informed set ("pruned measure", which it allows only with its own informed
+    sampler); the tuner puts that back, a factor ``sqrt(min(1, A_ellipse / A_space))`` from the
+    best cost. On 12 real-map tasks it was neutral to slightly faster for guided Informed RRT*
+    and never worse (README, "Where guidance does not pay").
+
+    Density (opt-in, ``density=True``): OMPL sizes RRT*'s r-disc rewiring radius for samples
+    spread uniformly over the space. A guided sampler packs a share ``b`` of them into the
+    guidance support (area ``A_s`` of the free area ``A_f``), which makes it denser there: each
+    new state then has more neighbours to check, and a probe on real maps measured 1.5-9x fewer
+    iterations per second (``benchmarks/results/guidance_limits.md``). With ``density`` the
+    factor is scaled by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1
+    becomes about 0.4-0.6 for a band). It is off by default because it can break convergence:
+    with the network's maps it made guided RRT* reach 1.05 x the optimum faster on most tasks
+    (median 0.81x) but never on one street-map task where OMPL's radius got there in 0.3-0.6 s
+    (``benchmarks/results/rewire_tuner.json``): a radius that small cannot straighten long
+    paths through the sparsely sampled part of the free space, and giving OMPL's radius back
+    after the first solution came too late to repair the tree.
 
     Only the r-disc neighbourhood is scaled: a planner set to k-nearest rewiring
     (:func:`uses_k_nearest`, OMPL's default for ``og.RRTstar``; :func:`~lwplan_ompl.make_planner`
-    builds the r-disc version) takes k neighbours whatever the density, so its factor stays
-    OMPL's (checked at every update, so switching it after :func:`use_guidance` is honoured).
+    builds the r-disc version) takes k neighbours whatever the density or measure, so its
+    factor stays OMPL's (checked at every update, so switching it after :func:`use_guidance` is
+    honoured).
 
     The scaled radius shrinks at OMPL's rate and the ``1 - b`` uniform share keeps sampling
     everywhere, so the planner stays probabilistically complete; OMPL's asymptotic-optimality
-    bound is stated for uniform samples and is not claimed for the scaled radius.
+    bound is stated for uniform samples and is not claimed for a density-scaled radius.
 
     Args:
         planner: the planner (needs ``getRewireFactor``/``setRewireFactor``: RRT*, Informed
             RRT*, and also BIT*, ABIT*, AIT*; measured only for the RRT* family, see the
             README).
         bias: the sampler's bias factor.
-        informed: also emulate the pruned measure (the planner samples an informed set).
+        informed: emulate the pruned measure (the planner samples an informed set).
         foci: world (x, y) of start and goal (for the ellipse).
         space_area: the space's (x, y) area, m^2 (OMPL's measure).
+        density: also scale the radius for the guided samples' density (see above).
     """
 
-    def __init__(self, planner, bias: float, informed: bool, foci, space_area: float) -> None:
+    def __init__(
+        self,
+        planner,
+        bias: float,
+        informed: bool,
+        foci,
+        space_area: float,
+        density: bool = False,
+    ) -> None:
         # a weak reference: the planner owns the sampler that owns this tuner, and a strong
         # one would be a cycle through C++ (the setup would never be freed)
         self._planner = weakref.ref(planner)
@@ -158,12 +177,13 @@ class RewireTuner:
         self._informed = informed
         self._foci = foci
         self._space_area = space_area
+        self._scale_density = density
         self._density = 1.0
         self._last = self._base
 
     def on_map(self, gm: GuidanceMap | None) -> None:
-        """The map now in use (None or massless: no density change)."""
-        if gm is None or gm.is_uniform:
+        """The map now in use (None or massless, or ``density`` off: no density change)."""
+        if gm is None or gm.is_uniform or not self._scale_density:
             self._density = 1.0
             return
         share = float(np.count_nonzero(gm.support)) / max(1, int(np.count_nonzero(gm.grid.free)))

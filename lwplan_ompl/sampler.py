@@ -396,6 +396,7 @@ def use_guidance(
     repair: bool | RepairConfig = True,
     informed=None,
     planner=None,
+    density_radius: bool = False,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -436,9 +437,13 @@ def use_guidance(
             outside it are dropped (:class:`~lwplan_ompl.informed.InformedSet`; ``RealVectorStateSpace(2)`` only,
             ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
         planner: the setup's planner: if it has a rewire factor (RRT*, Informed RRT*, BIT*,
-            ABIT*, AIT*), its rewiring radius is sized for the guided samples
-            (:class:`~lwplan_ompl.informed.RewireTuner`; with ``informed`` also for the informed set). Other planners,
-            k-nearest rewiring (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
+            ABIT*, AIT*) and ``informed`` is given, its rewiring radius shrinks with the
+            informed set as OMPL's own informed sampler would have it
+            (:class:`~lwplan_ompl.informed.RewireTuner`). Other planners, k-nearest rewiring
+            (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
+        density_radius: with ``planner``, also shrink the radius for the density of the
+            guided samples (faster iterations in a dense band; off by default because it
+            broke convergence on a measured street-map task, see ``RewireTuner``).
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map
@@ -465,12 +470,13 @@ def use_guidance(
     if isinstance(guidance, GuidanceMap):
         stats.guidance = guidance
     tuner = None
-    if planner is not None and bias > 0.0 and hasattr(planner, "setRewireFactor"):
+    wants_tuner = informed is not None or density_radius
+    if planner is not None and bias > 0.0 and wants_tuner and hasattr(planner, "setRewireFactor"):
         task = setup_task(simple_setup)
         if task is not None:
             low, high = _space_bounds(space)
             area = float((high[0] - low[0]) * (high[1] - low[1]))
-            tuner = RewireTuner(planner, bias, informed is not None, task, area)
+            tuner = RewireTuner(planner, bias, informed is not None, task, area, density_radius)
     inf_set = None
     if informed is not None:
         task = setup_task(simple_setup)

@@ -183,3 +183,25 @@ def test_targets_and_markdown(doc):
 def test_json_safe_keeps_never_and_drops_undefined() -> None:
     doc = {"t": [1.5, math.inf, -math.inf, math.nan], "n": (2.0,), "s": "inf"}
     assert A.json_safe(doc) == {"t": [1.5, "inf", "-inf", None], "n": [2.0], "s": "inf"}
+
+
+def test_rewire_density_summary_counts_each_task_once_and_never_as_worst():
+    from benchmarks.rewire_tuner import tuner_summary
+
+    inf = math.inf
+
+    def row(name, tuned, plain):
+        secs = {}
+        for canon in ("RRTstar", "InformedRRTstar"):
+            secs[f"{canon}/guided+density"] = tuned
+            secs[f"{canon}/guided"] = plain
+        return {"task": name, "seconds": secs}
+
+    rows = [row("a", 1.0, 2.0), row("b", 3.0, 1.0), row("c", inf, 1.0), row("d", inf, inf)]
+    rows.append(row("e", 0.5, inf))
+    s = tuner_summary(rows)["RRTstar"]
+    assert s["median_ratio_density_vs_default"] == pytest.approx(1.75)  # 0, 0.5, 3, inf
+    assert s["worst_ratio"] == inf and s["worst_task"] == "c"
+    assert s["tasks_only_default_reached"] == ["c"]
+    assert s["tasks_only_density_reached"] == ["e"]
+    assert s["tasks_neither_reached"] == ["d"]

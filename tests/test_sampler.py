@@ -266,16 +266,20 @@ def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     gm = L.GuidanceMap(prob, grid)
     p = L.make_planner("RRTstar", ss.getSpaceInformation(), guided=True, range_cells=None)
     base = p.getRewireFactor()
+    # by default RRT* (no informed set) keeps OMPL's radius: the density scaling is opt-in
     L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base)
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=True)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
     # a second set-up of the same planner starts from OMPL's factor again, not from ours
-    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=True)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
     # bias 0 (unguided rows) leaves the planner alone
     q = L.make_planner("RRTstar", ss.getSpaceInformation(), range_cells=None)
-    L.use_guidance(ss, gm, 0.0, seed=0, planner=q, repair=False)
+    L.use_guidance(ss, gm, 0.0, seed=0, planner=q, repair=False, density_radius=True)
     _draw(ss, 10)
     assert q.getRewireFactor() == pytest.approx(base)
 
@@ -293,7 +297,7 @@ def test_rewire_tuner_leaves_k_nearest_planners_alone():
     p = L.og.RRTstar(ss.getSpaceInformation())  # OMPL's default: k-nearest rewiring
     assert uses_k_nearest(p)
     base = p.getRewireFactor()
-    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=True)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base)  # k does not depend on the density
     p.setKNearest(False)  # switched to r-disc after use_guidance: the next batch scales it
@@ -325,3 +329,14 @@ def test_rewire_tuner_shrinks_with_the_informed_ellipse():
     _draw(ss, 10)
     ellipse = math.pi / 4 * 62.0 * math.sqrt(62.0**2 - 60.0**2)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(ellipse / 6400.0), rel=1e-6)
+    # a band map: the informed set alone shrinks the radius; the density only when asked
+    prob = np.zeros(grid.shape, np.float32)
+    prob[30:50, :] = 1.0  # a quarter of the free area
+    band = L.GuidanceMap(prob, grid)
+    for density, scale in ((False, 1.0), (True, math.sqrt(0.5 * 0.25 + 0.5))):
+        best[0] = math.inf
+        L.use_guidance(
+            ss, band, 0.5, seed=0, planner=p, informed=lambda: best[0], density_radius=density
+        )
+        _draw(ss, 10)
+        assert p.getRewireFactor() == pytest.approx(base * scale, rel=1e-6)

@@ -116,8 +116,7 @@ class RewireTuner:
     planners that reach our sampler through rejection sampling, OMPL stops shrinking the radius
     with the informed set ("pruned measure", which it allows only with its own informed
     sampler); the tuner puts that back, a factor ``sqrt(min(1, A_ellipse / A_space))`` from the
-    best cost. On 12 real-map tasks it was neutral to slightly faster for guided Informed RRT*
-    and never worse (README, "Where guidance does not pay").
+    best cost: the radius OMPL itself would use with its direct informed sampler.
 
     Density (opt-in, ``density=True``): OMPL sizes RRT*'s r-disc rewiring radius for samples
     spread uniformly over the space. A guided sampler packs a share ``b`` of them into the

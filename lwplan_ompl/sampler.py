@@ -477,6 +477,11 @@ def use_guidance(
             low, high = _space_bounds(space)
             area = float((high[0] - low[0]) * (high[1] - low[1]))
             tuner = RewireTuner(planner, bias, informed is not None, task, area, density_radius)
+    if tuner is None and planner is not None:
+        # no tuner this time: a factor an earlier call's tuner set goes back to OMPL's
+        base = getattr(planner, "_lwplan_rewire_base", None)
+        if base is not None:
+            planner.setRewireFactor(float(base))
     inf_set = None
     if informed is not None:
         task = setup_task(simple_setup)

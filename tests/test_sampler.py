@@ -277,6 +277,10 @@ def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=True)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
+    # set up again without the scaling: OMPL's factor comes back
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    _draw(ss, 10)
+    assert p.getRewireFactor() == pytest.approx(base)
     # bias 0 (unguided rows) leaves the planner alone
     q = L.make_planner("RRTstar", ss.getSpaceInformation(), range_cells=None)
     L.use_guidance(ss, gm, 0.0, seed=0, planner=q, repair=False, density_radius=True)

@@ -125,11 +125,12 @@ class RewireTuner:
     iterations per second (``benchmarks/results/guidance_limits.md``). With ``density`` the
     factor is scaled by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1
     becomes about 0.4-0.6 for a band). It is off by default because it can break convergence:
-    with the network's maps it made guided RRT* reach 1.05 x the optimum faster on most tasks
-    (median 0.81x) but never on one street-map task where OMPL's radius got there in 0.3-0.6 s
-    (``benchmarks/results/rewire_tuner.json``): a radius that small cannot straighten long
-    paths through the sparsely sampled part of the free space, and giving OMPL's radius back
-    after the first solution came too late to repair the tree.
+    with the network's maps it made guided RRT* and Informed RRT* reach 1.05 x the optimum
+    faster on most of 12 real-map tasks (median 0.68x and 0.95x of the time with OMPL's radius)
+    but never on one street-map task where OMPL's radius got there in 0.36 and 0.67 s
+    (``benchmarks/results/rewire_tuner.json``). A radius that small straightens long paths
+    through the sparsely sampled part of the free space only slowly, and in a probe giving
+    OMPL's radius back at the first solution came too late to repair the tree.
 
     Only the r-disc neighbourhood is scaled: a planner set to k-nearest rewiring
     (:func:`uses_k_nearest`, OMPL's default for ``og.RRTstar``; :func:`~lwplan_ompl.make_planner`

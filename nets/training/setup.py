@@ -32,9 +32,9 @@ from nets.training.shards import (
     ScenarioUnion,
     ShardError,
     has_split,
-    held_out_maps,
     map_ids,
     read_manifest,
+    split_by_map,
 )
 from nets.training.step import resolve_precision
 
@@ -179,7 +179,8 @@ def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Pa
                 f"dataset {data} has no 'val' split; use --val-fraction F (> 0) to hold "
                 "out F of its training maps for validation, or --val-data DIR"
             )
-        keep, held = held_out_maps(full, cfg.val_fraction)
+        ids = map_ids(full)
+        keep, held = split_by_map(ids, cfg.val_fraction)  # = held_out_maps(full, ...)
         if len(held) == 0 or len(keep) == 0:
             raise UsageError(
                 f"dataset {data} has no 'val' split and only one training map: nothing "
@@ -188,7 +189,7 @@ def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Pa
         val_set = ScenarioDataset(data, "train", return_points=True, indices=held, limit=max_val)
         validation = {
             "split": "train maps held out",
-            "maps_held_out": int(len(np.unique(map_ids(full)[held]))),
+            "maps_held_out": int(len(np.unique(ids[held]))),
         }
     train_set = ScenarioDataset(
         data,

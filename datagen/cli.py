@@ -226,7 +226,7 @@ def _export_parser() -> argparse.ArgumentParser:
 
 
 def _shard_range(text: str) -> tuple[int | None, int | None]:
-    """``A:B`` (either side may be empty) -> (A, B); argparse turns a ValueError into exit 2."""
+    """``A:B`` (either side may be empty) -> (A, B); a bad one is a one-line usage error (exit 2)."""
     a, sep, b = text.partition(":")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected A:B (e.g. 300:500 or 300:), got {text!r}")

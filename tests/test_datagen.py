@@ -492,3 +492,53 @@ def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
     assert not m["complete"] and len(m["shards"]) < 8
     assert subprocess.run(cmd, cwd=repo, env=env).returncode == 0
     assert shards.read_manifest(out)["complete"] is True
+
+
+# ------------------------------------------------------------------ lineage accounting
+def test_trained_scenarios_counts_what_training_sees(
+    reference: Path, tmp_path: Path, capsys
+) -> None:
+    """``benchmarks.trained_scenarios`` counts the scenarios lwplan-train keeps after its
+    by-map hold-out, from the plan for a window, and each scenario once over stages."""
+    from benchmarks import trained_scenarios as ts
+
+    params = Params(**SMALL)
+    train_specs = [s for s in plan_shards(params) if s.split == "train"]
+    assert len(train_specs) == 2  # 2 maps x 2 tasks in the train split
+    ds = shards.ScenarioDataset(reference, "train")
+    keep, held = shards.held_out_maps(ds, 0.5)
+    assert len(keep) == 2 and len(held) == 2
+    out = tmp_path / "count.json"
+    whole = f"{reference}@0:{len(plan_shards(params))}"
+    first = f"{reference}@{train_specs[0].index}:{train_specs[0].index + 1}"
+    argv = [
+        "--val-fraction",
+        "0.5",
+        "--stage",
+        "a",
+        str(reference),
+        "--stage",
+        "b",
+        whole,
+        "--stage",
+        "c",
+        first,
+        "--out",
+        str(out),
+    ]
+    assert ts.main(argv) == 0
+    doc = json.loads(out.read_text())
+    by_stage = {r["stage"]: r for r in doc["stages"]}
+    assert by_stage["a"]["trained_on"] == by_stage["b"]["trained_on"] == len(keep)
+    assert by_stage["a"]["train_split_scenarios"] == len(ds) == 4
+    # one map alone: nothing can be held out, so both of its tasks are trained on; together
+    # with stage a's map that makes every train-split scenario, each counted once
+    assert by_stage["c"]["trained_on"] == 2
+    assert by_stage["c"]["train_shards_on_disk_now"] == by_stage["c"]["train_shards"] == 1
+    held_map = int(np.unique(ds.record(int(held[0]))["map_id"])[0])
+    assert doc["distinct_total"] == (4 if train_specs[0].first_map == held_map else 2)
+    capsys.readouterr()
+    assert ts.main(["--stage", "x", f"{reference}@2:1"]) == 2
+    assert "bad plan window" in capsys.readouterr().err
+    assert ts.main(["--stage", "x", f"{reference}@0:99"]) == 2
+    assert "outside" in capsys.readouterr().err

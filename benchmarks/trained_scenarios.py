@@ -137,13 +137,15 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, ShardError, OSError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    union: dict[str, set[int]] = {}
+    union: dict[str, set[int]] = {}  # per dataset (named as first given)
+    labels: dict[str, str] = {}
     rows = []
     for name, specs in stages:
         for d in specs:
             keys, n_shards, on_disk = loaded[(name, str(d.directory.resolve()), d.windows)]
             kept = trained_keys(keys, args.val_fraction)
-            union.setdefault(str(d.directory.resolve()), set()).update(kept.tolist())
+            label = labels.setdefault(str(d.directory.resolve()), str(d.directory))
+            union.setdefault(label, set()).update(kept.tolist())
             rows.append(
                 {
                     "stage": name,

@@ -56,38 +56,43 @@ def parse_dataset(text: str) -> DatasetSpec:
     return DatasetSpec(Path(path), tuple(windows))
 
 
-def scenario_keys(spec: DatasetSpec) -> tuple[np.ndarray, int, int]:
-    """The train-split scenarios ``spec`` gives ``lwplan-train`` as ``map_id * 256 + task``.
+def scenario_keys(spec: DatasetSpec) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """The train-split scenarios ``spec`` gives ``lwplan-train``.
 
     Returns:
-        ``(keys, train_shards, on_disk)``: (N,) int64 keys in split order, the number of
-        train shards and how many of them exist in the folder now.
+        ``(keys, maps, train_shards, on_disk)``: (N,) int64 scenario keys ``map_id *
+        tasks_per_map + task`` and (N,) int64 map ids, in split order; the number of train
+        shards and how many of them exist in the folder now.
     """
     manifest = read_manifest(spec.directory)
     params = Params.from_json(manifest["params"])
     present = {e["file"] for e in split_shards(manifest, "train")}
-    plan = [s for s in plan_shards(params) if s.split == "train"]
+    full = plan_shards(params)
+    plan = [s for s in full if s.split == "train"]
     if spec.windows is None:
         chosen = [s for s in plan if s.file in present]
     else:
-        n = len(plan_shards(params))
         for lo, hi in spec.windows:
-            if hi > n:
-                raise ValueError(f"plan window {lo}:{hi} is outside {spec.directory}'s 0:{n}")
+            if hi > len(full):
+                raise ValueError(
+                    f"plan window {lo}:{hi} is outside {spec.directory}'s 0:{len(full)}"
+                )
         chosen = [s for s in plan if any(lo <= s.index < hi for lo, hi in spec.windows)]
-    keys = [
-        j * 256 + t
+    pairs = [
+        (j, t)
         for s in chosen
         for j in range(s.first_map, s.first_map + s.n_maps)
         for t in range(tasks_on_map(params, j))
     ]
+    arr = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    keys = arr[:, 0] * params.tasks_per_map + arr[:, 1]
     on_disk = sum(s.file in present for s in chosen)
-    return np.asarray(keys, dtype=np.int64), len(chosen), on_disk
+    return keys, arr[:, 0], len(chosen), on_disk
 
 
-def trained_keys(keys: np.ndarray, val_fraction: float) -> np.ndarray:
+def trained_keys(keys: np.ndarray, maps: np.ndarray, val_fraction: float) -> np.ndarray:
     """The keys left after ``lwplan-train``'s validation hold-out (by map)."""
-    keep, _ = split_by_map(keys // 256, val_fraction)
+    keep, _ = split_by_map(maps, val_fraction)
     return keys[keep]
 
 
@@ -142,8 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for name, specs in stages:
         for d in specs:
-            keys, n_shards, on_disk = loaded[(name, str(d.directory.resolve()), d.windows)]
-            kept = trained_keys(keys, args.val_fraction)
+            keys, maps, n_shards, on_disk = loaded[(name, str(d.directory.resolve()), d.windows)]
+            kept = trained_keys(keys, maps, args.val_fraction)
             label = labels.setdefault(str(d.directory.resolve()), str(d.directory))
             union.setdefault(label, set()).update(kept.tolist())
             rows.append(

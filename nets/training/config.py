@@ -74,6 +74,9 @@ class TrainConfig:
         val_fraction: share of the training maps held out for validation when the dataset
             has no ``val`` split and no ``val_data`` is given (0: refuse such a dataset).
         max_train, max_val: use only the first N training / validation scenarios (None: all).
+        family_weights: ``(family, weight)`` pairs: each training scenario of that family is
+            visited ``weight`` times per epoch on average (:class:`nets.training.sampling.EpochOrder`;
+            families not named: once; empty: a plain permutation).
         workers: DataLoader worker processes (0: load in the main process).
         threads: torch CPU threads (0: torch's default).
         resume: continue the run in ``out`` from ``last.pt`` if there is one.
@@ -111,6 +114,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     max_train: int | None = None
     max_val: int | None = None
+    family_weights: tuple[tuple[str, float], ...] = ()
     workers: int = 0
     threads: int = 0
     resume: bool = True
@@ -125,6 +129,7 @@ class TrainConfig:
         data = values.get("data")
         if isinstance(data, list) and len(data) == 1:
             values["data"] = data[0]
+        values["family_weights"] = tuple(values.get("family_weights") or ())
         return cls(**values)
 
     def check(self) -> None:
@@ -163,6 +168,13 @@ class TrainConfig:
             v = getattr(self, name)
             if v is not None and v < 1:
                 raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
+        seen: set[str] = set()
+        for family, weight in self.family_weights:
+            if family in seen:
+                raise UsageError(f"--family-weight {family} is given twice")
+            seen.add(family)
+            if not (math.isfinite(weight) and 0 <= weight <= 100):
+                raise UsageError(f"--family-weight {family}: the weight must be in [0, 100]")
         if not (math.isfinite(self.multiscale) and 0 <= self.multiscale <= 1):
             raise UsageError("--multiscale must be in [0, 1]")
         if self.workers < 0 or self.threads < 0:

@@ -32,6 +32,7 @@ from nets.training.evaluate import evaluate_accuracy
 from nets.training.losses import GANLoss, GeneratorObjective, LossWeights
 from nets.training.multiscale import rescale_batch
 from nets.training.runlog import plot_curves, write_log
+from nets.training.sampling import EpochOrder
 from nets.training.setup import RUN_FILES, TrainingSetup, prepare
 from nets.training.step import Amp, DiscriminatorSchedule, _set_requires_grad, train_step
 
@@ -83,20 +84,6 @@ def _set_rng_state(state: dict[str, Any]) -> None:
     if "cuda" in state and torch.cuda.is_available():
         with contextlib.suppress(RuntimeError):
             torch.cuda.set_rng_state_all(state["cuda"])
-
-
-class _EpochOrder:
-    """Sampler: a permutation of ``range(n)`` drawn from ``(seed, epoch)``."""
-
-    def __init__(self, n: int, seed: int) -> None:
-        self.n, self.seed, self.epoch = n, seed, 0
-
-    def __iter__(self) -> Any:
-        rng = np.random.default_rng([self.seed, self.epoch])
-        return iter(rng.permutation(self.n).tolist())
-
-    def __len__(self) -> int:
-        return self.n
 
 
 def set_cosine_lr(opt: torch.optim.Optimizer, base: float, step: int, total: int) -> float:
@@ -391,7 +378,7 @@ def train(cfg: TrainConfig | argparse.Namespace) -> dict[str, Any]:
     if progress.history:
         write_log(out / "log.csv", progress.history)
 
-    order = _EpochOrder(len(setup.train_set), cfg.seed)
+    order = EpochOrder(len(setup.train_set), cfg.seed, setup.item_weights)
     loader = DataLoader(
         setup.train_set,
         batch_size=cfg.batch_size,

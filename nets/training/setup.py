@@ -26,6 +26,7 @@ from nets.checkpoint import CheckpointError, load_checkpoint
 from nets.training.config import PROG, TrainConfig, UsageError
 from nets.training.factory import define_D, define_G
 from nets.training.losses import LossWeights
+from nets.training.sampling import EpochOrder, family_item_weights
 from nets.training.seeding import seed_torch
 from nets.training.shards import (
     ScenarioDataset,
@@ -68,6 +69,8 @@ class TrainingSetup:
         out: the run directory.
         resume: the contents of ``out/last.pt`` to continue from, or None to start fresh.
         discard: whether ``out`` holds a run that ``force`` discards before training.
+        item_weights: ``(len(train_set),)`` per-scenario epoch weights from
+            ``--family-weight`` (:class:`nets.training.sampling.EpochOrder`), or None.
     """
 
     config: dict[str, Any]
@@ -79,6 +82,7 @@ class TrainingSetup:
     out: Path
     resume: dict[str, Any] | None
     discard: bool
+    item_weights: np.ndarray | None = None
 
 
 def _resolve_device(name: str) -> torch.device:
@@ -243,6 +247,25 @@ def _load_splits(
     except ShardError as exc:
         raise UsageError(str(exc)) from None
     return parts, train_set, val_set, validation
+
+
+def _family_weights(
+    train_set: TrainSet, cfg: TrainConfig
+) -> tuple[np.ndarray | None, dict[str, Any]]:
+    """``--family-weight``'s per-scenario weights and its ``config.json`` entries (none
+    without the option, so a plain run's record, and its resumption, are as before)."""
+    if not cfg.family_weights:
+        return None, {}
+    try:
+        weights, counts = family_item_weights(train_set, cfg.family_weights)
+    except (ValueError, ShardError) as exc:
+        raise UsageError(str(exc)) from None
+    order = EpochOrder(len(train_set), cfg.seed, weights)
+    return weights, {
+        "family_weights": dict(cfg.family_weights),
+        "family_counts": counts,
+        "epoch_scenarios": len(order),
+    }
 
 
 def _other_val_set(
@@ -420,8 +443,9 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
     dirs = _data_dirs(cfg.data)
     device = _resolve_device(cfg.device)
     splits = _load_splits(dirs, cfg)
+    item_weights, family_record = _family_weights(splits[1], cfg)
     G, D, init_from = _networks(cfg)
-    config = _run_record(cfg, G, D, init_from, splits, device)
+    config = _run_record(cfg, G, D, init_from, splits, device) | family_record
 
     resume_state = None
     has_run = out.is_dir() and any((out / f).exists() for f in RUN_FILES)
@@ -441,4 +465,5 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
         out=out,
         resume=resume_state,
         discard=has_run and cfg.force,
+        item_weights=item_weights,
     )

@@ -422,6 +422,15 @@ class ScenarioDataset:
         shard = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self._shard(shard)[index - int(self._offsets[shard])]
 
+    def field(self, name: str) -> np.ndarray:
+        """``(len(self),)`` values of record field ``name`` of every item, in item order
+        (reads only that field of the memory-mapped shards)."""
+        arrays = [np.asarray(self._shard(i)[name]) for i in range(len(self.files))]
+        values = np.concatenate(arrays) if arrays else np.zeros(0, scenario_dtype(*self.size)[name])
+        if self._index is not None:
+            values = values[self._index]
+        return values[: self._len]
+
     def __getitem__(self, index: int) -> tuple[np.ndarray, ...]:
         rec = self.record(int(index))
         x = encode_task(rec["map"], rec["start"], rec["goal"], self.point_radius)
@@ -488,6 +497,10 @@ class ScenarioUnion:
             raise IndexError(f"index {index} out of range for {self._len} scenarios")
         k = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self.parts[k][index - int(self._offsets[k])]
+
+    def field(self, name: str) -> np.ndarray:
+        """``(len(self),)`` values of record field ``name`` of every item, in item order."""
+        return np.concatenate([p.field(name) for p in self.parts])[: self._len]
 
 
 def map_ids(dataset: ScenarioDataset) -> np.ndarray:

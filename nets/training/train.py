@@ -11,6 +11,7 @@ Usage::
                  [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
                  [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
                  [--lambda-cldice W] [--multiscale P] [--multiscale-sides S,S,...]
+                 [--family-weight NAME=W ...]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
@@ -48,6 +49,12 @@ made from your own maps with ``lwplan-datagen --maps``, or datasets made by seve
 Without ``--val-data`` each one validates on its own ``val`` split or held-out maps and the
 run picks its epoch on all of them together.
 
+Family weights (``--family-weight maze=2``, repeatable, off by default): an epoch visits
+each training scenario of that family ``W`` times on average
+(:class:`nets.training.sampling.EpochOrder`), so a weak family is shown more often without
+more data; the epoch's length changes by as much. Naming a family the training data lacks,
+or leaving no scenario (every weight 0), is bad input.
+
 Speed: channels-last tensors; ``--precision bf16`` runs the forward passes under
 ``torch.autocast`` in bfloat16 (losses and optimiser state stay float32), on CPUs with
 AVX512-BF16/AMX-BF16 and on CUDA devices that support it; ``auto`` (default) uses it on
@@ -84,6 +91,7 @@ assembled in :mod:`nets.training.setup`, trained in :mod:`nets.training.loop` (o
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -142,6 +150,17 @@ def _sides(text: str) -> tuple[int, ...]:
         return parse_sides(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _family_weight(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        weight = float(value)
+    except ValueError:
+        weight = math.nan
+    if not sep or not name.strip() or not math.isfinite(weight):
+        raise argparse.ArgumentTypeError(f"expected NAME=W (e.g. maze=2), got {text!r}")
+    return name.strip(), weight
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -364,6 +383,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=_D["max_val"],
         metavar="N",
         help="validate on only the first N validation scenarios (--max-test: old name)",
+    )
+    p.add_argument(
+        "--family-weight",
+        dest="family_weights",
+        action="append",
+        type=_family_weight,
+        default=None,
+        metavar="NAME=W",
+        help="visit each training scenario of family NAME (maze, corridor, rooms, junction, "
+        "objects, shelves, or a family of your dataset's manifest) W times per epoch on "
+        "average, W in [0, 100]: 2 doubles its share, 0.5 halves it, 0 leaves it out; "
+        "the fraction of W is a share of that family's scenarios drawn anew each epoch; "
+        "repeat the option for several families (default: every scenario once per epoch)",
     )
     p.add_argument(
         "--workers",

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from nets.training import train
+from nets.training.config import TrainConfig
 from nets.training.sampling import EpochOrder, family_item_weights, item_families
 from nets.training.shards import ScenarioDataset, ScenarioUnion, read_manifest, write_manifest
 from nets.training.synthetic import make_synthetic_dataset
@@ -87,6 +88,12 @@ def test_item_families_follow_each_datasets_manifest(dataset: Path, tmp_path: Pa
     part = ScenarioDataset(dataset, "train", indices=[5, 2, 30], limit=2)
     ref = _families_from_records(dataset)
     assert item_families(part).tolist() == [ref[5], ref[2]]
+
+
+def test_config_takes_a_mapping_of_family_weights() -> None:
+    cfg = TrainConfig(data="d", out="o", family_weights={"maze": 2, "rooms": 0.5})
+    assert cfg.family_weights == (("maze", 2.0), ("rooms", 0.5))
+    assert TrainConfig(data="d", out="o").family_weights == ()
 
 
 def test_family_item_weights(dataset: Path) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
@@ -74,7 +74,8 @@ class TrainConfig:
         val_fraction: share of the training maps held out for validation when the dataset
             has no ``val`` split and no ``val_data`` is given (0: refuse such a dataset).
         max_train, max_val: use only the first N training / validation scenarios (None: all).
-        family_weights: ``(family, weight)`` pairs: each training scenario of that family is
+        family_weights: ``(family, weight)`` pairs (or a mapping, made pairs on construction):
+            each training scenario of that family is
             visited ``weight`` times per epoch on average (:class:`nets.training.sampling.EpochOrder`;
             families not named: once; empty: a plain permutation).
         workers: DataLoader worker processes (0: load in the main process).
@@ -114,12 +115,18 @@ class TrainConfig:
     val_fraction: float = 0.1
     max_train: int | None = None
     max_val: int | None = None
-    family_weights: tuple[tuple[str, float], ...] = ()
+    family_weights: Sequence[tuple[str, float]] | Mapping[str, float] = ()
     workers: int = 0
     threads: int = 0
     resume: bool = True
     force: bool = False
     progress: bool | None = None
+
+    def __post_init__(self) -> None:
+        # from Python a mapping {"maze": 2.0} is as good as the option's (name, weight) pairs
+        pairs = self.family_weights
+        items = pairs.items() if isinstance(pairs, Mapping) else pairs
+        self.family_weights = tuple((str(name), float(w)) for name, w in items)
 
     @classmethod
     def from_namespace(cls, args: argparse.Namespace) -> TrainConfig:
@@ -129,7 +136,7 @@ class TrainConfig:
         data = values.get("data")
         if isinstance(data, list) and len(data) == 1:
             values["data"] = data[0]
-        values["family_weights"] = tuple(values.get("family_weights") or ())
+        values["family_weights"] = values.get("family_weights") or ()
         return cls(**values)
 
     def check(self) -> None:

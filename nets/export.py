@@ -6,7 +6,7 @@ project's onnxruntime >= 1.17 runs) with a dynamic batch and a dynamic height an
 (multiples of 16, up to :data:`MAX_SIDE` cells), writes the lwplan metadata of
 :mod:`nets.onnx_format`, then runs the file in ONNX Runtime on a few random tasks at several
 sizes (square and not) and compares it with PyTorch: if any output differs by more than the
-tolerance (default 1e-4) nothing is written. The file is written under a temporary name and
+tolerance (default :data:`DEFAULT_TOLERANCE`, 5e-4) nothing is written. The file is written under a temporary name and
 renamed, so a failed export leaves nothing behind. Exit codes: 0 written, 2 bad input or an
 export that failed or disagreed (one line on stderr).
 
@@ -41,7 +41,13 @@ OPSET = 18
 MAX_SIDE = 8192
 #: (H, W) of the random tasks the export is checked on.
 CHECK_SHAPES: tuple[tuple[int, int], ...] = ((64, 64), (128, 128), (80, 144))
-DEFAULT_TOLERANCE = 1e-4
+#: Largest |ONNX Runtime - PyTorch| an export may show on the check tasks. Both run in
+#: float32 and round differently: on 100 MP-map tasks each alone is up to 1.5e-4 (128 cells)
+#: to 3.9e-4 (512 cells) from the same network run in float64
+#: (``benchmarks/results/onnx_speed_v5.json``), and the stage-6 model's own check found 1.3e-4
+#: at 128 cells, so 1e-4 refused faithful exports; a wrong operator or weight is off by far
+#: more (tenths).
+DEFAULT_TOLERANCE = 5e-4
 
 
 class ExportError(ValueError):

@@ -52,7 +52,7 @@ def test_shipped_onnx_is_an_export_of_the_shipped_checkpoint() -> None:
     ]:
         a, b = onx.run(x), pt.run(x)
         assert a.shape == b.shape == (1, 1, *x.shape[2:])
-        assert np.abs(a - b).max() <= 1e-4
+        assert np.abs(a - b).max() <= 5e-4  # float32 rounding of either backend (onnx_speed_v5)
         assert ((a >= 0.1) == (b >= 0.1)).mean() >= 0.999
 
 
@@ -65,7 +65,7 @@ def test_backends_give_the_same_guidance_and_record_themselves() -> None:
     }
     assert maps["auto"].info.backend == "onnx" and maps["auto"].info.source == "model:default.onnx"
     assert maps["torch"].info.backend == "torch" and maps["torch"].info.source == "model:default.pt"
-    assert np.abs(maps["onnx"].prob - maps["torch"].prob).max() <= 1e-4
+    assert np.abs(maps["onnx"].prob - maps["torch"].prob).max() <= 5e-4
     assert np.array_equal(maps["onnx"].support, maps["auto"].support)
     assert L.GuidanceMap.from_array(grid.free.astype(np.float32), grid).info.backend == ""
     with pytest.raises(L.LwplanError, match="unknown backend"):

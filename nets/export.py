@@ -6,8 +6,8 @@ project's onnxruntime >= 1.17 runs) with a dynamic batch and a dynamic height an
 (multiples of 16, up to :data:`MAX_SIDE` cells), writes the lwplan metadata of
 :mod:`nets.onnx_format`, then runs the file in ONNX Runtime on a few random tasks at several
 sizes (square and not) and compares it with PyTorch: if any output differs by more than the
-tolerance (default :data:`DEFAULT_TOLERANCE`, 5e-4) nothing is written. The file is written under a temporary name and
-renamed, so a failed export leaves nothing behind. Exit codes: 0 written, 2 bad input or an
+tolerance (default :data:`DEFAULT_TOLERANCE`, 5e-4) nothing is written. The file is written
+under a temporary name and renamed, so a failed export leaves nothing behind. Exit codes: 0 written, 2 bad input or an
 export that failed or disagreed (one line on stderr).
 
 ``lwplan-train`` calls :func:`export_beside` at the end of training (``best.onnx`` beside

@@ -74,10 +74,10 @@ class TrainConfig:
         val_fraction: share of the training maps held out for validation when the dataset
             has no ``val`` split and no ``val_data`` is given (0: refuse such a dataset).
         max_train, max_val: use only the first N training / validation scenarios (None: all).
-        family_weights: ``(family, weight)`` pairs (or a mapping, made pairs on construction):
-            each training scenario of that family is
-            visited ``weight`` times per epoch on average (:class:`nets.training.sampling.EpochOrder`;
-            families not named: once; empty: a plain permutation).
+        family_weights: ``(family, weight)`` pairs (or a mapping, made pairs on
+            construction): each training scenario of that family is visited ``weight`` times
+            per epoch on average (:class:`nets.training.sampling.EpochOrder`; families not
+            named: once; empty: a plain permutation).
         workers: DataLoader worker processes (0: load in the main process).
         threads: torch CPU threads (0: torch's default).
         resume: continue the run in ``out`` from ``last.pt`` if there is one.

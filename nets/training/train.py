@@ -394,7 +394,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="visit each training scenario of family NAME (maze, corridor, rooms, junction, "
         "objects, shelves, or a family of your dataset's manifest) W times per epoch on "
         "average, W in [0, 100]: 2 doubles its share, 0.5 halves it, 0 leaves it out; "
-        "the fraction of W is a share of that family's scenarios drawn anew each epoch; "
+        "the fraction of W is a share of the scenarios of that weight, drawn anew each epoch; "
         "repeat the option for several families (default: every scenario once per epoch)",
     )
     p.add_argument(

@@ -66,7 +66,7 @@ def test_weighted_order_repeats_thins_and_leaves_out() -> None:
     assert len(subsets) > 1  # the thinned share is drawn anew each epoch
 
 
-@pytest.mark.parametrize("weights", [[1.0, -1.0], [1.0, np.nan], [0.0, 0.0], [1.0]])
+@pytest.mark.parametrize("weights", [[1.0, -1.0], [1.0, np.nan], [0.0, 0.0], [1.0], [0.1, 0.1]])
 def test_bad_weights_are_refused(weights) -> None:
     with pytest.raises(ValueError):
         EpochOrder(2, seed=0, weights=np.array(weights))
@@ -146,6 +146,14 @@ def test_family_weight_trains_and_is_recorded(dataset: Path, tmp_path: Path) -> 
                 for a in ("--family-weight", f"{f}=0")
             ),
             "leaves no training scenario",
+        ),
+        (
+            tuple(
+                a
+                for f in ("maze", "corridor", "rooms", "junction", "objects")
+                for a in ("--family-weight", f"{f}=0.001")
+            ),
+            "no training scenario in an epoch",
         ),
     ],
 )

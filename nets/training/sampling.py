@@ -102,6 +102,8 @@ class EpochOrder:
             if self._groups
             else self.n
         )
+        if self._groups and self._len == 0:  # e.g. every weight far below 1 / family size
+            raise ValueError("the weights leave no training scenario in an epoch")
 
     def positions(self) -> np.ndarray:
         """The current epoch's training positions, in visiting order."""

@@ -258,9 +258,10 @@ def _family_weights(
         return None, {}
     try:
         weights, counts = family_item_weights(train_set, cfg.family_weights)
+        order = EpochOrder(len(train_set), cfg.seed, weights)
     except (ValueError, ShardError) as exc:
-        raise UsageError(str(exc)) from None
-    order = EpochOrder(len(train_set), cfg.seed, weights)
+        msg = str(exc)
+        raise UsageError(msg if msg.startswith("--") else f"--family-weight: {msg}") from None
     return weights, {
         "family_weights": dict(cfg.family_weights),
         "family_counts": counts,

@@ -32,7 +32,6 @@ from nets.training.evaluate import evaluate_accuracy
 from nets.training.losses import GANLoss, GeneratorObjective, LossWeights
 from nets.training.multiscale import rescale_batch
 from nets.training.runlog import plot_curves, write_log
-from nets.training.sampling import EpochOrder
 from nets.training.setup import RUN_FILES, TrainingSetup, prepare
 from nets.training.step import Amp, DiscriminatorSchedule, _set_requires_grad, train_step
 
@@ -378,7 +377,7 @@ def train(cfg: TrainConfig | argparse.Namespace) -> dict[str, Any]:
     if progress.history:
         write_log(out / "log.csv", progress.history)
 
-    order = EpochOrder(len(setup.train_set), cfg.seed, setup.item_weights)
+    order = setup.order
     loader = DataLoader(
         setup.train_set,
         batch_size=cfg.batch_size,

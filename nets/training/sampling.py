@@ -65,12 +65,11 @@ def family_item_weights(
         if family not in counts:
             have = ", ".join(counts) or "none"
             raise ValueError(
-                f"--family-weight {family}: no training scenario of that family "
-                f"(the training data has: {have})"
+                f"{family}: no training scenario of that family (the training data has: {have})"
             )
         item_weights[names == family] = float(w)
     if not np.any(item_weights > 0):
-        raise ValueError("--family-weight leaves no training scenario (every weight is 0)")
+        raise ValueError("every weight is 0: that leaves no training scenario")
     return item_weights, counts
 
 

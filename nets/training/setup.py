@@ -69,8 +69,8 @@ class TrainingSetup:
         out: the run directory.
         resume: the contents of ``out/last.pt`` to continue from, or None to start fresh.
         discard: whether ``out`` holds a run that ``force`` discards before training.
-        item_weights: ``(len(train_set),)`` per-scenario epoch weights from
-            ``--family-weight`` (:class:`nets.training.sampling.EpochOrder`), or None.
+        order: the training loader's sampler (:class:`nets.training.sampling.EpochOrder`:
+            a seeded permutation per epoch, or ``--family-weight``'s weighted epoch).
     """
 
     config: dict[str, Any]
@@ -82,7 +82,7 @@ class TrainingSetup:
     out: Path
     resume: dict[str, Any] | None
     discard: bool
-    item_weights: np.ndarray | None = None
+    order: EpochOrder
 
 
 def _resolve_device(name: str) -> torch.device:
@@ -249,20 +249,17 @@ def _load_splits(
     return parts, train_set, val_set, validation
 
 
-def _family_weights(
-    train_set: TrainSet, cfg: TrainConfig
-) -> tuple[np.ndarray | None, dict[str, Any]]:
-    """``--family-weight``'s per-scenario weights and its ``config.json`` entries (none
-    without the option, so a plain run's record, and its resumption, are as before)."""
+def _epoch_order(train_set: TrainSet, cfg: TrainConfig) -> tuple[EpochOrder, dict[str, Any]]:
+    """The training sampler and ``--family-weight``'s ``config.json`` entries (none without
+    the option, so a plain run's record, and its resumption, are as before)."""
     if not cfg.family_weights:
-        return None, {}
+        return EpochOrder(len(train_set), cfg.seed), {}
     try:
         weights, counts = family_item_weights(train_set, cfg.family_weights)
         order = EpochOrder(len(train_set), cfg.seed, weights)
     except (ValueError, ShardError) as exc:
-        msg = str(exc)
-        raise UsageError(msg if msg.startswith("--") else f"--family-weight: {msg}") from None
-    return weights, {
+        raise UsageError(f"--family-weight: {exc}") from None
+    return order, {
         "family_weights": dict(cfg.family_weights),
         "family_counts": counts,
         "epoch_scenarios": len(order),
@@ -444,7 +441,7 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
     dirs = _data_dirs(cfg.data)
     device = _resolve_device(cfg.device)
     splits = _load_splits(dirs, cfg)
-    item_weights, family_record = _family_weights(splits[1], cfg)
+    order, family_record = _epoch_order(splits[1], cfg)
     G, D, init_from = _networks(cfg)
     config = _run_record(cfg, G, D, init_from, splits, device) | family_record
 
@@ -466,5 +463,5 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
         out=out,
         resume=resume_state,
         discard=has_run and cfg.force,
-        item_weights=item_weights,
+        order=order,
     )

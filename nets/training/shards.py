@@ -422,11 +422,15 @@ class ScenarioDataset:
         shard = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self._shard(shard)[index - int(self._offsets[shard])]
 
-    def field(self, name: str) -> np.ndarray:
-        """``(len(self),)`` values of record field ``name`` of every item, in item order
-        (reads only that field of the memory-mapped shards)."""
+    def split_field(self, name: str) -> np.ndarray:
+        """Record field ``name`` of every scenario of the whole split, in split order (before
+        ``indices`` and ``limit``; reads only that field of the memory-mapped shards)."""
         arrays = [np.asarray(self._shard(i)[name]) for i in range(len(self.files))]
-        values = np.concatenate(arrays) if arrays else np.zeros(0, scenario_dtype(*self.size)[name])
+        return np.concatenate(arrays) if arrays else np.zeros(0, scenario_dtype(*self.size)[name])
+
+    def field(self, name: str) -> np.ndarray:
+        """``(len(self),)`` values of record field ``name`` of every item, in item order."""
+        values = self.split_field(name)
         if self._index is not None:
             values = values[self._index]
         return values[: self._len]
@@ -498,18 +502,11 @@ class ScenarioUnion:
         k = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self.parts[k][index - int(self._offsets[k])]
 
-    def field(self, name: str) -> np.ndarray:
-        """``(len(self),)`` values of record field ``name`` of every item, in item order."""
-        return np.concatenate([p.field(name) for p in self.parts])[: self._len]
-
 
 def map_ids(dataset: ScenarioDataset) -> np.ndarray:
     """(N,) int64 ``map_id`` of every scenario of ``dataset``'s whole split, in order (reads
     only that field of the memory-mapped shards)."""
-    parts = [
-        np.asarray(dataset._shard(i)["map_id"], dtype=np.int64) for i in range(len(dataset.files))
-    ]
-    return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    return dataset.split_field("map_id").astype(np.int64, copy=False)
 
 
 def has_split(manifest: dict[str, Any], split: str) -> bool:

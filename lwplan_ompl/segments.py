@@ -30,6 +30,16 @@ _MARGIN = math.sqrt(2.0) + 1e-3
 #: map: 16 M cells, a 1 M-entry bound).
 EXACT_BOUND_CELLS = 1 << 20
 
+#: The walk jumps from cells whose clearance bound is at least this many cells (a shorter jump
+#: saves less than re-starting the walk costs).
+SKIP_CELLS = 3.0
+
+#: By default the walk jumps on maps where at least this share of the free cells has a bound
+#: of ``2 * SKIP_CELLS`` or more: elsewhere the look-ups cost more than the jumps save
+#: (``benchmarks/results/segment_skip.json``: 1.1-1.3x the time per check on a 256-cell street
+#: map at 1 m and a 512-cell maze with 4-cell corridors, whose shares are 0.19 and 0).
+SKIP_SHARE = 0.5
+
 
 class SegmentChecker:
     """Collision checks of points and straight segments on one grid (world units, metres).
@@ -42,11 +52,28 @@ class SegmentChecker:
     ``(D - 1) * k - sqrt(2)``, which is never more than the true distance and costs
     ``k * k`` times less to build and keep.
 
+    The same bound lets the walk jump: from a cell whose bound is ``d >=`` :data:`SKIP_CELLS`
+    cells, the next ``d`` cells of length along the segment touch no occupied cell, so the
+    walk resumes from the cell there instead of stepping through every cell in between. The
+    result is the walk's own (the first occupied cell, and where the segment enters it up to
+    float round-off: a jump computes the next cell crossings anew instead of adding up); long
+    motions through open space cost a few steps instead of one per cell (0.4x the time per
+    check on a 2048 x 2048 street map at 12.5 cm, 0.64x on an MP forest map:
+    ``benchmarks/results/segment_skip.json``). Where open space is scarce the look-ups cost
+    more than the jumps save, so by default the walk jumps only on maps with enough of it
+    (:data:`SKIP_SHARE`).
+
     Args:
         grid: the map; points outside it are invalid.
+        skip: None (default): jump on maps with enough open space (:data:`SKIP_SHARE`); True:
+            always; False: step through every cell (the reference the tests compare the jumps
+            with).
+
+    Attributes:
+        skips: whether this checker's walks jump.
     """
 
-    def __init__(self, grid: OccupancyGrid) -> None:
+    def __init__(self, grid: OccupancyGrid, skip: bool | None = None) -> None:
         self.grid = grid
         occupied = ~grid.free
         self._occ = occupied.view(np.uint8).tobytes()
@@ -59,6 +86,9 @@ class SegmentChecker:
         if k == 1:
             dist = grid.clearance_map / np.float32(grid.resolution) - np.float32(_MARGIN)
             dist[occupied] = -1.0
+            open_share = np.count_nonzero(dist >= 2 * SKIP_CELLS) / max(
+                1, np.count_nonzero(grid.free)
+            )
         else:
             # block (i, j) covers rows i*k..i*k+k-1 and columns j*k..j*k+k-1; a k x k dilation
             # anchored at its corner puts each block's maximum at the block's first cell
@@ -69,6 +99,10 @@ class SegmentChecker:
                 dist = (blocks - np.float32(1.0)) * np.float32(k) - np.float32(_MARGIN)
             else:
                 dist = np.full(blocked.shape, np.inf, np.float32)
+            open_share = np.count_nonzero(dist >= 2 * SKIP_CELLS) / max(
+                1, np.count_nonzero(~blocked)
+            )
+        self.skips = bool(open_share >= SKIP_SHARE) if skip is None else bool(skip)
         #: block side in cells, blocks per row, and the bound (memoryview: no per-cell objects)
         self._k, self._wk = k, int(dist.shape[1])
         self._clear = memoryview(np.ascontiguousarray(dist, dtype=np.float32).ravel())
@@ -123,7 +157,10 @@ class SegmentChecker:
         dx = fx1 - fx0
         dy = fy1 - fy0
         k = self._k
-        if not outside and self._clear[(r // k) * self._wk + c // k] > math.sqrt(dx * dx + dy * dy):
+        clear, wk = self._clear, self._wk
+        length = math.sqrt(dx * dx + dy * dy)
+        d = clear[(r // k) * wk + c // k]
+        if d > length and not outside:
             return None  # no obstacle cell within reach of the start cell
         if dx > 0:
             step_c, t_dx = 1, 1.0 / dx
@@ -143,7 +180,40 @@ class SegmentChecker:
             step_r, t_dy, t_my = 0, math.inf, math.inf
         remaining = abs(ce - c) + abs(re_ - r)
         h = self._h
+        # jumps (see the class docstring): only where the segment is long enough to gain, and
+        # not for a segment that leaves the map or ends on its border (the bound does not count
+        # the border; the walk's last step there depends on round-off, which a jump would change)
+        t = 0.0  # where the walk entered the current cell
+        # the bound is looked up again when ``remaining`` has come down to ``look`` (never if
+        # -1). It grows by at most about 1.5 k cells per step (k: its block side), so from a
+        # cell whose bound d is below SKIP_CELLS no jump is possible for a few steps.
+        look = -1
+        if self.skips and length > 2.0 * SKIP_CELLS and 0.0 < fx1 < w and 0.0 < fy1 < h:
+            look = remaining - (0 if d >= SKIP_CELLS else 1 + int((SKIP_CELLS - d) / (1.5 * k)))
         while remaining > 0:
+            if remaining <= look:
+                d = clear[(r // k) * wk + c // k]
+                if d < SKIP_CELLS:
+                    look = remaining - 1 - int((SKIP_CELLS - d) / (1.5 * k))
+                else:
+                    # every point within d cells of the current cell is in a free cell
+                    t += (d - _TIE) / length
+                    if t >= 1.0:
+                        return None
+                    fx = fx0 + t * dx
+                    fy = fy0 + t * dy
+                    c = min(int(fx), w - 1)
+                    r = min(int(fy), h - 1)
+                    if step_c > 0:
+                        t_mx = (c + 1 - fx0) / dx
+                    elif step_c < 0:
+                        t_mx = (fx0 - c) / -dx
+                    if step_r > 0:
+                        t_my = (r + 1 - fy0) / dy
+                    elif step_r < 0:
+                        t_my = (fy0 - r) / -dy
+                    remaining = look = abs(ce - c) + abs(re_ - r)
+                    continue
             if t_mx < t_my - _TIE:
                 t = t_mx
                 c += step_c

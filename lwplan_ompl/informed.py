@@ -23,8 +23,10 @@ import numpy as np
 from .errors import LwplanError
 from .guidance import GuidanceMap
 
-#: Batch length for informed sampling: shorter, so that a better solution's smaller ellipse
-#: reaches the draws soon.
+#: Batch length for informed sampling, from the first draw on: the sampler reads the best cost
+#: once per batch, so a shorter batch lets a new (or better) solution's ellipse reach the draws
+#: soon. (With the general 4096-draw batch before the first solution, the first ellipse came
+#: 1-2 s after the first solution on the 2048-cell street map, where a batch lasts about 1.3 s.)
 INFORMED_BATCH = 1024
 
 

@@ -118,8 +118,8 @@ class _BatchedHybrid:
         while True:
             rng = self._rng
             n = BATCH if self._pending is None else PENDING_BATCH
-            if math.isfinite(cost):
-                n = min(n, INFORMED_BATCH)
+            if self._informed is not None:  # also before the first solution: it is read
+                n = min(n, INFORMED_BATCH)  # only here, so a long batch would delay it
             guided = rng.random(n) < self._bias
             if gm is None or gm.is_uniform:
                 guided[:] = False  # no map yet, or one without mass: these draws are uniform

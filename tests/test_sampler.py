@@ -256,6 +256,33 @@ def test_informed_sampling_keeps_draws_in_the_ellipse_once_there_is_a_cost():
     assert planner_best_cost(planner)() == pytest.approx(ss.getSolutionPath().length(), rel=1e-6)
 
 
+def test_informed_sampler_reaches_a_first_solutions_ellipse_within_one_short_batch():
+    """One sampler across the first solution: its ellipse reaches the draws within
+    INFORMED_BATCH draws of the cost appearing (the sampler reads the cost once per batch)."""
+    from lwplan_ompl.informed import INFORMED_BATCH
+
+    grid = L.OccupancyGrid(np.ones((80, 80), bool))
+    start, goal = (10.5, 40.5), (70.5, 40.5)
+    ss = L.make_setup(grid, start, goal)
+    best = [math.inf]
+    L.use_guidance(ss, L.GuidanceMap.uniform(grid), 0.5, seed=0, informed=lambda: best[0])
+    space = ss.getStateSpace()
+    sampler = space.allocStateSampler()
+    st = L.ob.State(space)
+
+    def draw(n):
+        out = np.empty((n, 2))
+        for i in range(n):
+            sampler.sampleUniform(st())
+            out[i] = st()[0], st()[1]
+        return np.hypot(*(out - start).T) + np.hypot(*(out - goal).T)
+
+    assert (draw(1500) > 70.0).mean() > 0.3  # no solution yet: the whole map
+    best[0] = 70.0
+    draw(INFORMED_BATCH)  # the rest of the batch drawn before the cost was there
+    assert (draw(INFORMED_BATCH) <= 70.0).all()
+
+
 def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     import lwplan_ompl as L
 

@@ -51,6 +51,7 @@ from benchmarks.probe_io import cpu_model, git_commit, probe_parser, write_resul
 from benchmarks.tasks import load_tasks_file
 from lwplan_ompl import (
     GuidanceMap,
+    LwplanError,
     make_planner,
     make_setup,
     ob,
@@ -208,7 +209,11 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     warnings.simplefilter("ignore", RuntimeWarning)
-    task = _task(args.tasks, args.maps)
+    try:
+        task = _task(args.tasks, args.maps)
+    except LwplanError as exc:
+        print(f"presolution_cost: error: {exc}", file=sys.stderr)
+        return 2
     if args.one:  # a child process: one run, one JSON line
         config, seed, npy = args.one
         # plain json: inf and NaN travel as Infinity / NaN, which json.loads reads back

@@ -205,3 +205,50 @@ def test_rewire_density_summary_counts_each_task_once_and_never_as_worst():
     assert s["tasks_only_default_reached"] == ["c"]
     assert s["tasks_only_density_reached"] == ["e"]
     assert s["tasks_neither_reached"] == ["d"]
+
+
+def test_presolution_summary_counts_a_run_without_solution_as_never():
+    from benchmarks.presolution_cost import same_first_solution
+    from benchmarks.presolution_cost import summarise as presolution_summary
+
+    inf = math.inf
+
+    def run(config, seed, it, t):
+        return {
+            "config": config,
+            "seed": seed,
+            "solved": math.isfinite(it),
+            "first_iteration": it,
+            "first_time_s": t,
+            "near_time_s": t,
+            "iterations_per_s": 1000.0,
+            "checks_per_iteration": 2.0,
+        }
+
+    runs = [
+        run("Guided-RRTstar", 0, 100, 0.1),
+        run("Guided-RRTstar", 1, 300, 0.3),
+        run("Guided-RRTstar", 2, inf, inf),
+        run("Guided-InformedRRTstar-rejection-only", 0, 100, 0.2),
+        run("Guided-InformedRRTstar-rejection-only", 1, 250, 0.2),
+        run("Guided-InformedRRTstar-rejection-only", 2, 400, 0.4),
+    ]
+    s = presolution_summary(runs)
+    assert s["Guided-RRTstar"]["solved"] == 2 and s["Guided-RRTstar"]["runs"] == 3
+    assert s["Guided-RRTstar"]["median_first_iteration"] == 300  # of 100, 300 and never
+    assert s["Guided-RRTstar"]["median_first_time_s"] == pytest.approx(0.3)
+    assert "Uniform-RRTstar" not in s  # configurations without runs are left out
+    same = same_first_solution(runs)["Guided-RRTstar / Guided-InformedRRTstar-rejection-only"]
+    assert same == {0: True, 1: False, 2: None}
+
+
+def test_presolution_cost_refuses_bad_input_before_any_run(tmp_path, capsys):
+    from benchmarks.presolution_cost import main
+
+    out = tmp_path / "r.json"
+    assert main(["--seeds", "0", "--out", str(out)]) == 2
+    bad = tmp_path / "tasks.json"
+    bad.write_text('{"tasks": [{"map": "missing.png", "start": [1, 1], "goal": [2, 2]}]}')
+    assert main(["--tasks", str(bad), "--maps", str(tmp_path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "missing.png" in err[1] and not out.exists()

@@ -172,6 +172,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave out the GuidedRaw-* rows (raw network map, no repair)",
     )
     p.add_argument(
+        "--density-radius",
+        action="store_true",
+        help="guided RRT*-family rows size their rewiring radius for the density of the "
+        "guided samples (use_guidance(..., density_radius=True)); default: OMPL's radius "
+        "(shrunk with the informed set for Informed RRT*)",
+    )
+    p.add_argument(
         "--inference-threads",
         type=integer,
         default=1,
@@ -493,6 +500,7 @@ def main(argv: list[str] | None = None) -> int:
             ranges=tuple(args.ranges),
             pictures=args.pictures,
             inference_threads=args.inference_threads,
+            density_radius=args.density_radius,
         )
         out = (
             Path(args.out)

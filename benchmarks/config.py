@@ -66,6 +66,9 @@ class BenchConfig:
             ``OMP_NUM_THREADS`` in each worker before PyTorch loads). 1 by default: with more
             threads than free cores, one pass varied from 0.1 s to 1.8 s on this project's
             shared 2-core machine, against a steady 20 ms with one thread.
+        density_radius: the guided rows' RRT*-family planners size their rewiring radius for
+            the density of the guided samples (``use_guidance(..., density_radius=True)``,
+            opt-in there too); False: OMPL's radius (the informed-set one for Informed RRT*).
     """
 
     suite: str = "quick"
@@ -87,10 +90,14 @@ class BenchConfig:
     update_interval: float = 0.02
     max_mem: float = 4096.0
     inference_threads: int = 1
+    density_radius: bool = False
 
     def to_json(self) -> dict:
-        """A JSON-ready dict."""
+        """A JSON-ready dict (``density_radius`` only when on, so that the configuration of
+        runs made before the option existed is unchanged and they still resume)."""
         d = asdict(self)
+        if not self.density_radius:
+            del d["density_radius"]
         d["planners"] = list(self.planners)
         d["biases"] = list(self.biases)
         d["ranges"] = list(self.ranges)

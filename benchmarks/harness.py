@@ -55,7 +55,8 @@ OMPL's intermediate-solution callback; empty for planners that do not call it, A
 whose trace the summary takes from OMPL's progress samples instead), ``segment valid fraction
 REAL`` (valid / checked motions of the project's segment motion validator in this run: OMPL's
 own ``valid segment fraction`` column stays 0 with it, because its counters cannot be updated
-from Python; ignore that column).
+from Python; ignore that column), ``rewire factor REAL`` (the planner's rewiring factor at the
+end of the run, which the rewire tuner may have set; empty for planners without one).
 Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``model``,
 ``map_name``, ``family``, ``suite``, ``task``, ``range_setting``, ``space``, ``reference``
 ("grid": the near-optimal length; "best": the best cost any planner found, for SE(2), Dubins and

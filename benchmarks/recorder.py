@@ -216,6 +216,7 @@ class _Recorder:
                 repair=False,  # the maps are made repaired (Guided-*) or raw already
                 informed=informed,
                 planner=planner,  # guided Informed RRT*: its radius shrinks with the informed set
+                density_radius=self.cfg.density_radius,
             )
         first_stop = spec.canon in ("RRT", "PRM")
         self.objective.setCostThreshold(ob.Cost(math.inf if spec.canon == "PRM" else 0.0))
@@ -291,6 +292,11 @@ class _Recorder:
             "time to near optimal incl inference REAL": None if near is None else near + inf_t,
             "segment valid fraction REAL": (
                 None if self.motion_validator is None else self.motion_validator.valid_fraction()
+            ),
+            # what the run ended with (RRT* family, BIT*, ABIT*, AIT*: the rewire tuner may
+            # have changed OMPL's factor during the run); empty for planners without one
+            "rewire factor REAL": (
+                float(planner.getRewireFactor()) if hasattr(planner, "getRewireFactor") else None
             ),
         }
         trace = c.trace if not c.first_stop else []

@@ -487,3 +487,29 @@ def test_results_of_another_model_are_not_resumed_and_force_starts_over(tmp_path
         bench_cli.prepare_out(out, {**ident, "model_sha256": "other"}, force=False)
     assert bench_cli.prepare_out(out, ident, force=True) == set()  # same config, run again
     assert not (out / "logs").exists()
+
+
+def test_density_radius_option_reaches_the_guided_runs(tmp_path):
+    """--density-radius: the guided RRT* runs end with a rewire factor below OMPL's (the tuner
+    scaled it for the guided samples); without it they keep OMPL's, as unguided RRT* does. The
+    option is recorded in config.json only when it is on."""
+    from benchmarks.cli import main as bench_main
+    from benchmarks.logdb import read_runs
+
+    factors = {}
+    for flag in ([], ["--density-radius"]):
+        out = tmp_path / ("on" if flag else "off")
+        argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.2", "--no-oracle"]
+        argv += ["--no-raw", "--infer-first", "--pictures", "0", "--range", "default"]
+        argv += ["--out", str(out), "--no-progress", *flag]
+        assert bench_main(argv) == 0
+        cfg = json.loads((out / "config.json").read_text())["config"]
+        assert cfg.get("density_radius", False) == bool(flag)
+        for r in read_runs(out / "benchmark.db"):
+            factors.setdefault((bool(flag), r["planner"].split("_", 1)[1]), []).append(
+                float(r["rewire_factor"])
+            )
+    ompl = factors[(False, "RRTstar")][0]
+    assert all(f == pytest.approx(ompl) for f in factors[(False, "Guided-RRTstar")])
+    assert all(f == pytest.approx(ompl) for f in factors[(True, "RRTstar")])
+    assert all(f < 0.95 * ompl for f in factors[(True, "Guided-RRTstar")])

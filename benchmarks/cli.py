@@ -174,9 +174,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--density-radius",
         action="store_true",
-        help="guided RRT*-family rows size their rewiring radius for the density of the "
-        "guided samples (use_guidance(..., density_radius=True)); default: OMPL's radius "
-        "(shrunk with the informed set for Informed RRT*)",
+        help="guided rows whose planner has a rewiring radius (RRT*, Informed RRT*, BIT*, "
+        "ABIT*) size it for the density of the guided samples (use_guidance(..., "
+        "density_radius=True)); default: OMPL's radius (shrunk with the informed set for the "
+        "informed planners)",
     )
     p.add_argument(
         "--inference-threads",

@@ -66,9 +66,10 @@ class BenchConfig:
             ``OMP_NUM_THREADS`` in each worker before PyTorch loads). 1 by default: with more
             threads than free cores, one pass varied from 0.1 s to 1.8 s on this project's
             shared 2-core machine, against a steady 20 ms with one thread.
-        density_radius: the guided rows' RRT*-family planners size their rewiring radius for
-            the density of the guided samples (``use_guidance(..., density_radius=True)``,
-            opt-in there too); False: OMPL's radius (the informed-set one for Informed RRT*).
+        density_radius: the guided rows' planners with a rewiring radius (RRT*, Informed
+            RRT*, BIT*, ABIT*) size it for the density of the guided samples
+            (``use_guidance(..., density_radius=True)``, opt-in there too); False: OMPL's
+            radius (the informed-set one for the informed planners).
     """
 
     suite: str = "quick"

@@ -209,6 +209,11 @@ def to_markdown(doc: dict, meta: dict) -> str:
     )
     if meta.get("model_note"):
         lines.append(f"No Guided-* rows: {meta['model_note']}. Oracle-* rows use perfect guidance.")
+    if meta.get("config", {}).get("density_radius"):
+        lines.append(
+            "Rewiring radius of the guided rows sized for the guided samples' density "
+            "(`--density-radius`)."
+        )
     lines.append("")
     lines += _targets("Targets (issue 10)", doc.get("targets", []))
     for st in doc.get("settings_order", []):

@@ -505,6 +505,7 @@ def test_density_radius_option_reaches_the_guided_runs(tmp_path):
         assert bench_main(argv) == 0
         cfg = json.loads((out / "config.json").read_text())["config"]
         assert cfg.get("density_radius", False) == bool(flag)
+        assert ("--density-radius" in (out / "summary.md").read_text()) == bool(flag)
         for r in read_runs(out / "benchmark.db"):
             factors.setdefault((bool(flag), r["planner"].split("_", 1)[1]), []).append(
                 float(r["rewire_factor"])

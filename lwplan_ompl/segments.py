@@ -57,8 +57,8 @@ class SegmentChecker:
     walk resumes from the cell there instead of stepping through every cell in between. The
     result is the walk's own (the first occupied cell, and where the segment enters it up to
     float round-off: a jump computes the next cell crossings anew instead of adding up); long
-    motions through open space cost a few steps instead of one per cell (0.4x the time per
-    check on a 2048 x 2048 street map at 12.5 cm, 0.64x on an MP forest map:
+    motions through open space cost a few steps instead of one per cell (0.43x the time per
+    check on a 2048 x 2048 street map at 12.5 cm, 0.65x on an MP forest map:
     ``benchmarks/results/segment_skip.json``). Where open space is scarce the look-ups cost
     more than the jumps save, so by default the walk jumps only on maps with enough of it
     (:data:`SKIP_SHARE`).
@@ -184,61 +184,69 @@ class SegmentChecker:
         # not for a segment that leaves the map or ends on its border (the bound does not count
         # the border; the walk's last step there depends on round-off, which a jump would change)
         t = 0.0  # where the walk entered the current cell
-        # the bound is looked up again when ``remaining`` has come down to ``look`` (never if
-        # -1). It grows by at most about 1.5 k cells per step (k: its block side), so from a
-        # cell whose bound d is below SKIP_CELLS no jump is possible for a few steps.
-        look = -1
+        # The walk steps while ``remaining`` is above ``stop``; there (0: the end) it looks the
+        # bound up. The bound grows by at most about 1.5 k cells per step (k: its block side),
+        # so from a cell whose bound d is below SKIP_CELLS no jump is possible for a few steps.
+        # Without jumps ``stop`` is 0 and the walk is the plain cell-by-cell loop.
+        stop = 0
         if self.skips and length > 2.0 * SKIP_CELLS and 0.0 < fx1 < w and 0.0 < fy1 < h:
-            look = remaining - (0 if d >= SKIP_CELLS else 1 + int((SKIP_CELLS - d) / (1.5 * k)))
-        while remaining > 0:
-            if remaining <= look:
-                d = clear[(r // k) * wk + c // k]
-                if d < SKIP_CELLS:
-                    look = remaining - 1 - int((SKIP_CELLS - d) / (1.5 * k))
-                else:
-                    # every point within d cells of the current cell is in a free cell
-                    t += (d - _TIE) / length
-                    if t >= 1.0:
-                        return None
-                    fx = fx0 + t * dx
-                    fy = fy0 + t * dy
-                    c = min(int(fx), w - 1)
-                    r = min(int(fy), h - 1)
-                    if step_c > 0:
-                        t_mx = (c + 1 - fx0) / dx
-                    elif step_c < 0:
-                        t_mx = (fx0 - c) / -dx
-                    if step_r > 0:
-                        t_my = (r + 1 - fy0) / dy
-                    elif step_r < 0:
-                        t_my = (fy0 - r) / -dy
-                    remaining = look = abs(ce - c) + abs(re_ - r)
-                    continue
-            if t_mx < t_my - _TIE:
-                t = t_mx
-                c += step_c
-                t_mx += t_dx
-                remaining -= 1
-            elif t_my < t_mx - _TIE:
-                t = t_my
-                r += step_r
-                t_my += t_dy
-                remaining -= 1
-            else:  # through a corner: both side cells count
-                t = t_mx
-                if 0 <= c + step_c < w and occ[r * w + c + step_c]:
+            stop = (
+                remaining if d >= SKIP_CELLS else remaining - 1 - int((SKIP_CELLS - d) / (1.5 * k))
+            )
+            if stop < 0:
+                stop = 0
+        while True:
+            while remaining > stop:
+                if t_mx < t_my - _TIE:
+                    t = t_mx
+                    c += step_c
+                    t_mx += t_dx
+                    remaining -= 1
+                elif t_my < t_mx - _TIE:
+                    t = t_my
+                    r += step_r
+                    t_my += t_dy
+                    remaining -= 1
+                else:  # through a corner: both side cells count
+                    t = t_mx
+                    if 0 <= c + step_c < w and occ[r * w + c + step_c]:
+                        return max(0.0, min(1.0, t))
+                    if 0 <= r + step_r < h and occ[(r + step_r) * w + c]:
+                        return max(0.0, min(1.0, t))
+                    c += step_c
+                    r += step_r
+                    t_mx += t_dx
+                    t_my += t_dy
+                    remaining -= 2
+                if not (0 <= c < w and 0 <= r < h):
                     return max(0.0, min(1.0, t))
-                if 0 <= r + step_r < h and occ[(r + step_r) * w + c]:
+                if occ[r * w + c]:
                     return max(0.0, min(1.0, t))
-                c += step_c
-                r += step_r
-                t_mx += t_dx
-                t_my += t_dy
-                remaining -= 2
-            if not (0 <= c < w and 0 <= r < h):
-                return max(0.0, min(1.0, t))
-            if occ[r * w + c]:
-                return max(0.0, min(1.0, t))
+            if remaining <= 0:
+                break
+            d = clear[(r // k) * wk + c // k]
+            if d < SKIP_CELLS:
+                stop = remaining - 1 - int((SKIP_CELLS - d) / (1.5 * k))
+                if stop < 0:
+                    stop = 0
+                continue
+            # every point within d cells of the current cell is in a free cell: jump
+            t += (d - _TIE) / length
+            if t >= 1.0:
+                return None
+            fx = fx0 + t * dx
+            fy = fy0 + t * dy
+            c = min(int(fx), w - 1)
+            r = min(int(fy), h - 1)
+            if step_c > 0:
+                t_mx = (c + 1 - fx0) / dx
+            elif step_c < 0:
+                t_mx = (fx0 - c) / -dx
+            if step_r > 0:
+                t_my = (r + 1 - fy0) / dy
+            elif step_r < 0:
+                t_my = (fy0 - r) / -dy
+            remaining = stop = abs(ce - c) + abs(re_ - r)
         if outside or occ[re_ * w + ce]:  # float round-off can end the walk one cell early
             return 1.0
         return None

@@ -46,6 +46,7 @@ from torch import nn
 
 from nets.fileio import atomic_writer
 from nets.models import build_generator, generator_spec
+from nets.models.fuse import fuse_batchnorm
 
 __all__ = [
     "FORMAT_VERSION",
@@ -277,6 +278,7 @@ def load_generator(
     path: str | os.PathLike[str],
     device: str | torch.device = "cpu",
     channels_last: bool = True,
+    fuse_bn: bool = True,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Rebuild a generator from a checkpoint, ready for inference.
 
@@ -286,11 +288,17 @@ def load_generator(
         channels_last: store the weights channels-last (faster depthwise convs on
             CPU; inputs may stay in the default layout, outputs are numerically the
             same up to float rounding).
+        fuse_bn: fold each BatchNorm into the convolution before it
+            (:func:`nets.models.fuse.fuse_batchnorm`: the same outputs up to float
+            rounding, 0.7-0.8x the CPU time in PyTorch eager). The folded model has no
+            BatchNorm parameters (``info["bn_folded"]`` says how many were folded), so
+            ``False`` for a model whose parameters are counted or saved.
 
     Returns:
         ``(model, info)``: the model in eval mode on ``device`` and the checkpoint's
         other entries (``model_name``, ``model_config``, ``input_kind``,
-        ``train_config``, ``metrics``, ``epoch``, ``path``; no weights, no resume state).
+        ``train_config``, ``metrics``, ``epoch``, ``path``, ``bn_folded``; no weights, no resume
+        state).
 
     Raises:
         CheckpointError: one-line message naming the file, also when the stored
@@ -315,6 +323,8 @@ def load_generator(
             f"checkpoint {name}: weights do not match the {data['model_name']} architecture "
             f"({_one_line(exc)})"
         ) from None
+    model.eval()
+    folded = fuse_batchnorm(model) if fuse_bn else 0
     layout = torch.channels_last if channels_last else torch.contiguous_format
     model.to(device=dev, memory_format=layout).eval()
     info = {
@@ -323,4 +333,5 @@ def load_generator(
     }
     info["input_kind"] = model.input_kind
     info["path"] = name
+    info["bn_folded"] = folded
     return model, info

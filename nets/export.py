@@ -145,7 +145,7 @@ def export_onnx(
     from nets.checkpoint import CheckpointError, _one_line, load_generator
 
     try:
-        model, info = load_generator(checkpoint, device="cpu", channels_last=False)
+        model, info = load_generator(checkpoint, device="cpu", channels_last=False, fuse_bn=False)
     except CheckpointError as exc:
         raise ExportError(str(exc)) from None
     input_kind = info.get("input_kind") or "dual"

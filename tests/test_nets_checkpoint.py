@@ -43,8 +43,9 @@ def test_round_trip_same_outputs(tmp_path, name: str) -> None:
     assert "state_dict" not in info
     with torch.no_grad():
         assert torch.allclose(model(x), ref, atol=1e-5)  # channels-last: rounding only
-        exact, _ = load_generator(path, channels_last=False)
+        exact, exact_info = load_generator(path, channels_last=False, fuse_bn=False)
         assert torch.equal(exact(x), ref)
+    assert info["bn_folded"] > 0 and exact_info["bn_folded"] == 0
     assert load_checkpoint(path)["extra"] == {"note": [1, 2]}
 
 

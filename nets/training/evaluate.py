@@ -18,7 +18,8 @@ For the generator in ``CKPT`` (default: the shipped model
 * ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
   128x128 forward; see :mod:`nets.training.flops`) and ``gmacs_128``;
 * ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,
-  ``torch.inference_mode``, channels-last, median of ``--repeats`` runs after
+  ``torch.inference_mode``, channels-last, BatchNorm folded into the convolutions (as the
+  run-time plugin loads a ``.pt``; the UNet baseline likewise), median of ``--repeats`` runs after
   ``--warmup`` runs, with ``torch.set_num_threads(--threads)`` (reported as
   ``cpu_threads``);
 * ``cuda_ms_128`` / ``cuda_ms_256`` when a CUDA GPU is present (synchronised timing);
@@ -32,6 +33,7 @@ JSON object; otherwise a small table. Bad input: one line on stderr, exit code 2
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import os
@@ -48,6 +50,7 @@ from torch import nn
 from nets.checkpoint import CheckpointError, load_generator
 from nets.cliargs import OneLineParser, UsageError
 from nets.models import UNet, to_model_input
+from nets.models.fuse import fuse_batchnorm
 from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
@@ -238,12 +241,14 @@ def profile_model(
     out["params"] = int(cost["params"])
     out["gflops_128"] = cost["gflops"]
     out["gmacs_128"] = cost["gmacs"]
+    # timed as the run-time plugin runs it: BatchNorm folded into the convolutions
+    timed = copy.deepcopy(model).eval()
+    fuse_batchnorm(timed)
     for size in (128, 256):
-        out[f"cpu_ms_{size}"] = measure_latency(model, size, "cpu", repeats, warmup)
+        out[f"cpu_ms_{size}"] = measure_latency(timed, size, "cpu", repeats, warmup)
     if torch.cuda.is_available():
         for size in (128, 256):
-            out[f"cuda_ms_{size}"] = measure_latency(model, size, "cuda", repeats, warmup)
-        model.to("cpu")
+            out[f"cuda_ms_{size}"] = measure_latency(timed, size, "cuda", repeats, warmup)
     return out
 
 
@@ -401,10 +406,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.checkpoint is None and not ckpt.is_file():
         raise UsageError(f"no checkpoint given and the default model {ckpt} does not exist yet")
     try:
-        model, info = load_generator(ckpt)
+        # unfolded: parameters are counted on the trained architecture (latency is timed
+        # on a folded copy, see profile_model)
+        model, info = load_generator(ckpt, fuse_bn=False)
         baseline_info: dict[str, Any] | None = None
         if args.baseline:
-            baseline, baseline_info = load_generator(args.baseline)
+            baseline, baseline_info = load_generator(args.baseline, fuse_bn=False)
         else:
             baseline = UNet()
     except CheckpointError as exc:

@@ -46,7 +46,7 @@ from torch import nn
 
 from nets.fileio import atomic_writer
 from nets.models import build_generator, generator_spec
-from nets.models.fuse import fuse_batchnorm
+from nets.models.fuse import fold_for_inference
 
 __all__ = [
     "FORMAT_VERSION",
@@ -288,17 +288,18 @@ def load_generator(
         channels_last: store the weights channels-last (faster depthwise convs on
             CPU; inputs may stay in the default layout, outputs are numerically the
             same up to float rounding).
-        fuse_bn: fold each BatchNorm into the convolution before it
-            (:func:`nets.models.fuse.fuse_batchnorm`: the same outputs up to float
-            rounding, 0.7-0.8x the CPU time in PyTorch eager). The folded model has no
-            BatchNorm parameters (``info["bn_folded"]`` says how many were folded), so
-            ``False`` for a model whose parameters are counted or saved.
+        fuse_bn: fold each BatchNorm into the convolution before it and merge the
+            generator's first layers where it can (:func:`nets.models.fuse.fold_for_inference`:
+            the same outputs up to float rounding, less CPU time in PyTorch eager). The
+            folded model has no BatchNorm parameters (``info["bn_folded"]`` says how many
+            were folded, ``info["stem_merged"]`` whether the stem was merged), so ``False``
+            for a model whose parameters are counted, saved or trained.
 
     Returns:
         ``(model, info)``: the model in eval mode on ``device`` and the checkpoint's
         other entries (``model_name``, ``model_config``, ``input_kind``,
-        ``train_config``, ``metrics``, ``epoch``, ``path``, ``bn_folded``; no weights, no resume
-        state).
+        ``train_config``, ``metrics``, ``epoch``, ``path``, ``bn_folded``, ``stem_merged``; no
+        weights, no resume state).
 
     Raises:
         CheckpointError: one-line message naming the file, also when the stored
@@ -324,7 +325,7 @@ def load_generator(
             f"({_one_line(exc)})"
         ) from None
     model.eval()
-    folded = fuse_batchnorm(model) if fuse_bn else 0
+    fold = fold_for_inference(model) if fuse_bn else None
     layout = torch.channels_last if channels_last else torch.contiguous_format
     model.to(device=dev, memory_format=layout).eval()
     info = {
@@ -333,5 +334,6 @@ def load_generator(
     }
     info["input_kind"] = model.input_kind
     info["path"] = name
-    info["bn_folded"] = folded
+    info["bn_folded"] = fold.bn_folded if fold else 0
+    info["stem_merged"] = fold.stem_merged if fold else False
     return model, info

@@ -46,6 +46,7 @@ def test_round_trip_same_outputs(tmp_path, name: str) -> None:
         exact, exact_info = load_generator(path, channels_last=False, fuse_bn=False)
         assert torch.equal(exact(x), ref)
     assert info["bn_folded"] > 0 and exact_info["bn_folded"] == 0
+    assert info["stem_merged"] is (name == "lwnet") and exact_info["stem_merged"] is False
     assert load_checkpoint(path)["extra"] == {"note": [1, 2]}
 
 

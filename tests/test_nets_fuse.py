@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 from torch import nn
 
 from nets.models import GENERATORS
-from nets.models.fuse import count_batchnorm, fuse_batchnorm
+from nets.models.fuse import count_batchnorm, fold_for_inference, fuse_batchnorm
+from nets.models.lwnet import STEM_MAX_PIXELS, LWNet, LWNetConfig
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -46,6 +49,56 @@ def test_folded_model_computes_the_same(name: str, layout: torch.memory_format) 
     assert (ref - out).abs().max().item() < 1e-4 * (1.0 + ref.abs().max().item())
 
 
+@pytest.mark.parametrize(
+    "cfg",
+    [{"head_channels": 8}, {}, {"dilations": (1, 4), "fusion_channels": 6}],
+    ids=["small", "default", "other-dilations"],
+)
+def test_merged_stem_computes_the_same(cfg: dict) -> None:
+    torch.manual_seed(5)
+    g = GENERATORS["lwnet"](**cfg)
+    for m in g.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.running_mean.copy_(torch.randn(m.num_features) * 0.5)
+            m.bias.data.copy_(torch.randn(m.num_features) * 0.3)
+    g.eval()
+    # a map-like input: the map channel 0/1, two points in the other
+    x = torch.zeros(2, 2, 64, 48)
+    x[:, 0] = (torch.rand(2, 64, 48) > 0.3).float()
+    x[:, 1, 5, 7] = 1.0
+    x[:, 1, 50, 40] = 1.0
+    with torch.inference_mode():
+        ref = g.forward_logits(x)
+    assert g.merge_stem() is False  # BatchNorm still there: nothing merged
+    assert g.stem is None
+    fold = fold_for_inference(g)
+    assert fold.stem_merged and fold.bn_folded > 0
+    assert isinstance(g.stem[0], nn.Conv2d) and g.stem[0].in_channels == 2
+    with torch.inference_mode():
+        out = g.forward_logits(x)
+        out_cl = g.to(memory_format=torch.channels_last).forward_logits(
+            x.to(memory_format=torch.channels_last)
+        )
+    tol = 1e-4 * (1.0 + ref.abs().max().item())
+    assert (ref - out).abs().max().item() < tol
+    assert (ref - out_cl).abs().max().item() < tol
+
+
+def test_merged_stem_is_used_up_to_its_size() -> None:
+    """Small inputs run the merged convolution, larger ones the original branches."""
+    g = LWNet(LWNetConfig(head_channels=8)).eval()
+    fold_for_inference(g)
+    for branch in g.fusion.branches:
+        branch[0].weight.data.fill_(float("nan"))
+    g.task[0][0].weight.data.fill_(float("nan"))
+    side = 16 * math.ceil(math.sqrt(STEM_MAX_PIXELS) / 16)  # the first size above the limit
+    with torch.inference_mode():
+        assert torch.isfinite(g(torch.rand(1, 2, 32, 32))).all()
+        assert torch.isfinite(g(torch.rand(1, 2, 128, 128))).all()
+        assert torch.isnan(g(torch.rand(1, 2, side, side))).all()
+        assert torch.isnan(g(torch.rand(2, 2, 128, 128))).all()
+
+
 def test_training_mode_is_refused() -> None:
     g = GENERATORS["lwnet"](**SMALL["lwnet"]).train()
     with pytest.raises(ValueError, match="eval mode"):
@@ -65,19 +118,28 @@ def test_fold_benchmark_writes_a_result(tmp_path) -> None:
     from benchmarks import bn_fold_speed
 
     out = tmp_path / "fold.json"
-    argv = ["--rounds", "1", "--calls", "1", "--warmup", "0", "--threads", "1", "--out", str(out)]
-    assert bn_fold_speed.main(argv) == 0
+    argv = ["--rounds", "1", "--calls", "1", "--unet-calls", "1", "--warmup", "0"]
+    assert bn_fold_speed.main([*argv, "--threads", "1", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
+    assert res["models"]["shipped"]["variants"] == ["bn", "full", "plain"]
+    assert res["models"]["unet"]["variants"] == ["bn", "plain"]
     for label in ("shipped", "unet"):
         entry = res["models"][label]
         assert entry["bn_folded"] > 0
         for size in ("128", "256"):
-            assert entry[size]["plain_ms"] > 0 and entry[size]["folded_ms"] > 0
-            assert entry[size]["max_abs_difference"] < 1e-3
+            for v in entry["variants"]:
+                assert entry[size][f"{v}_ms"] > 0
+            assert entry[size]["bn_max_abs_difference"] < 1e-3
 
 
 @pytest.mark.parametrize(
-    "argv", [["--rounds", "0"], ["--checkpoint", "/nonexistent/x.pt"], ["--out", "/no/dir/x.json"]]
+    "argv",
+    [
+        ["--rounds", "0"],
+        ["--unet-calls", "0"],
+        ["--checkpoint", "/nonexistent/x.pt"],
+        ["--out", "/no/dir/x.json"],
+    ],
 )
 def test_fold_benchmark_bad_input(argv, tmp_path, capsys) -> None:
     from benchmarks import bn_fold_speed

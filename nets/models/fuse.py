@@ -11,16 +11,21 @@ The folding is exact up to float rounding (outputs agree within about 1e-6 relat
 folded model cannot be trained further (its BatchNorms are gone) and its ``state_dict`` no
 longer matches the checkpoint's architecture: fold a model loaded for inference only
 (:func:`nets.checkpoint.load_generator` does, unless ``fuse_bn=False``).
+
+:func:`fold_for_inference` does both steps a loaded generator gets: the BatchNorm fold, then
+the generator's own ``merge_stem`` where it has one (:meth:`nets.models.lwnet.LWNet.merge_stem`:
+its full-resolution one-channel convolutions become one).
 """
 
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-__all__ = ["fuse_batchnorm", "count_batchnorm"]
+__all__ = ["InferenceFold", "count_batchnorm", "fold_for_inference", "fuse_batchnorm"]
 
 _CONVS = (nn.Conv2d, nn.ConvTranspose2d)
 
@@ -71,3 +76,31 @@ def fuse_batchnorm(model: nn.Module) -> int:
 def count_batchnorm(model: nn.Module) -> int:
     """Number of ``BatchNorm2d`` modules left in ``model``."""
     return sum(isinstance(m, nn.BatchNorm2d) for m in model.modules())
+
+
+@dataclass(frozen=True)
+class InferenceFold:
+    """What :func:`fold_for_inference` changed.
+
+    Attributes:
+        bn_folded: BatchNorms folded into convolutions.
+        stem_merged: the generator's first layers were merged into one convolution.
+    """
+
+    bn_folded: int
+    stem_merged: bool
+
+
+def fold_for_inference(model: nn.Module) -> InferenceFold:
+    """Fold BatchNorm (:func:`fuse_batchnorm`), then merge the generator's stem if it can.
+
+    Args:
+        model: a generator in eval mode; changed in place.
+
+    Returns:
+        What was done.
+    """
+    n = fuse_batchnorm(model)
+    merge = getattr(model, "merge_stem", None)
+    merged = bool(merge()) if callable(merge) else False
+    return InferenceFold(bn_folded=n, stem_merged=merged)

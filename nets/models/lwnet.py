@@ -39,7 +39,14 @@ from typing import Any
 import torch
 from torch import nn
 
-__all__ = ["LWNet", "LWNetConfig", "lwnet"]
+__all__ = ["STEM_MAX_PIXELS", "LWNet", "LWNetConfig", "lwnet"]
+
+#: Largest batch x height x width for which a merged stem (:meth:`LWNet.merge_stem`) is used.
+#: PyTorch (2.x) runs a one-channel convolution with a 3x3 kernel on its slow native path up
+#: to this many input elements and on oneDNN above it; above it the separate convolutions are
+#: the faster ones (the merged kernel is mostly zeros: 38.8 against 34.5 ms at 256, while 16.1
+#: against 19.3 ms at 128; ``benchmarks/bn_fold_speed.py``).
+STEM_MAX_PIXELS = 20480
 
 
 # ----------------------------------------------------------------------------- blocks
@@ -301,6 +308,74 @@ class LWNet(nn.Module):
             nn.ReLU(inplace=True),
             nn.Conv2d(cfg.head_channels, 1, 1),
         )
+        #: inference only: one convolution standing for the fusion module and the first task
+        #: stage together (:meth:`merge_stem`); None while the model can be trained
+        self.stem: nn.Sequential | None = None
+
+    def merge_stem(self) -> bool:
+        """Replace the fusion module and the first task stage by one convolution (inference).
+
+        Both read the full-resolution input and end in ReLU, and their outputs are
+        concatenated, so a single ``(2 -> fusion + task[0])`` convolution whose kernel embeds
+        each branch's dilated 3x3 kernel (zeros elsewhere) computes the same concatenation,
+        up to float summation order. PyTorch eager runs the separate one-channel convolutions
+        on its slow non-oneDNN paths (a one-channel 128 x 128 input is below its size
+        threshold): about 3.8 ms at 128 against 1.4 ms for the merged one on a 2-core EPYC.
+
+        Needs BatchNorm folded first (:func:`nets.models.fuse.fuse_batchnorm`): every branch
+        must be ``conv (bias) -> Identity -> ReLU``. The forward pass uses the merged
+        convolution only for inputs up to :data:`STEM_MAX_PIXELS` (batch x height x width)
+        and the original layers for larger ones, where they are faster.
+
+        Returns:
+            True when merged; False when the layers are not in that form (nothing changed).
+        """
+        branches = [*self.fusion.branches, self.task[0]]
+        convs = []
+        for seq in branches:
+            parts = list(seq)
+            if (
+                len(parts) != 3
+                or not isinstance(parts[0], nn.Conv2d)
+                or not isinstance(parts[1], nn.Identity)
+                or not isinstance(parts[2], nn.ReLU)
+            ):
+                return False
+            conv = parts[0]
+            k, d, pad = conv.kernel_size[0], conv.dilation[0], conv.padding[0]
+            if (
+                conv.bias is None
+                or conv.groups != 1
+                or conv.stride != (1, 1)
+                or conv.in_channels != 1
+                or conv.kernel_size != (k, k)
+                or conv.dilation != (d, d)
+                or conv.padding != (pad, pad)
+                or pad != d * (k - 1) // 2
+            ):
+                return False
+            convs.append(conv)
+        reach = max(c.padding[0] for c in convs)
+        size = 2 * reach + 1
+        out_ch = sum(c.out_channels for c in convs)
+        ref = convs[0].weight
+        weight = torch.zeros(out_ch, 2, size, size, dtype=ref.dtype, device=ref.device)
+        bias = torch.cat([c.bias.detach() for c in convs])
+        row = 0
+        for i, conv in enumerate(convs):
+            src = 0 if i < len(convs) - 1 else 1  # fusion reads the map, the task the points
+            k, d = conv.kernel_size[0], conv.dilation[0]
+            taps = reach - conv.padding[0] + d * torch.arange(k)
+            block = weight[row : row + conv.out_channels, src]
+            block[:, taps[:, None], taps[None, :]] = conv.weight.detach()[:, 0]
+            row += conv.out_channels
+        merged = nn.Conv2d(2, out_ch, size, padding=reach, bias=True)
+        merged.to(dtype=ref.dtype, device=ref.device)
+        with torch.no_grad():
+            merged.weight.copy_(weight)
+            merged.bias.copy_(bias)
+        self.stem = nn.Sequential(merged, nn.ReLU(inplace=True)).eval()
+        return True
 
     def forward_logits(self, x: torch.Tensor) -> torch.Tensor:
         """Pre-sigmoid output.
@@ -316,11 +391,17 @@ class LWNet(nn.Module):
         if x.shape[2] % 16 or x.shape[3] % 16:
             raise ValueError(f"LWNet needs H and W divisible by 16, got {tuple(x.shape[2:])}")
         env, pts = x[:, 0:1], x[:, 1:2]
-        feat = self.fusion(env)
+        use_stem = self.stem is not None and x.shape[0] * x.shape[2] * x.shape[3] <= STEM_MAX_PIXELS
         skips: list[torch.Tensor] = []
         for i in range(4):
-            tf = self.task[i](pts)
-            feat = torch.cat([feat, tf], dim=1)
+            if i == 0 and use_stem:
+                feat = self.stem(x)  # = cat([fusion(env), task[0](pts)]), see merge_stem
+                tf = feat[:, self.config.fusion_channels :]
+            else:
+                if i == 0:
+                    feat = self.fusion(env)
+                tf = self.task[i](pts)
+                feat = torch.cat([feat, tf], dim=1)
             skips.append(feat)
             feat = self.encoder[i](feat)
             if i < 3:

@@ -18,8 +18,8 @@ For the generator in ``CKPT`` (default: the shipped model
 * ``params`` and ``gflops_128`` (``FlopCounterMode``, 2 FLOPs per multiply-add, one
   128x128 forward; see :mod:`nets.training.flops`) and ``gmacs_128``;
 * ``cpu_ms_128`` / ``cpu_ms_256``: CPU latency in milliseconds, batch 1,
-  ``torch.inference_mode``, channels-last, BatchNorm folded into the convolutions (as the
-  run-time plugin loads a ``.pt``; the UNet baseline likewise), median of ``--repeats`` runs after
+  ``torch.inference_mode``, channels-last, BatchNorm folded and the stem merged (as the
+  run-time plugin loads a ``.pt``; the UNet baseline's BatchNorm likewise), median of ``--repeats`` runs after
   ``--warmup`` runs, with ``torch.set_num_threads(--threads)`` (reported as
   ``cpu_threads``);
 * ``cuda_ms_128`` / ``cuda_ms_256`` when a CUDA GPU is present (synchronised timing);
@@ -50,7 +50,7 @@ from torch import nn
 from nets.checkpoint import CheckpointError, load_generator
 from nets.cliargs import OneLineParser, UsageError
 from nets.models import UNet, to_model_input
-from nets.models.fuse import fuse_batchnorm
+from nets.models.fuse import fold_for_inference
 from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
 from nets.training.flops import model_cost
 from nets.training.metrics import MetricAccumulator
@@ -241,9 +241,9 @@ def profile_model(
     out["params"] = int(cost["params"])
     out["gflops_128"] = cost["gflops"]
     out["gmacs_128"] = cost["gmacs"]
-    # timed as the run-time plugin runs it: BatchNorm folded into the convolutions
+    # timed as the run-time plugin runs it: BatchNorm folded, the stem merged
     timed = copy.deepcopy(model).eval()
-    fuse_batchnorm(timed)
+    fold_for_inference(timed)
     for size in (128, 256):
         out[f"cpu_ms_{size}"] = measure_latency(timed, size, "cpu", repeats, warmup)
     if torch.cuda.is_available():

@@ -173,11 +173,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--density-radius",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
+        default=True,
         help="guided rows whose planner has a rewiring radius (RRT*, Informed RRT*, BIT*, "
         "ABIT*) size it for the density of the guided samples (use_guidance(..., "
-        "density_radius=True)); default: OMPL's radius (shrunk with the informed set for the "
-        "informed planners)",
+        "density_radius=True), the default); --no-density-radius: OMPL's radius (shrunk with "
+        "the informed set for the informed planners), as every run before session 15 had "
+        "unless it named --density-radius",
     )
     p.add_argument(
         "--inference-threads",

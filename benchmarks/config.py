@@ -68,8 +68,9 @@ class BenchConfig:
             shared 2-core machine, against a steady 20 ms with one thread.
         density_radius: the guided rows' planners with a rewiring radius (RRT*, Informed
             RRT*, BIT*, ABIT*) size it for the density of the guided samples
-            (``use_guidance(..., density_radius=True)``, opt-in there too); False: OMPL's
-            radius (the informed-set one for the informed planners).
+            (``use_guidance(..., density_radius=True)``, the default there too); False
+            (``--no-density-radius``): OMPL's radius (the informed-set one for the informed
+            planners).
     """
 
     suite: str = "quick"
@@ -91,11 +92,12 @@ class BenchConfig:
     update_interval: float = 0.02
     max_mem: float = 4096.0
     inference_threads: int = 1
-    density_radius: bool = False
+    density_radius: bool = True
 
     def to_json(self) -> dict:
-        """A JSON-ready dict (``density_radius`` only when on, so that the configuration of
-        runs made before the option existed is unchanged and they still resume)."""
+        """A JSON-ready dict (``density_radius`` only when on: a folder whose configuration
+        lacks it was run with OMPL's radius, as every run before the option existed was, and
+        such runs still resume with ``--no-density-radius``)."""
         d = asdict(self)
         if not self.density_radius:
             del d["density_radius"]

@@ -212,8 +212,10 @@ def to_markdown(doc: dict, meta: dict) -> str:
     if meta.get("config", {}).get("density_radius"):
         lines.append(
             "Rewiring radius of the guided rows sized for the guided samples' density "
-            "(`--density-radius`)."
+            "(`--density-radius`, the default)."
         )
+    else:
+        lines.append("Guided rows keep OMPL's rewiring radius (`--no-density-radius`).")
     lines.append("")
     lines += _targets("Targets (issue 10)", doc.get("targets", []))
     for st in doc.get("settings_order", []):

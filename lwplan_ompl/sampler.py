@@ -396,7 +396,7 @@ def use_guidance(
     repair: bool | RepairConfig = True,
     informed=None,
     planner=None,
-    density_radius: bool = False,
+    density_radius: bool = True,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -441,9 +441,10 @@ def use_guidance(
             informed set as OMPL's own informed sampler would have it
             (:class:`~lwplan_ompl.informed.RewireTuner`). Other planners, k-nearest rewiring
             (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
-        density_radius: with ``planner``, also shrink the radius for the density of the
-            guided samples (faster iterations in a dense band; off by default because it
-            broke convergence on a measured street-map task, see ``RewireTuner``).
+        density_radius: with ``planner``, also shrink the r-disc radius for the density of
+            the guided samples (faster iterations in a dense band; on by default since
+            session 15, when repeated suite runs measured it faster on most tasks of both
+            suites with no lost run; ``False`` keeps OMPL's radius, see ``RewireTuner``).
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map

@@ -490,24 +490,28 @@ def test_results_of_another_model_are_not_resumed_and_force_starts_over(tmp_path
 
 
 def test_density_radius_option_reaches_the_guided_runs(tmp_path):
-    """--density-radius: the guided RRT* runs end with a rewire factor below OMPL's (the tuner
-    scaled it for the guided samples); without it they keep OMPL's, as unguided RRT* does. The
-    option is recorded in config.json only when it is on."""
+    """The density radius (the default): the guided RRT* runs end with a rewire factor below
+    OMPL's (the tuner scaled it for the guided samples); with --no-density-radius they keep
+    OMPL's, as unguided RRT* does. The option is recorded in config.json only when it is on
+    (a configuration without it is one with OMPL's radius, as all runs before it were)."""
     from benchmarks.cli import main as bench_main
     from benchmarks.logdb import read_runs
 
     factors = {}
-    for flag in ([], ["--density-radius"]):
-        out = tmp_path / ("on" if flag else "off")
+    for flag in ([], ["--no-density-radius"]):
+        on = not flag
+        out = tmp_path / ("on" if on else "off")
         argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.2", "--no-oracle"]
         argv += ["--no-raw", "--infer-first", "--pictures", "0", "--range", "default"]
         argv += ["--out", str(out), "--no-progress", *flag]
         assert bench_main(argv) == 0
         cfg = json.loads((out / "config.json").read_text())["config"]
-        assert cfg.get("density_radius", False) == bool(flag)
-        assert ("--density-radius" in (out / "summary.md").read_text()) == bool(flag)
+        assert cfg.get("density_radius", False) == on
+        summary = (out / "summary.md").read_text()
+        assert ("(`--density-radius`, the default)" in summary) == on
+        assert ("(`--no-density-radius`)" in summary) == (not on)
         for r in read_runs(out / "benchmark.db"):
-            factors.setdefault((bool(flag), r["planner"].split("_", 1)[1]), []).append(
+            factors.setdefault((on, r["planner"].split("_", 1)[1]), []).append(
                 float(r["rewire_factor"])
             )
     ompl = factors[(False, "RRTstar")][0]

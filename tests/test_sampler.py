@@ -293,11 +293,12 @@ def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     gm = L.GuidanceMap(prob, grid)
     p = L.make_planner("RRTstar", ss.getSpaceInformation(), guided=True, range_cells=None)
     base = p.getRewireFactor()
-    # by default RRT* (no informed set) keeps OMPL's radius: the density scaling is opt-in
-    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    # RRT* (no informed set) keeps OMPL's radius when told to
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=False)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base)
-    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=True)
+    # by default the radius is sized for the guided samples' density
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
     # a second set-up of the same planner starts from OMPL's factor again, not from ours
@@ -305,7 +306,7 @@ def test_rewire_tuner_sizes_the_radius_for_guided_samples():
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(0.9 * 0.25 + 0.1), rel=1e-6)
     # set up again without the scaling: OMPL's factor comes back
-    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False)
+    L.use_guidance(ss, gm, 0.9, seed=0, planner=p, repair=False, density_radius=False)
     _draw(ss, 10)
     assert p.getRewireFactor() == pytest.approx(base)
     # bias 0 (unguided rows) leaves the planner alone
@@ -360,7 +361,7 @@ def test_rewire_tuner_shrinks_with_the_informed_ellipse():
     _draw(ss, 10)
     ellipse = math.pi / 4 * 62.0 * math.sqrt(62.0**2 - 60.0**2)
     assert p.getRewireFactor() == pytest.approx(base * math.sqrt(ellipse / 6400.0), rel=1e-6)
-    # a band map: the informed set alone shrinks the radius; the density only when asked
+    # a band map: the informed set alone shrinks the radius; the density when it is on
     prob = np.zeros(grid.shape, np.float32)
     prob[30:50, :] = 1.0  # a quarter of the free area
     band = L.GuidanceMap(prob, grid)

@@ -44,8 +44,8 @@ __all__ = ["STEM_MAX_PIXELS", "LWNet", "LWNetConfig", "lwnet"]
 #: Largest batch x height x width for which a merged stem (:meth:`LWNet.merge_stem`) is used.
 #: PyTorch (2.x) runs a one-channel convolution with a 3x3 kernel on its slow native path up
 #: to this many input elements and on oneDNN above it; above it the separate convolutions are
-#: the faster ones (the merged kernel is mostly zeros: 38.8 against 34.5 ms at 256, while 16.1
-#: against 19.3 ms at 128; ``benchmarks/bn_fold_speed.py``).
+#: the faster ones (the merged kernel is mostly zeros: at 256 cells it took about a tenth longer
+#: in a probe, while at 128 it saves a fifth of the time, ``benchmarks/bn_fold_speed.py``).
 STEM_MAX_PIXELS = 20480
 
 
@@ -320,12 +320,13 @@ class LWNet(nn.Module):
         each branch's dilated 3x3 kernel (zeros elsewhere) computes the same concatenation,
         up to float summation order. PyTorch eager runs the separate one-channel convolutions
         on its slow non-oneDNN paths (a one-channel 128 x 128 input is below its size
-        threshold): about 3.8 ms at 128 against 1.4 ms for the merged one on a 2-core EPYC.
+        threshold): about 3.8 ms at 128 against 1.4 ms for the merged one in a probe on a
+        2-core EPYC.
 
         Needs BatchNorm folded first (:func:`nets.models.fuse.fuse_batchnorm`): every branch
         must be ``conv (bias) -> Identity -> ReLU``. The forward pass uses the merged
-        convolution only for inputs up to :data:`STEM_MAX_PIXELS` (batch x height x width)
-        and the original layers for larger ones, where they are faster.
+        convolution only in eval mode and for inputs up to :data:`STEM_MAX_PIXELS` (batch x
+        height x width), the original layers otherwise (faster for larger inputs).
 
         Returns:
             True when merged; False when the layers are not in that form (nothing changed).
@@ -391,7 +392,11 @@ class LWNet(nn.Module):
         if x.shape[2] % 16 or x.shape[3] % 16:
             raise ValueError(f"LWNet needs H and W divisible by 16, got {tuple(x.shape[2:])}")
         env, pts = x[:, 0:1], x[:, 1:2]
-        use_stem = self.stem is not None and x.shape[0] * x.shape[2] * x.shape[3] <= STEM_MAX_PIXELS
+        use_stem = (
+            self.stem is not None
+            and not self.training
+            and x.shape[0] * x.shape[2] * x.shape[3] <= STEM_MAX_PIXELS
+        )
         skips: list[torch.Tensor] = []
         for i in range(4):
             if i == 0 and use_stem:

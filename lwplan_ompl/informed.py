@@ -4,7 +4,7 @@
   a custom sampler only through OMPL's rejection sampler (Informed RRT*, the BIT* family).
 * :func:`planner_best_cost`: a planner's best cost so far, from its progress properties.
 * :class:`RewireTuner`: an RRT*-family planner's rewiring radius sized for the informed set
-  (and, opt-in, for the density of guided samples).
+  and for the density of guided samples (on by default in ``use_guidance``).
 * :func:`uses_k_nearest`: whether a planner rewires over its k nearest neighbours (the tuner then
   leaves it alone).
 

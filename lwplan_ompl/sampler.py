@@ -437,10 +437,11 @@ def use_guidance(
             outside it are dropped (:class:`~lwplan_ompl.informed.InformedSet`; ``RealVectorStateSpace(2)`` only,
             ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
         planner: the setup's planner: if it has a rewire factor (RRT*, Informed RRT*, BIT*,
-            ABIT*, AIT*) and ``informed`` is given, its rewiring radius shrinks with the
-            informed set as OMPL's own informed sampler would have it
-            (:class:`~lwplan_ompl.informed.RewireTuner`). Other planners, k-nearest rewiring
-            (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
+            ABIT*, AIT*), its rewiring radius is sized for the samples it really gets
+            (:class:`~lwplan_ompl.informed.RewireTuner`): shrunk with the informed set as
+            OMPL's own informed sampler would have it when ``informed`` is given, and for the
+            guided samples' density with ``density_radius``. Other planners, k-nearest
+            rewiring (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
         density_radius: with ``planner``, also shrink the r-disc radius for the density of
             the guided samples (faster iterations in a dense band; on by default since
             session 15, when repeated suite runs measured it faster on most tasks of both

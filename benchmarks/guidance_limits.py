@@ -61,6 +61,7 @@ from skimage.graph import MCP_Geometric
 from benchmarks.aggregate import json_safe
 from benchmarks.limits_setups import EXPERIMENT_NAMES, Config, experiments
 from benchmarks.optimal import grid_path, oracle_band
+from benchmarks.recorder import detach_solution_callback
 from benchmarks.tasks import random_tasks
 from lwplan_ompl import (
     GuidanceMap,
@@ -283,6 +284,7 @@ def run_one(task: TaskInfo, cfg: Config, seed: int, cpu_limit: float) -> RunResu
     )
     ss.solve(ptc)
     cpu = time.process_time() - c0
+    detach_solution_callback(pdef)  # on_solution holds the planner
     n_vertices, progress = route_progress(task, planner, si)
     wall = time.perf_counter() - w0
     iters = _iterations(planner)

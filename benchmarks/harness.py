@@ -97,7 +97,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     range_cells_of,
     raw_rows,
 )
-from benchmarks.recorder import TaskGuidance, _Recorder, _seed_of
+from benchmarks.recorder import TaskGuidance, _Recorder, _seed_of, detach_solution_callback
 from benchmarks.tasks import Task
 from lwplan_ompl import (
     GuidanceMap,
@@ -348,6 +348,8 @@ def _release(bench, planners: list, ss) -> None:
     for p in planners:
         p.clear()
     bench.clearPlanners()
+    # the recorder's callback (a bound method holding the setup) would keep it alive
+    detach_solution_callback(ss.getProblemDefinition())
     ss.clear()
     set_objective(ss, "RRT", False)
 

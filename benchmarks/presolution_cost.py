@@ -49,6 +49,7 @@ import numpy as np
 
 from benchmarks.aggregate import json_safe
 from benchmarks.probe_io import cpu_model, git_commit, probe_parser, write_result
+from benchmarks.recorder import detach_solution_callback
 from benchmarks.tasks import load_tasks_file
 from lwplan_ompl import (
     GuidanceMap,
@@ -124,6 +125,7 @@ def one_run(task, raw: np.ndarray, config: str, seed: int, limit: float) -> dict
     t0 = time.perf_counter()
     ss.solve(limit)
     elapsed = time.perf_counter() - t0
+    detach_solution_callback(ss.getProblemDefinition())  # on_solution holds the planner
     it = int(p.numIterations())
     solved = bool(ss.haveExactSolutionPath())
     return {

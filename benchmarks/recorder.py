@@ -39,6 +39,24 @@ from lwplan_ompl.planners import COUNTED_UNGUIDED
 from nets.fileio import atomic_writer
 
 
+def _ignore_solution(planner, states, cost) -> None:
+    """An intermediate-solution callback that refers to nothing (see below)."""
+
+
+def detach_solution_callback(pdef) -> None:
+    """Give a ProblemDefinition an intermediate-solution callback that holds nothing.
+
+    A Python callback that can reach the planner or the setup (a closure over the planner, a
+    bound method of an object holding the setup) closes a reference cycle through C++: planner
+    or setup -> problem definition -> callback -> planner or setup. Python's garbage collector
+    cannot see the C++ half, so the setup, its validity tables and the planner's tree are never
+    freed: about 80 MB per run on the real suite's 2048 x 2048 map (a probe: flat without the
+    callback, or with one that reaches the planner through a weak reference). Call this once
+    the runs that needed the callback are done.
+    """
+    pdef.setIntermediateSolutionCallback(ob.ReportIntermediateSolutionFn(_ignore_solution))
+
+
 @dataclass
 class TaskGuidance:
     """The guidance maps one task's experiment can use, made before its runs.

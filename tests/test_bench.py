@@ -518,3 +518,43 @@ def test_density_radius_option_reaches_the_guided_runs(tmp_path):
     assert all(f == pytest.approx(ompl) for f in factors[(False, "Guided-RRTstar")])
     assert all(f == pytest.approx(ompl) for f in factors[(True, "RRTstar")])
     assert all(f < 0.95 * ompl for f in factors[(True, "Guided-RRTstar")])
+
+
+def test_solution_callback_cycle_is_broken_by_detach():
+    """A callback closing over the planner keeps the setup alive through C++ (Python's gc
+    cannot see the cycle) until it is replaced (benchmarks.recorder.detach_solution_callback)."""
+    import gc
+    import weakref
+
+    import numpy as np
+
+    import lwplan_ompl as L
+    from benchmarks.recorder import detach_solution_callback
+
+    class Marker:
+        pass
+
+    def run(detach: bool):
+        grid = L.OccupancyGrid(np.ones((20, 20), bool))
+        ss = L.make_setup(grid, (1.5, 1.5), (18.5, 18.5))
+        p = L.make_planner("RRTstar", ss.getSpaceInformation(), guided=False, range_cells=None)
+        ss.setPlanner(p)
+        marker = Marker()
+        seen = []
+
+        def on_solution(planner, states, cost):
+            seen.append((p.numIterations(), marker))
+
+        pdef = ss.getProblemDefinition()
+        pdef.setIntermediateSolutionCallback(L.ob.ReportIntermediateSolutionFn(on_solution))
+        ss.solve(0.05)
+        assert seen
+        if detach:
+            detach_solution_callback(pdef)
+        return weakref.ref(marker)
+
+    kept = run(detach=False)
+    freed = run(detach=True)
+    gc.collect()
+    assert kept() is not None  # the cycle: pdef -> callback -> closure -> planner -> pdef
+    assert freed() is None

@@ -58,6 +58,10 @@ class InferenceInfo:
     input_shape: tuple[int, int] | None = None
 
 
+#: marks "this map itself" in :attr:`GuidanceMap._connected` (see :meth:`GuidanceMap.connected`)
+_ITSELF = object()
+
+
 class GuidanceMap:
     """A probability map over a grid's cells, with fast batched sampling.
 
@@ -146,7 +150,7 @@ class GuidanceMap:
         key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), cfg)
         hit = self._connected.get(key)
         if hit is not None:
-            return hit
+            return self if hit is _ITSELF else hit
         rep = connect(self.prob, self.support, self.grid, start, goal, cfg)
         # mass in free space the start cannot reach (a closed room) is dropped as well
         labels = self.grid.component_labels
@@ -173,8 +177,11 @@ class GuidanceMap:
                 band=band,
                 route_share=cfg.route_share,
             )
-            out._connected[key] = out
-        self._connected[key] = out
+            out._connected[key] = _ITSELF
+        # the memo never holds the map itself: a map in a reference cycle with itself (with its
+        # full-resolution arrays, some 100 MB on a 2048 x 2048 map) waits for Python's cyclic
+        # garbage collector, which large arrays do not prompt, so memory piled up run by run
+        self._connected[key] = _ITSELF if out is self else out
         return out
 
     def _finish(self, start, goal, repair: bool | RepairConfig) -> GuidanceMap:

@@ -322,3 +322,36 @@ def test_large_map_whose_passage_is_narrower_than_a_block_gets_no_band_and_a_war
             (5.5, 5.5), (995.5, 5.5), cfg
         )
     assert ok.info.was_connected and not ok.info.repaired
+
+
+def test_repaired_maps_are_freed_without_the_cycle_collector():
+    """The repair memo never holds a map itself: a repaired map (and one that needed nothing)
+    is freed as soon as the last reference goes, not when Python's cyclic GC gets round to it
+    (large arrays do not prompt it, so memory piled up run by run)."""
+    import gc
+    import weakref
+
+    import lwplan_ompl as L
+
+    grid = L.OccupancyGrid(np.ones((40, 40), bool))
+    prob = np.zeros(grid.shape, np.float32)
+    prob[:10] = 1.0
+    s, g = (2.5, 2.5), (37.5, 37.5)
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        repaired = L.GuidanceMap.from_array(prob, grid, s, g)
+        assert repaired.info.repaired
+        assert repaired.connected(s, g) is repaired  # the memo still answers
+        ref = weakref.ref(repaired)
+        del repaired
+        assert ref() is None
+        whole = L.GuidanceMap(np.ones(grid.shape, np.float32), grid)
+        quiet = whole.connected(s, g, L.RepairConfig(always=False))
+        assert quiet is whole and whole.connected(s, g, L.RepairConfig(always=False)) is whole
+        ref = weakref.ref(whole)
+        del whole, quiet
+        assert ref() is None
+    finally:
+        if was:
+            gc.enable()

@@ -558,3 +558,14 @@ def test_solution_callback_cycle_is_broken_by_detach():
     gc.collect()
     assert kept() is not None  # the cycle: pdef -> callback -> closure -> planner -> pdef
     assert freed() is None
+
+
+@pytest.mark.parametrize(
+    "argv", [["--runs", "0"], ["--time", "0"], ["--out", "/no/such/dir/x.json"]]
+)
+def test_callback_memory_bad_input(argv, capsys):
+    from benchmarks import callback_memory
+
+    assert callback_memory.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("callback_memory: ") and "\n" not in err

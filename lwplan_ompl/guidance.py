@@ -58,8 +58,9 @@ class InferenceInfo:
     input_shape: tuple[int, int] | None = None
 
 
-#: marks "this map itself" in :attr:`GuidanceMap._connected` (see :meth:`GuidanceMap.connected`)
-_ITSELF = object()
+#: marks "this map itself" in :attr:`GuidanceMap._connected` (see :meth:`GuidanceMap.connected`);
+#: ``Ellipsis``, a singleton that stays itself through ``copy.deepcopy`` and pickling
+_ITSELF = Ellipsis
 
 
 class GuidanceMap:

@@ -7,7 +7,7 @@ already folds them when it optimises the graph). Every BatchNorm of our generato
 follows a ``Conv2d`` or ``ConvTranspose2d`` inside an ``nn.Sequential`` (``conv_bn``, the
 UNet's double conv, the decoder's up-convolutions), which is the pattern folded here.
 
-The folding is exact up to float rounding (outputs agree within about 1e-6 relative). The
+The folding is exact up to float rounding (the shipped model's probabilities agree within 3e-5). The
 folded model cannot be trained further (its BatchNorms are gone) and its ``state_dict`` no
 longer matches the checkpoint's architecture: fold a model loaded for inference only
 (:func:`nets.checkpoint.load_generator` does, unless ``fuse_bn=False``).

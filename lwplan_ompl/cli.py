@@ -93,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
         "start and goal gets a least-cost route band between them first (connected guidance)",
     )
     q.add_argument(
+        "--no-density-radius",
+        action="store_true",
+        help="guided RRT*-family planners keep OMPL's rewiring radius; by default it is sized "
+        "for the density of the guided samples (fewer neighbours to check in a dense band; "
+        "the final factor is in --json's rewire_factor)",
+    )
+    q.add_argument(
         "--infer-first",
         action="store_true",
         help="wait for the network before planning; by default planning starts at once with "
@@ -299,6 +306,7 @@ def _cmd_plan(args) -> int:
         range_cells=args.range_cells,
         record=out is not None,
         repair=not args.no_repair,
+        density_radius=not args.no_density_radius,
     )
     if isinstance(guidance, GuidanceFuture):
         guidance = guidance.result()  # for the picture and the report

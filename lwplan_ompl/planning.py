@@ -48,6 +48,9 @@ class PlanResult:
         guidance_ready_s: overlapped inference: seconds after the start of ``solve`` when the
             samplers switched to the map (None if it never arrived during the run, and for a
             map that was ready before planning).
+        rewire_factor: the planner's rewiring-radius factor at the end of the run (RRT*,
+            Informed RRT*, BIT*, ABIT*, AIT*; None for the others): below OMPL's when the
+            radius was sized for the guided samples or the informed set.
         bias_factor: probability of a guided draw (0 when unguided).
         seed: the run's seed.
         tree: (E, 2, 2) edges of the planner's graph in world coordinates (for pictures).
@@ -67,6 +70,7 @@ class PlanResult:
     seed: int
     repaired: bool = False
     guidance_ready_s: float | None = None
+    rewire_factor: float | None = None
     tree: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)), repr=False)
     sample_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
     sample_guided: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool), repr=False)
@@ -117,6 +121,7 @@ def plan(
     range_cells: float = 2.0,
     record: bool = False,
     repair: bool = True,
+    density_radius: bool = True,
 ) -> PlanResult:
     """Plan from ``start`` to ``goal`` (world metres) on ``grid``.
 
@@ -137,6 +142,9 @@ def plan(
         record: keep the tree and every sample for pictures.
         repair: make the guidance join start and goal first (see
             :meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`).
+        density_radius: guided RRT*-family planners size their rewiring radius for the
+            guided samples' density (:func:`~lwplan_ompl.use_guidance`'s default); False keeps
+            OMPL's radius.
 
     Raises:
         LwplanError: bad start/goal, bias, seed, time limit or planner name.
@@ -177,6 +185,7 @@ def plan(
             repair=repair,
             informed=informed,
             planner=p,
+            density_radius=density_radius,
         )
     elif canon in COUNTED_UNGUIDED:
         stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
@@ -218,6 +227,7 @@ def plan(
         seed=seed,
         repaired=bool(used is not None and used.info.repaired),
         guidance_ready_s=ready,
+        rewire_factor=float(p.getRewireFactor()) if hasattr(p, "getRewireFactor") else None,
     )
     if record:
         res.tree = planner_graph_edges(p, si)

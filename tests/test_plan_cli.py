@@ -94,6 +94,28 @@ def test_cli_with_guidance_file(capsys, tmp_path):
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["guided_samples"] > 0.6 * d["samples"]
+    assert d["rewire_factor"] is None  # RRT does not rewire
+
+
+def test_cli_density_radius_by_default_and_off(capsys, tmp_path):
+    """Guided RRT* ends with a rewire factor below OMPL's (sized for the dense guided samples),
+    and with OMPL's own with --no-density-radius, as unguided RRT* does."""
+    grid = L.load_map(DEMO)
+    prob = np.zeros(grid.shape, np.float32)
+    prob[5:20, 5:40] = 1
+    np.save(tmp_path / "g.npy", prob)
+    base = ["plan", str(DEMO), "--start", "10", "10", "--goal", "35", "12", "--time", "0.2"]
+    base += ["--planner", "RRTstar", "--json"]
+    factors = {}
+    for name, extra in (
+        ("unguided", ["--no-guidance"]),
+        ("default", ["--guidance", str(tmp_path / "g.npy")]),
+        ("off", ["--guidance", str(tmp_path / "g.npy"), "--no-density-radius"]),
+    ):
+        main([*base, *extra])
+        factors[name] = json.loads(capsys.readouterr().out)["rewire_factor"]
+    assert factors["off"] == pytest.approx(factors["unguided"])
+    assert factors["default"] < 0.95 * factors["unguided"]
 
 
 BAD = [

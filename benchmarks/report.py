@@ -214,7 +214,7 @@ def to_markdown(doc: dict, meta: dict) -> str:
             "Rewiring radius of the guided rows sized for the guided samples' density "
             "(`--density-radius`, the default)."
         )
-    else:
+    elif meta.get("model", "none") != "none":  # only when there are guided rows to speak of
         lines.append("Guided rows keep OMPL's rewiring radius (`--no-density-radius`).")
     lines.append("")
     lines += _targets("Targets (issue 10)", doc.get("targets", []))

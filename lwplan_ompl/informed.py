@@ -134,9 +134,9 @@ class RewireTuner:
     in 0.36 and 0.67 s (``benchmarks/results/rewire_tuner.json``; a radius that small
     straightens long paths through the sparsely sampled part of the free space only slowly).
     With later models and sampler changes that task no longer lost (``rewire_tuner_s14.json``),
-    and in session 15's repeated suite runs (8-10 runs per task, ``benchmarks/results/
-    density15/``) the guided rows with the scaling were faster on most tasks of both suites and
-    lost no run, so it is on by default again.
+    and in session 15's repeated suite runs (8-10 runs per task,
+    ``benchmarks/results/density15/``) the guided rows with the scaling were faster on most
+    tasks of both suites and lost no run, so it is on by default again.
 
     Only the r-disc neighbourhood is scaled: a planner set to k-nearest rewiring
     (:func:`uses_k_nearest`, OMPL's default for ``og.RRTstar``; :func:`~lwplan_ompl.make_planner`

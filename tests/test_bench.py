@@ -383,6 +383,8 @@ def test_help_explains_every_option(capsys):
         "--no-repair",
         "--no-raw",
         "--backend",
+        "--density-radius",
+        "--no-density-radius",
     ):
         assert opt in text
 
@@ -569,3 +571,21 @@ def test_callback_memory_bad_input(argv, capsys):
     assert callback_memory.main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("callback_memory: ") and "\n" not in err
+
+
+@pytest.mark.parametrize(
+    ("model", "config", "line"),
+    [
+        ("model:default.onnx", {"density_radius": True}, "(`--density-radius`, the default)"),
+        ("model:default.onnx", {}, "(`--no-density-radius`)"),
+        ("none", {}, None),  # no guided rows: no line about their radius
+    ],
+)
+def test_summary_names_the_guided_radius_only_with_guided_rows(model, config, line):
+    from benchmarks.report import to_markdown
+
+    text = to_markdown({"settings_order": [], "settings": {}}, {"model": model, "config": config})
+    if line is None:
+        assert "density-radius" not in text
+    else:
+        assert line in text

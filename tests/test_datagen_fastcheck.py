@@ -142,3 +142,49 @@ def test_dataset_bytes_do_not_depend_on_the_validator(tmp_path: Path, monkeypatc
         files = sorted((tmp_path / v / "shards").glob("*.npy")) + [tmp_path / v / "manifest.json"]
         out[v] = {f.name: f.read_bytes() for f in files}
     assert out["segment"] == out["table"]
+
+
+def test_floor_benchmark_replays_the_same_trees(tmp_path: Path) -> None:
+    """benchmarks/datagen_floor.py: every check grows the recorded tree (a wrong replay does
+    not), and the result holds each check's time and speed-up."""
+    import json
+
+    from benchmarks import datagen_floor as floor
+
+    task = floor.make_tasks(["objects"], 1, seed=3)[0]
+    ref = floor.run_task(task, "record", 3)
+    assert ref.answers and ref.iterations == len(ref.answers) and ref.solved == 3
+    for mode in floor.MODES:
+        r = floor.run_task(task, mode, 3, ref.answers)
+        assert (r.iterations, r.solved) == (ref.iterations, ref.solved), mode
+    wrong = floor.run_task(task, "replay", 3, [True] * (20000 * 3))
+    assert wrong.iterations != ref.iterations  # every motion valid: another tree
+
+    out = tmp_path / "floor.json"
+    argv = ["--maps", "1", "--runs", "2", "--repeats", "2", "--families", "maze,objects"]
+    assert floor.main([*argv, "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["per_family"]) == {"maze", "objects"}
+    summ = res["all_families"]
+    assert set(summ["median_cpu_us_per_iteration"]) == set(floor.MODES)
+    assert summ["speedup_over_segment"]["segment"] == 1.0
+    assert all(v > 0 for v in summ["median_cpu_us_per_iteration"].values())
+    assert all(len(v) == 2 for v in summ["rounds_cpu_us_per_iteration"].values())
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--families", "maze,nope"], "unknown family 'nope'"),
+        (["--runs", "0"], "--runs must be >= 1"),
+        (["--families", ","], "none given"),
+    ],
+)
+def test_floor_benchmark_bad_input(tmp_path: Path, capsys, argv: list[str], words: str) -> None:
+    from benchmarks import datagen_floor as floor
+
+    out = tmp_path / "floor.json"
+    assert floor.main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1
+    assert not out.exists()

@@ -12,7 +12,15 @@ microseconds per RRT iteration for each:
   the least any check must read) and returns the answer recorded from ``table``: a check whose
   own work costs nothing;
 * ``replay``: returns the recorded answer without reading anything: the cost of the call into
-  Python alone, and OMPL's C++.
+  Python alone, and OMPL's C++;
+* ``replay_read_no_limit``: as ``replay_read``, but the runs end without a Python termination
+  callback: OMPL's C++ ``exactSolnPlannerTerminationCondition``, and ``terminate()`` from the
+  check after the iteration limit (RRT checks one motion per iteration, so the runs end where
+  the iteration limit ends them): a free check with nothing else in Python.
+
+The first four stop at the iteration limit the generator uses
+(:class:`datagen.fastcheck.IterationLimit`, a C-level callable that OMPL still calls through
+boost.python once per iteration).
 
 ``segment / replay_read`` is then the largest speed-up any Python motion check can give over
 the baseline on this wheel (one Python call per iteration stays, since OMPL 1.7.0's wheel
@@ -50,11 +58,12 @@ from datagen.fastcheck import IterationLimit, TableMotionValidator, reach_for  #
 from datagen.groundtruth import _solve_counting, make_rrt_setup  # noqa: E402
 from datagen.scenes import DEFAULT_FAMILIES, FAMILIES, generate_map  # noqa: E402
 from datagen.tasks import TaskSampler, default_min_distance  # noqa: E402
+from lwplan_ompl import ob  # noqa: E402
 from lwplan_ompl.validity import SegmentMotionValidator  # noqa: E402
 
 PROG = "python -m benchmarks.datagen_floor"
 #: The checks, in the order of the first round (see the module docstring).
-MODES = ("segment", "table", "replay_read", "replay")
+MODES = ("segment", "table", "replay_read", "replay", "replay_read_no_limit")
 SIZE = 128
 RANGE_CELLS = 2.0
 MAX_ITERATIONS = 20000
@@ -109,6 +118,38 @@ def _replay(answers: list[bool], read: bool) -> Callable[..., bool]:
     return check
 
 
+class _StopAfter:
+    """``replay_read_no_limit``'s check (:attr:`check`): reads ``s2``, replays the answers, and
+    ends the run through ``ptc.terminate()`` after ``limit`` checks (:meth:`start` before each
+    run). The check is a plain function: boost.python does not call an instance with
+    ``__call__`` stored as ``checkMotion``."""
+
+    def __init__(self, answers: list[bool], limit: int) -> None:
+        self.limit = limit
+        self._state: list = [None, limit]  # ptc, checks left
+        nxt = iter(answers).__next__
+        state = self._state
+
+        def check(s1, s2, last_valid=None) -> bool:
+            s2[0]
+            s2[1]
+            state[1] -= 1
+            if state[1] == 0:
+                state[0].terminate()
+            return nxt()
+
+        self.check = check
+
+    def start(self, ptc) -> None:
+        self._state[0] = ptc
+        self._state[1] = self.limit
+
+    @property
+    def left(self) -> int:
+        """Checks left before the limit in the current run."""
+        return self._state[1]
+
+
 def run_task(task: Task, mode: str, runs: int, answers: list[bool] | None = None) -> RunResult:
     """``runs`` RRT runs of ``task`` with the check ``mode`` (one of :data:`MODES`, or
     ``"record"``: the table check, keeping its answers for the replays)."""
@@ -135,6 +176,9 @@ def run_task(task: Task, mode: str, runs: int, answers: list[bool] | None = None
             mv.checkMotion = check
         elif mode in ("replay_read", "replay"):
             mv.checkMotion = _replay(answers or [], read=mode == "replay_read")
+        elif mode == "replay_read_no_limit":
+            stopper = _StopAfter(answers or [], MAX_ITERATIONS)
+            mv.checkMotion = stopper.check
         si.setMotionValidator(mv)
     iterations = solved = 0
     t0 = time.process_time()
@@ -142,6 +186,11 @@ def run_task(task: Task, mode: str, runs: int, answers: list[bool] | None = None
         ss.clear()
         if mode == "segment":
             iterations += _solve_counting(ss, MAX_ITERATIONS)
+        elif mode == "replay_read_no_limit":
+            ptc = ob.exactSolnPlannerTerminationCondition(ss.getProblemDefinition())
+            stopper.start(ptc)
+            ss.solve(ptc)
+            iterations += MAX_ITERATIONS - stopper.left
         else:
             stop = IterationLimit(MAX_ITERATIONS)
             ss.solve(stop.condition)
@@ -269,6 +318,7 @@ def main(argv: list[str] | None = None) -> int:
             "table": "shipped: datagen.fastcheck.TableMotionValidator, C-level iteration limit",
             "replay_read": "reads s2[0], s2[1], returns the recorded answer (a free check)",
             "replay": "returns the recorded answer (the Python call alone)",
+            "replay_read_no_limit": "replay_read, runs ended from C++ (no termination callback)",
         },
         "iterations_per_round": m["iterations"],
         "all_families": summarise(m["all"]),

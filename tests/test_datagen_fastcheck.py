@@ -172,6 +172,20 @@ def test_floor_benchmark_replays_the_same_trees(tmp_path: Path) -> None:
     assert all(len(v) == 2 for v in summ["rounds_cpu_us_per_iteration"].values())
 
 
+def test_floor_benchmark_runs_end_at_the_limit_in_every_mode(monkeypatch) -> None:
+    """With a limit the runs cannot beat, every check stops them after exactly that many
+    iterations (the C++-terminated mode included)."""
+    from benchmarks import datagen_floor as floor
+
+    monkeypatch.setattr(floor, "MAX_ITERATIONS", 40)
+    task = floor.make_tasks(["maze"], 1, seed=5)[0]
+    ref = floor.run_task(task, "record", 2)
+    assert (ref.iterations, ref.solved) == (80, 0)
+    for mode in floor.MODES:
+        r = floor.run_task(task, mode, 2, ref.answers)
+        assert (r.iterations, r.solved) == (80, 0), mode
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [

@@ -179,6 +179,8 @@ def run_task(task: Task, mode: str, runs: int, answers: list[bool] | None = None
         elif mode == "replay_read_no_limit":
             stopper = _StopAfter(answers or [], MAX_ITERATIONS)
             mv.checkMotion = stopper.check
+        elif mode != "table":
+            raise ValueError(f"unknown mode {mode!r}; choose from {MODES} or 'record'")
         si.setMotionValidator(mv)
     iterations = solved = 0
     t0 = time.process_time()

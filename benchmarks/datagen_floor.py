@@ -2,7 +2,7 @@
 
 ``lwplan-datagen``'s time is almost all OMPL's ``RRT::solve``, which calls the Python motion
 validator once per iteration (``datagen/README.md``, "Speed"). This benchmark runs the same RRT
-runs (same maps, tasks, seeds: the same trees, checked) with four checks and reports CPU
+runs (same maps, tasks, seeds: the same trees, checked) with five checks and reports CPU
 microseconds per RRT iteration for each:
 
 * ``segment``: the previous code path (``lwplan_ompl``'s segment validator and a Python
@@ -26,7 +26,7 @@ boost.python once per iteration).
 the baseline on this wheel (one Python call per iteration stays, since OMPL 1.7.0's wheel
 ships no headers for a C++ validator), and ``segment / table`` what the shipped one gives.
 Families are measured separately (their iteration mixes differ) and together (all CPU seconds
-over all iterations). Each round runs the four checks on every task in a rotated order; figures
+over all iterations). Each round runs the five checks on every task in a rotated order; figures
 are medians over rounds.
 
 Usage::

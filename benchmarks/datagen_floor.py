@@ -214,6 +214,11 @@ def measure(tasks: list[Task], runs: int, repeats: int) -> dict:
     recorded = [run_task(t, "record", runs) for t in tasks]
     fams = sorted({t.family for t in tasks}, key=[t.family for t in tasks].index)
     per_family = {f: {m: [] for m in MODES} for f in fams}
+    # every check grows the recorded trees (checked below), so the iterations are the recorded ones
+    iters = {
+        f: sum(r.iterations for t, r in zip(tasks, recorded, strict=True) if t.family == f)
+        for f in fams
+    }
     overall: dict[str, list[float]] = {m: [] for m in MODES}
     for rnd in range(repeats):
         order = MODES[rnd % len(MODES) :] + MODES[: rnd % len(MODES)]
@@ -227,10 +232,6 @@ def measure(tasks: list[Task], runs: int, repeats: int) -> dict:
                         f"solved, recorded {ref.iterations}, {ref.solved}"
                     )
                 cpu[task.family, mode] += r.cpu_s
-        iters = {
-            f: sum(r.iterations for t, r in zip(tasks, recorded, strict=True) if t.family == f)
-            for f in fams
-        }
         for m in MODES:
             for f in fams:
                 per_family[f][m].append(cpu[f, m] / iters[f] * 1e6)
@@ -292,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("maps", "runs", "repeats"):
         if getattr(args, name) < 1:
             problem = problem or f"--{name} must be >= 1, got {getattr(args, name)}"
+    if args.seed < 0:
+        problem = problem or f"--seed must be >= 0, got {args.seed}"
     if args.out.is_dir():
         problem = problem or f"--out: {args.out} is a directory"
     if problem:

@@ -192,6 +192,7 @@ def test_floor_benchmark_runs_end_at_the_limit_in_every_mode(monkeypatch) -> Non
         (["--families", "maze,nope"], "unknown family 'nope'"),
         (["--runs", "0"], "--runs must be >= 1"),
         (["--families", ","], "none given"),
+        (["--seed", "-1"], "--seed must be >= 0"),
     ],
 )
 def test_floor_benchmark_bad_input(tmp_path: Path, capsys, argv: list[str], words: str) -> None:

@@ -16,6 +16,14 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
 * ``corridor``: guided draws only within 8 cells of the route (raw weights there, plus the
   band at share 0.5), when disconnected;
 * ``wide``: share 0.5 with a 7-cell band.
+* ``taut-0.5``: ``always-0.5`` with the band painted along the route pulled taut
+  (``RepairConfig(taut=True)``); ``taut-share-0.5``: the same only when disconnected;
+* ``weight-5``: ``always-0.5`` with the route cost ``1 + 5 (1 - p)`` instead of ``1 + 20 (1 - p)``.
+
+``--dataset DIR`` takes the tasks from a ``lwplan-datagen`` dataset instead (its scenarios'
+own start and goal, one per map, ``--per-family`` maps of each family, from ``--split``):
+the validation set is where the options are chosen; the real maps are for the honest figures.
+``--checkpoint`` picks the model (default the shipped one).
 
 Figures per task (median over seeds): RRT's samples to its first solution at OMPL's default
 range and at the paper's 2-cell step (a run that finds nothing within the time limit counts
@@ -34,10 +42,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.probe_io import probe_parser, write_result
-from benchmarks.tasks import random_tasks
+from benchmarks.probe_io import cpu_model, git_commit, probe_parser, write_result
+from benchmarks.tasks import paper_tasks, random_tasks
 from lwplan_ompl import (
     GuidanceMap,
+    LwplanError,
     OccupancyGrid,
     RepairConfig,
     load_map,
@@ -59,6 +68,9 @@ OPTIONS = (
     "always-0.75",
     "corridor",
     "wide",
+    "taut-0.5",
+    "taut-share-0.5",
+    "weight-5",
 )
 
 
@@ -72,6 +84,27 @@ def real_maps(root: Path, per_family: int) -> list[Path]:
     return out
 
 
+def real_queries(root: Path, per_family: int, tasks_per_map: int):
+    """(name, grid, start, goal, near-optimal length) of far-apart random tasks on the real
+    maps (a generator: each map is loaded when its tasks are due)."""
+    for i, path in enumerate(real_maps(root, per_family)):
+        grid = load_map(path)
+        for j, (s, g, opt) in enumerate(
+            random_tasks(grid, tasks_per_map, np.random.default_rng([0, i]))
+        ):
+            yield f"{path.parent.name}/{path.name}#{j}", grid, s, g, opt.length
+
+
+def dataset_queries(folder: Path, split: str, per_family: int) -> list[tuple]:
+    """The same for a dataset's scenarios: one per map, ``per_family`` maps of each family.
+
+    Raises:
+        LwplanError: no dataset there, or no such split.
+    """
+    tasks = paper_tasks(folder, per_family, oracle=False, split=split, one_per_map=True)
+    return [(t.name, t.grid, t.start, t.goal, t.optimal_length) for t in tasks]
+
+
 def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
     """The guidance map of option ``name`` (None = unguided)."""
     if name == "uniform":
@@ -80,6 +113,10 @@ def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
         return raw
     grid = raw.grid
     rep = connect(raw.prob, raw.support, grid, s, g, RepairConfig())
+    if name == "taut-0.5":
+        return raw.connected(s, g, RepairConfig(taut=True))
+    if name == "weight-5":
+        return raw.connected(s, g, RepairConfig(cost_weight=5.0))
     if name.startswith("always-"):
         return raw.connected(s, g, RepairConfig(route_share=float(name[7:]), always=True))
     if rep.connected_before:
@@ -88,6 +125,8 @@ def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
         return GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
     if name.startswith("share-"):
         return raw.connected(s, g, RepairConfig(route_share=float(name[6:]), always=False))
+    if name == "taut-share-0.5":
+        return raw.connected(s, g, RepairConfig(taut=True, always=False))
     if name == "wide":
         return raw.connected(s, g, RepairConfig(band_cells=7.0, always=False))
     if name == "corridor":
@@ -138,7 +177,7 @@ def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit:
 
 def measure(name: str, grid: OccupancyGrid, s, g, opt: float, args) -> dict:
     """One task's figures for every option at both ranges."""
-    raw = GuidanceMap.from_model(grid, s, g, repair=False)
+    raw = GuidanceMap.from_model(grid, s, g, checkpoint=args.checkpoint, repair=False)
     rep = connect(raw.prob, raw.support, grid, s, g)
     row = {
         "task": name,
@@ -190,34 +229,66 @@ def main(argv: list[str] | None = None) -> int:
         metavar="OPTION",
         help=f"options to measure (default all: {' '.join(OPTIONS)}); uniform is always added",
     )
+    ap.add_argument(
+        "--dataset",
+        type=Path,
+        default=None,
+        help="take the tasks from this lwplan-datagen dataset (one scenario per map, "
+        "--per-family maps of each family) instead of the real maps under --maps-root",
+    )
+    ap.add_argument(
+        "--split",
+        choices=("train", "test"),
+        default="train",
+        help="the dataset's split to take them from (default train: a validation dataset "
+        "made with --test-fraction 0 holds only that one)",
+    )
+    ap.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="model file (.pt or .onnx; default the shipped model)",
+    )
     args = ap.parse_args(argv)
+    if args.seeds < 1 or args.per_family < 1 or args.tasks_per_map < 1 or not args.time > 0:
+        print(
+            "repair_options: error: --seeds, --per-family and --tasks-per-map must be >= 1 "
+            "and --time > 0",
+            file=sys.stderr,
+        )
+        return 2
+    if args.checkpoint is not None and not args.checkpoint.is_file():
+        print(f"repair_options: error: no model file {args.checkpoint}", file=sys.stderr)
+        return 2
     if "uniform" not in args.options:
         args.options.insert(0, "uniform")
     if args.out is None:
         suffix = "" if args.planner == "RRT" else "_rrtstar"
         args.out = Path(f"benchmarks/results/repair_options{suffix}.json")
     key = "samples" if args.planner == "RRT" else "seconds"
-    if not (args.maps_root / "mp_validation").is_dir():
+    if args.dataset is not None:
+        try:
+            queries = dataset_queries(args.dataset, args.split, args.per_family)
+        except LwplanError as exc:
+            print(f"repair_options: error: {exc}", file=sys.stderr)
+            return 2
+    elif not (args.maps_root / "mp_validation").is_dir():
         print(f"repair_options: error: no mp_validation/ under {args.maps_root}", file=sys.stderr)
         return 2
+    else:
+        queries = real_queries(args.maps_root, args.per_family, args.tasks_per_map)
     warnings.simplefilter("ignore", RuntimeWarning)
     rows = []
-    for i, path in enumerate(real_maps(args.maps_root, args.per_family)):
-        grid = load_map(path)
-        for j, (s, g, _opt) in enumerate(
-            random_tasks(grid, args.tasks_per_map, np.random.default_rng([0, i]))
-        ):
-            name = f"{path.parent.name}/{path.name}#{j}"
-            rows.append(measure(name, grid, s, g, _opt.length, args))
-            row = rows[-1]
-            shown = {
-                k[6:]: round(v) if math.isfinite(v) else "inf"
-                for k, v in row[key].items()
-                if k.startswith("paper")
-            }
-            print(
-                row["task"], "connected" if row["connected"] else "DISCONNECTED", shown, flush=True
-            )
+    for name, grid, s, g, opt in queries:
+        rows.append(measure(name, grid, s, g, opt, args))
+        row = rows[-1]
+        scale = 1.0 if args.planner == "RRT" else 1000.0  # samples, or milliseconds
+        shown = {
+            k[6:]: round(v * scale) if math.isfinite(v) else "inf"
+            for k, v in row[key].items()
+            if k.startswith("paper")
+        }
+        print(row["task"], "connected" if row["connected"] else "DISCONNECTED", shown, flush=True)
     summary = {}
     for rng_name in ("default", "paper"):
         for name in args.options[1:]:
@@ -228,6 +299,7 @@ def main(argv: list[str] | None = None) -> int:
                 "worst_ratio": r[worst],
                 "worst_task": rows[worst]["task"],
                 "tasks_worse_than_uniform": int(sum(v > 1.0 for v in r)),
+                "tasks_never": int(sum(math.isinf(x[key][f"{rng_name}/{name}"]) for x in rows)),
                 "disconnected_tasks_median_ratio": float(
                     np.median(
                         [v for v, x in zip(r, rows, strict=True) if not x["connected"]]
@@ -237,16 +309,23 @@ def main(argv: list[str] | None = None) -> int:
             }
     out = {
         "command": "python -m benchmarks.repair_options " + " ".join(argv or sys.argv[1:]),
+        "commit": git_commit(Path(__file__).resolve().parents[1]),
+        "cpu": cpu_model(),
         "seeds": args.seeds,
         "time_limit_s": args.time,
         "tasks": rows,
+        "uniform_tasks_never": {
+            rng: int(sum(math.isinf(x[key][f"{rng}/uniform"]) for x in rows))
+            for rng in ("default", "paper")
+        },
         "summary": summary,
     }
     write_result(args.out, out)
     for k, v in summary.items():
         print(
             f"{k:22s} median x{v['median_ratio_to_uniform']:.2f}  worst x{v['worst_ratio']:.2f} "
-            f"({v['worst_task']})  worse than uniform: {v['tasks_worse_than_uniform']}"
+            f"({v['worst_task']})  worse than uniform: {v['tasks_worse_than_uniform']}  "
+            f"never: {v['tasks_never']}"
         )
     return 0
 

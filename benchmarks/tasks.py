@@ -355,14 +355,29 @@ def real_tasks(oracle: bool = True, part: str = "default") -> list[Task]:
     return [t for t in tasks if part in parts.get(t.name, {"default"})]
 
 
-def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -> list[Task]:
-    """Tasks of a dataset's test split: the first ``per_family`` scenarios of each family.
+def paper_tasks(
+    dataset: str | Path,
+    per_family: int = 2,
+    oracle: bool = True,
+    split: str = "test",
+    one_per_map: bool = False,
+) -> list[Task]:
+    """Tasks of a dataset's split: the first ``per_family`` scenarios of each family.
 
     The dataset is a ``datagen`` output folder (``manifest.json`` + ``shards/test-*.npy``, see
     ``nets/training/shards.py``); the oracle is each scenario's ground-truth ``mask``.
 
+    Args:
+        dataset: the folder.
+        per_family: scenarios per family.
+        oracle: attach the ground-truth masks.
+        split: "test" (the default: the paper suite) or "train" (e.g. a validation dataset,
+            which ``datagen`` writes as one training split).
+        one_per_map: at most one scenario of each map (the first), so that the tasks are on
+            ``per_family`` different maps of each family.
+
     Raises:
-        LwplanError: no dataset there, no test split, or a family without test scenarios.
+        LwplanError: no dataset there, no such split, or a family without scenarios in it.
     """
     from nets.training.shards import (
         MANIFEST_NAME,
@@ -382,10 +397,11 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
     except ShardError as exc:
         raise LwplanError(f"dataset {folder}: {exc}") from None
     families = list(manifest["families"])
-    shards = split_shards(manifest, "test")
+    shards = split_shards(manifest, split)
     if not shards:
-        raise LwplanError(f"dataset {folder} has no test split")
+        raise LwplanError(f"dataset {folder} has no {split} split")
     picked: dict[int, list] = {i: [] for i in range(len(families))}
+    seen_maps: set[tuple[int, int]] = set()
     for s in shards:
         try:
             recs = read_shard(folder / s["file"], manifest["size"])
@@ -393,16 +409,20 @@ def paper_tasks(dataset: str | Path, per_family: int = 2, oracle: bool = True) -
             raise LwplanError(f"cannot read dataset shard {s['file']}: {exc}") from None
         for rec in recs:
             fam = int(rec["family"])
+            key = (fam, int(rec["map_id"]))
+            if one_per_map and key in seen_maps:
+                continue
             if fam in picked and len(picked[fam]) < per_family:
                 picked[fam].append(rec)
+                seen_maps.add(key)
         if all(len(v) >= per_family for v in picked.values()):
             break
     missing = [families[i] for i, v in picked.items() if not v]
     if len(missing) == len(families):
-        raise LwplanError(f"dataset {folder}: its test split holds no scenarios")
+        raise LwplanError(f"dataset {folder}: its {split} split holds no scenarios")
     if missing:
         print(
-            f"lwplan-bench: warning: dataset {folder} has no test scenarios of "
+            f"lwplan-bench: warning: dataset {folder} has no {split} scenarios of "
             f"{', '.join(missing)}",
             file=sys.stderr,
         )

@@ -53,7 +53,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -77,6 +77,10 @@ class RepairConfig:
         large_cells: maps with more cells than this (default 2^20, a 1024 x 1024 map) are
             routed on blocks only (see the module docstring), never at full resolution.
         large_side: longer side of the block grid for such maps, cells.
+        taut: paint the band along the route pulled taut (:func:`taut_route`: straight
+            collision-free segments between some of its cells, so the band follows the
+            shortest path of the route's way round the obstacles) instead of along the
+            8-connected grid route itself.
     """
 
     cost_weight: float = 20.0
@@ -86,6 +90,7 @@ class RepairConfig:
     coarse_cells: int = 96
     large_cells: int = 1 << 20
     large_side: int = 512
+    taut: bool = False
 
     def __post_init__(self) -> None:
         if not (self.cost_weight >= 0 and math.isfinite(self.cost_weight)):
@@ -110,6 +115,8 @@ class Repair:
         repaired: a route band was added.
         band: (H, W) bool, the band's cells (all False when not repaired).
         route: (N, 2) int (row, col) cells of the route, start to goal (empty when not repaired).
+        corners: (K, 2) int (row, col) cells of the taut route the band was painted along
+            (start, bends, goal; empty when the band follows ``route`` itself).
         time_s: seconds the check and the repair took.
     """
 
@@ -118,6 +125,7 @@ class Repair:
     band: np.ndarray
     route: np.ndarray
     time_s: float
+    corners: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
 
 
 def task_cells(
@@ -271,6 +279,64 @@ def paint_band(route: np.ndarray, free: np.ndarray, width: float) -> np.ndarray:
     return band.astype(bool) & free
 
 
+def taut_route(route: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
+    """The route pulled taut: a few of its cells joined by straight collision-free segments.
+
+    From each kept cell the walk jumps to the farthest later cell of the route that a straight
+    segment between the two cells' centres reaches without touching an obstacle (exact checks,
+    :class:`~lwplan_ompl.segments.SegmentChecker`; the farthest one found by doubling the jump
+    and then halving it, which may stop short of the farthest one where sight lines along the
+    route come and go). A diagonal step of the route between two obstacles that touch at a
+    corner is kept as a step. The result goes the route's way round every obstacle and is
+    close to the shortest path that does.
+
+    Args:
+        route: (N, 2) int (row, col) cells, 8-connected, start to goal.
+        grid: the map the route lies on.
+
+    Returns:
+        (K, 2) int64 (row, col) cells of the route: the first, the bends, the last.
+    """
+    from .segments import SegmentChecker
+
+    n = len(route)
+    if n <= 2:
+        return np.asarray(route, dtype=np.int64)
+    checker = SegmentChecker(grid)
+    world = [grid.cell_to_world(int(r), int(c)) for r, c in route]
+
+    def sees(i: int, j: int) -> bool:
+        (x0, y0), (x1, y1) = world[i], world[j]
+        return checker.segment_free(x0, y0, x1, y1)
+
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        lo, step = i + 1, 1  # lo: a cell seen from i (the next one counts as seen)
+        while lo + step <= n - 1 and sees(i, lo + step):
+            lo += step
+            step *= 2
+        hi = min(lo + step, n)  # first cell known not to be seen (n: none past the end)
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if sees(i, mid):
+                lo = mid
+            else:
+                hi = mid
+        keep.append(lo)
+        i = lo
+    return np.asarray(route, dtype=np.int64)[keep]
+
+
+def paint_polyline(corners: np.ndarray, free: np.ndarray, width: float) -> np.ndarray:
+    """(H, W) bool: the cells within about ``width / 2`` cells of the polyline through the
+    cells ``corners`` ((K, 2) int (row, col)), free cells only."""
+    line = np.zeros(free.shape, dtype=np.uint8)
+    pts = np.ascontiguousarray(corners[:, ::-1], dtype=np.int32).reshape(-1, 1, 2)
+    cv2.polylines(line, [pts], isClosed=False, color=1, thickness=1, lineType=cv2.LINE_8)
+    return paint_band(np.argwhere(line > 0), free, width)
+
+
 def connect(
     prob: np.ndarray,
     support: np.ndarray,
@@ -319,4 +385,9 @@ def connect(
         return Repair(before, True, band, route, time.perf_counter() - t0)
     route = find_route(prob, grid.free, s, g, cfg)
     band = paint_band(route, grid.free, cfg.band_cells)
+    if cfg.taut:
+        corners = taut_route(route, grid)
+        straight = paint_polyline(corners, grid.free, cfg.band_cells)
+        if support_connects(straight, s, g):
+            return Repair(before, True, straight, route, time.perf_counter() - t0, corners)
     return Repair(before, True, band, route, time.perf_counter() - t0)

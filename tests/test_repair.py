@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import lwplan_ompl as L
-from lwplan_ompl.repair import support_connects
+from lwplan_ompl.repair import support_connects, taut_route
 
 
 def _room_grid() -> L.OccupancyGrid:
@@ -355,3 +355,68 @@ def test_repaired_maps_are_freed_without_the_cycle_collector():
     finally:
         if was:
             gc.enable()
+
+
+def _polyline_free(grid: L.OccupancyGrid, corners: np.ndarray) -> bool:
+    """Every segment longer than one grid step is collision-free (a diagonal step of the
+    route past a corner is kept as it is)."""
+    checker = L.SegmentChecker(grid)
+    pts = [grid.cell_to_world(int(r), int(c)) for r, c in corners]
+    long_ = np.abs(np.diff(corners, axis=0)).max(axis=1) > 1
+    segs = [(a, b) for (a, b), k in zip(zip(pts, pts[1:], strict=False), long_, strict=True) if k]
+    return all(checker.segment_free(*a, *b) for a, b in segs)
+
+
+def _route(grid: L.OccupancyGrid, prob: np.ndarray, start, goal) -> np.ndarray:
+    from lwplan_ompl.repair import find_route
+
+    s, g = grid.world_to_cell(*start), grid.world_to_cell(*goal)
+    return find_route(prob, grid.free, s, g, L.RepairConfig())
+
+
+def test_taut_route_is_one_segment_in_open_space():
+    grid = L.OccupancyGrid(np.ones((60, 60), bool))
+    start, goal = (3.5, 4.5), (55.5, 31.5)  # a slope no 8-connected route follows
+    route = _route(grid, np.zeros(grid.shape, np.float32), start, goal)
+    assert len(route) > 40
+    corners = taut_route(route, grid)
+    assert corners.tolist() == [route[0].tolist(), route[-1].tolist()]
+
+
+def test_taut_route_bends_only_where_it_must_and_stays_free():
+    grid = _room_grid()
+    route = _route(grid, np.zeros(grid.shape, np.float32), START, GOAL)
+    corners = taut_route(route, grid)
+    assert corners[0].tolist() == route[0].tolist() and corners[-1].tolist() == route[-1].tolist()
+    assert 3 <= len(corners) <= 5  # start, round the gap's corner (cell centres), goal
+    assert _polyline_free(grid, corners)
+    length = np.linalg.norm(np.diff(corners, axis=0), axis=1).sum()
+    steps = np.linalg.norm(np.diff(route, axis=0), axis=1).sum()
+    assert length < steps - 1.0  # shorter than the grid route
+    # it passes through the gap (rows 45-50 of the wall at column 30)
+    inter = [
+        a + (b - a) * (30 - a[1]) / (b[1] - a[1])
+        for a, b in zip(corners[:-1], corners[1:], strict=True)
+        if (a[1] - 30) * (b[1] - 30) <= 0 and a[1] != b[1]
+    ]
+    assert inter and all(44.0 <= p[0] <= 51.0 for p in inter)
+
+
+def test_taut_band_keeps_the_routes_way_round():
+    """Guidance over the top of a block: the taut band goes over the top too, though the way
+    under it is as short."""
+    free = np.ones((60, 60), bool)
+    free[20:40, 20:40] = False
+    grid = L.OccupancyGrid(free)
+    start, goal = (5.5, 30.5), (54.5, 30.5)
+    prob = np.zeros(grid.shape, np.float32)
+    prob[2:22, :] = 1.0  # rows above the block
+    s, g = grid.world_to_cell(*start), grid.world_to_cell(*goal)
+    rep = L.GuidanceMap(prob, grid).connected(start, goal, L.RepairConfig(taut=True))
+    assert rep.info.repaired and support_connects(rep.band, s, g)
+    assert not (rep.band & ~free).any()
+    band_rows = np.argwhere(rep.band)[:, 0]
+    cols = np.argwhere(rep.band)[:, 1]
+    assert band_rows[(cols >= 20) & (cols < 40)].max() < 20  # never below the block's top
+    plain = L.GuidanceMap(prob, grid).connected(start, goal)
+    assert rep.band.sum() < plain.band.sum()  # the straight sides are shorter than the grid's

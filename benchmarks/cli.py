@@ -182,6 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
         "unless it named --density-radius",
     )
     p.add_argument(
+        "--taut-band",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the repaired maps' route band follows the route pulled taut "
+        "(RepairConfig(taut=True), the default); --no-taut-band: along the 8-connected grid "
+        "route, as every run before session 17 had",
+    )
+    p.add_argument(
         "--inference-threads",
         type=integer,
         default=1,
@@ -277,6 +285,8 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
             ) from None
     if args.no_repair and args.no_model:
         raise LwplanError("--no-repair applies to the network's guidance, but --no-model has none")
+    if not args.taut_band and (args.no_repair or args.no_model):
+        raise LwplanError("--no-taut-band sets the repair's route band, but there is no repair")
     if len(set(args.ranges)) != len(args.ranges):
         raise LwplanError("--range lists a setting twice")
     if args.part != "default" and (args.maps or args.suite != "real"):
@@ -504,6 +514,7 @@ def main(argv: list[str] | None = None) -> int:
             pictures=args.pictures,
             inference_threads=args.inference_threads,
             density_radius=args.density_radius,
+            taut_band=args.taut_band,
         )
         out = (
             Path(args.out)

@@ -7,7 +7,7 @@ import math
 from dataclasses import asdict, dataclass, field
 
 from benchmarks.tasks import Task
-from lwplan_ompl import INFORMED_PLANNERS, PLANNERS, LwplanError
+from lwplan_ompl import INFORMED_PLANNERS, PLANNERS, LwplanError, RepairConfig
 from lwplan_ompl.planners import GUIDED_PREFIX, RANGED
 
 #: Row-name prefixes (``Guided-`` is the plugin's own, :func:`lwplan_ompl.planner_label`).
@@ -71,6 +71,9 @@ class BenchConfig:
             (``use_guidance(..., density_radius=True)``, the default there too); False
             (``--no-density-radius``): OMPL's radius (the informed-set one for the informed
             planners).
+        taut_band: the repaired maps' route band follows the route pulled taut
+            (``RepairConfig(taut=True)``, the default there too); False (``--no-taut-band``):
+            along the 8-connected grid route, as every run before session 17 had.
     """
 
     suite: str = "quick"
@@ -93,14 +96,16 @@ class BenchConfig:
     max_mem: float = 4096.0
     inference_threads: int = 1
     density_radius: bool = True
+    taut_band: bool = True
 
     def to_json(self) -> dict:
-        """A JSON-ready dict (``density_radius`` only when on: a folder whose configuration
-        lacks it was run with OMPL's radius, as every run before the option existed was, and
-        such runs still resume with ``--no-density-radius``)."""
+        """A JSON-ready dict (``density_radius`` and ``taut_band`` only when on: a folder whose
+        configuration lacks one was run without it, as every run before the option existed
+        was, and such runs still resume with ``--no-density-radius`` / ``--no-taut-band``)."""
         d = asdict(self)
-        if not self.density_radius:
-            del d["density_radius"]
+        for key in ("density_radius", "taut_band"):
+            if not d[key]:
+                del d[key]
         d["planners"] = list(self.planners)
         d["biases"] = list(self.biases)
         d["ranges"] = list(self.ranges)
@@ -207,3 +212,11 @@ def model_kwargs(cfg: BenchConfig) -> dict:
     if cfg.model not in ("default", "off"):
         kw["checkpoint"] = cfg.model
     return kw
+
+
+def repair_setting(cfg: BenchConfig) -> bool | RepairConfig:
+    """What the Guided-* rows pass as ``repair`` (``GuidanceMap.from_model``): False, True (the
+    default repair) or the grid-band :class:`~lwplan_ompl.RepairConfig`."""
+    if not cfg.repair:
+        return False
+    return True if cfg.taut_band else RepairConfig(taut=False)

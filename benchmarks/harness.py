@@ -96,6 +96,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     planner_specs,
     range_cells_of,
     raw_rows,
+    repair_setting,
 )
 from benchmarks.recorder import TaskGuidance, _Recorder, _seed_of, detach_solution_callback
 from benchmarks.tasks import Task
@@ -103,6 +104,7 @@ from lwplan_ompl import (
     GuidanceMap,
     InferenceInfo,
     LwplanError,
+    RepairConfig,
     make_planner,
     make_setup,
     ot,
@@ -113,7 +115,7 @@ from nets.fileio import atomic_path
 
 
 def model_guidance(
-    task: Task, mode: str = "default", backend: str = "auto", repair: bool = True
+    task: Task, mode: str = "default", backend: str = "auto", repair: bool | RepairConfig = True
 ) -> tuple[GuidanceMap | None, str]:
     """The network's guidance for a task.
 
@@ -125,7 +127,8 @@ def model_guidance(
         task: the task.
         mode: "default" (the shipped model), a checkpoint path, or "off".
         backend: "auto", "onnx" or "torch".
-        repair: make the map join start and goal (``from_model(..., repair=...)``).
+        repair: make the map join start and goal (``from_model(..., repair=...)``: True, a
+            :class:`~lwplan_ompl.RepairConfig`, or False).
 
     Returns:
         (guidance or None, a note on why there is none).
@@ -267,7 +270,7 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
     out = TaskGuidance(note=note if cfg.model != "off" else cfg.model_note)
     if gm is not None:
         out.first_inference = float(gm.info.inference_time_s)
-        out.guided, out.note = model_guidance(task, cfg.model, cfg.backend, cfg.repair)
+        out.guided, out.note = model_guidance(task, cfg.model, cfg.backend, repair_setting(cfg))
         if out.guided is not None and raw_rows(cfg):
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
     if cfg.oracle and task.oracle is not None:
@@ -298,7 +301,7 @@ def experiment_parameters(
         ("reference", "TEXT", task.reference),
         ("time_limit", "REAL", repr(float(cfg.time * task.time_factor))),
         ("guidance_mode", "TEXT", "overlapped" if cfg.overlap else "infer-first"),
-        ("repair", "TEXT", "on" if cfg.repair else "off"),
+        ("repair", "TEXT", ("on" if cfg.taut_band else "on, grid band") if cfg.repair else "off"),
         ("model", "TEXT", guidance.model_name or "none"),
         ("oracle", "TEXT", task.oracle_source if guidance.oracle is not None else "none"),
         ("near_optimal_length", "REAL", repr(float(task.optimal_length))),

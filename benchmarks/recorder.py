@@ -22,6 +22,7 @@ from benchmarks.config import (
     PlannerSpec,
     job_name,
     model_kwargs,
+    repair_setting,
 )
 from benchmarks.tasks import Task
 from lwplan_ompl import (
@@ -221,7 +222,7 @@ class _Recorder:
                     self.task.grid,
                     self.task.start,
                     self.task.goal,
-                    repair=spec.kind == "guided" and self.cfg.repair,
+                    repair=spec.kind == "guided" and repair_setting(self.cfg),
                     **model_kwargs(self.cfg),
                 )
                 source = future

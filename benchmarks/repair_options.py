@@ -12,12 +12,16 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
   disconnected (the probe in issue 10);
 * ``share-Q``: the band gets a share Q of the guided draws when disconnected
   (:class:`lwplan_ompl.RepairConfig` ``route_share``);
-* ``always-Q``: the same, also when the raw support is already connected;
+* ``always-Q``: the same, also when the raw support is already connected (``always-0.5`` was
+  the default before the taut band);
 * ``corridor``: guided draws only within 8 cells of the route (raw weights there, plus the
   band at share 0.5), when disconnected;
 * ``wide``: share 0.5 with a 7-cell band.
 * ``taut-0.5``: ``always-0.5`` with the band painted along the route pulled taut
-  (``RepairConfig(taut=True)``); ``taut-share-0.5``: the same only when disconnected;
+  (``RepairConfig(taut=True)``, the default now); ``taut-share-0.5``: the same only when
+  disconnected;
+
+Every option but the ``taut-*`` ones paints its band along the 8-connected route itself.
 * ``weight-5``: ``always-0.5`` with the route cost ``1 + 5 (1 - p)`` instead of ``1 + 20 (1 - p)``.
 
 ``--dataset DIR`` takes the tasks from a ``lwplan-datagen`` dataset instead (its scenarios'
@@ -105,6 +109,11 @@ def dataset_queries(folder: Path, split: str, per_family: int) -> list[tuple]:
     return [(t.name, t.grid, t.start, t.goal, t.optimal_length) for t in tasks]
 
 
+#: the band along the 8-connected route itself (the default before ``taut``), which every
+#: option but the ``taut-*`` ones uses
+GRID = RepairConfig(taut=False)
+
+
 def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
     """The guidance map of option ``name`` (None = unguided)."""
     if name == "uniform":
@@ -112,26 +121,30 @@ def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
     if name == "raw":
         return raw
     grid = raw.grid
-    rep = connect(raw.prob, raw.support, grid, s, g, RepairConfig())
+    rep = connect(raw.prob, raw.support, grid, s, g, GRID)
     if name == "taut-0.5":
         return raw.connected(s, g, RepairConfig(taut=True))
     if name == "weight-5":
-        return raw.connected(s, g, RepairConfig(cost_weight=5.0))
+        return raw.connected(s, g, RepairConfig(cost_weight=5.0, taut=False))
     if name.startswith("always-"):
-        return raw.connected(s, g, RepairConfig(route_share=float(name[7:]), always=True))
+        return raw.connected(
+            s, g, RepairConfig(route_share=float(name[7:]), always=True, taut=False)
+        )
     if rep.connected_before:
         return raw
     if name == "max":
         return GuidanceMap(np.maximum(raw.prob, rep.band.astype(np.float32)), grid)
     if name.startswith("share-"):
-        return raw.connected(s, g, RepairConfig(route_share=float(name[6:]), always=False))
+        return raw.connected(
+            s, g, RepairConfig(route_share=float(name[6:]), always=False, taut=False)
+        )
     if name == "taut-share-0.5":
         return raw.connected(s, g, RepairConfig(taut=True, always=False))
     if name == "wide":
-        return raw.connected(s, g, RepairConfig(band_cells=7.0, always=False))
+        return raw.connected(s, g, RepairConfig(band_cells=7.0, always=False, taut=False))
     if name == "corridor":
         sc, gc = task_cells(grid, s, g)
-        route = find_route(raw.prob, grid.free, sc, gc, RepairConfig())
+        route = find_route(raw.prob, grid.free, sc, gc, GRID)
         corridor = paint_band(route, grid.free, 17.0)
         prob = np.where(corridor, raw.prob, 0.0)
         return GuidanceMap(prob, grid, band=rep.band, route_share=0.5)

@@ -216,6 +216,15 @@ def to_markdown(doc: dict, meta: dict) -> str:
         )
     elif meta.get("model", "none") != "none":  # only when there are guided rows to speak of
         lines.append("Guided rows keep OMPL's rewiring radius (`--no-density-radius`).")
+    cfg = meta.get("config", {})
+    if meta.get("model", "none") != "none" and cfg.get("repair", True):
+        if cfg.get("taut_band"):
+            lines.append(
+                "Route band of the repaired maps along the route pulled taut (`--taut-band`, "
+                "the default)."
+            )
+        else:
+            lines.append("Route band of the repaired maps along the grid route (`--no-taut-band`).")
     lines.append("")
     lines += _targets("Targets (issue 10)", doc.get("targets", []))
     for st in doc.get("settings_order", []):

@@ -331,6 +331,8 @@ def test_bad_inputs(tmp_path, capsys):
         (["--range", "default", "default"], "--range"),
         (["--part", "hard"], "--part"),
         (["--no-repair", "--no-model"], "--no-repair"),
+        (["--no-taut-band", "--no-repair"], "--no-taut-band"),
+        (["--no-taut-band", "--no-model"], "--no-taut-band"),
         (["--suite", "nope"], "unknown suite"),
         (["--runs", "0"], "--runs"),
         (["--time", "0"], "--time"),
@@ -385,6 +387,8 @@ def test_help_explains_every_option(capsys):
         "--backend",
         "--density-radius",
         "--no-density-radius",
+        "--taut-band",
+        "--no-taut-band",
     ):
         assert opt in text
 
@@ -578,6 +582,8 @@ def test_callback_memory_bad_input(argv, capsys):
     [
         ("model:default.onnx", {"density_radius": True}, "(`--density-radius`, the default)"),
         ("model:default.onnx", {}, "(`--no-density-radius`)"),
+        ("model:default.onnx", {"taut_band": True}, "(`--taut-band`, the default)"),
+        ("model:default.onnx", {}, "(`--no-taut-band`)"),
         ("none", {}, None),  # no guided rows: no line about their radius
     ],
 )
@@ -586,6 +592,35 @@ def test_summary_names_the_guided_radius_only_with_guided_rows(model, config, li
 
     text = to_markdown({"settings_order": [], "settings": {}}, {"model": model, "config": config})
     if line is None:
-        assert "density-radius" not in text
+        assert "density-radius" not in text and "taut-band" not in text
     else:
         assert line in text
+
+
+def test_taut_band_setting_reaches_the_guided_maps():
+    """--no-taut-band (``taut_band=False``) gives the Guided-* rows the grid route's band, the
+    default the taut one; it is recorded in the configuration only when on."""
+    import numpy as np
+
+    import lwplan_ompl as L
+    from benchmarks.config import BenchConfig, repair_setting
+    from benchmarks.harness import model_guidance
+    from benchmarks.tasks import Task
+
+    free = np.ones((64, 64), bool)
+    free[20:44, 28:36] = False
+    task = Task("t", L.OccupancyGrid(free), (4.5, 9.5), (59.5, 54.5))
+    bands = {}
+    for taut in (True, False):
+        cfg = BenchConfig(taut_band=taut)
+        assert ("taut_band" in cfg.to_json()) == taut
+        gm, _ = model_guidance(task, "default", "auto", repair_setting(cfg))
+        assert gm.info.repaired
+        bands[taut] = gm.band
+    assert repair_setting(BenchConfig(repair=False)) is False
+    assert not np.array_equal(bands[True], bands[False])
+    for taut in (True, False):
+        direct = L.GuidanceMap.from_model(
+            task.grid, task.start, task.goal, repair=L.RepairConfig(taut=taut)
+        )
+        assert np.array_equal(direct.band, bands[taut])

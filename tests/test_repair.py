@@ -418,5 +418,5 @@ def test_taut_band_keeps_the_routes_way_round():
     band_rows = np.argwhere(rep.band)[:, 0]
     cols = np.argwhere(rep.band)[:, 1]
     assert band_rows[(cols >= 20) & (cols < 40)].max() < 20  # never below the block's top
-    plain = L.GuidanceMap(prob, grid).connected(start, goal)
+    plain = L.GuidanceMap(prob, grid).connected(start, goal, L.RepairConfig(taut=False))
     assert rep.band.sum() < plain.band.sum()  # the straight sides are shorter than the grid's

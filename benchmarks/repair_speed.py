@@ -7,8 +7,10 @@ resized to 512 x 512 (``../shared/data``). On each, one far-apart task and the s
 network's raw guidance (not timed). Timed, median of ``--repeats``: the connectivity check
 alone (``check``: ``RepairConfig(always=False)``), and the full repair with the route search forced (``RepairConfig(always=
 True)``: the worst case, what a disconnected map costs), each building the repaired
-:class:`~lwplan_ompl.GuidanceMap` as :meth:`GuidanceMap.connected` does. Targets (issue 10):
-<= 5 ms at 128, <= 60 ms at 512 on this machine.
+:class:`~lwplan_ompl.GuidanceMap` as :meth:`GuidanceMap.connected` does; beside it the same
+with the band along the grid route (``grid_repair_ms``: ``taut=False``, the default before the
+taut band), so the straightening's cost shows. Targets (issue 10): <= 5 ms at 128, <= 60 ms at
+512 on this machine.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from benchmarks.probe_io import probe_parser, write_result
+from benchmarks.probe_io import git_commit, probe_parser, write_result
 from benchmarks.tasks import random_tasks
 from lwplan_ompl import GuidanceMap, OccupancyGrid, RepairConfig, load_map
 
@@ -73,6 +75,10 @@ def main(argv: list[str] | None = None) -> int:
         def repair(raw=raw, s=s, g=g):
             return GuidanceMap(raw.prob, raw.grid).connected(s, g, RepairConfig(always=True))
 
+        def grid_repair(raw=raw, s=s, g=g):
+            cfg = RepairConfig(always=True, taut=False)
+            return GuidanceMap(raw.prob, raw.grid).connected(s, g, cfg)
+
         base = timed(lambda raw=raw: GuidanceMap(raw.prob, raw.grid), args.repeats)
         row = {
             "map": f"{path.parent.name}/{path.name}",
@@ -80,19 +86,22 @@ def main(argv: list[str] | None = None) -> int:
             "connected_raw": not check().info.repaired,
             "check_ms": (timed(check, args.repeats) - base) * 1e3,
             "repair_ms": (timed(repair, args.repeats) - base) * 1e3,
+            "grid_repair_ms": (timed(grid_repair, args.repeats) - base) * 1e3,
         }
         rows.append(row)
         print(
             f"{row['map']:36s} {size:4d}  check {row['check_ms']:6.1f} ms  "
-            f"repair {row['repair_ms']:6.1f} ms",
+            f"repair {row['repair_ms']:6.1f} ms  grid band {row['grid_repair_ms']:6.1f} ms",
             flush=True,
         )
     summary = {}
     for size, target in TARGET_MS.items():
         rep = [r["repair_ms"] for r in rows if r["size"] == size]
+        grid_rep = [r["grid_repair_ms"] for r in rows if r["size"] == size]
         summary[str(size)] = {
             "median_repair_ms": float(np.median(rep)),
             "max_repair_ms": float(np.max(rep)),
+            "median_grid_repair_ms": float(np.median(grid_rep)),
             "target_ms": target,
             "met": bool(np.median(rep) <= target),
         }
@@ -106,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         "load_avg": os.getloadavg(),
         "rows": rows,
         "summary": summary,
+        "commit": git_commit(Path(__file__).resolve().parents[1]),
         "note": "times exclude building the GuidanceMap itself (measured and subtracted)",
     }
     write_result(args.out, out)

@@ -32,22 +32,22 @@ the 2-cell step the always-added band reached it on 9 of 13 tasks against 5 for 
 at OMPL's default range, where small maps converge in a few milliseconds anyway, no option
 was better on every task: see the README).
 
-The band is painted along the route *pulled taut* (``taut``, on by default):
-:func:`taut_route` keeps the route's way round every obstacle and replaces its 8-connected
-cell steps by straight collision-free segments, so the band lies along the shortest path of
-that way round rather than along a grid path, which on open ground can run several cells off
-it (a staircase, or an L along a wall where the straight line is free). RRT* converges to
-near-optimal paths only with samples near them, and the band holds half of the guided draws.
-Chosen on validation maps by ``python -m benchmarks.repair_options --dataset data/val16k
---per-family 4 --planner RRTstar --time 1`` (20 maps of our generator's validation set, RRT*
-seconds to 1.05 x the optimum, 5 seeds, both stage 7 and stage 8;
-``benchmarks/results/repair_options_val16k_rrtstar_stage{7,8}.json``): at the paper's 2-cell
-step the median ratio to uniform sampling was 0.02x / 0.03x with the taut band against 0.06x /
-0.05x for the grid band, worst task 0.10x / 0.13x against 0.75x / 0.19x; at OMPL's default range,
-where these maps converge in 1-20 ms, 0.37x / 0.43x against 0.56x / 0.52x (worst 1.99x / 2.82x
-against 1.32x / 2.45x, on tasks of 1-20 ms). The straightening costs about a millisecond
-(exact segment checks from each kept cell, found by doubling and halving the jump); where the
-painted band does not join start and goal (its line cut by a corner), the grid band is used.
+The band is painted along the route *pulled taut* (``taut``, on by default): :func:`taut_route`
+keeps the route's way round every obstacle and replaces its 8-connected cell steps by straight
+collision-free segments, so the band lies along the shortest path of that way round rather than
+along a grid path, which on open ground can run several cells off it (a staircase, or an L along a
+wall where the straight line is free). RRT* converges to near-optimal paths only with samples near
+them, and the band holds half of the guided draws. Chosen on validation maps by ``python -m
+benchmarks.repair_options --dataset data/val16k --per-family 4 --planner RRTstar --time 1`` (20
+maps of our generator's validation set, RRT* seconds to 1.05 x the optimum, 5 seeds, stage 8 and
+stage 7 side by side; ``benchmarks/results/repair_options_val16k_rrtstar_stage{8,7}.json``): at the
+paper's 2-cell step the median ratio to uniform sampling was 0.02x / 0.03x (stage 8 / stage 7) with
+the taut band against 0.06x / 0.05x for the grid band, worst task 0.10x / 0.13x against 0.75x /
+0.19x; at OMPL's default range, where all but the mazes converge in 1-30 ms, 0.37x / 0.43x against
+0.56x / 0.52x (worst 1.99x / 2.82x against 1.32x / 2.45x, all on tasks of at most 25 ms). The
+straightening costs about a millisecond (exact segment checks from each kept cell, found by
+doubling and halving the jump); where the painted band does not join start and goal (its line cut
+by a corner), the grid band is used.
 Large maps routed on blocks keep the block band.
 
 Maps above 96 cells: the search runs on a coarse grid first (longer side at most
@@ -321,11 +321,11 @@ def taut_route(route: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
     if n <= 2:
         return np.asarray(route, dtype=np.int64)
     checker = SegmentChecker(grid)
-    world = [grid.cell_to_world(int(r), int(c)) for r, c in route]
+    xs, ys = grid.cell_to_world(route[:, 0], route[:, 1])
+    xs, ys = xs.tolist(), ys.tolist()
 
     def sees(i: int, j: int) -> bool:
-        (x0, y0), (x1, y1) = world[i], world[j]
-        return checker.segment_free(x0, y0, x1, y1)
+        return checker.segment_free(xs[i], ys[i], xs[j], ys[j])
 
     keep = [0]
     i = 0

@@ -182,6 +182,13 @@ def build_parser() -> argparse.ArgumentParser:
         "unless it named --density-radius",
     )
     p.add_argument(
+        "--tta",
+        action="store_true",
+        help="the Guided-* maps average the network's maps of each task's eight symmetric "
+        "views (test-time augmentation, GuidanceMap.from_model(..., tta=True)); default: one "
+        "pass",
+    )
+    p.add_argument(
         "--taut-band",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -285,6 +292,8 @@ def _check_args(args: argparse.Namespace) -> tuple[str, int, float]:
             ) from None
     if args.no_repair and args.no_model:
         raise LwplanError("--no-repair applies to the network's guidance, but --no-model has none")
+    if args.tta and args.no_model:
+        raise LwplanError("--tta applies to the network's guidance, but --no-model has none")
     if not args.taut_band and (args.no_repair or args.no_model):
         raise LwplanError("--no-taut-band sets the repair's route band, but there is no repair")
     if len(set(args.ranges)) != len(args.ranges):
@@ -515,6 +524,7 @@ def main(argv: list[str] | None = None) -> int:
             inference_threads=args.inference_threads,
             density_radius=args.density_radius,
             taut_band=args.taut_band,
+            tta=args.tta,
         )
         out = (
             Path(args.out)

@@ -71,6 +71,8 @@ class BenchConfig:
             (``use_guidance(..., density_radius=True)``, the default there too); False
             (``--no-density-radius``): OMPL's radius (the informed-set one for the informed
             planners).
+        tta: the Guided-* maps average the network's maps of each task's symmetric views
+            (``GuidanceMap.from_model(..., tta=True)``; recorded only when on).
         taut_band: the repaired maps' route band follows the route pulled taut
             (``RepairConfig(taut=True)``, the default there too); False (``--no-taut-band``):
             along the 8-connected grid route, as every run before session 17 had.
@@ -97,13 +99,14 @@ class BenchConfig:
     inference_threads: int = 1
     density_radius: bool = True
     taut_band: bool = True
+    tta: bool = False
 
     def to_json(self) -> dict:
         """A JSON-ready dict (``density_radius`` and ``taut_band`` only when on: a folder whose
         configuration lacks one was run without it, as every run before the option existed
         was, and such runs still resume with ``--no-density-radius`` / ``--no-taut-band``)."""
         d = asdict(self)
-        for key in ("density_radius", "taut_band"):
+        for key in ("density_radius", "taut_band", "tta"):
             if not d[key]:
                 del d[key]
         d["planners"] = list(self.planners)
@@ -209,6 +212,8 @@ def raw_rows(cfg: BenchConfig) -> bool:
 def model_kwargs(cfg: BenchConfig) -> dict:
     """``GuidanceMap.from_model`` keyword arguments of a configuration's model."""
     kw: dict = {"backend": cfg.backend}
+    if cfg.tta:
+        kw["tta"] = True
     if cfg.model not in ("default", "off"):
         kw["checkpoint"] = cfg.model
     return kw

@@ -115,7 +115,11 @@ from nets.fileio import atomic_path
 
 
 def model_guidance(
-    task: Task, mode: str = "default", backend: str = "auto", repair: bool | RepairConfig = True
+    task: Task,
+    mode: str = "default",
+    backend: str = "auto",
+    repair: bool | RepairConfig = True,
+    tta: bool = False,
 ) -> tuple[GuidanceMap | None, str]:
     """The network's guidance for a task.
 
@@ -129,6 +133,8 @@ def model_guidance(
         backend: "auto", "onnx" or "torch".
         repair: make the map join start and goal (``from_model(..., repair=...)``: True, a
             :class:`~lwplan_ompl.RepairConfig`, or False).
+        tta: average the network's maps of the task's symmetric views (``from_model(...,
+            tta=True)``).
 
     Returns:
         (guidance or None, a note on why there is none).
@@ -138,11 +144,17 @@ def model_guidance(
     try:
         if mode == "default":
             gm = GuidanceMap.from_model(
-                task.grid, task.start, task.goal, backend=backend, repair=repair
+                task.grid, task.start, task.goal, backend=backend, repair=repair, tta=tta
             )
         else:
             gm = GuidanceMap.from_model(
-                task.grid, task.start, task.goal, checkpoint=mode, backend=backend, repair=repair
+                task.grid,
+                task.start,
+                task.goal,
+                checkpoint=mode,
+                backend=backend,
+                repair=repair,
+                tta=tta,
             )
     except LwplanError as exc:
         return None, f"no model: {exc}"
@@ -270,7 +282,9 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
     out = TaskGuidance(note=note if cfg.model != "off" else cfg.model_note)
     if gm is not None:
         out.first_inference = float(gm.info.inference_time_s)
-        out.guided, out.note = model_guidance(task, cfg.model, cfg.backend, repair_setting(cfg))
+        out.guided, out.note = model_guidance(
+            task, cfg.model, cfg.backend, repair_setting(cfg), cfg.tta
+        )
         if out.guided is not None and raw_rows(cfg):
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
     if cfg.oracle and task.oracle is not None:

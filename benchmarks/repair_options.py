@@ -190,7 +190,7 @@ def run_once(planner: str, task, gm, bias: float, seed: int, range_cells, limit:
 
 def measure(name: str, grid: OccupancyGrid, s, g, opt: float, args) -> dict:
     """One task's figures for every option at both ranges."""
-    raw = GuidanceMap.from_model(grid, s, g, checkpoint=args.checkpoint, repair=False)
+    raw = GuidanceMap.from_model(grid, s, g, checkpoint=args.checkpoint, repair=False, tta=args.tta)
     rep = connect(raw.prob, raw.support, grid, s, g)
     row = {
         "task": name,
@@ -261,6 +261,12 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         default=None,
         help="model file (.pt or .onnx; default the shipped model)",
+    )
+    ap.add_argument(
+        "--tta",
+        action="store_true",
+        help="the network's map averaged over each task's symmetric views "
+        "(GuidanceMap.from_model(..., tta=True))",
     )
     args = ap.parse_args(argv)
     if args.seeds < 1 or args.per_family < 1 or args.tasks_per_map < 1 or not args.time > 0:

@@ -217,6 +217,8 @@ def to_markdown(doc: dict, meta: dict) -> str:
     elif meta.get("model", "none") != "none":  # only when there are guided rows to speak of
         lines.append("Guided rows keep OMPL's rewiring radius (`--no-density-radius`).")
     cfg = meta.get("config", {})
+    if meta.get("model", "none") != "none" and cfg.get("tta"):
+        lines.append("Guided maps averaged over each task's symmetric views (`--tta`).")
     if meta.get("model", "none") != "none" and cfg.get("repair", True):
         if cfg.get("taut_band"):
             lines.append(

@@ -174,6 +174,13 @@ def build_parser() -> argparse.ArgumentParser:
         "which was trained at one scale",
     )
     q.add_argument(
+        "--tta",
+        action="store_true",
+        help="test-time augmentation: average the network's maps of the task's eight "
+        "symmetric views (one batch of 8; more accurate, about 4x the inference time at "
+        "128 cells: MODEL_CARD.md)",
+    )
+    q.add_argument(
         "--device",
         default="cpu",
         help="where the guidance network runs: cpu, cuda or cuda:N (default cpu); checked "
@@ -232,6 +239,7 @@ def _load_guidance(args, grid):
         "backend": args.backend,
         "repair": repair,
         "native": args.native,
+        "tta": args.tta,
     }
     if args.input_size is not None:
         kw["input_size"] = args.input_size

@@ -47,6 +47,8 @@ class InferenceInfo:
             (None: not checked).
         input_shape: ``(rows, cols)`` of the network's input canvas, cells (see
             :mod:`nets.resize`); None for maps not from a network.
+        views: how many views of the task the network's map averages (test-time
+            augmentation, :mod:`nets.tta`: 8, or 4 for a non-square input); 1 without it.
     """
 
     source: str = "array"
@@ -56,6 +58,7 @@ class InferenceInfo:
     backend: str = ""
     was_connected: bool | None = None
     input_shape: tuple[int, int] | None = None
+    views: int = 1
 
 
 #: marks "this map itself" in :attr:`GuidanceMap._connected` (see :meth:`GuidanceMap.connected`);
@@ -282,6 +285,7 @@ class GuidanceMap:
         repair: bool | RepairConfig = True,
         input_size: int = INPUT_SIZE,
         native: bool = False,
+        tta: bool = False,
     ) -> GuidanceMap:
         """From the generator network (the shipped default model unless ``checkpoint``).
 
@@ -301,6 +305,8 @@ class GuidanceMap:
                 cells, a multiple of 16.
             native: native-resolution input instead of the fixed square (less accurate with
                 the shipped model: MODEL_CARD.md, "Native resolution").
+            tta: average the network's maps of the task's symmetric views (8 passes in one
+                batch; :mod:`nets.tta`): more accurate, several times the inference time.
 
         Returns:
             The predicted map; ``info.inference_time_s`` is what the prediction (and the
@@ -317,6 +323,7 @@ class GuidanceMap:
             backend=backend,
             input_size=input_size,
             native=native,
+            tta=tta,
         )
         return gm._finish(start, goal, repair)
 

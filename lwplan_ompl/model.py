@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from nets.resize import prepare_input, restore_output
+from nets.tta import predict_tta, views_for
 
 from .backends import DEFAULT_MODEL, DEFAULT_ONNX, INPUT_SIZE, load_runner, load_torch_model
 from .errors import LwplanError
@@ -64,6 +65,7 @@ def predict_guidance(
     input_size: int = INPUT_SIZE,
     backend: str = "auto",
     native: bool = False,
+    tta: bool = False,
 ) -> GuidanceMap:
     """Run the generator on a task and return its guidance map on the grid.
 
@@ -77,11 +79,15 @@ def predict_guidance(
         backend: "auto", "onnx" or "torch" (see :mod:`lwplan_ompl.backends`).
         native: native-resolution input instead of the fixed square (see the module
             docstring).
+        tta: test-time augmentation: average the network's maps of the task's eight
+            symmetric views (four for a non-square native input), run as one batch
+            (:mod:`nets.tta`): more accurate, several times the inference time.
 
     Returns:
         A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
-        pass, ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch" and
-        ``info.input_shape`` the network input's ``(rows, cols)``.
+        pass(es), ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch",
+        ``info.input_shape`` the network input's ``(rows, cols)`` and ``info.views`` the
+        number of views averaged (1 without ``tta``).
     """
     if input_size <= 0 or input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
@@ -98,10 +104,18 @@ def predict_guidance(
         runner.input_kind,
         native,
     )
-    prob = restore_output(runner.run(inp.x), inp)
-    elapsed = time.perf_counter() - t0
     shape = (int(inp.x.shape[-2]), int(inp.x.shape[-1]))
+    if tta:
+        out, views = predict_tta(runner.run, inp.x), len(views_for(shape))
+    else:
+        out, views = runner.run(inp.x), 1
+    prob = restore_output(out, inp)
+    elapsed = time.perf_counter() - t0
     made = InferenceInfo(
-        f"model:{runner.path.name}", elapsed, backend=runner.backend, input_shape=shape
+        f"model:{runner.path.name}",
+        elapsed,
+        backend=runner.backend,
+        input_shape=shape,
+        views=views,
     )
     return GuidanceMap(prob, grid, info=made)

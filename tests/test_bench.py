@@ -333,6 +333,7 @@ def test_bad_inputs(tmp_path, capsys):
         (["--no-repair", "--no-model"], "--no-repair"),
         (["--no-taut-band", "--no-repair"], "--no-taut-band"),
         (["--no-taut-band", "--no-model"], "--no-taut-band"),
+        (["--tta", "--no-model"], "--tta"),
         (["--suite", "nope"], "unknown suite"),
         (["--runs", "0"], "--runs"),
         (["--time", "0"], "--time"),
@@ -389,6 +390,7 @@ def test_help_explains_every_option(capsys):
         "--no-density-radius",
         "--taut-band",
         "--no-taut-band",
+        "--tta",
     ):
         assert opt in text
 
@@ -583,6 +585,7 @@ def test_callback_memory_bad_input(argv, capsys):
         ("model:default.onnx", {"density_radius": True}, "(`--density-radius`, the default)"),
         ("model:default.onnx", {}, "(`--no-density-radius`)"),
         ("model:default.onnx", {"taut_band": True}, "(`--taut-band`, the default)"),
+        ("model:default.onnx", {"tta": True}, "(`--tta`)"),
         ("model:default.onnx", {}, "(`--no-taut-band`)"),
         ("none", {}, None),  # no guided rows: no line about their radius
     ],
@@ -592,7 +595,7 @@ def test_summary_names_the_guided_radius_only_with_guided_rows(model, config, li
 
     text = to_markdown({"settings_order": [], "settings": {}}, {"model": model, "config": config})
     if line is None:
-        assert "density-radius" not in text and "taut-band" not in text
+        assert "density-radius" not in text and "taut-band" not in text and "--tta" not in text
     else:
         assert line in text
 

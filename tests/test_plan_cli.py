@@ -225,6 +225,7 @@ def test_cli_help_explains_every_option(capsys):
         "--range",
         "--resolution",
         "--robot-radius",
+        "--tta",
     ):
         assert opt in text
 
@@ -259,6 +260,7 @@ def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
         ("overlap", ["--time", "1.0"]),
         ("first", ["--infer-first", "--time", "0.3"]),
         ("raw", ["--no-repair", "--infer-first", "--time", "0.3"]),
+        ("tta", ["--tta", "--infer-first", "--time", "0.3"]),
     ):
         out = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
@@ -268,3 +270,4 @@ def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
     assert 0 < ov["guided_samples"] < ov["samples"]  # uniform until the map came, guided after
     assert runs["first"]["guidance_ready_s"] is None
     assert runs["raw"]["repaired"] is False
+    assert runs["tta"]["repaired"] is True and runs["tta"]["guided_samples"] > 0

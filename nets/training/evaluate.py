@@ -44,6 +44,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -62,6 +63,7 @@ from nets.training.shards import (
     held_out_maps,
     read_manifest,
 )
+from nets.tta import D8, predict_tta
 
 #: The shipped default model, relative to the repository root.
 DEFAULT_MODEL: Path = Path(__file__).resolve().parents[2] / "lwplan_ompl/data/models/default.pt"
@@ -78,6 +80,7 @@ def evaluate_accuracy(
     input_size: int = DEFAULT_INPUT_SIZE,
     native: bool = False,
     groups: dict[str, Sequence[str]] | None = None,
+    tta: bool = False,
 ) -> dict[str, Any]:
     """mIoU, mDice and connectivity of ``model`` on ``dataset``.
 
@@ -101,6 +104,8 @@ def evaluate_accuracy(
         groups: optional labellings of the scenarios, one label per scenario in dataset
             order (e.g. :func:`scenario_groups`); each adds ``"per_<name>"``: the same
             figures per label.
+        tta: score the mean map over the task's symmetric views (:mod:`nets.tta`), as the
+            run-time plugin's ``tta=True`` makes it.
 
     Returns:
         ``{"miou", "mdice", "connectivity", "n"}`` (NaN for an empty dataset), plus
@@ -117,11 +122,19 @@ def evaluate_accuracy(
     loader = DataLoader(
         dataset, batch_size=batch_size if identity else 1, shuffle=False, num_workers=workers
     )
+
+    def run_np(a: np.ndarray) -> np.ndarray:
+        return model(torch.from_numpy(a).to(device)).cpu().numpy()
+
     try:
         with torch.inference_mode():
             for x, y, start, goal in loader:
                 if identity:
-                    pred = model(to_model_input(x.to(device), model.input_kind))
+                    xin = to_model_input(x.to(device), model.input_kind)
+                    if tta:
+                        pred = torch.from_numpy(predict_tta(run_np, xin.cpu().numpy()))
+                    else:
+                        pred = model(xin)
                 else:
                     inp = prepare_input(
                         x[0, 0].numpy() > 0.5,
@@ -131,7 +144,7 @@ def evaluate_accuracy(
                         model.input_kind,
                         native,
                     )
-                    out = model(torch.from_numpy(inp.x).to(device)).cpu().numpy()
+                    out = predict_tta(run_np, inp.x) if tta else run_np(inp.x)
                     pred = torch.from_numpy(restore_output(out, inp))[None, None]
                 acc.update(pred, y, start, goal)
     finally:
@@ -171,8 +184,9 @@ def measure_latency(
     device: torch.device | str = "cpu",
     repeats: int = 30,
     warmup: int = 5,
+    batch: int = 1,
 ) -> float:
-    """Median batch-1 inference latency in milliseconds.
+    """Median inference latency of one batch (of 1 by default) in milliseconds.
 
     Args:
         model: generator with ``in_channels``.
@@ -180,6 +194,7 @@ def measure_latency(
         device: ``"cpu"`` (model and input channels-last) or a CUDA device.
         repeats: timed runs.
         warmup: untimed runs first.
+        batch: inputs per pass (8: the test-time augmentation's views of one task).
 
     Returns:
         Median latency in ms.
@@ -187,7 +202,7 @@ def measure_latency(
     device = torch.device(device)
     layout = torch.channels_last
     model = model.to(device=device, memory_format=layout).eval()
-    x = torch.rand(1, model.in_channels, size, size, device=device).to(memory_format=layout)
+    x = torch.rand(batch, model.in_channels, size, size, device=device).to(memory_format=layout)
     cuda = device.type == "cuda"
     times: list[float] = []
     with torch.inference_mode():
@@ -213,8 +228,10 @@ def profile_model(
     with_accuracy: bool = True,
     input_size: int = DEFAULT_INPUT_SIZE,
     native: bool = False,
+    tta: bool = False,
 ) -> dict[str, Any]:
-    """All figures of one model (see module docstring for the keys)."""
+    """All figures of one model (see module docstring for the keys); with ``tta`` accuracy is
+    that of the mean map over the symmetric views and latency that of their batch of 8."""
     out: dict[str, Any] = {"model": model.model_name, "input_kind": model.input_kind}
     acc_device = "cuda" if torch.cuda.is_available() else "cpu"
     if dataset is not None and with_accuracy:
@@ -228,6 +245,7 @@ def profile_model(
             input_size=input_size,
             native=native,
             groups=groups,
+            tta=tta,
         )
         out.update({k: metrics[k] for k in ("miou", "mdice", "connectivity")})
         out["n"] = int(metrics["n"])
@@ -244,11 +262,13 @@ def profile_model(
     # timed as the run-time plugin runs it: BatchNorm folded, the stem merged
     timed = copy.deepcopy(model).eval()
     fold_for_inference(timed)
+    batch = len(D8) if tta else 1
+    out["views"] = batch
     for size in (128, 256):
-        out[f"cpu_ms_{size}"] = measure_latency(timed, size, "cpu", repeats, warmup)
+        out[f"cpu_ms_{size}"] = measure_latency(timed, size, "cpu", repeats, warmup, batch)
     if torch.cuda.is_available():
         for size in (128, 256):
-            out[f"cuda_ms_{size}"] = measure_latency(timed, size, "cuda", repeats, warmup)
+            out[f"cuda_ms_{size}"] = measure_latency(timed, size, "cuda", repeats, warmup, batch)
     return out
 
 
@@ -333,6 +353,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="native resolution instead: maps whose longer side is at most N cells keep "
         "their own resolution (padded to multiples of 16), larger ones are shrunk to N",
+    )
+    p.add_argument(
+        "--tta",
+        action="store_true",
+        help="test-time augmentation, as the plugin's tta=True: score the mean map over the "
+        "eight symmetric views of each task (four for non-square native inputs) and time "
+        "the model on their batch of 8 (the UNet baseline stays at batch 1)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     return p
@@ -435,7 +462,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "input_size": args.input_size,
         "native": args.native,
     }
-    result = profile_model(model, dataset, **kw)
+    result = profile_model(model, dataset, tta=args.tta, **kw)
     result.update(
         {
             "checkpoint": str(ckpt),
@@ -445,6 +472,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "input_mode": "native" if args.native else "fixed",
             "cpu_threads": torch.get_num_threads(),
             "repeats": args.repeats,
+            "tta": args.tta,
             "device_name": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
         }
     )

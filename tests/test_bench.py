@@ -627,3 +627,106 @@ def test_taut_band_setting_reaches_the_guided_maps():
             task.grid, task.start, task.goal, repair=L.RepairConfig(taut=taut)
         )
         assert np.array_equal(direct.band, bands[taut])
+
+
+@pytest.fixture(scope="module")
+def train_split_dataset(tmp_path_factory):
+    """A datagen dataset with only a training split and two tasks per map (like val16k)."""
+    from datagen.job import Params, run_job
+
+    out = tmp_path_factory.mktemp("valds")
+    p = Params(count=8, size=(48, 48), runs=3, tasks_per_map=2, maps_per_shard=2, seed=2,
+               test_fraction=0.0, families=("maze", "rooms"))  # fmt: skip
+    run_job(out, p, progress=False)
+    return out
+
+
+def test_paper_tasks_from_a_training_split_one_per_map(train_split_dataset):
+    import lwplan_ompl as L
+    from benchmarks.tasks import paper_tasks
+
+    both = paper_tasks(train_split_dataset, per_family=2, oracle=False, split="train")
+    spread = paper_tasks(
+        train_split_dataset, per_family=2, oracle=False, split="train", one_per_map=True
+    )
+    for tasks in (both, spread):
+        assert [t.family for t in tasks] == ["maze", "maze", "rooms", "rooms"]
+    assert len({t.map_name for t in both}) == 2  # the two tasks of each family's first map
+    assert len({t.map_name for t in spread}) == 4  # four different maps
+    with pytest.raises(L.LwplanError, match="no test split"):
+        paper_tasks(train_split_dataset, split="test")
+
+
+def test_repair_options_on_a_dataset_writes_every_option_and_counts_never(
+    train_split_dataset, tmp_path, capsys
+):
+    from benchmarks import repair_options
+
+    out = tmp_path / "ro.json"
+    argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
+    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "raw", "taut-0.5"]
+    assert repair_options.main([*argv, "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert len(res["tasks"]) == 2
+    for t in res["tasks"]:
+        assert set(t["seconds"]) == {
+            f"{r}/{o}" for r in ("default", "paper") for o in ("uniform", "raw", "taut-0.5")
+        }
+    for key in ("default/raw", "paper/taut-0.5"):
+        s = res["summary"][key]
+        assert 0 <= s["tasks_never"] <= 2 and s["worst_task"] in {t["task"] for t in res["tasks"]}
+    assert set(res["uniform_tasks_never"]) == {"default", "paper"}
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--dataset", "/no/such/dir"], "no dataset"),
+        (["--seeds", "0"], "--seeds"),
+        (["--time", "0"], "--time"),
+        (["--checkpoint", "/no/such.pt"], "no model file"),
+    ],
+)
+def test_repair_options_bad_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
+    from benchmarks import repair_options
+
+    out = tmp_path / "ro.json"
+    assert repair_options.main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("repair_options: error:") and needle in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_tta_views_scores_every_view_set(tmp_path, capsys):
+    from benchmarks import tta_views
+    from nets.checkpoint import save_checkpoint
+    from nets.training.factory import define_G
+    from nets.training.synthetic import make_synthetic_dataset
+
+    data = make_synthetic_dataset(tmp_path / "ds", n_train=4, n_test=4, size=32, shard_size=4)
+    ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"), epoch=1)
+    out = tmp_path / "v.json"
+    assert (
+        tta_views.main([str(ckpt), "--data", str(data), "--split", "test", "--out", str(out)]) == 0
+    )
+    res = json.loads(out.read_text())
+    assert set(res["figures"]) == set(tta_views.SETS) and res["n"] == 4
+    assert all(0.0 <= f["miou"] <= 1.0 for f in res["figures"].values())
+    for argv, needle in (
+        (["/no/such.pt", "--data", str(data)], "no checkpoint"),
+        ([str(ckpt), "--data", str(tmp_path)], "no dataset"),
+        ([str(ckpt), "--data", str(data), "--batch-size", "0"], "--batch-size"),
+    ):
+        assert tta_views.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and "\n" not in err
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_tta_speed_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    from benchmarks import tta_speed
+
+    for argv in (["--maps-root", str(tmp_path)], ["--repeats", "0"]):
+        assert tta_speed.main([*argv, "--out", str(tmp_path / "t.json")]) == 2
+        assert capsys.readouterr().err.startswith("tta_speed: error:")
+    assert not (tmp_path / "t.json").exists()

@@ -20,9 +20,9 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
 * ``taut-0.5``: ``always-0.5`` with the band painted along the route pulled taut
   (``RepairConfig(taut=True)``, the default now); ``taut-share-0.5``: the same only when
   disconnected;
+* ``weight-5``: ``always-0.5`` with the route cost ``1 + 5 (1 - p)`` instead of ``1 + 20 (1 - p)``.
 
 Every option but the ``taut-*`` ones paints its band along the 8-connected route itself.
-* ``weight-5``: ``always-0.5`` with the route cost ``1 + 5 (1 - p)`` instead of ``1 + 20 (1 - p)``.
 
 ``--dataset DIR`` takes the tasks from a ``lwplan-datagen`` dataset instead (its scenarios'
 own start and goal, one per map, ``--per-family`` maps of each family, from ``--split``):
@@ -30,10 +30,11 @@ the validation set is where the options are chosen; the real maps are for the ho
 ``--checkpoint`` picks the model (default the shipped one).
 
 Figures per task (median over seeds): RRT's samples to its first solution at OMPL's default
-range and at the paper's 2-cell step (a run that finds nothing within the time limit counts
-as infinite). Summary: the median over tasks of the per-task ratio to uniform, the worst task's
-ratio, and how many tasks are worse than uniform. The result file is
-``benchmarks/results/repair_options.json``.
+range and at the paper's 2-cell step, or with ``--planner RRTstar`` the seconds until the best
+path is within 1.05 x the near-optimal length (a run that does not get there within the time
+limit counts as infinite). Summary: the median over tasks of the per-task ratio to uniform, the
+worst task's ratio, how many tasks are worse than uniform and how many were never reached
+(median infinite). The result file is ``benchmarks/results/repair_options.json`` (``--out``).
 """
 
 from __future__ import annotations

@@ -177,8 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--tta",
         action="store_true",
         help="test-time augmentation: average the network's maps of the task's eight "
-        "symmetric views (one batch of 8; more accurate, about 4x the inference time at "
-        "128 cells: MODEL_CARD.md)",
+        "symmetric views (one batch of 8; more accurate, about 5-6x the inference time at "
+        "128 cells with ONNX Runtime: MODEL_CARD.md)",
     )
     q.add_argument(
         "--device",

@@ -4,7 +4,7 @@ Usage::
 
     lwplan-eval-net [CKPT] [--data DIR] [--split train|val|test] [--val-fraction 0.1]
                     [--max N] [--json] [--repeats 30] [--warmup 5] [--threads 2]
-                    [--baseline CKPT] [--input-size 128] [--native]
+                    [--baseline CKPT] [--input-size 128] [--native] [--tta]
 
 For the generator in ``CKPT`` (default: the shipped model
 ``lwplan_ompl/data/models/default.pt`` of this repository) it reports
@@ -23,6 +23,9 @@ For the generator in ``CKPT`` (default: the shipped model
   ``--warmup`` runs, with ``torch.set_num_threads(--threads)`` (reported as
   ``cpu_threads``);
 * ``cuda_ms_128`` / ``cuda_ms_256`` when a CUDA GPU is present (synchronised timing);
+* ``views``: 1, or with ``--tta`` 8: accuracy is then that of the mean map over each task's
+  symmetric views (:mod:`nets.tta`) and the latencies are those of a batch of 8 (the
+  baseline stays at 1); ``tta`` records the flag;
 
 and the same keys under ``baseline`` for the original UNet: latency, params and FLOPs
 always (from a freshly built UNet, or from the ``--baseline`` checkpoint's

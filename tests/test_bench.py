@@ -600,9 +600,10 @@ def test_summary_names_the_guided_radius_only_with_guided_rows(model, config, li
         assert line in text
 
 
-def test_taut_band_setting_reaches_the_guided_maps():
+def test_taut_band_and_tta_settings_reach_the_guided_maps():
     """--no-taut-band (``taut_band=False``) gives the Guided-* rows the grid route's band, the
-    default the taut one; it is recorded in the configuration only when on."""
+    default the taut one; --tta makes their maps average eight views; each is recorded in the
+    configuration only when on."""
     import numpy as np
 
     import lwplan_ompl as L
@@ -627,6 +628,14 @@ def test_taut_band_setting_reaches_the_guided_maps():
             task.grid, task.start, task.goal, repair=L.RepairConfig(taut=taut)
         )
         assert np.array_equal(direct.band, bands[taut])
+    # --tta reaches the network the same way (BenchConfig.tta -> model_guidance -> from_model)
+    cfg = BenchConfig(tta=True)
+    assert cfg.to_json()["tta"] is True and "tta" not in BenchConfig().to_json()
+    gm, _ = model_guidance(task, "default", "auto", repair_setting(cfg), cfg.tta)
+    assert gm.info.views == 8 and gm.info.repaired
+    from benchmarks.config import model_kwargs
+
+    assert model_kwargs(cfg)["tta"] is True and "tta" not in model_kwargs(BenchConfig())
 
 
 @pytest.fixture(scope="module")

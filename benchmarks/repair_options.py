@@ -17,9 +17,9 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
 * ``corridor``: guided draws only within 8 cells of the route (raw weights there, plus the
   band at share 0.5), when disconnected;
 * ``wide``: share 0.5 with a 7-cell band.
-* ``taut-0.5``: ``always-0.5`` with the band painted along the route pulled taut
-  (``RepairConfig(taut=True)``, the default now); ``taut-share-0.5``: the same only when
-  disconnected;
+* ``taut-Q`` (Q = 0.25, 0.5, 0.75): ``always-Q`` with the band painted along the route pulled
+  taut (``RepairConfig(taut=True)``; ``taut-0.5`` is the default now); ``taut-wide``:
+  ``taut-0.5`` with a 7-cell band; ``taut-share-0.5``: ``taut-0.5`` only when disconnected;
 * ``weight-5``: ``always-0.5`` with the route cost ``1 + 5 (1 - p)`` instead of ``1 + 20 (1 - p)``.
 
 Every option but the ``taut-*`` ones paints its band along the 8-connected route itself.
@@ -74,6 +74,9 @@ OPTIONS = (
     "corridor",
     "wide",
     "taut-0.5",
+    "taut-0.25",
+    "taut-0.75",
+    "taut-wide",
     "taut-share-0.5",
     "weight-5",
 )
@@ -123,8 +126,10 @@ def variant(name: str, raw: GuidanceMap, s, g) -> GuidanceMap | None:
         return raw
     grid = raw.grid
     rep = connect(raw.prob, raw.support, grid, s, g, GRID)
-    if name == "taut-0.5":
-        return raw.connected(s, g, RepairConfig(taut=True))
+    if name == "taut-wide":
+        return raw.connected(s, g, RepairConfig(band_cells=7.0, taut=True))
+    if name.startswith("taut-") and name[5:].replace(".", "", 1).isdigit():
+        return raw.connected(s, g, RepairConfig(route_share=float(name[5:]), taut=True))
     if name == "weight-5":
         return raw.connected(s, g, RepairConfig(cost_weight=5.0, taut=False))
     if name.startswith("always-"):

@@ -673,13 +673,15 @@ def test_repair_options_on_a_dataset_writes_every_option_and_counts_never(
 
     out = tmp_path / "ro.json"
     argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
-    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "raw", "taut-0.5"]
+    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "raw", "taut-0.5", "taut-wide"]
     assert repair_options.main([*argv, "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert len(res["tasks"]) == 2
     for t in res["tasks"]:
         assert set(t["seconds"]) == {
-            f"{r}/{o}" for r in ("default", "paper") for o in ("uniform", "raw", "taut-0.5")
+            f"{r}/{o}"
+            for r in ("default", "paper")
+            for o in ("uniform", "raw", "taut-0.5", "taut-wide")
         }
     for key in ("default/raw", "paper/taut-0.5"):
         s = res["summary"][key]
@@ -739,3 +741,21 @@ def test_tta_speed_bad_input_is_one_line_exit_2(tmp_path, capsys):
         assert tta_speed.main([*argv, "--out", str(tmp_path / "t.json")]) == 2
         assert capsys.readouterr().err.startswith("tta_speed: error:")
     assert not (tmp_path / "t.json").exists()
+
+
+def test_repair_options_variants_are_the_configurations_they_name():
+    import lwplan_ompl as L
+    from benchmarks.repair_options import variant
+
+    free = np.ones((40, 40), bool)
+    free[10:30, 18:22] = False
+    grid = L.OccupancyGrid(free)
+    s, g = (3.5, 20.5), (36.5, 20.5)
+    raw = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid)
+    shares = {name: variant(name, raw, s, g).route_share for name in ("taut-0.25", "taut-0.75")}
+    assert shares == {"taut-0.25": 0.25, "taut-0.75": 0.75}
+    wide, narrow = variant("taut-wide", raw, s, g), variant("taut-0.5", raw, s, g)
+    assert wide.band.sum() > narrow.band.sum()  # 7 cells against 3
+    grid_band = variant("always-0.5", raw, s, g)
+    assert not np.array_equal(grid_band.band, narrow.band)  # the grid route, not the taut one
+    assert variant("uniform", raw, s, g) is None and variant("raw", raw, s, g) is raw

@@ -45,10 +45,12 @@ paper's 2-cell step the median ratio to uniform sampling was 0.02x / 0.03x (stag
 the taut band against 0.06x / 0.05x for the grid band, worst task 0.10x / 0.13x against 0.75x /
 0.19x; at OMPL's default range, where all but the mazes converge in 1-30 ms, 0.37x / 0.43x against
 0.56x / 0.52x (worst 1.99x / 2.82x against 1.32x / 2.45x, all on tasks of at most 25 ms). The
-straightening costs about a millisecond (exact segment checks from each kept cell, found by
-doubling and halving the jump); where the painted band does not join start and goal (its line cut
-by a corner), the grid band is used.
-Large maps routed on blocks keep the block band.
+straightening (exact segment checks from each kept cell, found by doubling and halving the jump)
+adds 0.4 ms at 128 cells and 3 ms at 512 to the repair (``python -m benchmarks.repair_speed``,
+``benchmarks/results/repair_speed.json``); where the painted band does not join start and goal (its
+line cut by a corner), the grid band is used. Large maps routed on blocks keep the block band.
+The share (0.5) and width (3 cells) were swept again with the taut band on the same validation
+tasks and kept (``repair_options_val16k_taut_sweep_stage{8,7}.json``, README).
 
 Maps above 96 cells: the search runs on a coarse grid first (longer side at most
 ``coarse_cells``, a coarse cell free when any of its cells is) and then on the full grid inside a

@@ -102,9 +102,10 @@ class BenchConfig:
     tta: bool = False
 
     def to_json(self) -> dict:
-        """A JSON-ready dict (``density_radius`` and ``taut_band`` only when on: a folder whose
-        configuration lacks one was run without it, as every run before the option existed
-        was, and such runs still resume with ``--no-density-radius`` / ``--no-taut-band``)."""
+        """A JSON-ready dict (``density_radius``, ``taut_band`` and ``tta`` only when on: a
+        folder whose configuration lacks one was run without it, as every run before the
+        option existed was, and such runs still resume with ``--no-density-radius`` /
+        ``--no-taut-band`` / no ``--tta``)."""
         d = asdict(self)
         for key in ("density_radius", "taut_band", "tta"):
             if not d[key]:

@@ -340,6 +340,7 @@ def _cmd_plan(args) -> int:
         d = res.to_json()
         d["map"] = str(args.map)
         d["guidance"] = guidance.info.source if guidance is not None else None
+        d["guidance_views"] = guidance.info.views if guidance is not None else None
         print(json.dumps(d))
     else:
         status = (
@@ -350,6 +351,11 @@ def _cmd_plan(args) -> int:
             f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
             f"guidance inference {res.inference_time_s * 1000:.1f} ms"
             + (" (repaired)" if res.repaired else "")
+            + (
+                f" ({guidance.info.views} views)"
+                if guidance is not None and guidance.info.views > 1
+                else ""
+            )
             + (
                 f", in use after {res.guidance_ready_s * 1000:.1f} ms of planning"
                 if res.guidance_ready_s is not None

@@ -271,3 +271,4 @@ def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
     assert runs["first"]["guidance_ready_s"] is None
     assert runs["raw"]["repaired"] is False
     assert runs["tta"]["repaired"] is True and runs["tta"]["guided_samples"] > 0
+    assert runs["tta"]["guidance_views"] == 8 and runs["first"]["guidance_views"] == 1

@@ -282,6 +282,9 @@ def _check_args(args) -> Path | None:
         _check_device(args.device)
     if args.no_repair and args.no_guidance:
         raise LwplanError("--no-repair needs guidance (it was given with --no-guidance)")
+    if args.tta and (args.guidance or args.no_guidance):
+        which = "--guidance" if args.guidance else "--no-guidance"
+        raise LwplanError(f"--tta averages the network's maps, but {which} uses no network")
     return out
 
 

@@ -404,10 +404,10 @@ def connect(
         band, route = found
         return Repair(before, True, band, route, time.perf_counter() - t0)
     route = find_route(prob, grid.free, s, g, cfg)
-    band = paint_band(route, grid.free, cfg.band_cells)
     if cfg.taut:
         corners = taut_route(route, grid)
         straight = paint_polyline(corners, grid.free, cfg.band_cells)
         if support_connects(straight, s, g):
             return Repair(before, True, straight, route, time.perf_counter() - t0, corners)
+    band = paint_band(route, grid.free, cfg.band_cells)  # the grid band (or the fallback)
     return Repair(before, True, band, route, time.perf_counter() - t0)

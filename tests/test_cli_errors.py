@@ -135,6 +135,8 @@ CASES = [
     ("lwplan", _plan("--guidance", "{junk_png}", guided=True), "not a readable image"),
     ("lwplan", _plan("--guidance", "{small_npy}", "--no-guidance"), "not allowed with"),
     ("lwplan", _plan("--no-repair"), "needs guidance"),
+    ("lwplan", _plan("--tta"), "--tta averages"),
+    ("lwplan", _plan("--guidance", "{small_npy}", "--tta", guided=True), "uses no network"),
     ("lwplan", _plan("--guidance", "{zero_npy}", "--no-repair", guided=True), "no mass"),
     ("lwplan", _plan("--model", "missing.pt", guided=True), "no such file"),
     ("lwplan", _plan("--model", "{junk_pt}", guided=True), "junk.pt"),

@@ -1,6 +1,6 @@
 """Console-script entry points of the PyTorch tools: one line, exit 2, when torch is missing.
 
-``lwplan-train``, ``lwplan-eval-net`` and ``lwplan-export-onnx`` need PyTorch (the ``train``
+``lwplan-train``, ``lwplan-eval-net``, ``lwplan-distill`` and ``lwplan-export-onnx`` need PyTorch (the ``train``
 extra); the planner plugin does not (it runs the network through ONNX Runtime). These wrappers
 check for torch before importing the tool, so a light runtime install answers with one line
 instead of an import traceback.
@@ -34,6 +34,11 @@ def train(argv: Sequence[str] | None = None) -> int:
 def evaluate(argv: Sequence[str] | None = None) -> int:
     """``lwplan-eval-net`` (:func:`nets.training.evaluate.main`)."""
     return _run("lwplan-eval-net", "nets.training.evaluate", argv)
+
+
+def distill(argv: Sequence[str] | None = None) -> int:
+    """``lwplan-distill`` (:func:`nets.training.distill.main`)."""
+    return _run("lwplan-distill", "nets.training.distill", argv)
 
 
 def export(argv: Sequence[str] | None = None) -> int:

@@ -60,6 +60,10 @@ class TrainConfig:
             linearly to 0 over the epochs.
         spectral_norm: spectral normalisation (and no batch norm) in the discriminator.
         init_from: checkpoint to warm-start the generator from (None: random init).
+        teacher: distillation: one teacher folder (:mod:`nets.training.distill`) per
+            ``data`` dataset, in its order (None: train on the ground truth alone).
+        teacher_weight: the teacher map's share of the training target,
+            ``(1 - w) * mask + w * teacher``.
         augment: random dihedral symmetry (quarter turns, flips) of each batch.
         multiscale: share in [0, 1] of the training batches rescaled to a map side drawn
             from ``multiscale_sides`` (:mod:`nets.training.multiscale`; 0: off).
@@ -103,6 +107,8 @@ class TrainConfig:
     instance_noise: float = 0.0
     spectral_norm: bool = False
     init_from: str | None = None
+    teacher: Sequence[str | os.PathLike[str]] | None = None
+    teacher_weight: float = 0.5
     lambda_cldice: float = 0.0
     augment: bool = True
     multiscale: float = 0.0
@@ -182,6 +188,8 @@ class TrainConfig:
             seen.add(family)
             if not (math.isfinite(weight) and 0 <= weight <= 100):
                 raise UsageError(f"--family-weight {family}: the weight must be in [0, 100]")
+        if not (math.isfinite(self.teacher_weight) and 0 <= self.teacher_weight <= 1):
+            raise UsageError("--teacher-weight must be in [0, 1]")
         if not (math.isfinite(self.multiscale) and 0 <= self.multiscale <= 1):
             raise UsageError("--multiscale must be in [0, 1]")
         if self.workers < 0 or self.threads < 0:

@@ -24,6 +24,7 @@ from torch import nn
 
 from nets.checkpoint import CheckpointError, load_checkpoint
 from nets.training.config import PROG, TrainConfig, UsageError
+from nets.training.distill import TARGETS_NAME, TeacherError, TeacherTargets
 from nets.training.factory import define_D, define_G
 from nets.training.losses import LossWeights
 from nets.training.sampling import EpochOrder, family_item_weights
@@ -154,14 +155,24 @@ class _Part:
     train: ScenarioDataset
     val: ScenarioDataset | None
     validation: dict[str, Any] | None
+    teacher: TeacherTargets | None = None
 
 
-def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Part:
+def _load_part(
+    data: Path, cfg: TrainConfig, own_val: bool, limits: bool, teacher: Path | None = None
+) -> _Part:
     """``data``'s training scenarios and (``own_val``) its validation scenarios: its ``val``
     split when it has one, else ``cfg.val_fraction`` of its training maps, held out by map
     (:func:`nets.training.shards.held_out_maps`). ``limits``: apply ``--max-train`` and
-    ``--max-val`` here (one dataset) rather than to the union. No test split is read."""
+    ``--max-val`` here (one dataset) rather than to the union. No test split is read.
+    ``teacher``: its teacher folder (distillation), checked against the dataset."""
     manifest = read_manifest(data)
+    targets = None
+    if teacher is not None:
+        try:
+            targets = TeacherTargets.open(teacher, data)
+        except TeacherError as exc:
+            raise UsageError(str(exc)) from None
     full = ScenarioDataset(data, "train")
     if len(full) == 0:
         raise UsageError(f"dataset {data} has no train scenarios")
@@ -201,8 +212,10 @@ def _load_part(data: Path, cfg: TrainConfig, own_val: bool, limits: bool) -> _Pa
         indices=keep,
         limit=cfg.max_train if limits else None,
         return_points=cfg.multiscale > 0,  # a rescaled batch draws its discs again
+        teacher=None if targets is None else targets.directory / TARGETS_NAME,
+        teacher_weight=cfg.teacher_weight,
     )
-    return _Part(data, manifest, train_set, val_set, validation)
+    return _Part(data, manifest, train_set, val_set, validation, targets)
 
 
 def _load_splits(
@@ -220,8 +233,19 @@ def _load_splits(
     """
     single = len(dirs) == 1
     own_val = cfg.val_data is None
+    teachers: list[Path | None] = [None] * len(dirs)
+    if cfg.teacher:
+        if len(cfg.teacher) != len(dirs):
+            raise UsageError(
+                f"--teacher names {len(cfg.teacher)} folder(s) for {len(dirs)} --data "
+                "dataset(s): give one per dataset, in the same order"
+            )
+        teachers = [Path(t) for t in cfg.teacher]
     try:
-        parts = [_load_part(d, cfg, own_val, limits=single) for d in dirs]
+        parts = [
+            _load_part(d, cfg, own_val, limits=single, teacher=t)
+            for d, t in zip(dirs, teachers, strict=True)
+        ]
         for part in parts[1:]:
             if part.train.size != parts[0].train.size:
                 (h, w), (h0, w0) = part.train.size, parts[0].train.size
@@ -363,7 +387,7 @@ def _run_record(
         "multiscale_sides": list(cfg.multiscale_sides),
         "dice_smooth": LossWeights.dice_smooth,
         "point_radius": train_set.point_radius,
-        "target": "mask",
+        "target": "mask" if not cfg.teacher else "mask + teacher",
         "seed": cfg.seed,
         "max_train": cfg.max_train,
         "max_val": cfg.max_val,
@@ -380,6 +404,25 @@ def _run_record(
         "precision": resolve_precision(cfg.precision, device, PROG),
         "workers": cfg.workers,
         "threads": cfg.threads,
+    } | _teacher_record(parts, cfg)
+
+
+def _teacher_record(parts: list[_Part], cfg: TrainConfig) -> dict[str, Any]:
+    """``config.json``'s distillation entries (none without ``--teacher``, so a plain run's
+    record, and its resumption, are as before)."""
+    if not cfg.teacher:
+        return {}
+    return {
+        "teacher_weight": cfg.teacher_weight,
+        "teacher": [
+            {
+                "folder": str(p.teacher.directory.resolve()),
+                "checkpoint_sha256": p.teacher.record.get("checkpoint_sha256"),
+                "views": p.teacher.record.get("views"),
+            }
+            for p in parts
+            if p.teacher is not None
+        ],
     }
 
 

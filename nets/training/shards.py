@@ -329,7 +329,8 @@ class ScenarioDataset:
     * ``input``: ``(2, H, W)`` float32 from :func:`nets.encoding.encode_task`
       (``encoding="dual"``) or ``(1, H, W)`` from the single-image encoding
       (``encoding="single"``);
-    * ``target``: ``(1, H, W)`` float32 ``mask`` (1 on any RRT path);
+    * ``target``: ``(1, H, W)`` float32 ``mask`` (1 on any RRT path); with a ``teacher``,
+      ``(1 - teacher_weight) * mask + teacher_weight * teacher map`` (distillation);
     * if ``soft_target``: ``(1, H, W)`` float32 ``counts / runs`` in [0, 1];
     * if ``return_points``: ``start`` and ``goal``, each ``(2,)`` float32 ``(x, y)``.
 
@@ -344,6 +345,10 @@ class ScenarioDataset:
         validate: open every shard now, so layout errors surface at construction.
         indices: use only these scenarios of the split (positions in the split, before
             ``limit``; e.g. from :func:`split_by_map`); ``None`` = all.
+        teacher: ``(N_split, H, W)`` uint8 ``.npy`` file of teacher maps (probability x
+            255) of the whole split, in split order (:mod:`nets.training.distill`), opened
+            memory-mapped where it is read; ``None`` = the mask alone.
+        teacher_weight: the teacher map's share of the target, in [0, 1].
 
     Raises:
         ShardError: on a bad manifest, a missing split or a bad shard.
@@ -361,6 +366,8 @@ class ScenarioDataset:
         limit: int | None = None,
         validate: bool = True,
         indices: Sequence[int] | None = None,
+        teacher: str | os.PathLike[str] | None = None,
+        teacher_weight: float = 0.0,
     ) -> None:
         if encoding not in ("dual", "single"):
             raise ValueError(f"encoding must be 'dual' or 'single', got {encoding!r}")
@@ -395,10 +402,14 @@ class ScenarioDataset:
             self._index = idx
             total = int(idx.size)
         self._len = total if limit is None else max(0, min(total, int(limit)))
+        self.teacher = None if teacher is None else Path(teacher)
+        self.teacher_weight = float(teacher_weight)
+        self._teacher: np.ndarray | None = None
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_arrays"] = {}
+        state["_teacher"] = None
         return state
 
     def __len__(self) -> int:
@@ -411,14 +422,17 @@ class ScenarioDataset:
             self._arrays[i] = arr
         return arr
 
-    def record(self, index: int) -> np.void:
-        """The raw structured record of scenario ``index`` (see module docstring)."""
+    def position(self, index: int) -> int:
+        """Scenario ``index``'s position in the whole split (after ``indices``)."""
         if index < 0:
             index += self._len
         if not 0 <= index < self._len:
             raise IndexError(f"index {index} out of range for {self._len} scenarios")
-        if self._index is not None:
-            index = int(self._index[index])
+        return index if self._index is None else int(self._index[index])
+
+    def record(self, index: int) -> np.void:
+        """The raw structured record of scenario ``index`` (see module docstring)."""
+        index = self.position(index)
         shard = int(np.searchsorted(self._offsets, index, side="right") - 1)
         return self._shard(shard)[index - int(self._offsets[shard])]
 
@@ -440,7 +454,13 @@ class ScenarioDataset:
         x = encode_task(rec["map"], rec["start"], rec["goal"], self.point_radius)
         if self.encoding == "single":
             x = single_from_dual(x)
-        items: list[np.ndarray] = [x, (rec["mask"] != 0).astype(np.float32)[None]]
+        target = (rec["mask"] != 0).astype(np.float32)
+        if self.teacher is not None:
+            if self._teacher is None:
+                self._teacher = np.load(self.teacher, mmap_mode="r")
+            soft = self._teacher[self.position(int(index))].astype(np.float32) / 255.0
+            target = (1.0 - self.teacher_weight) * target + self.teacher_weight * soft
+        items: list[np.ndarray] = [x, target[None]]
         if self.soft_target:
             items.append((rec["counts"].astype(np.float32) / self.runs)[None])
         if self.return_points:

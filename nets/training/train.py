@@ -296,6 +296,23 @@ def build_parser() -> argparse.ArgumentParser:
         "an L1 + Dice run) before the first epoch; its model must match --model",
     )
     p.add_argument(
+        "--teacher",
+        nargs="+",
+        default=_D["teacher"],
+        metavar="TDIR",
+        help="distillation: train towards (1 - A) * ground truth + A * a teacher's map, "
+        "A = --teacher-weight; one teacher folder made by lwplan-distill per --data dataset, "
+        "in the same order (validation stays on the ground truth) (default: none)",
+    )
+    p.add_argument(
+        "--teacher-weight",
+        type=float,
+        default=_D["teacher_weight"],
+        metavar="A",
+        help="--teacher only: the teacher map's share A in [0, 1] of the training target "
+        "(default: 0.5)",
+    )
+    p.add_argument(
         "--lambda-cldice",
         type=float,
         default=_D["lambda_cldice"],

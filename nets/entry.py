@@ -1,9 +1,9 @@
 """Console-script entry points of the PyTorch tools: one line, exit 2, when torch is missing.
 
-``lwplan-train``, ``lwplan-eval-net``, ``lwplan-distill`` and ``lwplan-export-onnx`` need PyTorch (the ``train``
-extra); the planner plugin does not (it runs the network through ONNX Runtime). These wrappers
-check for torch before importing the tool, so a light runtime install answers with one line
-instead of an import traceback.
+``lwplan-train``, ``lwplan-eval-net``, ``lwplan-distill`` and ``lwplan-export-onnx`` need PyTorch
+(the ``train`` extra); the planner plugin does not (it runs the network through ONNX Runtime).
+These wrappers check for torch before importing the tool, so a light runtime install answers
+with one line instead of an import traceback.
 """
 
 from __future__ import annotations

@@ -112,7 +112,8 @@ class TeacherTargets:
             ) from None
         if not path.is_file():
             raise TeacherError(
-                f"--teacher {directory}: unfinished (no {TARGETS_NAME}; run {PROG} again to finish it)"
+                f"--teacher {directory}: unfinished (no {TARGETS_NAME}; "
+                f"run {PROG} again to finish it)"
             )
         try:
             want = dataset_fingerprint(data)
@@ -120,13 +121,15 @@ class TeacherTargets:
             raise TeacherError(str(exc)) from None
         if record.get("dataset") != want:
             raise TeacherError(
-                f"--teacher {directory}: made for another dataset than {data} (its training shards differ)"
+                f"--teacher {directory}: made for another dataset than {data} "
+                "(its training shards differ)"
             )
         targets = np.load(path, mmap_mode="r")
         n = sum(c for _, c in want["train_shards"])
         if targets.shape != (n, *want["size"]) or targets.dtype != np.uint8:
             raise TeacherError(
-                f"--teacher {directory}: {TARGETS_NAME} has shape {targets.shape}, expected {(n, *want['size'])}"
+                f"--teacher {directory}: {TARGETS_NAME} has shape {targets.shape}, "
+                f"expected {(n, *want['size'])}"
             )
         return cls(directory, targets, record)
 
@@ -196,7 +199,8 @@ def make_targets(
         )
         if not same and not force:
             raise TeacherError(
-                f"--out {out}: a teacher folder made for another checkpoint or dataset (--force starts over)"
+                f"--out {out}: a teacher folder made for another checkpoint or dataset "
+                "(--force starts over)"
             )
         if not same:
             shutil.rmtree(out)

@@ -123,7 +123,7 @@ def test_training_with_a_teacher_trains_on_its_maps(setup, tmp_path: Path) -> No
         assert train.main(argv) == 0
         runs[weight] = out
     cfg = json.loads((runs["1"] / "config.json").read_text())
-    assert cfg["target"] == "mask + teacher" and cfg["teacher_weight"] == 1.0
+    assert cfg["target"] == "mask + teacher" and cfg["teacher_weight"] == [1.0]
     assert cfg["teacher"][0]["folder"] == str(folder.resolve())
     # same seed, same order, different targets: different weights
     assert not torch.allclose(_weights(runs["0"] / "last.pt"), _weights(runs["1"] / "last.pt"))
@@ -148,9 +148,44 @@ def test_training_refuses_a_teacher_that_does_not_fit(setup, tmp_path: Path, cap
             data, tmp_path / "c", *base, "--teacher", str(folder), "--teacher-weight", "1.5"
         ),
         "no readable": train_argv(data, tmp_path / "d", *base, "--teacher", str(tmp_path)),
+        "one for all or one per teacher": train_argv(
+            data, tmp_path / "e", *base, "--teacher", str(folder), "--teacher-weight", "0", "1"
+        ),
     }
     for expect, argv in cases.items():
         assert train.main(argv) == 2
         assert expect in one_line_error(capsys)
-    for name in "abcd":
+    for name in "abcde":
         assert not (tmp_path / name / "best.pt").exists()
+
+
+def test_each_teacher_gets_its_own_weight(setup, tmp_path: Path) -> None:
+    from nets.training.config import TrainConfig
+    from nets.training.setup import prepare
+
+    data, ckpt, folder = setup
+    other = make_synthetic_dataset(tmp_path / "other", n_train=8, size=32, seed=3)
+    t_other = tmp_path / "t_other"
+    assert distill.main([str(ckpt), "--data", str(other), "--out", str(t_other)]) == 0
+    cfg = TrainConfig(
+        data=[data, other],
+        out=tmp_path / "run",
+        teacher=[folder, t_other],
+        teacher_weight=(0.0, 1.0),
+        device="cpu",
+    )
+    parts = prepare(cfg).train_set.parts
+    assert [p.teacher_weight for p in parts] == [0.0, 1.0]
+    # weight 1: the target is the teacher's map alone, whatever the ground truth
+    want = np.load(t_other / TARGETS_NAME)[parts[1].position(0)] / 255.0
+    assert np.allclose(parts[1][0][1][0], want, atol=1e-6)
+    one = prepare(
+        TrainConfig(
+            data=[data, other],
+            out=tmp_path / "r1",
+            teacher=[folder, t_other],
+            teacher_weight=0.3,
+            device="cpu",
+        )
+    )
+    assert [p.teacher_weight for p in one.train_set.parts] == [0.3, 0.3]

@@ -62,8 +62,9 @@ class TrainConfig:
         init_from: checkpoint to warm-start the generator from (None: random init).
         teacher: distillation: one teacher folder (:mod:`nets.training.distill`) per
             ``data`` dataset, in its order (None: train on the ground truth alone).
-        teacher_weight: the teacher map's share of the training target,
-            ``(1 - w) * mask + w * teacher``.
+        teacher_weight: the teacher map's share ``w`` of the training target,
+            ``(1 - w) * mask + w * teacher``: one value for every teacher, or one per
+            teacher (a number is made a one-value tuple on construction).
         augment: random dihedral symmetry (quarter turns, flips) of each batch.
         multiscale: share in [0, 1] of the training batches rescaled to a map side drawn
             from ``multiscale_sides`` (:mod:`nets.training.multiscale`; 0: off).
@@ -108,7 +109,7 @@ class TrainConfig:
     spectral_norm: bool = False
     init_from: str | None = None
     teacher: Sequence[str | os.PathLike[str]] | None = None
-    teacher_weight: float = 0.5
+    teacher_weight: float | Sequence[float] = (0.5,)
     lambda_cldice: float = 0.0
     augment: bool = True
     multiscale: float = 0.0
@@ -133,6 +134,10 @@ class TrainConfig:
         pairs = self.family_weights
         items = pairs.items() if isinstance(pairs, Mapping) else pairs
         self.family_weights = tuple((str(name), float(w)) for name, w in items)
+        tw = self.teacher_weight
+        self.teacher_weight = (
+            (float(tw),) if isinstance(tw, (int, float)) else tuple(map(float, tw))
+        )
 
     @classmethod
     def from_namespace(cls, args: argparse.Namespace) -> TrainConfig:
@@ -188,7 +193,9 @@ class TrainConfig:
             seen.add(family)
             if not (math.isfinite(weight) and 0 <= weight <= 100):
                 raise UsageError(f"--family-weight {family}: the weight must be in [0, 100]")
-        if not (math.isfinite(self.teacher_weight) and 0 <= self.teacher_weight <= 1):
+        if not self.teacher_weight or not all(
+            math.isfinite(w) and 0 <= w <= 1 for w in self.teacher_weight
+        ):
             raise UsageError("--teacher-weight must be in [0, 1]")
         if not (math.isfinite(self.multiscale) and 0 <= self.multiscale <= 1):
             raise UsageError("--multiscale must be in [0, 1]")

@@ -159,13 +159,19 @@ class _Part:
 
 
 def _load_part(
-    data: Path, cfg: TrainConfig, own_val: bool, limits: bool, teacher: Path | None = None
+    data: Path,
+    cfg: TrainConfig,
+    own_val: bool,
+    limits: bool,
+    teacher: Path | None = None,
+    teacher_weight: float = 0.0,
 ) -> _Part:
     """``data``'s training scenarios and (``own_val``) its validation scenarios: its ``val``
     split when it has one, else ``cfg.val_fraction`` of its training maps, held out by map
     (:func:`nets.training.shards.held_out_maps`). ``limits``: apply ``--max-train`` and
     ``--max-val`` here (one dataset) rather than to the union. No test split is read.
-    ``teacher``: its teacher folder (distillation), checked against the dataset."""
+    ``teacher``: its teacher folder (distillation), checked against the dataset, and the
+    teacher map's share of its targets."""
     manifest = read_manifest(data)
     targets = None
     if teacher is not None:
@@ -213,7 +219,7 @@ def _load_part(
         limit=cfg.max_train if limits else None,
         return_points=cfg.multiscale > 0,  # a rescaled batch draws its discs again
         teacher=None if targets is None else targets.directory / TARGETS_NAME,
-        teacher_weight=cfg.teacher_weight,
+        teacher_weight=teacher_weight,
     )
     return _Part(data, manifest, train_set, val_set, validation, targets)
 
@@ -241,10 +247,16 @@ def _load_splits(
                 "dataset(s): give one per dataset, in the same order"
             )
         teachers = [Path(t) for t in cfg.teacher]
+        if len(cfg.teacher_weight) not in (1, len(dirs)):
+            raise UsageError(
+                f"--teacher-weight gives {len(cfg.teacher_weight)} values for "
+                f"{len(dirs)} teachers: give one for all or one per teacher"
+            )
+    weights = list(cfg.teacher_weight) * (len(dirs) if len(cfg.teacher_weight) == 1 else 1)
     try:
         parts = [
-            _load_part(d, cfg, own_val, limits=single, teacher=t)
-            for d, t in zip(dirs, teachers, strict=True)
+            _load_part(d, cfg, own_val, limits=single, teacher=t, teacher_weight=w)
+            for d, t, w in zip(dirs, teachers, weights, strict=True)
         ]
         for part in parts[1:]:
             if part.train.size != parts[0].train.size:
@@ -413,7 +425,7 @@ def _teacher_record(parts: list[_Part], cfg: TrainConfig) -> dict[str, Any]:
     if not cfg.teacher:
         return {}
     return {
-        "teacher_weight": cfg.teacher_weight,
+        "teacher_weight": list(cfg.teacher_weight),
         "teacher": [
             {
                 "folder": str(p.teacher.directory.resolve()),

@@ -307,9 +307,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--teacher-weight",
         type=float,
-        default=_D["teacher_weight"],
+        nargs="+",
+        default=list(_D["teacher_weight"]),
         metavar="A",
-        help="--teacher only: the teacher map's share A in [0, 1] of the training target "
+        help="--teacher only: the teacher map's share A in [0, 1] of the training target, "
+        "one value for every teacher or one per teacher in --teacher's order (e.g. 0 for "
+        "a dataset with RRT ground truth, 1 for maps labelled by the teacher alone) "
         "(default: 0.5)",
     )
     p.add_argument(

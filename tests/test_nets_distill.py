@@ -80,9 +80,13 @@ def test_bad_input_is_one_line_and_exit_2(setup, tmp_path: Path, capsys) -> None
         [str(ckpt), "--data", str(tmp_path / "nodata"), "--out", str(tmp_path / "b")],
         [str(ckpt), "--data", str(data), "--out", str(tmp_path / "c"), "--batch-size", "0"],
     ]
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "keep.txt").write_text("x")
+    cases.append([str(ckpt), "--data", str(data), "--out", str(tmp_path / "mine"), "--force"])
     for argv in cases:
         assert distill.main(argv) == 2
         assert "lwplan-distill: error:" in one_line_error(capsys)
+    assert (tmp_path / "mine" / "keep.txt").read_text() == "x"  # not a teacher folder: kept
     # a folder made for another dataset is refused without --force, nothing touched
     other = make_synthetic_dataset(tmp_path / "other", n_train=8, size=32, seed=3)
     before = (folder / TARGETS_NAME).read_bytes()
@@ -117,16 +121,16 @@ def test_training_with_a_teacher_trains_on_its_maps(setup, tmp_path: Path) -> No
     data, _, folder = setup
     base = ("--lambda-gan", "0", "--epochs", "1", "--seed", "0")
     runs = {}
-    for weight in ("0", "1"):
+    for weight in ("0", "0.9"):
         out = tmp_path / f"w{weight}"
         argv = train_argv(data, out, *base, "--teacher", str(folder), "--teacher-weight", weight)
         assert train.main(argv) == 0
         runs[weight] = out
-    cfg = json.loads((runs["1"] / "config.json").read_text())
-    assert cfg["target"] == "mask + teacher" and cfg["teacher_weight"] == [1.0]
+    cfg = json.loads((runs["0.9"] / "config.json").read_text())
+    assert cfg["target"] == "mask + teacher" and cfg["teacher_weight"] == [0.9]
     assert cfg["teacher"][0]["folder"] == str(folder.resolve())
     # same seed, same order, different targets: different weights
-    assert not torch.allclose(_weights(runs["0"] / "last.pt"), _weights(runs["1"] / "last.pt"))
+    assert not torch.allclose(_weights(runs["0"] / "last.pt"), _weights(runs["0.9"] / "last.pt"))
     plain = tmp_path / "plain"
     assert train.main(train_argv(data, plain, *base)) == 0
     plain_cfg = json.loads((plain / "config.json").read_text())
@@ -151,11 +155,14 @@ def test_training_refuses_a_teacher_that_does_not_fit(setup, tmp_path: Path, cap
         "one for all or one per teacher": train_argv(
             data, tmp_path / "e", *base, "--teacher", str(folder), "--teacher-weight", "0", "1"
         ),
+        "give --val-data": train_argv(
+            data, tmp_path / "f", *base, "--teacher", str(folder), "--teacher-weight", "1"
+        ),
     }
     for expect, argv in cases.items():
         assert train.main(argv) == 2
         assert expect in one_line_error(capsys)
-    for name in "abcde":
+    for name in "abcdef":
         assert not (tmp_path / name / "best.pt").exists()
 
 
@@ -179,6 +186,8 @@ def test_each_teacher_gets_its_own_weight(setup, tmp_path: Path) -> None:
     # weight 1: the target is the teacher's map alone, whatever the ground truth
     want = np.load(t_other / TARGETS_NAME)[parts[1].position(0)] / 255.0
     assert np.allclose(parts[1][0][1][0], want, atol=1e-6)
+    # the teacher-labelled dataset does not validate: all of it trains
+    assert len(parts[1]) == 8 and prepare(cfg).config["validation"]["parts"][1] is None
     one = prepare(
         TrainConfig(
             data=[data, other],

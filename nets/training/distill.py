@@ -26,6 +26,7 @@ any work.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -40,7 +41,7 @@ import numpy as np
 from nets.cliargs import OneLineParser, UsageError, integer
 from nets.fileio import atomic_write_json
 from nets.onnx_format import file_sha256
-from nets.training.shards import ScenarioDataset, ShardError, split_shards
+from nets.training.shards import ScenarioDataset, ShardError, read_manifest, split_shards
 
 __all__ = [
     "TARGETS_NAME",
@@ -70,8 +71,6 @@ def dataset_fingerprint(data: str | os.PathLike[str]) -> dict[str, Any]:
     Raises:
         ShardError: a bad manifest.
     """
-    from nets.training.shards import read_manifest
-
     manifest = read_manifest(data)
     shards = [[str(e["file"]), int(e["count"])] for e in split_shards(manifest, "train")]
     return {"size": [int(v) for v in manifest["size"]], "train_shards": shards}
@@ -100,8 +99,6 @@ class TeacherTargets:
         Raises:
             TeacherError: not a finished teacher folder, or one made for another dataset.
         """
-        import json
-
         directory = Path(directory)
         path = directory / TARGETS_NAME
         try:
@@ -188,8 +185,6 @@ def make_targets(
     record_path = out / TEACHER_NAME
     record: dict[str, Any] | None = None
     if record_path.is_file():
-        import json
-
         try:
             record = json.loads(record_path.read_text())
         except ValueError:
@@ -205,8 +200,11 @@ def make_targets(
         if not same:
             shutil.rmtree(out)
             record = None
-    elif out.exists() and any(out.iterdir()) and not force:
-        raise TeacherError(f"--out {out}: exists and is not a teacher folder (--force replaces it)")
+    elif out.exists() and (not out.is_dir() or any(out.iterdir())):
+        # never deleted, even with --force: it may be anything of the user's
+        raise TeacherError(
+            f"--out {out}: exists and is not a teacher folder; name a new or empty folder"
+        )
     if record is not None and record.get("done") == n and (out / TARGETS_NAME).is_file():
         return record
     out.mkdir(parents=True, exist_ok=True)

@@ -235,7 +235,9 @@ def _load_splits(
     map size) and, without ``--val-data``, of each one's own validation scenarios (its
     ``val`` split, else its held-out training maps); ``--max-train`` / ``--max-val`` then
     count over the union. ``cfg.val_data``'s ``val`` split (else its ``train`` split)
-    validates when it is given, and every training scenario trains.
+    validates when it is given, and every training scenario trains. A dataset trained on its
+    teacher's maps alone (``--teacher-weight 1``) does not validate (all of it trains): its
+    masks are not the ground truth the others are scored against.
     """
     single = len(dirs) == 1
     own_val = cfg.val_data is None
@@ -253,10 +255,17 @@ def _load_splits(
                 f"{len(dirs)} teachers: give one for all or one per teacher"
             )
     weights = list(cfg.teacher_weight) * (len(dirs) if len(cfg.teacher_weight) == 1 else 1)
+    # a dataset trained on its teacher's maps alone has no ground truth to validate on
+    taught = [t is not None and w >= 1 for t, w in zip(teachers, weights, strict=True)]
+    if own_val and all(taught):
+        raise UsageError(
+            "every --data dataset trains on its teacher's maps alone (--teacher-weight 1), "
+            "so none has ground truth to validate on: give --val-data DIR"
+        )
     try:
         parts = [
-            _load_part(d, cfg, own_val, limits=single, teacher=t, teacher_weight=w)
-            for d, t, w in zip(dirs, teachers, weights, strict=True)
+            _load_part(d, cfg, own_val and not k, limits=single, teacher=t, teacher_weight=w)
+            for d, t, w, k in zip(dirs, teachers, weights, taught, strict=True)
         ]
         for part in parts[1:]:
             if part.train.size != parts[0].train.size:
@@ -274,10 +283,11 @@ def _load_splits(
         elif single:
             val_set, validation = parts[0].val, dict(parts[0].validation or {})
         else:
-            val_set = ScenarioUnion([p.val for p in parts], limit=cfg.max_val)
+            vals = [p.val for p in parts if p.val is not None]
+            val_set = ScenarioUnion(vals, limit=cfg.max_val)
             validation = {
                 "split": "each --data dataset's own",
-                "maps_held_out": sum(p.validation["maps_held_out"] or 0 for p in parts),
+                "maps_held_out": sum((p.validation or {}).get("maps_held_out") or 0 for p in parts),
                 "parts": [p.validation for p in parts],
             }
     except ShardError as exc:

@@ -312,8 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="A",
         help="--teacher only: the teacher map's share A in [0, 1] of the training target, "
         "one value for every teacher or one per teacher in --teacher's order (e.g. 0 for "
-        "a dataset with RRT ground truth, 1 for maps labelled by the teacher alone) "
-        "(default: 0.5)",
+        "a dataset with RRT ground truth, 1 for maps labelled by the teacher alone; a dataset "
+        "at weight 1 does not validate, all of it trains) (default: 0.5)",
     )
     p.add_argument(
         "--lambda-cldice",

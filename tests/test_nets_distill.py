@@ -198,3 +198,18 @@ def test_each_teacher_gets_its_own_weight(setup, tmp_path: Path) -> None:
         )
     )
     assert [p.teacher_weight for p in one.train_set.parts] == [0.3, 0.3]
+    # "none": a dataset without a teacher trains on its masks, the other on its teacher's maps
+    mixed = prepare(
+        TrainConfig(
+            data=[data, other],
+            out=tmp_path / "r2",
+            teacher=["none", t_other],
+            teacher_weight=1.0,
+            device="cpu",
+        )
+    )
+    first, second = mixed.train_set.parts
+    assert first.teacher is None and second.teacher is not None
+    mask = (first.record(0)["mask"] != 0).astype(np.float32)
+    assert np.array_equal(first[0][1][0], mask)
+    assert mixed.config["teacher"][0] is None and mixed.config["validation"]["parts"][1] is None

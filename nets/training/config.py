@@ -61,7 +61,8 @@ class TrainConfig:
         spectral_norm: spectral normalisation (and no batch norm) in the discriminator.
         init_from: checkpoint to warm-start the generator from (None: random init).
         teacher: distillation: one teacher folder (:mod:`nets.training.distill`) per
-            ``data`` dataset, in its order (None: train on the ground truth alone).
+            ``data`` dataset, in its order, ``"none"`` for a dataset without one (None: train
+            on the ground truth alone).
         teacher_weight: the teacher map's share ``w`` of the training target,
             ``(1 - w) * mask + w * teacher``: one value for every teacher, or one per
             teacher (a number is made a one-value tuple on construction).

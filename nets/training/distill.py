@@ -44,6 +44,7 @@ from nets.onnx_format import file_sha256
 from nets.training.shards import ScenarioDataset, ShardError, read_manifest, split_shards
 
 __all__ = [
+    "NO_TEACHER",
     "TARGETS_NAME",
     "TEACHER_NAME",
     "TeacherError",
@@ -58,6 +59,8 @@ PROG = "lwplan-distill"
 TEACHER_NAME = "teacher.json"
 #: The finished targets of a teacher folder.
 TARGETS_NAME = "targets.npy"
+#: What ``lwplan-train --teacher`` takes in place of a folder for a dataset without a teacher.
+NO_TEACHER = "none"
 _PARTIAL_NAME = "targets.partial.npy"
 
 

@@ -24,7 +24,7 @@ from torch import nn
 
 from nets.checkpoint import CheckpointError, load_checkpoint
 from nets.training.config import PROG, TrainConfig, UsageError
-from nets.training.distill import TARGETS_NAME, TeacherError, TeacherTargets
+from nets.training.distill import NO_TEACHER, TARGETS_NAME, TeacherError, TeacherTargets
 from nets.training.factory import define_D, define_G
 from nets.training.losses import LossWeights
 from nets.training.sampling import EpochOrder, family_item_weights
@@ -248,7 +248,7 @@ def _load_splits(
                 f"--teacher names {len(cfg.teacher)} folder(s) for {len(dirs)} --data "
                 "dataset(s): give one per dataset, in the same order"
             )
-        teachers = [Path(t) for t in cfg.teacher]
+        teachers = [None if str(t) == NO_TEACHER else Path(t) for t in cfg.teacher]
         if len(cfg.teacher_weight) not in (1, len(dirs)):
             raise UsageError(
                 f"--teacher-weight gives {len(cfg.teacher_weight)} values for "
@@ -442,8 +442,9 @@ def _teacher_record(parts: list[_Part], cfg: TrainConfig) -> dict[str, Any]:
                 "checkpoint_sha256": p.teacher.record.get("checkpoint_sha256"),
                 "views": p.teacher.record.get("views"),
             }
-            for p in parts
             if p.teacher is not None
+            else None
+            for p in parts
         ],
     }
 

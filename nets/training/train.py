@@ -302,7 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="TDIR",
         help="distillation: train towards (1 - A) * ground truth + A * a teacher's map, "
         "A = --teacher-weight; one teacher folder made by lwplan-distill per --data dataset, "
-        "in the same order (validation stays on the ground truth) (default: none)",
+        "in the same order, or 'none' for a dataset trained on its ground truth alone "
+        "(validation stays on the ground truth) (default: none)",
     )
     p.add_argument(
         "--teacher-weight",

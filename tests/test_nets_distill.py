@@ -95,6 +95,11 @@ def test_bad_input_is_one_line_and_exit_2(setup, tmp_path: Path, capsys) -> None
     assert (folder / TARGETS_NAME).read_bytes() == before
     with pytest.raises(TeacherError, match="another dataset"):
         TeacherTargets.open(folder, other)
+    broken = tmp_path / "broken"
+    shutil.copytree(folder, broken)
+    (broken / TARGETS_NAME).write_bytes(b"not an npy file")
+    with pytest.raises(TeacherError, match="unreadable"):
+        TeacherTargets.open(broken, data)
 
 
 def test_dataset_blends_the_teacher_into_the_target(setup) -> None:

@@ -124,7 +124,12 @@ class TeacherTargets:
                 f"--teacher {directory}: made for another dataset than {data} "
                 "(its training shards differ)"
             )
-        targets = np.load(path, mmap_mode="r")
+        try:
+            targets = np.load(path, mmap_mode="r")
+        except (OSError, ValueError) as exc:
+            raise TeacherError(
+                f"--teacher {directory}: unreadable {TARGETS_NAME} ({exc})"
+            ) from None
         n = sum(c for _, c in want["train_shards"])
         if targets.shape != (n, *want["size"]) or targets.dtype != np.uint8:
             raise TeacherError(

@@ -100,6 +100,11 @@ def test_bad_input_is_one_line_and_exit_2(setup, tmp_path: Path, capsys) -> None
     (broken / TARGETS_NAME).write_bytes(b"not an npy file")
     with pytest.raises(TeacherError, match="unreadable"):
         TeacherTargets.open(broken, data)
+    (broken / TEACHER_NAME).write_text("[1, 2]")  # JSON, but not a teacher record
+    with pytest.raises(TeacherError, match="another dataset"):
+        TeacherTargets.open(broken, data)
+    assert distill.main([str(ckpt), "--data", str(data), "--out", str(broken)]) == 2
+    assert "another checkpoint or dataset" in one_line_error(capsys)
 
 
 def test_dataset_blends_the_teacher_into_the_target(setup) -> None:
@@ -160,6 +165,9 @@ def test_training_refuses_a_teacher_that_does_not_fit(setup, tmp_path: Path, cap
         "one for all or one per teacher": train_argv(
             data, tmp_path / "e", *base, "--teacher", str(folder), "--teacher-weight", "0", "1"
         ),
+        "--teacher-weight needs --teacher": train_argv(
+            data, tmp_path / "g", *base, "--teacher-weight", "0.3"
+        ),
         "give --val-data": train_argv(
             data, tmp_path / "f", *base, "--teacher", str(folder), "--teacher-weight", "1"
         ),
@@ -167,7 +175,7 @@ def test_training_refuses_a_teacher_that_does_not_fit(setup, tmp_path: Path, cap
     for expect, argv in cases.items():
         assert train.main(argv) == 2
         assert expect in one_line_error(capsys)
-    for name in "abcdef":
+    for name in "abcdefg":
         assert not (tmp_path / name / "best.pt").exists()
 
 

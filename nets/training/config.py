@@ -145,6 +145,10 @@ class TrainConfig:
         """The configuration ``lwplan-train``'s parsed arguments describe (one ``--data``
         directory as a path, several as a list)."""
         values = vars(args).copy()
+        if values.get("teacher_weight") is None:  # not given: the field's default
+            values.pop("teacher_weight", None)
+        elif not values.get("teacher"):
+            raise UsageError("--teacher-weight needs --teacher (the teacher folders it weighs)")
         data = values.get("data")
         if isinstance(data, list) and len(data) == 1:
             values["data"] = data[0]

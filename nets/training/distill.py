@@ -119,7 +119,7 @@ class TeacherTargets:
             want = dataset_fingerprint(data)
         except ShardError as exc:
             raise TeacherError(str(exc)) from None
-        if record.get("dataset") != want:
+        if not isinstance(record, dict) or record.get("dataset") != want:
             raise TeacherError(
                 f"--teacher {directory}: made for another dataset than {data} "
                 "(its training shards differ)"
@@ -168,7 +168,7 @@ def make_targets(
 
     from nets.checkpoint import CheckpointError, load_generator
     from nets.models import to_model_input
-    from nets.tta import predict_tta
+    from nets.tta import predict_tta, views_for
 
     out = Path(out)
     try:
@@ -187,7 +187,7 @@ def make_targets(
         "checkpoint": os.fspath(checkpoint),
         "checkpoint_sha256": file_sha256(checkpoint),
         "dataset": fingerprint,
-        "views": 8 if fingerprint["size"][0] == fingerprint["size"][1] else 4,
+        "views": len(views_for((int(fingerprint["size"][0]), int(fingerprint["size"][1])))),
         "quantisation": "uint8, probability x 255 rounded",
     }
     record_path = out / TEACHER_NAME
@@ -196,6 +196,8 @@ def make_targets(
         try:
             record = json.loads(record_path.read_text())
         except ValueError:
+            record = None
+        if not isinstance(record, dict):
             record = None
         same = record is not None and all(
             record.get(k) == want[k] for k in ("checkpoint_sha256", "dataset", "views")
@@ -229,7 +231,7 @@ def make_targets(
     def run(a: np.ndarray) -> np.ndarray:
         return model(to_model_input(torch.from_numpy(a), model.input_kind)).numpy()
 
-    t0, last = time.perf_counter(), time.perf_counter()
+    last = time.perf_counter()
     with torch.inference_mode():
         while done < n:
             stop = min(n, done + batch_size)
@@ -240,8 +242,8 @@ def make_targets(
             now = time.perf_counter()
             if now - last > 30 or done == n:
                 arr.flush()
-                record["done"], record["seconds"] = done, record["seconds"] + now - t0
-                t0 = last = now
+                record["done"], record["seconds"] = done, record["seconds"] + now - last
+                last = now
                 atomic_write_json(record_path, record)
                 if log is not None:
                     print(f"{PROG}: {done} / {n} scenarios", file=log, flush=True)

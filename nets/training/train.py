@@ -309,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher-weight",
         type=float,
         nargs="+",
-        default=list(_D["teacher_weight"]),
+        default=None,  # TrainConfig's (0.5,) when not given, so giving it alone can be refused
         metavar="A",
         help="--teacher only: the teacher map's share A in [0, 1] of the training target, "
         "one value for every teacher or one per teacher in --teacher's order (e.g. 0 for "

@@ -759,3 +759,65 @@ def test_repair_options_variants_are_the_configurations_they_name():
     grid_band = variant("always-0.5", raw, s, g)
     assert not np.array_equal(grid_band.band, narrow.band)  # the grid route, not the taut one
     assert variant("uniform", raw, s, g) is None and variant("raw", raw, s, g) is raw
+
+
+def _ro_result(path, figures, seeds=5):
+    """A repair_options result file: {task: (paper, default)} seconds for option taut-0.5."""
+    tasks = [
+        {
+            "task": name,
+            "seconds": {
+                "paper/uniform": 1.0,
+                "paper/taut-0.5": p,
+                "default/uniform": 1.0,
+                "default/taut-0.5": d,
+            },
+        }
+        for name, (p, d) in figures.items()
+    ]
+    path.write_text(json.dumps({"seeds": seeds, "time_limit_s": 1.0, "tasks": tasks}))
+    return path
+
+
+def test_model_compare_ratios_per_task_and_the_ship_rule(tmp_path, capsys):
+    from benchmarks import model_compare
+
+    inf = float("inf")
+    old = _ro_result(tmp_path / "old.json", {"a": (0.2, 0.4), "b": (0.5, 0.5), "c": (inf, inf)})
+    new = _ro_result(tmp_path / "new.json", {"a": (0.1, 0.8), "b": (1.0, 0.25), "c": (inf, 0.3)})
+    out = tmp_path / "cmp.json"
+    assert model_compare.main([str(new), str(old), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    paper, default = res["ranges"]["paper"], res["ranges"]["default"]
+    # paper ratios a 0.5, b 2.0, c never/never = 1: median 1.0, one faster, one slower
+    assert paper["median_ratio"] == 1.0 and (paper["faster"], paper["slower"]) == (1, 1)
+    assert (paper["worst_task"], paper["worst_ratio"]) == ("b", 2.0)
+    assert (paper["best_task"], paper["best_ratio"]) == ("a", 0.5)
+    assert (paper["never_new"], paper["never_old"]) == (1, 1)
+    # default: a 2.0, b 0.5, c reached only by the new model (ratio 0)
+    assert default["median_ratio"] == 0.5 and default["never_new"] == 0
+    assert res["pass"] is True
+    # the new model never reaching a task the old one reached fails the rule
+    worse = _ro_result(tmp_path / "w.json", {"a": (inf, 0.4), "b": (0.5, 0.5), "c": (inf, inf)})
+    assert model_compare.main([str(worse), str(old)]) == 0
+    assert "NOT met" in capsys.readouterr().out
+
+
+def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    from benchmarks import model_compare
+
+    old = _ro_result(tmp_path / "old.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)})
+    other = _ro_result(tmp_path / "other.json", {"a": (0.2, 0.4), "z": (0.5, 0.5)})
+    seeds = _ro_result(tmp_path / "seeds.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)}, seeds=3)
+    (tmp_path / "bad.json").write_text("{")
+    for argv, needle in (
+        ([str(tmp_path / "none.json"), str(old)], "cannot read"),
+        ([str(tmp_path / "bad.json"), str(old)], "not JSON"),
+        ([str(other), str(old)], "different tasks"),
+        ([str(seeds), str(old)], "differ in seeds"),
+        ([str(old), str(old), "--option", "raw"], "no option 'raw'"),
+    ):
+        assert model_compare.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("model_compare: error:") and needle in err and "\n" not in err
+    assert not (tmp_path / "x.json").exists()

@@ -1,0 +1,162 @@
+"""Two models' planning side by side: the ship rule's planning check, per task.
+
+``python -m benchmarks.model_compare NEW.json OLD.json [--option taut-0.5] [--out FILE]``
+
+``NEW.json`` and ``OLD.json`` are ``benchmarks.repair_options`` results of the same tasks and
+seeds, one with the candidate model (``--checkpoint``) and one with the shipped model, run in
+one sitting on the same machine. For each range setting (OMPL's default range and the paper's
+2-cell step) and the chosen option, the figure of each task (median over seeds: seconds to
+1.05 x near optimal with ``--planner RRTstar``, samples to the first solution with RRT) gives
+the ratio new / old (a task neither run reached counts as 1, one only the old run reached as
+infinite). Reported: the median over tasks of that ratio, how many tasks are faster and slower,
+the worst and best task, and how many tasks each model never reached.
+
+The ship rule's planning part (model card, "Ship rule for the next model"): at the paper step
+the median per-task ratio is at most 1.1 and the new model never reaches no more tasks than the
+old one. ``pass`` in the result says whether it holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.probe_io import write_result
+from benchmarks.repair_options import ratio
+
+#: The ship rule's bound on the median per-task ratio at the paper step.
+MEDIAN_LIMIT = 1.1
+RANGES = ("default", "paper")
+
+
+class CompareError(ValueError):
+    """The two result files cannot be compared (one line, for the CLI)."""
+
+
+def _load(path: Path) -> dict:
+    try:
+        doc = json.loads(path.read_text())
+    except OSError as exc:
+        raise CompareError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError:
+        raise CompareError(f"{path} is not JSON") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("tasks"), list) or not doc["tasks"]:
+        raise CompareError(f"{path} is not a benchmarks.repair_options result (no tasks)")
+    return doc
+
+
+def _figures(doc: dict, path: Path, option: str) -> tuple[str, list[str], dict[str, list]]:
+    """(figure key, task names, {range: per-task figures}) of one result file."""
+    key = "seconds" if "seconds" in doc["tasks"][0] else "samples"
+    names, per_range = [], {r: [] for r in RANGES}
+    for t in doc["tasks"]:
+        figs = t.get(key)
+        if not isinstance(figs, dict):
+            raise CompareError(f"{path}: task without '{key}' figures")
+        names.append(str(t.get("task")))
+        for r in RANGES:
+            if f"{r}/{option}" not in figs:
+                raise CompareError(
+                    f"{path} has no option '{option}' (measured: "
+                    f"{', '.join(sorted({k.split('/', 1)[1] for k in figs}))})"
+                )
+            per_range[r].append(float(figs[f"{r}/{option}"]))
+    return key, names, per_range
+
+
+def compare(new: dict, old: dict, option: str = "taut-0.5", *, paths=("new", "old")) -> dict:
+    """The per-task comparison of two ``repair_options`` results.
+
+    Args:
+        new: the candidate model's result document.
+        old: the shipped model's result document (same tasks, seeds and time limit).
+        option: the repair option compared (``taut-0.5`` is the default repair).
+        paths: names of the two documents for error messages.
+
+    Returns:
+        ``{"option", "figure", "tasks", "ranges": {range: {...}}, "pass"}``; each range has
+        ``median_ratio``, ``faster``, ``slower``, ``worst_ratio`` / ``worst_task``,
+        ``best_ratio`` / ``best_task``, ``never_new``, ``never_old``.
+
+    Raises:
+        CompareError: the documents measured different tasks, seeds, time limits or planners,
+            or lack the option.
+    """
+    key_n, names_n, fig_n = _figures(new, Path(paths[0]), option)
+    key_o, names_o, fig_o = _figures(old, Path(paths[1]), option)
+    if key_n != key_o:
+        raise CompareError(f"{paths[0]} counts {key_n} and {paths[1]} {key_o}: different planners")
+    if names_n != names_o:
+        raise CompareError(f"{paths[0]} and {paths[1]} measured different tasks")
+    for field in ("seeds", "time_limit_s"):
+        if new.get(field) != old.get(field):
+            raise CompareError(
+                f"{paths[0]} and {paths[1]} differ in {field} ({new.get(field)} vs {old.get(field)})"
+            )
+    ranges = {}
+    for r in RANGES:
+        rs = [ratio(a, b) for a, b in zip(fig_n[r], fig_o[r], strict=True)]
+        worst, best = int(np.argmax(rs)), int(np.argmin(rs))
+        ranges[r] = {
+            "median_ratio": float(np.median(rs)),
+            "faster": int(sum(v < 1.0 for v in rs)),
+            "slower": int(sum(v > 1.0 for v in rs)),
+            "worst_ratio": rs[worst],
+            "worst_task": names_n[worst],
+            "best_ratio": rs[best],
+            "best_task": names_n[best],
+            "never_new": int(sum(math.isinf(v) for v in fig_n[r])),
+            "never_old": int(sum(math.isinf(v) for v in fig_o[r])),
+        }
+    paper = ranges["paper"]
+    ok = paper["median_ratio"] <= MEDIAN_LIMIT and paper["never_new"] <= paper["never_old"]
+    return {"option": option, "figure": key_n, "tasks": len(names_n), "ranges": ranges, "pass": ok}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.model_compare",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("new", type=Path, help="repair_options result with the candidate model")
+    ap.add_argument("old", type=Path, help="repair_options result with the shipped model")
+    ap.add_argument(
+        "--option",
+        default="taut-0.5",
+        help="repair option to compare (default taut-0.5, the default repair)",
+    )
+    ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON")
+    args = ap.parse_args(argv)
+    try:
+        res = compare(
+            _load(args.new), _load(args.old), args.option, paths=(str(args.new), str(args.old))
+        )
+    except CompareError as exc:
+        print(f"model_compare: error: {exc}", file=sys.stderr)
+        return 2
+    res["new"], res["old"] = str(args.new), str(args.old)
+    res["command"] = "python -m benchmarks.model_compare " + " ".join(argv or sys.argv[1:])
+    for r, v in res["ranges"].items():
+        print(
+            f"{r:8s} new/old median x{v['median_ratio']:.2f} over {res['tasks']} tasks "
+            f"({v['faster']} faster, {v['slower']} slower); worst x{v['worst_ratio']:.2f} "
+            f"({v['worst_task']}), best x{v['best_ratio']:.2f} ({v['best_task']}); "
+            f"never: new {v['never_new']}, old {v['never_old']}"
+        )
+    print(
+        f"ship rule, planning part (paper median <= {MEDIAN_LIMIT}, no more never): "
+        + ("met" if res["pass"] else "NOT met")
+    )
+    if args.out is not None:
+        write_result(args.out, res)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -821,3 +821,47 @@ def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith("model_compare: error:") and needle in err and "\n" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_map_shape_figures_of_a_binary_and_a_graded_map():
+    from benchmarks.map_shape import shape_figures
+
+    mask = np.zeros((1, 4, 4), dtype=bool)
+    mask[0, 1, :] = True  # a 4-cell path
+    free = np.ones_like(mask)
+    binary = mask.astype(np.float32)
+    graded = binary * 0.5
+    graded[0, 2, :2] = 0.5  # two more cells at 0.5 beside the path
+    b, g = shape_figures(binary, mask, free), shape_figures(graded, mask, free)
+    assert (b["area_ratio"], b["mass_ratio"], b["p_on_mask"], b["p_off_mask"]) == (1, 1, 1, 0)
+    assert b["graded_share"] == 0.0
+    assert g["area_ratio"] == 0.0 and g["mass_ratio"] == 0.75 and g["p_on_mask"] == 0.5
+    assert g["p_off_mask"] == pytest.approx(1.0 / 12) and g["graded_share"] == 1.0
+
+
+def test_map_shape_scores_every_checkpoint(tmp_path, capsys):
+    from benchmarks import map_shape
+    from nets.checkpoint import save_checkpoint
+    from nets.training.factory import define_G
+    from nets.training.synthetic import make_synthetic_dataset
+
+    data = make_synthetic_dataset(tmp_path / "ds", n_train=4, n_test=4, size=32, shard_size=4)
+    a = save_checkpoint(tmp_path / "a.pt", define_G("lwnet"), epoch=1)
+    b = save_checkpoint(tmp_path / "b.pt", define_G("lwnet"), epoch=1)
+    out = tmp_path / "s.json"
+    argv = [str(a), str(b), "--data", str(data), "--split", "test", "--out", str(out)]
+    assert map_shape.main(argv) == 0
+    res = json.loads(out.read_text())
+    assert set(res["figures"]) == {str(a), str(b)} and res["n"] == 4
+    for figs in res["figures"].values():
+        assert set(figs) == set(map_shape.FIGURES)
+        assert 0.0 <= figs["p_on_mask"] <= 1.0 and 0.0 <= figs["graded_share"] <= 1.0
+    for argv, needle in (
+        ([str(a), "/no/such.pt", "--data", str(data)], "no checkpoint"),
+        ([str(a), "--data", str(tmp_path)], "no dataset"),
+        ([str(a), "--data", str(data), "--batch-size", "0"], "--batch-size"),
+    ):
+        assert map_shape.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("map_shape: error:") and needle in err and "\n" not in err
+    assert not (tmp_path / "x.json").exists()

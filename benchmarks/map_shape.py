@@ -1,0 +1,136 @@
+"""How sharp and how wide are a model's maps? Shape figures beside mIoU, per checkpoint.
+
+``python -m benchmarks.map_shape CKPT [CKPT ...] --data DIR [--split train] [--out FILE]``
+
+mIoU scores a thresholded map against the RRT mask; the sampler draws from the probabilities
+themselves, so two models with the same mIoU can guide differently. For every scenario of the
+split, each checkpoint's single-pass map ``p`` (``(H, W)`` in [0, 1]) is compared with the
+scenario's mask (cells on any of its RRT paths), and these figures are reported:
+
+* ``area_ratio``: median over scenarios of the cells with ``p > 0.5`` over the mask's cells;
+* ``mass_ratio``: median over scenarios of the sum of ``p`` over the mask's cells (how much
+  probability the map spends, in units of the mask's area);
+* ``p_on_mask``: mean ``p`` on mask cells, and ``p_off_mask``: mean ``p`` on free cells off
+  the mask (all scenarios pooled);
+* ``graded_share``: of the cells with ``p > 0.2``, the share with ``p < 0.8`` (pooled): near 0
+  for a map that is all but binary, larger for one that grades its band.
+
+Session 19 used it to look at two candidates that scored differently on accuracy and on the
+planning check (model card, "Stage 10 candidates"). Run on validation data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.probe_io import git_commit, write_result
+
+FIGURES = ("area_ratio", "mass_ratio", "p_on_mask", "p_off_mask", "graded_share")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.map_shape",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("checkpoints", type=Path, nargs="+", help="generator checkpoints (.pt)")
+    ap.add_argument("--data", type=Path, required=True, help="lwplan-datagen dataset folder")
+    ap.add_argument(
+        "--split", default="train", choices=("train", "test"), help="split (default train)"
+    )
+    ap.add_argument("--batch-size", type=int, default=32, help="scenarios per pass (default 32)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=Path("benchmarks/results/map_shape.json"),
+        help="result file (default benchmarks/results/map_shape.json)",
+    )
+    return ap
+
+
+def shape_figures(prob: np.ndarray, mask: np.ndarray, free: np.ndarray) -> dict[str, float]:
+    """The figures of the module docstring for a stack of maps.
+
+    Args:
+        prob: ``(N, H, W)`` float map values in [0, 1].
+        mask: ``(N, H, W)`` bool, cells on an RRT path.
+        free: ``(N, H, W)`` bool, free cells.
+
+    Returns:
+        ``{name: value}`` for every name in :data:`FIGURES`.
+    """
+    cells = np.maximum(mask.sum(axis=(1, 2)), 1)
+    off = free & ~mask
+    above = prob > 0.2
+    return {
+        "area_ratio": float(np.median((prob > 0.5).sum(axis=(1, 2)) / cells)),
+        "mass_ratio": float(np.median(prob.sum(axis=(1, 2)) / cells)),
+        "p_on_mask": float(prob[mask].mean()) if mask.any() else float("nan"),
+        "p_off_mask": float(prob[off].mean()) if off.any() else float("nan"),
+        "graded_share": float((above & (prob < 0.8)).sum() / max(int(above.sum()), 1)),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    prog = "map_shape"
+    for ck in args.checkpoints:
+        if not ck.is_file():
+            print(f"{prog}: error: no checkpoint {ck}", file=sys.stderr)
+            return 2
+    if not (args.data / "manifest.json").is_file():
+        print(f"{prog}: error: no dataset at {args.data} (manifest.json missing)", file=sys.stderr)
+        return 2
+    if args.batch_size < 1:
+        print(f"{prog}: error: --batch-size must be >= 1", file=sys.stderr)
+        return 2
+    import torch
+    from torch.utils.data import DataLoader
+
+    from nets.checkpoint import CheckpointError, load_generator
+    from nets.models import to_model_input
+    from nets.training.shards import ScenarioDataset, ShardError
+
+    try:
+        models = [load_generator(ck, fuse_bn=True)[0] for ck in args.checkpoints]
+        dataset = ScenarioDataset(args.data, args.split)
+    except (CheckpointError, ShardError) as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    if len(dataset) == 0:
+        print(f"{prog}: error: {args.data} has no {args.split} scenarios", file=sys.stderr)
+        return 2
+    probs: list[list[np.ndarray]] = [[] for _ in models]
+    masks, frees = [], []
+    with torch.inference_mode():
+        for x, y in DataLoader(dataset, batch_size=args.batch_size):
+            masks.append(y[:, 0].numpy() > 0.5)
+            frees.append(x[:, 0].numpy() > 0.5)
+            for k, model in enumerate(models):
+                probs[k].append(model(to_model_input(x, model.input_kind))[:, 0].numpy())
+    mask, free = np.concatenate(masks), np.concatenate(frees)
+    rows = {}
+    for ck, p in zip(args.checkpoints, probs, strict=True):
+        rows[str(ck)] = shape_figures(np.concatenate(p), mask, free)
+        print(f"{str(ck):32s} " + " ".join(f"{k} {v:.4f}" for k, v in rows[str(ck)].items()))
+    write_result(
+        args.out,
+        {
+            "command": "python -m benchmarks.map_shape " + " ".join(argv or sys.argv[1:]),
+            "commit": git_commit(Path(__file__).resolve().parents[1]),
+            "data": str(args.data),
+            "split": args.split,
+            "n": len(dataset),
+            "figures": rows,
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -27,7 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.probe_io import git_commit, write_result
+from benchmarks.probe_io import (
+    ProbeInputError,
+    add_scoring_options,
+    git_commit,
+    open_models_and_split,
+    write_result,
+)
 
 FIGURES = ("area_ratio", "mass_ratio", "p_on_mask", "p_off_mask", "graded_share")
 
@@ -39,17 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("checkpoints", type=Path, nargs="+", help="generator checkpoints (.pt)")
-    ap.add_argument("--data", type=Path, required=True, help="lwplan-datagen dataset folder")
-    ap.add_argument(
-        "--split", default="train", choices=("train", "test"), help="split (default train)"
-    )
-    ap.add_argument("--batch-size", type=int, default=32, help="scenarios per pass (default 32)")
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=Path("benchmarks/results/map_shape.json"),
-        help="result file (default benchmarks/results/map_shape.json)",
-    )
+    add_scoring_options(ap, "benchmarks/results/map_shape.json")
     return ap
 
 
@@ -78,33 +74,18 @@ def shape_figures(prob: np.ndarray, mask: np.ndarray, free: np.ndarray) -> dict[
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    prog = "map_shape"
-    for ck in args.checkpoints:
-        if not ck.is_file():
-            print(f"{prog}: error: no checkpoint {ck}", file=sys.stderr)
-            return 2
-    if not (args.data / "manifest.json").is_file():
-        print(f"{prog}: error: no dataset at {args.data} (manifest.json missing)", file=sys.stderr)
-        return 2
-    if args.batch_size < 1:
-        print(f"{prog}: error: --batch-size must be >= 1", file=sys.stderr)
+    try:
+        models, dataset = open_models_and_split(
+            args.checkpoints, args.data, args.split, args.batch_size
+        )
+    except ProbeInputError as exc:
+        print(f"map_shape: error: {exc}", file=sys.stderr)
         return 2
     import torch
     from torch.utils.data import DataLoader
 
-    from nets.checkpoint import CheckpointError, load_generator
     from nets.models import to_model_input
-    from nets.training.shards import ScenarioDataset, ShardError
 
-    try:
-        models = [load_generator(ck, fuse_bn=True)[0] for ck in args.checkpoints]
-        dataset = ScenarioDataset(args.data, args.split)
-    except (CheckpointError, ShardError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    if len(dataset) == 0:
-        print(f"{prog}: error: {args.data} has no {args.split} scenarios", file=sys.stderr)
-        return 2
     probs: list[list[np.ndarray]] = [[] for _ in models]
     masks, frees = [], []
     with torch.inference_mode():

@@ -64,3 +64,60 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def add_scoring_options(ap: argparse.ArgumentParser, default_out: str) -> None:
+    """The options of a script that scores models on a dataset: ``--data``, ``--split``,
+    ``--batch-size`` and ``--out`` (default ``default_out``)."""
+    ap.add_argument("--data", type=Path, required=True, help="lwplan-datagen dataset folder")
+    ap.add_argument(
+        "--split", default="train", choices=("train", "test"), help="split (default train)"
+    )
+    ap.add_argument("--batch-size", type=int, default=32, help="scenarios per pass (default 32)")
+    ap.add_argument(
+        "--out", type=Path, default=Path(default_out), help=f"result file (default {default_out})"
+    )
+
+
+class ProbeInputError(ValueError):
+    """Bad input to a benchmark script (one line, printed as ``prog: error: ...``)."""
+
+
+def open_models_and_split(
+    checkpoints: list[Path], data: Path, split: str, batch_size: int, **dataset_kw
+) -> tuple[list, object]:
+    """Check a model-scoring script's input and open it: the generators (folded for
+    inference, eval mode) and the dataset's split.
+
+    Args:
+        checkpoints: generator checkpoint files.
+        data: a ``lwplan-datagen`` dataset folder.
+        split: ``"train"`` or ``"test"``.
+        batch_size: scenarios per pass (checked to be >= 1).
+        **dataset_kw: passed to :class:`nets.training.shards.ScenarioDataset`.
+
+    Returns:
+        ``(models, dataset)``.
+
+    Raises:
+        ProbeInputError: a missing checkpoint or dataset, a bad batch size, a checkpoint or
+            shard that does not load, or an empty split; checked before any work starts.
+    """
+    for ck in checkpoints:
+        if not ck.is_file():
+            raise ProbeInputError(f"no checkpoint {ck}")
+    if not (data / "manifest.json").is_file():
+        raise ProbeInputError(f"no dataset at {data} (manifest.json missing)")
+    if batch_size < 1:
+        raise ProbeInputError("--batch-size must be >= 1")
+    from nets.checkpoint import CheckpointError, load_generator
+    from nets.training.shards import ScenarioDataset, ShardError
+
+    try:
+        models = [load_generator(ck, fuse_bn=True)[0].eval() for ck in checkpoints]
+        dataset = ScenarioDataset(data, split, **dataset_kw)
+    except (CheckpointError, ShardError) as exc:
+        raise ProbeInputError(str(exc)) from None
+    if len(dataset) == 0:
+        raise ProbeInputError(f"{data} has no {split} scenarios")
+    return models, dataset

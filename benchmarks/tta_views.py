@@ -26,7 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.probe_io import git_commit, write_result
+from benchmarks.probe_io import (
+    ProbeInputError,
+    add_scoring_options,
+    git_commit,
+    open_models_and_split,
+    write_result,
+)
 
 SETS: dict[str, tuple[tuple[int, bool], ...]] = {
     "identity": ((0, False),),
@@ -45,51 +51,26 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("checkpoint", type=Path, help="generator checkpoint (.pt)")
-    ap.add_argument("--data", type=Path, required=True, help="lwplan-datagen dataset folder")
-    ap.add_argument(
-        "--split", default="train", choices=("train", "test"), help="split (default train)"
-    )
-    ap.add_argument("--batch-size", type=int, default=32, help="scenarios per pass (default 32)")
-    ap.add_argument(
-        "--out",
-        type=Path,
-        default=Path("benchmarks/results/tta_views.json"),
-        help="result file (default benchmarks/results/tta_views.json)",
-    )
+    add_scoring_options(ap, "benchmarks/results/tta_views.json")
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    prog = "tta_views"
-    if not args.checkpoint.is_file():
-        print(f"{prog}: error: no checkpoint {args.checkpoint}", file=sys.stderr)
-        return 2
-    if not (args.data / "manifest.json").is_file():
-        print(f"{prog}: error: no dataset at {args.data} (manifest.json missing)", file=sys.stderr)
-        return 2
-    if args.batch_size < 1:
-        print(f"{prog}: error: --batch-size must be >= 1", file=sys.stderr)
+    try:
+        (model,), dataset = open_models_and_split(
+            [args.checkpoint], args.data, args.split, args.batch_size, return_points=True
+        )
+    except ProbeInputError as exc:
+        print(f"tta_views: error: {exc}", file=sys.stderr)
         return 2
     import torch
     from torch.utils.data import DataLoader
 
-    from nets.checkpoint import CheckpointError, load_generator
     from nets.models import to_model_input
     from nets.training.metrics import MetricAccumulator
-    from nets.training.shards import ScenarioDataset, ShardError
     from nets.tta import D8, forward_view, inverse_view
 
-    try:
-        model, _ = load_generator(args.checkpoint, fuse_bn=True)
-        dataset = ScenarioDataset(args.data, args.split, return_points=True)
-    except (CheckpointError, ShardError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    if len(dataset) == 0:
-        print(f"{prog}: error: {args.data} has no {args.split} scenarios", file=sys.stderr)
-        return 2
-    model.eval()
     accs = {name: MetricAccumulator() for name in SETS}
     with torch.inference_mode():
         for x, y, start, goal in DataLoader(dataset, batch_size=args.batch_size):

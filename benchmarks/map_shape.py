@@ -49,27 +49,50 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class ShapeAccumulator:
+    """The figures of the module docstring, gathered batch by batch (only per-scenario ratios
+    and pooled sums are kept, so memory does not grow with the maps)."""
+
+    def __init__(self) -> None:
+        self.area: list[np.ndarray] = []
+        self.mass: list[np.ndarray] = []
+        self.sums = np.zeros(6)  # p on mask, mask cells, p off mask, off cells, >0.2, graded
+
+    def update(self, prob: np.ndarray, mask: np.ndarray, free: np.ndarray) -> None:
+        """Add a batch: ``prob`` ``(N, H, W)`` float in [0, 1], ``mask`` and ``free``
+        ``(N, H, W)`` bool (cells on an RRT path; free cells)."""
+        cells = np.maximum(mask.sum(axis=(1, 2)), 1)
+        self.area.append((prob > 0.5).sum(axis=(1, 2)) / cells)
+        self.mass.append(prob.sum(axis=(1, 2)) / cells)
+        off = free & ~mask
+        above = prob > 0.2
+        self.sums += [
+            prob[mask].sum(),
+            mask.sum(),
+            prob[off].sum(),
+            off.sum(),
+            above.sum(),
+            (above & (prob < 0.8)).sum(),
+        ]
+
+    def compute(self) -> dict[str, float]:
+        """``{name: value}`` for every name in :data:`FIGURES`."""
+        on, n_on, off, n_off, above, graded = self.sums
+        return {
+            "area_ratio": float(np.median(np.concatenate(self.area))),
+            "mass_ratio": float(np.median(np.concatenate(self.mass))),
+            "p_on_mask": float(on / n_on) if n_on else float("nan"),
+            "p_off_mask": float(off / n_off) if n_off else float("nan"),
+            "graded_share": float(graded / max(above, 1)),
+        }
+
+
 def shape_figures(prob: np.ndarray, mask: np.ndarray, free: np.ndarray) -> dict[str, float]:
-    """The figures of the module docstring for a stack of maps.
-
-    Args:
-        prob: ``(N, H, W)`` float map values in [0, 1].
-        mask: ``(N, H, W)`` bool, cells on an RRT path.
-        free: ``(N, H, W)`` bool, free cells.
-
-    Returns:
-        ``{name: value}`` for every name in :data:`FIGURES`.
-    """
-    cells = np.maximum(mask.sum(axis=(1, 2)), 1)
-    off = free & ~mask
-    above = prob > 0.2
-    return {
-        "area_ratio": float(np.median((prob > 0.5).sum(axis=(1, 2)) / cells)),
-        "mass_ratio": float(np.median(prob.sum(axis=(1, 2)) / cells)),
-        "p_on_mask": float(prob[mask].mean()) if mask.any() else float("nan"),
-        "p_off_mask": float(prob[off].mean()) if off.any() else float("nan"),
-        "graded_share": float((above & (prob < 0.8)).sum() / max(int(above.sum()), 1)),
-    }
+    """The figures of the module docstring for one stack of maps (shapes as
+    :meth:`ShapeAccumulator.update`)."""
+    acc = ShapeAccumulator()
+    acc.update(prob, mask, free)
+    return acc.compute()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,18 +109,16 @@ def main(argv: list[str] | None = None) -> int:
 
     from nets.models import to_model_input
 
-    probs: list[list[np.ndarray]] = [[] for _ in models]
-    masks, frees = [], []
+    accs = [ShapeAccumulator() for _ in models]
     with torch.inference_mode():
         for x, y in DataLoader(dataset, batch_size=args.batch_size):
-            masks.append(y[:, 0].numpy() > 0.5)
-            frees.append(x[:, 0].numpy() > 0.5)
-            for k, model in enumerate(models):
-                probs[k].append(model(to_model_input(x, model.input_kind))[:, 0].numpy())
-    mask, free = np.concatenate(masks), np.concatenate(frees)
+            mask, free = y[:, 0].numpy() > 0.5, x[:, 0].numpy() > 0.5
+            for acc, model in zip(accs, models, strict=True):
+                prob = model(to_model_input(x, model.input_kind))[:, 0].numpy()
+                acc.update(prob, mask, free)
     rows = {}
-    for ck, p in zip(args.checkpoints, probs, strict=True):
-        rows[str(ck)] = shape_figures(np.concatenate(p), mask, free)
+    for ck, acc in zip(args.checkpoints, accs, strict=True):
+        rows[str(ck)] = acc.compute()
         print(f"{str(ck):32s} " + " ".join(f"{k} {v:.4f}" for k, v in rows[str(ck)].items()))
     write_result(
         args.out,

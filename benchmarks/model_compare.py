@@ -52,6 +52,8 @@ def _load(path: Path) -> dict:
 
 def _figures(doc: dict, path: Path, option: str) -> tuple[str, list[str], dict[str, list]]:
     """(figure key, task names, {range: per-task figures}) of one result file."""
+    if not all(isinstance(t, dict) for t in doc["tasks"]):
+        raise CompareError(f"{path}: a task that is not a record")
     key = "seconds" if "seconds" in doc["tasks"][0] else "samples"
     names, per_range = [], {r: [] for r in RANGES}
     for t in doc["tasks"]:
@@ -60,12 +62,15 @@ def _figures(doc: dict, path: Path, option: str) -> tuple[str, list[str], dict[s
             raise CompareError(f"{path}: task without '{key}' figures")
         names.append(str(t.get("task")))
         for r in RANGES:
-            if f"{r}/{option}" not in figs:
+            value = figs.get(f"{r}/{option}")
+            if value is None:
+                measured = sorted({k.partition("/")[2] for k in figs})
                 raise CompareError(
-                    f"{path} has no option '{option}' (measured: "
-                    f"{', '.join(sorted({k.split('/', 1)[1] for k in figs}))})"
+                    f"{path} has no option '{option}' (measured: {', '.join(measured)})"
                 )
-            per_range[r].append(float(figs[f"{r}/{option}"]))
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise CompareError(f"{path}: {t.get('task')} {r}/{option} is not a number")
+            per_range[r].append(float(value))
     return key, names, per_range
 
 

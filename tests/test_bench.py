@@ -810,12 +810,14 @@ def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
     other = _ro_result(tmp_path / "other.json", {"a": (0.2, 0.4), "z": (0.5, 0.5)})
     seeds = _ro_result(tmp_path / "seeds.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)}, seeds=3)
     (tmp_path / "bad.json").write_text("{")
+    notnum = _ro_result(tmp_path / "nn.json", {"a": ("x", 0.4), "b": (0.5, 0.5)})
     for argv, needle in (
         ([str(tmp_path / "none.json"), str(old)], "cannot read"),
         ([str(tmp_path / "bad.json"), str(old)], "not JSON"),
         ([str(other), str(old)], "different tasks"),
         ([str(seeds), str(old)], "differ in seeds"),
         ([str(old), str(old), "--option", "raw"], "no option 'raw'"),
+        ([str(notnum), str(old)], "is not a number"),
     ):
         assert model_compare.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
         err = capsys.readouterr().err.strip()
@@ -865,3 +867,17 @@ def test_map_shape_scores_every_checkpoint(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith("map_shape: error:") and needle in err and "\n" not in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_map_shape_batches_give_the_figures_of_the_whole_stack():
+    from benchmarks.map_shape import ShapeAccumulator, shape_figures
+
+    rng = np.random.default_rng(0)
+    prob = rng.random((6, 8, 8)).astype(np.float32)
+    mask, free = rng.random((6, 8, 8)) < 0.2, rng.random((6, 8, 8)) < 0.8
+    acc = ShapeAccumulator()
+    for i in range(0, 6, 4):  # batches of 4 and 2
+        acc.update(prob[i : i + 4], mask[i : i + 4], free[i : i + 4])
+    whole, parts = shape_figures(prob, mask, free), acc.compute()
+    assert parts == pytest.approx(whole)
+    assert whole["p_on_mask"] == pytest.approx(float(prob[mask].mean()))

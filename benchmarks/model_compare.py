@@ -1,6 +1,6 @@
 """Two models' planning side by side: the ship rule's planning check, per task.
 
-``python -m benchmarks.model_compare NEW.json OLD.json [--option taut-0.5] [--out FILE]``
+``python -m benchmarks.model_compare NEW.json OLD.json [--option taut-0.5] [--old-option O] [--out FILE]``
 
 ``NEW.json`` and ``OLD.json`` are ``benchmarks.repair_options`` results of the same tasks and
 seeds, one with the candidate model (``--checkpoint``) and one with the shipped model, run in
@@ -8,7 +8,9 @@ one sitting on the same machine. For each range setting (OMPL's default range an
 2-cell step) and the chosen option, the figure of each task (median over seeds: seconds to
 1.05 x near optimal with ``--planner RRTstar``, samples to the first solution with RRT) gives
 the ratio new / old (a task neither run reached counts as 1, one only the old run reached as
-infinite). Reported: the median over tasks of that ratio, how many tasks are faster and slower,
+infinite). ``--old-option`` reads another option from ``OLD.json``: with one file given twice,
+``--option taut-0.5+pow0.5 --old-option taut-0.5`` compares a softening with none, task by task
+in one sitting. Reported: the median over tasks of that ratio, how many tasks are faster and slower,
 the worst and best task, and how many tasks each model never reached.
 
 The ship rule's planning part (model card, "Ship rule for the next model"): at the paper step
@@ -74,13 +76,21 @@ def _figures(doc: dict, path: Path, option: str) -> tuple[str, list[str], dict[s
     return key, names, per_range
 
 
-def compare(new: dict, old: dict, option: str = "taut-0.5", *, paths=("new", "old")) -> dict:
+def compare(
+    new: dict,
+    old: dict,
+    option: str = "taut-0.5",
+    *,
+    old_option: str | None = None,
+    paths=("new", "old"),
+) -> dict:
     """The per-task comparison of two ``repair_options`` results.
 
     Args:
         new: the candidate model's result document.
         old: the shipped model's result document (same tasks, seeds and time limit).
         option: the repair option compared (``taut-0.5`` is the default repair).
+        old_option: the option read from ``old`` (default ``option``).
         paths: names of the two documents for error messages.
 
     Returns:
@@ -93,7 +103,8 @@ def compare(new: dict, old: dict, option: str = "taut-0.5", *, paths=("new", "ol
             or lack the option.
     """
     key_n, names_n, fig_n = _figures(new, Path(paths[0]), option)
-    key_o, names_o, fig_o = _figures(old, Path(paths[1]), option)
+    old_option = option if old_option is None else old_option
+    key_o, names_o, fig_o = _figures(old, Path(paths[1]), old_option)
     if key_n != key_o:
         raise CompareError(f"{paths[0]} counts {key_n} and {paths[1]} {key_o}: different planners")
     if names_n != names_o:
@@ -120,7 +131,14 @@ def compare(new: dict, old: dict, option: str = "taut-0.5", *, paths=("new", "ol
         }
     paper = ranges["paper"]
     ok = paper["median_ratio"] <= MEDIAN_LIMIT and paper["never_new"] <= paper["never_old"]
-    return {"option": option, "figure": key_n, "tasks": len(names_n), "ranges": ranges, "pass": ok}
+    return {
+        "option": option,
+        "old_option": old_option,
+        "figure": key_n,
+        "tasks": len(names_n),
+        "ranges": ranges,
+        "pass": ok,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,11 +154,21 @@ def main(argv: list[str] | None = None) -> int:
         default="taut-0.5",
         help="repair option to compare (default taut-0.5, the default repair)",
     )
+    ap.add_argument(
+        "--old-option",
+        default=None,
+        help="option read from OLD.json (default --option): compares two options, e.g. a "
+        "softening with none in one file given twice",
+    )
     ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON")
     args = ap.parse_args(argv)
     try:
         res = compare(
-            _load(args.new), _load(args.old), args.option, paths=(str(args.new), str(args.old))
+            _load(args.new),
+            _load(args.old),
+            args.option,
+            old_option=args.old_option,
+            paths=(str(args.new), str(args.old)),
         )
     except CompareError as exc:
         print(f"model_compare: error: {exc}", file=sys.stderr)

@@ -24,6 +24,13 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
 
 Every option but the ``taut-*`` ones paints its band along the 8-connected route itself.
 
+Any option may carry a softening of the network's raw map, applied before the option's repair:
+``OPTION+powG`` raises every cell's probability to the power G (G < 1 lifts the unsure cells:
+with the support threshold 0.1 and G = 0.5, cells from p = 0.01 get draws), ``OPTION+haloS``
+takes the cell-wise maximum of the map and its Gaussian blur of S cells (a graded fringe around
+a sharp map, the map's own cells unchanged). ``--options taut-0.5 taut-0.5+pow0.5`` measures both
+in one sitting, task by task; ``benchmarks.model_compare --old-option`` compares them.
+
 ``--dataset DIR`` takes the tasks from a ``lwplan-datagen`` dataset instead (its scenarios'
 own start and goal, one per map, ``--per-family`` maps of each family, from ``--split``):
 the validation set is where the options are chosen; the real maps are for the honest figures.
@@ -63,7 +70,7 @@ from lwplan_ompl import (
 )
 from lwplan_ompl.repair import connect, find_route, paint_band, task_cells
 
-OPTIONS = (
+BASE_OPTIONS = (
     "uniform",
     "raw",
     "max",
@@ -80,6 +87,43 @@ OPTIONS = (
     "taut-share-0.5",
     "weight-5",
 )
+SOFTENINGS = ("pow", "halo")
+
+
+def parse_option(text: str) -> tuple[str, str | None, float]:
+    """``OPTION[+powG|+haloS]`` -> (option, softening or None, its parameter).
+
+    Raises:
+        ValueError: an unknown option or softening, or a parameter that is not a positive number.
+    """
+    base, plus, soft = text.partition("+")
+    if base not in BASE_OPTIONS:
+        raise ValueError(f"unknown option '{base}' (choose from {' '.join(BASE_OPTIONS)})")
+    if not plus:
+        return base, None, 0.0
+    kind = next((k for k in SOFTENINGS if soft.startswith(k)), None)
+    try:
+        value = float(soft[len(kind) :]) if kind else math.nan
+    except ValueError:
+        value = math.nan
+    if kind is None or not (value > 0.0 and math.isfinite(value)):
+        raise ValueError(f"softening '+{soft}' is not powG or haloS with G, S > 0")
+    return base, kind, value
+
+
+def soften(raw: GuidanceMap, kind: str | None, value: float) -> GuidanceMap:
+    """The network's raw map softened (``pow``: p ** value; ``halo``: max(p, blur(p)) with a
+    Gaussian of ``value`` cells standard deviation); ``kind`` None returns ``raw`` itself."""
+    if kind is None:
+        return raw
+    prob = raw.prob.astype(np.float32)
+    if kind == "pow":
+        out = np.power(prob, np.float32(value))
+    else:
+        import cv2
+
+        out = np.maximum(prob, cv2.GaussianBlur(prob, (0, 0), sigmaX=value, sigmaY=value))
+    return GuidanceMap(out, raw.grid, threshold=raw.threshold, info=raw.info)
 
 
 def real_maps(root: Path, per_family: int) -> list[Path]:
@@ -210,7 +254,8 @@ def measure(name: str, grid: OccupancyGrid, s, g, opt: float, args) -> dict:
     figures = row["samples" if args.planner == "RRT" else "seconds"]
     for rng_name, rc in (("default", None), ("paper", 2.0)):
         for option in args.options:
-            gm = variant(option, raw, s, g)
+            base, kind, value = parse_option(option)
+            gm = variant(base, soften(raw, kind, value), s, g)
             vals = [
                 run_once(args.planner, (grid, s, g, opt), gm, 0.9, k, rc, args.time)
                 for k in range(args.seeds)
@@ -243,10 +288,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--options",
         nargs="+",
-        choices=OPTIONS,
-        default=list(OPTIONS),
+        default=list(BASE_OPTIONS),
         metavar="OPTION",
-        help=f"options to measure (default all: {' '.join(OPTIONS)}); uniform is always added",
+        help=f"options to measure (default all: {' '.join(BASE_OPTIONS)}), each optionally "
+        "with a softening of the raw map, +powG or +haloS (see above); uniform is always added",
     )
     ap.add_argument(
         "--dataset",
@@ -282,6 +327,12 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    for option in args.options:
+        try:
+            parse_option(option)
+        except ValueError as exc:
+            print(f"repair_options: error: {exc}", file=sys.stderr)
+            return 2
     if args.checkpoint is not None and not args.checkpoint.is_file():
         print(f"repair_options: error: no model file {args.checkpoint}", file=sys.stderr)
         return 2

@@ -761,6 +761,63 @@ def test_repair_options_variants_are_the_configurations_they_name():
     assert variant("uniform", raw, s, g) is None and variant("raw", raw, s, g) is raw
 
 
+def test_repair_options_softenings_parse_and_change_the_map_as_named():
+    import lwplan_ompl as L
+    from benchmarks.repair_options import parse_option, soften
+
+    assert parse_option("taut-0.5") == ("taut-0.5", None, 0.0)
+    assert parse_option("raw+pow0.5") == ("raw", "pow", 0.5)
+    assert parse_option("taut-0.5+halo2") == ("taut-0.5", "halo", 2.0)
+    for bad in ("nope", "taut-0.5+pow0", "taut-0.5+powx", "taut-0.5+blur1", "raw+halo-1"):
+        with pytest.raises(ValueError):
+            parse_option(bad)
+    grid = L.OccupancyGrid(np.ones((21, 21), bool))
+    prob = np.zeros(grid.shape, np.float32)
+    prob[10, :] = 1.0  # a sharp one-cell line
+    prob[0, 0] = 0.04  # an unsure cell under the 0.1 support threshold
+    raw = L.GuidanceMap(prob, grid)
+    assert soften(raw, None, 0.0) is raw
+    lifted = soften(raw, "pow", 0.5)
+    assert lifted.prob[0, 0] == pytest.approx(0.2) and lifted.support[0, 0]
+    assert not raw.support[0, 0] and lifted.prob[10, 5] == 1.0
+    halo = soften(raw, "halo", 1.0)
+    assert np.all(halo.prob >= raw.prob) and halo.prob[10, 5] == 1.0  # own cells unchanged
+    assert 0.1 < halo.prob[9, 5] < 1.0 and halo.prob[3, 5] < 0.01  # a graded fringe, not a fill
+
+
+def test_repair_options_measures_a_softened_option_beside_the_plain_one(
+    train_split_dataset, tmp_path, capsys
+):
+    from benchmarks import model_compare, repair_options
+
+    out = tmp_path / "ro.json"
+    argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
+    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "taut-0.5", "taut-0.5+pow0.5"]
+    assert repair_options.main([*argv, "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert {"paper/taut-0.5+pow0.5", "default/taut-0.5"} <= set(res["tasks"][0]["seconds"])
+    cmp_out = tmp_path / "cmp.json"
+    argv = [str(out), str(out), "--option", "taut-0.5+pow0.5", "--old-option", "taut-0.5"]
+    assert model_compare.main([*argv, "--out", str(cmp_out)]) == 0
+    cmp = json.loads(cmp_out.read_text())
+    assert (cmp["option"], cmp["old_option"]) == ("taut-0.5+pow0.5", "taut-0.5")
+    assert cmp["tasks"] == 2
+    # a softening that is not one is refused before any planning, in one line
+    assert repair_options.main(["--options", "taut-0.5+blur1", "--out", str(tmp_path / "x")]) == 2
+    assert "blur1" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_model_compare_old_option_reads_the_other_option(tmp_path):
+    from benchmarks.model_compare import compare
+
+    doc = json.loads(
+        _ro_result(tmp_path / "a.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)}).read_text()
+    )
+    res = compare(doc, doc, "taut-0.5", old_option="uniform")
+    assert res["ranges"]["paper"]["median_ratio"] == pytest.approx(0.35)  # (0.2 + 0.5) / 2 / 1
+    assert res["old_option"] == "uniform"
+
+
 def _ro_result(path, figures, seeds=5):
     """A repair_options result file: {task: (paper, default)} seconds for option taut-0.5."""
     tasks = [

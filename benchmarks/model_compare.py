@@ -1,6 +1,7 @@
 """Two models' planning side by side: the ship rule's planning check, per task.
 
 ``python -m benchmarks.model_compare NEW.json OLD.json [--option taut-0.5] [--old-option O] [--out FILE]``
+``python -m benchmarks.model_compare NEW1.json NEW2.json ... --old OLD1.json OLD2.json ... [--pairing all]``
 
 ``NEW.json`` and ``OLD.json`` are ``benchmarks.repair_options`` results of the same tasks and
 seeds, one with the candidate model (``--checkpoint``) and one with the shipped model, run in
@@ -12,6 +13,14 @@ infinite). ``--old-option`` reads another option from ``OLD.json``: with one fil
 ``--option taut-0.5+pow0.5 --old-option taut-0.5`` compares a softening with none, task by task
 in one sitting. Reported: the median over tasks of that ratio, how many tasks are faster and slower,
 the worst and best task, and how many tasks each model never reached.
+
+Several sittings: with ``--old``, the positional files are the new model's sittings and the
+files after ``--old`` the old model's; every new sitting is compared with every old one
+(``--pairing all``, the default) or the i-th with the i-th (``--pairing same``, e.g. one model's
+files given twice with ``--old-option``), and each figure (median ratio, faster, slower) is
+also given as the mean over the pairings. The sittings' drift is large on a shared machine (the
+same model 0.89x-0.94x against itself half an hour later, session 20), so two sittings of each
+model, alternating, and the mean over the pairings are what the ship rule reads.
 
 The ship rule's planning part (model card, "Ship rule for the next model"): at the paper step
 the median per-task ratio is at most 1.1 and the new model never reaches no more tasks than the
@@ -141,14 +150,97 @@ def compare(
     }
 
 
+def compare_sittings(
+    news: list[tuple[str, dict]],
+    olds: list[tuple[str, dict]],
+    option: str = "taut-0.5",
+    *,
+    old_option: str | None = None,
+    pairing: str = "all",
+) -> dict:
+    """:func:`compare` over several sittings of each model, and the mean over the pairings.
+
+    Args:
+        news, olds: (path, result document) of each sitting of the new and the old model.
+        option, old_option: as in :func:`compare`.
+        pairing: "all" (every new sitting with every old one) or "same" (the i-th with the
+            i-th; both lists as long).
+
+    Returns:
+        ``{"option", "old_option", "figure", "tasks", "pairs": [each pairing's compare() with
+        "new" / "old" paths], "ranges": {range: {"median_ratio", "faster", "slower"} as means
+        over the pairings, "never_new", "never_old" as maxima}, "pass"}``; ``pass``: the mean
+        paper-step median ratio within the ship rule's bound and no pairing with more never.
+
+    Raises:
+        CompareError: as :func:`compare`, or ``same`` pairing of lists of different lengths.
+    """
+    if pairing == "same":
+        if len(news) != len(olds):
+            raise CompareError(
+                f"--pairing same needs as many new files as old ({len(news)} vs {len(olds)})"
+            )
+        pairs = list(zip(news, olds, strict=True))
+    else:
+        pairs = [(n, o) for n in news for o in olds]
+    results = []
+    for (pn, dn), (po, do) in pairs:
+        res = compare(dn, do, option, old_option=old_option, paths=(pn, po))
+        res["new"], res["old"] = pn, po
+        results.append(res)
+    ranges = {}
+    for r in RANGES:
+        per = [x["ranges"][r] for x in results]
+        ranges[r] = {
+            k: float(np.mean([v[k] for v in per])) for k in ("median_ratio", "faster", "slower")
+        }
+        ranges[r]["never_new"] = max(v["never_new"] for v in per)
+        ranges[r]["never_old"] = max(v["never_old"] for v in per)
+    ok = ranges["paper"]["median_ratio"] <= MEDIAN_LIMIT and all(
+        x["ranges"]["paper"]["never_new"] <= x["ranges"]["paper"]["never_old"] for x in results
+    )
+    first = results[0]
+    return {
+        "option": first["option"],
+        "old_option": first["old_option"],
+        "figure": first["figure"],
+        "tasks": first["tasks"],
+        "pairing": pairing,
+        "pairs": results,
+        "ranges": ranges,
+        "pass": ok,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.model_compare",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("new", type=Path, help="repair_options result with the candidate model")
-    ap.add_argument("old", type=Path, help="repair_options result with the shipped model")
+    ap.add_argument(
+        "files",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="NEW.json OLD.json: repair_options results with the candidate and with the shipped "
+        "model; with --old, the candidate's sittings only",
+    )
+    ap.add_argument(
+        "--old",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="OLD",
+        help="the shipped model's sittings (then every FILE is a sitting of the candidate)",
+    )
+    ap.add_argument(
+        "--pairing",
+        choices=("all", "same"),
+        default="all",
+        help="with --old: compare every new sitting with every old one (all, default) or the "
+        "i-th with the i-th (same)",
+    )
     ap.add_argument(
         "--option",
         default="taut-0.5",
@@ -162,26 +254,55 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON")
     args = ap.parse_args(argv)
-    try:
-        res = compare(
-            _load(args.new),
-            _load(args.old),
-            args.option,
-            old_option=args.old_option,
-            paths=(str(args.new), str(args.old)),
+    if args.old is None and len(args.files) != 2:
+        print(
+            "model_compare: error: give NEW.json OLD.json, or the new sittings and --old with "
+            f"the old ones (got {len(args.files)} files and no --old)",
+            file=sys.stderr,
         )
+        return 2
+    try:
+        if args.old is None:
+            new, old = args.files
+            res = compare(
+                _load(new),
+                _load(old),
+                args.option,
+                old_option=args.old_option,
+                paths=(str(new), str(old)),
+            )
+            res["new"], res["old"] = str(new), str(old)
+        else:
+            res = compare_sittings(
+                [(str(f), _load(f)) for f in args.files],
+                [(str(f), _load(f)) for f in args.old],
+                args.option,
+                old_option=args.old_option,
+                pairing=args.pairing,
+            )
     except CompareError as exc:
         print(f"model_compare: error: {exc}", file=sys.stderr)
         return 2
-    res["new"], res["old"] = str(args.new), str(args.old)
     res["command"] = "python -m benchmarks.model_compare " + " ".join(argv or sys.argv[1:])
-    for r, v in res["ranges"].items():
-        print(
-            f"{r:8s} new/old median x{v['median_ratio']:.2f} over {res['tasks']} tasks "
-            f"({v['faster']} faster, {v['slower']} slower); worst x{v['worst_ratio']:.2f} "
-            f"({v['worst_task']}), best x{v['best_ratio']:.2f} ({v['best_task']}); "
-            f"never: new {v['never_new']}, old {v['never_old']}"
-        )
+    for pair in res.get("pairs", [res]):
+        for r, v in pair["ranges"].items():
+            print(
+                f"{r:8s} new/old median x{v['median_ratio']:.2f} over {res['tasks']} tasks "
+                f"({v['faster']} faster, {v['slower']} slower); worst x{v['worst_ratio']:.2f} "
+                f"({v['worst_task']}), best x{v['best_ratio']:.2f} ({v['best_task']}); "
+                f"never: new {v['never_new']}, old {v['never_old']}"
+                + (
+                    f"  [{Path(pair['new']).name} / {Path(pair['old']).name}]"
+                    if "pairs" in res
+                    else ""
+                )
+            )
+    if "pairs" in res:
+        for r, v in res["ranges"].items():
+            print(
+                f"{r:8s} mean over {len(res['pairs'])} pairings: median x{v['median_ratio']:.3f}, "
+                f"faster {v['faster']:.1f}, slower {v['slower']:.1f} of {res['tasks']}"
+            )
     print(
         f"ship rule, planning part (paper median <= {MEDIAN_LIMIT}, no more never): "
         + ("met" if res["pass"] else "NOT met")

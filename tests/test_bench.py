@@ -882,6 +882,38 @@ def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x.json").exists()
 
 
+def test_model_compare_sittings_pairs_and_means(tmp_path, capsys):
+    from benchmarks import model_compare
+
+    n1 = _ro_result(tmp_path / "n1.json", {"a": (0.1, 0.2), "b": (0.2, 0.2)})
+    n2 = _ro_result(tmp_path / "n2.json", {"a": (0.3, 0.2), "b": (0.4, 0.2)})
+    o1 = _ro_result(tmp_path / "o1.json", {"a": (0.2, 0.2), "b": (0.2, 0.2)})
+    o2 = _ro_result(tmp_path / "o2.json", {"a": (0.1, 0.4), "b": (0.2, 0.4)})
+    out = tmp_path / "all.json"
+    argv = [str(n1), str(n2), "--old", str(o1), str(o2), "--out", str(out)]
+    assert model_compare.main(argv) == 0
+    res = json.loads(out.read_text())
+    # paper medians: n1/o1 (0.5 + 1) / 2 = 0.75, n1/o2 (1 + 1) / 2 = 1, n2/o1 1.5 + 2 -> 1.75,
+    # n2/o2 3 + 2 -> 2.5; their mean 1.5 breaks the rule's 1.1
+    assert [p["ranges"]["paper"]["median_ratio"] for p in res["pairs"]] == [0.75, 1.0, 1.75, 2.5]
+    assert res["ranges"]["paper"]["median_ratio"] == 1.5 and res["pass"] is False
+    assert res["ranges"]["default"]["median_ratio"] == pytest.approx(0.75)
+    assert [(p["new"], p["old"]) for p in res["pairs"]][1] == (str(n1), str(o2))
+    out = tmp_path / "same.json"
+    argv = [str(n1), str(n2), "--old", str(o1), str(o2), "--pairing", "same", "--out", str(out)]
+    assert model_compare.main(argv) == 0
+    res = json.loads(out.read_text())
+    assert len(res["pairs"]) == 2 and res["ranges"]["paper"]["median_ratio"] == 1.625
+    for argv, needle in (
+        ([str(n1), str(n2), str(o1)], "--old"),
+        ([str(n1), str(n2), "--old", str(o1), "--pairing", "same"], "as many new files"),
+    ):
+        assert model_compare.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("model_compare: error:") and needle in err and "\n" not in err
+    assert not (tmp_path / "x.json").exists()
+
+
 def test_map_shape_figures_of_a_binary_and_a_graded_map():
     from benchmarks.map_shape import shape_figures
 

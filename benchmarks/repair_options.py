@@ -336,8 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.checkpoint is not None and not args.checkpoint.is_file():
         print(f"repair_options: error: no model file {args.checkpoint}", file=sys.stderr)
         return 2
-    if "uniform" not in args.options:
-        args.options.insert(0, "uniform")
+    # uniform first (the summary's reference), once, whatever the order given
+    args.options = ["uniform", *dict.fromkeys(o for o in args.options if o != "uniform")]
     if args.out is None:
         suffix = "" if args.planner == "RRT" else "_rrtstar"
         args.out = Path(f"benchmarks/results/repair_options{suffix}.json")

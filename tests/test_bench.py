@@ -673,10 +673,15 @@ def test_repair_options_on_a_dataset_writes_every_option_and_counts_never(
 
     out = tmp_path / "ro.json"
     argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
-    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "raw", "taut-0.5", "taut-wide"]
+    argv += ["--time", "0.05", "--planner", "RRTstar", "--options", "raw", "uniform", "taut-0.5"]
+    argv += ["taut-wide", "raw"]  # uniform given in the middle, raw twice
     assert repair_options.main([*argv, "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert len(res["tasks"]) == 2
+    # the summary's ratios are to uniform, for every other option once
+    assert set(res["summary"]) == {
+        f"{r}/{o}" for r in ("default", "paper") for o in ("raw", "taut-0.5", "taut-wide")
+    }
     for t in res["tasks"]:
         assert set(t["seconds"]) == {
             f"{r}/{o}"

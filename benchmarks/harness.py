@@ -45,8 +45,8 @@ Run properties added to OMPL's own in the post-run event (names are part of the 
 ``first solution time REAL``, ``first solution length REAL``, ``inference time REAL`` (what
 the guidance map cost to make: forward pass incl. resizing plus repair), ``inference added REAL``
 (what was added to this run's times: the inference time in infer-first mode, else 0),
-``guidance ready time REAL`` (overlapped: seconds from the run's start until the map was ready;
-empty if it came after the run ended), ``guidance repaired BOOLEAN``,
+``guidance ready time REAL`` (overlapped: seconds from the run's start until the map was ready,
+0 when it was ready before the run's clock started; empty if it came after the run ended), ``guidance repaired BOOLEAN``,
 ``time incl inference REAL``, plus ``success BOOLEAN`` (exact solution), ``bias factor REAL``,
 ``time to near optimal REAL`` and ``time to near optimal incl inference REAL`` (first time the
 best cost is within ``tolerance`` (1.05) of the near-optimal length; empty if never),

@@ -345,7 +345,9 @@ class _Recorder:
             gm = fut.result(timeout=120.0)
         except Exception as exc:  # noqa: BLE001 - reported as a failed task
             raise RuntimeError(f"overlapped inference failed: {exc}") from None
-        ready = fut.ready_at - self.cur.t0 if fut.ready_at is not None else None
+        # inference starts just before the run's clock (the sampler is set up in between), so a
+        # small map can be ready before the run starts: it was in use from the start, 0 s
+        ready = max(0.0, fut.ready_at - self.cur.t0) if fut.ready_at is not None else None
         if ready is not None and ready > run_time:
             ready = None  # arrived after the run
         return float(gm.info.inference_time_s), ready, bool(gm.info.repaired), gm

@@ -134,7 +134,8 @@ def test_overlapped_inference_rows(tmp_path):
         if r["guidance_ready_time"] is None:
             assert r["guided_samples"] == 0
         else:
-            assert 0 < r["guidance_ready_time"] <= r["time"] + 1e-6
+            # (a map ready before the run's clock started counts as ready at 0 s)
+            assert 0 <= r["guidance_ready_time"] <= r["time"] + 1e-6
     assert not any(r["guidance_repaired"] for r in by["GuidedRaw-RRTstar"])
     assert {r["exp_guidance_mode"] for r in runs} == {"overlapped"}
     assert any(r["guided_samples"] > 0 for r in by["Guided-RRTstar"])

@@ -254,6 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--out", type=Path, default=None, help="also write the comparison as JSON")
     args = ap.parse_args(argv)
+    if args.old is None and args.pairing != "all":
+        print(
+            "model_compare: error: --pairing needs --old (the old model's sittings)",
+            file=sys.stderr,
+        )
+        return 2
     if args.old is None and len(args.files) != 2:
         print(
             "model_compare: error: give NEW.json OLD.json, or the new sittings and --old with "

@@ -913,6 +913,7 @@ def test_model_compare_sittings_pairs_and_means(tmp_path, capsys):
     for argv, needle in (
         ([str(n1), str(n2), str(o1)], "--old"),
         ([str(n1), str(n2), "--old", str(o1), "--pairing", "same"], "as many new files"),
+        ([str(n1), str(o1), "--pairing", "same"], "--pairing needs --old"),
     ):
         assert model_compare.main([*argv, "--out", str(tmp_path / "x.json")]) == 2
         err = capsys.readouterr().err.strip()

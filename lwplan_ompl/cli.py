@@ -2,7 +2,8 @@
 
 ``lwplan plan MAP --start X Y --goal X Y`` plans one query and prints a summary (or one JSON
 object with ``--json``); ``--out plan.png`` draws it. Exit codes: 0 solved, 1 no exact solution
-within the time limit, 2 bad input (one line on stderr, nothing written).
+within the time limit, 2 bad input, a map over the size limit (docs/limits.md), out of memory or
+a failed write (one line on stderr, nothing written), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from nets.cliargs import OneLineParser, UsageError, integer, number
 
 from .backends import BACKENDS
 from .errors import LwplanError
+from .limits import check_input_size, max_cells, max_input_cells
 
 
 def _positive_float(text: str) -> float:
@@ -34,6 +36,8 @@ def _seed(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .planners import PLANNERS
+
     p = OneLineParser(prog="lwplan", description="Guided OMPL planning on 2-D maps.")
     sub = p.add_subparsers(dest="command", required=True)
     q = sub.add_parser(
@@ -66,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--planner",
         default="RRTstar",
-        help="RRT, RRTstar, InformedRRTstar or PRM (default RRTstar)",
+        help=f"OMPL planner: {', '.join(PLANNERS)} (case-insensitive; rrt*, bit*, ... "
+        "also accepted; default RRTstar)",
     )
     g = q.add_mutually_exclusive_group()
     g.add_argument(
@@ -164,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="N",
         help="network input: the map is scaled onto an N x N square, aspect kept "
-        "(default: the size the model was trained at, 128); a multiple of 16",
+        "(default: the size the model was trained at, 128); a multiple of 16, at most 1024 "
+        "unless LWPLAN_MAX_INPUT_CELLS allows more (docs/limits.md)",
     )
     q.add_argument(
         "--native",
@@ -285,6 +291,9 @@ def _check_args(args) -> Path | None:
     if args.tta and (args.guidance or args.no_guidance):
         which = "--guidance" if args.guidance else "--no-guidance"
         raise LwplanError(f"--tta averages the network's maps, but {which} uses no network")
+    if args.input_size is not None:
+        check_input_size(args.input_size)
+    max_cells(), max_input_cells()  # a bad LWPLAN_MAX_* value is refused before any work
     return out
 
 
@@ -385,7 +394,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lwplan: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # e.g. the disk filled up while writing --out
-        print(f"lwplan: error: {exc}", file=sys.stderr)
+        from nets.fileio import os_error_message
+
+        print(f"lwplan: error: {os_error_message(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        from nets.cliargs import OUT_OF_MEMORY
+
+        print(f"lwplan: error: {OUT_OF_MEMORY}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("lwplan: interrupted", file=sys.stderr)

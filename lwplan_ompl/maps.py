@@ -34,6 +34,8 @@ import numpy as np
 
 from .errors import LwplanError
 from .grid import OccupancyGrid
+from .limits import MAX_YAML_BYTES, check_image_cells, check_map_cells, load_yaml_bounded
+from .limits import short_repr as _r
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".tif", ".tiff"}
 MAP_SUFFIXES = IMAGE_SUFFIXES | {".yaml", ".yml", ".map", ".npy"}
@@ -53,12 +55,15 @@ def read_image_file(path: Path, what: str = "map file") -> np.ndarray:
         (H, W) or (H, W, C) uint8 or uint16 array, channels B, G, R(, A) as OpenCV gives them.
 
     Raises:
-        LwplanError: a directory, a missing file, or not a readable 8/16-bit image.
+        LwplanError: a directory, a missing file, not a readable 8/16-bit image, or an image
+            whose header states more cells than :func:`lwplan_ompl.limits.max_cells` (checked
+            before decoding).
     """
     if path.is_dir():
         raise LwplanError(f"cannot read {what} {path}: it is a directory")
     if not path.is_file():
         raise LwplanError(f"cannot read {what} {path}: no such file")
+    check_image_cells(path, what)
     try:
         data = np.fromfile(str(path), dtype=np.uint8)
     except OSError as exc:
@@ -129,7 +134,7 @@ class RosMapMeta:
 def _number(meta: dict, key: str, default: float | None, path: Path) -> float:
     value = meta.get(key, default)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise LwplanError(f"ROS map {path}: '{key}' must be a number, got {value!r}")
+        raise LwplanError(f"ROS map {path}: '{key}' must be a number, got {_r(value)}")
     value = float(value)
     if not np.isfinite(value):
         raise LwplanError(f"ROS map {path}: '{key}' must be a finite number, got {value}")
@@ -143,42 +148,46 @@ def read_ros_yaml(path: str | Path) -> RosMapMeta:
     trinary, ``negate`` to 0, ``occupied_thresh`` to 0.65 and ``free_thresh`` to 0.196 (the
     values of ROS's map_server documentation).
 
-    Raises:
-        LwplanError: unreadable, binary or non-UTF-8 file, invalid YAML, a missing key, a
-            non-numeric, NaN or out-of-range value, or an unknown ``mode``.
-    """
-    import yaml
+    The YAML is read by :func:`lwplan_ompl.limits.load_yaml_bounded` (safe loader, bounded
+    size and aliases) and messages quote values cut short, so a hostile document costs
+    milliseconds.
 
+    Raises:
+        LwplanError: unreadable, binary or non-UTF-8 file, invalid or oversized YAML, a
+            missing key, a non-numeric, NaN or out-of-range value, or an unknown ``mode``.
+    """
     path = Path(path)
     try:
+        if path.stat().st_size > MAX_YAML_BYTES:
+            raise LwplanError(
+                f"cannot read map file {path}: {path.stat().st_size:,} bytes, more than the "
+                f"{MAX_YAML_BYTES:,} a ROS map YAML may have"
+            )
         text = path.read_bytes().decode("utf-8-sig")
     except OSError as exc:
         raise LwplanError(f"cannot read map file {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise LwplanError(f"cannot read map file {path}: not a UTF-8 text YAML file") from None
-    try:
-        meta = yaml.safe_load(text)
-    except yaml.YAMLError:
-        raise LwplanError(f"cannot read map file {path}: not valid YAML") from None
+    meta = load_yaml_bounded(text, f"map file {path}")
     if not isinstance(meta, dict) or "image" not in meta or "resolution" not in meta:
         raise LwplanError(f"ROS map {path} needs the keys 'image' and 'resolution'")
     if not isinstance(meta["image"], str) or not meta["image"].strip():
-        raise LwplanError(f"ROS map {path}: 'image' must be a file name, got {meta['image']!r}")
+        raise LwplanError(f"ROS map {path}: 'image' must be a file name, got {_r(meta['image'])}")
     resolution = _number(meta, "resolution", None, path)
     if resolution <= 0:
         raise LwplanError(f"ROS map {path}: 'resolution' must be > 0 metres, got {resolution}")
     origin = meta.get("origin", [0.0, 0.0, 0.0])
     if not isinstance(origin, list) or len(origin) not in (2, 3):
-        raise LwplanError(f"ROS map {path}: 'origin' must be [x, y, yaw], got {origin!r}")
+        raise LwplanError(f"ROS map {path}: 'origin' must be [x, y, yaw], got {_r(origin)}")
     origin_xyz = [_number({"origin": v}, "origin", None, path) for v in origin] + [0.0]
     mode = meta.get("mode", "trinary")
     if not isinstance(mode, str) or mode.lower() not in ROS_MODES:
         raise LwplanError(
-            f"ROS map {path}: unknown mode {mode!r}; use one of {', '.join(ROS_MODES)}"
+            f"ROS map {path}: unknown mode {_r(mode)}; use one of {', '.join(ROS_MODES)}"
         )
     negate = meta.get("negate", 0)
     if not isinstance(negate, (bool, int)):
-        raise LwplanError(f"ROS map {path}: 'negate' must be 0 or 1, got {negate!r}")
+        raise LwplanError(f"ROS map {path}: 'negate' must be 0 or 1, got {_r(negate)}")
     thresholds = {}
     for key, default in (("occupied_thresh", 0.65), ("free_thresh", 0.196)):
         thresholds[key] = _number(meta, key, default, path)
@@ -278,35 +287,44 @@ def load_ros_map(path: str | Path, unknown_free: bool = False) -> OccupancyGrid:
 
 
 def load_movingai_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
-    """Moving AI ``.map`` (``type``/``height``/``width``/``map`` header) -> grid."""
+    """Moving AI ``.map`` (``type``/``height``/``width``/``map`` header) -> grid.
+
+    The header's size is checked against :func:`lwplan_ompl.limits.max_cells` before the
+    cells are read; the cells cost 4 bytes each while they are parsed.
+    """
     path = Path(path)
+    header: dict[str, str] = {}
     try:
-        lines = path.read_text().splitlines()
+        with open(path, encoding="utf-8") as fh:
+            for line in fh:
+                if line.strip().lower() == "map":
+                    break
+                parts = line.split()
+                if len(parts) == 2:
+                    header[parts[0].lower()] = parts[1]
+            try:
+                h, w = int(header["height"]), int(header["width"])
+            except (KeyError, ValueError):
+                raise LwplanError(
+                    f"Moving AI map {path}: missing or bad 'height'/'width' header"
+                ) from None
+            if h < 1 or w < 1:
+                raise LwplanError(f"Moving AI map {path}: bad size {h} x {w} in its header")
+            check_map_cells(h, w, f"map file {path}")
+            rows = [fh.readline().rstrip("\r\n") for _ in range(h)]
     except OSError as exc:
         raise LwplanError(f"cannot read map file {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise LwplanError(f"cannot read map file {path}: not a text .map file") from None
-    header: dict[str, str] = {}
-    i = 0
-    while i < len(lines) and lines[i].strip().lower() != "map":
-        parts = lines[i].split()
-        if len(parts) == 2:
-            header[parts[0].lower()] = parts[1]
-        i += 1
-    try:
-        h, w = int(header["height"]), int(header["width"])
-    except (KeyError, ValueError):
-        raise LwplanError(f"Moving AI map {path}: missing or bad 'height'/'width' header") from None
-    rows = [ln.rstrip("\r\n") for ln in lines[i + 1 : i + 1 + h]]
-    if len(rows) != h or any(len(r) < w for r in rows):
+    if any(len(r) < w for r in rows):
         raise LwplanError(
             f"Moving AI map {path}: expected {h} rows of {w} cells, file is truncated"
         )
-    chars = np.array([list(r[:w]) for r in rows])
-    unknown = set(np.unique(chars)) - _MOVINGAI_FREE - _MOVINGAI_BLOCKED
+    codes = np.frombuffer("".join(r[:w] for r in rows).encode("utf-32-le"), "<u4").reshape(h, w)
+    unknown = {chr(c) for c in np.unique(codes)} - _MOVINGAI_FREE - _MOVINGAI_BLOCKED
     if unknown:
         raise LwplanError(f"Moving AI map {path}: unknown cell characters {sorted(unknown)}")
-    free = np.isin(chars, list(_MOVINGAI_FREE))
+    free = np.isin(codes, [ord(c) for c in _MOVINGAI_FREE])
     return OccupancyGrid(free, resolution, (0.0, 0.0), path.stem)
 
 
@@ -322,9 +340,12 @@ def read_npy_array(
         require_2d: refuse arrays that are not 2-D.
 
     Raises:
-        LwplanError: unreadable file, pickled objects, text, complex numbers, NaN, or not 2-D.
+        LwplanError: unreadable file, pickled objects, text, complex numbers, NaN, not 2-D, or
+            a header stating more cells than :func:`lwplan_ompl.limits.max_cells` (checked
+            before the data is read).
     """
     path = Path(path)
+    _check_npy_header(path, what)
     try:
         arr = np.load(path, allow_pickle=False)
     except (OSError, ValueError, EOFError) as exc:
@@ -342,6 +363,25 @@ def read_npy_array(
     if not allow_nan and arr.dtype.kind == "f" and np.isnan(arr).any():
         raise LwplanError(f"{what} {path} has {int(np.isnan(arr).sum())} NaN cells")
     return arr
+
+
+def _check_npy_header(path: Path, what: str) -> None:
+    """Refuse an ``.npy`` array whose header states more cells than the limit."""
+    try:
+        with open(path, "rb") as fh:
+            version = np.lib.format.read_magic(fh)
+            read = (
+                np.lib.format.read_array_header_1_0
+                if version == (1, 0)
+                else np.lib.format.read_array_header_2_0
+            )
+            shape = read(fh)[0]
+    except (OSError, ValueError, EOFError, SyntaxError):
+        return  # np.load reports it
+    if len(shape) == 2:
+        check_map_cells(shape[0], shape[1], f"{what} {path}")
+    elif int(np.prod(shape, dtype=np.float64)) > 0:
+        check_map_cells(int(np.prod(shape, dtype=np.float64)), 1, f"{what} {path}")
 
 
 def load_npy_map(path: str | Path, resolution: float = 1.0) -> OccupancyGrid:
@@ -408,8 +448,6 @@ def list_map_files(root: str | os.PathLike[str]) -> list[str]:
     Args:
         root: the folder.
     """
-    import yaml
-
     rootp = Path(root)
     found: list[Path] = []
     for dirpath, dirnames, filenames in os.walk(rootp):
@@ -422,8 +460,10 @@ def list_map_files(root: str | os.PathLike[str]) -> list[str]:
         if p.suffix.lower() not in (".yaml", ".yml"):
             continue
         try:
-            meta = yaml.safe_load(p.read_text(errors="replace"))
-        except (OSError, yaml.YAMLError):
+            if p.stat().st_size > MAX_YAML_BYTES:
+                continue  # load_map reports it
+            meta = load_yaml_bounded(p.read_text(errors="replace"), f"map file {p}")
+        except (OSError, LwplanError):
             continue  # load_map reports it
         if isinstance(meta, dict) and isinstance(meta.get("image"), str):
             image = Path(meta["image"])

@@ -26,6 +26,7 @@ from .backends import DEFAULT_MODEL, DEFAULT_ONNX, INPUT_SIZE, load_runner, load
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import GuidanceMap, InferenceInfo
+from .limits import check_input_size
 
 __all__ = [
     "DEFAULT_MODEL",
@@ -91,6 +92,7 @@ def predict_guidance(
     """
     if input_size <= 0 or input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
+    check_input_size(input_size, "network input size")
     from .problem import check_point
 
     start, goal = check_point(grid, "start", start), check_point(grid, "goal", goal)

@@ -188,7 +188,10 @@ def plan(
             density_radius=density_radius,
         )
     elif canon in COUNTED_UNGUIDED:
-        stats = use_guidance(ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record)
+        # bias 0 never draws from the map: no connectivity repair (seconds on a large map)
+        stats = use_guidance(
+            ss, GuidanceMap.uniform(grid), 0.0, seed=seed, record=record, repair=False
+        )
     ss.setPlanner(p)
     t0 = time.perf_counter()
     status = ss.solve(float(time_limit))

@@ -15,7 +15,13 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
-__all__ = ["OneLineParser", "UsageError", "integer", "number"]
+__all__ = ["OUT_OF_MEMORY", "OneLineParser", "UsageError", "integer", "number"]
+
+#: The one line every tool prints (exit code 2) when a ``MemoryError`` reaches its ``main``.
+OUT_OF_MEMORY = (
+    "out of memory: the input is too large for this machine's memory (use a smaller map, "
+    "--input-size or batch, or see docs/limits.md)"
+)
 
 
 class UsageError(Exception):

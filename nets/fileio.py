@@ -5,7 +5,8 @@ so every file is written to a temporary name beside it (``.{name}.XXXXXXXX.tmp``
 folder so the rename stays on one file system), flushed and ``fsync``-ed, given the
 permissions a plain ``open()`` would give (``0o666`` less the umask; ``mkstemp`` alone makes
 owner-only files), and renamed over the target with ``os.replace``. On any error the temporary
-file is removed and the target is left as it was.
+file is removed and the target is left as it was; an ``OSError`` (a full disk, a short write,
+a file-size limit) comes out as :class:`WriteError`, whose message names the target.
 
 It lives in :mod:`nets` because every package may import :mod:`nets` (the runtime imports it
 for inference, datagen and the training code build on it) while :mod:`nets` may import none of
@@ -23,12 +24,42 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "WriteError",
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_text",
     "atomic_writer",
+    "os_error_message",
 ]
+
+
+def os_error_message(exc: OSError, path: str | os.PathLike[str] | None = None) -> str:
+    """One line for a failed read or write: ``cannot write PATH: REASON`` style.
+
+    Args:
+        exc: the error (``No space left on device``, a short write, a permission error...).
+        path: the file concerned, when ``exc`` does not name it (numpy's short-write errors
+            carry no file name).
+
+    Returns:
+        ``"PATH: REASON"`` when a path is known, else the reason alone.
+    """
+    if isinstance(exc, WriteError) and path is None:
+        return str(exc)
+    name = path if path is not None else exc.filename
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if name is None:
+        return reason
+    return f"{os.fspath(name)}: {reason}"
+
+
+class WriteError(OSError):
+    """A write failed; ``str()`` is ``cannot write PATH: REASON`` (one line) and ``errno`` and
+    ``filename`` are those of the underlying error, with ``filename`` the final target."""
+
+    def __str__(self) -> str:
+        return f"cannot write {self.filename}: {self.strerror}"
 
 
 def _default_mode() -> int:
@@ -54,15 +85,23 @@ def atomic_path(path: str | os.PathLike[str], *, make_parents: bool = False) -> 
     path = Path(path)
     if make_parents:
         path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except WriteError:
+        raise
+    except OSError as exc:
+        raise WriteError(exc.errno, exc.strerror or str(exc), os.fspath(path)) from None
     os.close(fd)
     try:
         yield Path(tmp)
         os.chmod(tmp, _default_mode())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, WriteError):
+            reason = exc.strerror or str(exc) or type(exc).__name__
+            raise WriteError(exc.errno, reason, os.fspath(path)) from None
         raise
 
 

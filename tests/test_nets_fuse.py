@@ -14,7 +14,13 @@ from nets.models.lwnet import STEM_MAX_PIXELS, LWNet, LWNetConfig
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
-SMALL = {"lwnet": {"head_channels": 8}, "unet": {"base_channels": 4}}
+SMALL = {
+    "lwnet": {"head_channels": 8},
+    "unet": {"base_channels": 4},
+    "resunet": {"base_channels": 4},
+    "nestunet": {"base_channels": 4},
+    "fastfcn": {"base_channels": 4},
+}
 
 
 def _trained_looking(name: str) -> nn.Module:

@@ -82,7 +82,7 @@ def test_unet_is_much_bigger_than_lwnet() -> None:
 
 
 def test_factory_round_trip_and_errors() -> None:
-    assert set(GENERATORS) == {"lwnet", "unet"}
+    assert set(GENERATORS) == {"lwnet", "unet", "resunet", "nestunet", "fastfcn"}
     g = define_G("lwnet", head_channels=8)
     spec = generator_spec(g)
     assert spec["model_name"] == "lwnet" and spec["model_config"]["head_channels"] == 8

@@ -1,7 +1,18 @@
 """Generator networks and their registry (pure PyTorch; no training code).
 
 * :mod:`nets.models.lwnet` -- the paper's lightweight dual-input generator ("lwnet").
-* :mod:`nets.models.unet` -- the original-UNet single-input baseline ("unet").
+* :mod:`nets.models.unet` -- the original-UNet single-input baseline ("unet", the
+  comparison's Orig-UNet).
+* :mod:`nets.models.resunet` -- the residual UNet baseline ("resunet", Res-UNet).
+* :mod:`nets.models.nestunet` -- the nested UNet++ baseline ("nestunet", Nest-UNet).
+* :mod:`nets.models.fastfcn` -- the FCN + Joint Pyramid Upsampling baseline ("fastfcn",
+  Fast-FCN).
+
+The four baselines are the paper's comparison networks (Sec. IV, Table I): the same feature
+scale (five levels, ``base_channels`` 64 at full width), an output layer of two 1x1 convs, and
+one encoding path fed the map and the task points merged on one image (``input_kind``
+``"single"``). Their ``base_channels`` argument is the width; smaller values give
+width-reduced variants that train on a CPU.
 
 The PatchGAN + CBAM discriminator is training-only and lives in
 :mod:`nets.training.discriminator`.
@@ -22,24 +33,47 @@ import torch
 from torch import nn
 
 from nets.encoding import POINT_VALUE
+from nets.models.fastfcn import FastFCN, FastFCNConfig, fastfcn
 from nets.models.lwnet import LWNet, LWNetConfig, lwnet
+from nets.models.nestunet import NestUNet, NestUNetConfig, nestunet
+from nets.models.resunet import ResUNet, ResUNetConfig, resunet
 from nets.models.unet import UNet, UNetConfig, unet
 
 __all__ = [
+    "BASELINES",
     "GENERATORS",
+    "FastFCN",
+    "FastFCNConfig",
     "LWNet",
     "LWNetConfig",
+    "NestUNet",
+    "NestUNetConfig",
+    "ResUNet",
+    "ResUNetConfig",
     "UNet",
     "UNetConfig",
     "build_generator",
+    "fastfcn",
     "generator_spec",
     "lwnet",
+    "nestunet",
+    "resunet",
     "to_model_input",
     "unet",
 ]
 
 #: Generator constructors by name (a plain dict, no import-by-name magic).
-GENERATORS: dict[str, Callable[..., nn.Module]] = {"lwnet": lwnet, "unet": unet}
+GENERATORS: dict[str, Callable[..., nn.Module]] = {
+    "lwnet": lwnet,
+    "unet": unet,
+    "resunet": resunet,
+    "nestunet": nestunet,
+    "fastfcn": fastfcn,
+}
+
+#: The comparison's baselines (registry names), in the paper's Table I order; each takes a
+#: ``base_channels`` width argument.
+BASELINES: tuple[str, ...] = ("unet", "resunet", "nestunet", "fastfcn")
 
 
 def generator_spec(model: nn.Module) -> dict[str, Any]:
@@ -55,7 +89,7 @@ def build_generator(spec: dict[str, Any]) -> nn.Module:
     """Rebuild a generator from :func:`generator_spec` output (e.g. a checkpoint's).
 
     Args:
-        spec: ``{"model_name": "lwnet" | "unet", "model_config": {...}}``.
+        spec: ``{"model_name": <a key of GENERATORS>, "model_config": {...}}``.
 
     Returns:
         A freshly initialised generator (weights not loaded).

@@ -44,8 +44,10 @@ class TrainConfig:
             size, trained on together (:class:`nets.training.shards.ScenarioUnion`).
         out: run directory (``log.csv``, ``curves.png``, ``best.pt``, ``last.pt``,
             ``config.json``).
-        model: generator name (``lwnet`` or ``unet``).
-        unet_width: ``unet`` only: channels of its first level (None: the UNet's 64).
+        model: generator name, a key of :data:`nets.models.GENERATORS` (``lwnet`` or a
+            baseline of :data:`nets.models.BASELINES`).
+        unet_width: baselines only (``--width``): channels of their first level (None: 64,
+            full width).
         epochs: number of epochs; may be raised when resuming.
         batch_size: scenarios per batch.
         lr_g, lr_d: Adam learning rates of generator and discriminator.

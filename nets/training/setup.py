@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from nets.checkpoint import CheckpointError, load_checkpoint
+from nets.models import BASELINES
 from nets.training.config import PROG, TrainConfig, UsageError
 from nets.training.distill import NO_TEACHER, TARGETS_NAME, TeacherError, TeacherTargets
 from nets.training.factory import define_D, define_G
@@ -336,8 +337,13 @@ def _other_val_set(
 def _networks(cfg: TrainConfig) -> tuple[nn.Module, nn.Module, str | None]:
     """The seeded generator and discriminator, and the resolved ``init_from`` path (if any)
     whose weights the generator now holds."""
-    if cfg.unet_width is not None and (cfg.model != "unet" or not 1 <= cfg.unet_width <= 256):
-        raise UsageError("--unet-width needs --model unet and a width in 1..256")
+    if cfg.unet_width is not None and (
+        cfg.model not in BASELINES or not 1 <= cfg.unet_width <= 256
+    ):
+        raise UsageError(
+            f"--width (--unet-width) needs a baseline --model ({', '.join(BASELINES)}) "
+            "and a width in 1..256"
+        )
     seed_torch(cfg.seed)
     G = define_G(cfg.model, **({} if cfg.unet_width is None else {"base_channels": cfg.unet_width}))
     D = define_D(**({"spectral_norm": True, "norm": "none"} if cfg.spectral_norm else {}))

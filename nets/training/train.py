@@ -2,7 +2,7 @@
 
 Usage::
 
-    lwplan-train --data DIR [DIR ...] --out RUNDIR [--model lwnet|unet] [--epochs 25]
+    lwplan-train --data DIR [DIR ...] --out RUNDIR [--model NAME] [--width C] [--epochs 25]
                  [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
                  [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
                  [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
@@ -97,6 +97,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from nets.cliargs import OneLineParser
+from nets.models import BASELINES
 from nets.training.config import (
     PRECISIONS,
     PROG,
@@ -189,16 +190,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--model",
         default=_D["model"],
-        help="generator: lwnet (the paper's lightweight "
-        "dual-input net, default) or unet (original UNet baseline)",
+        help="generator: lwnet (the paper's lightweight dual-input net, default) or one of the "
+        f"comparison's single-input baselines {', '.join(BASELINES)} (Orig-UNet, Res-UNet, "
+        "Nest-UNet, Fast-FCN)",
     )
     p.add_argument(
+        "--width",
         "--unet-width",
+        dest="unet_width",
         type=int,
         default=_D["unet_width"],
         metavar="C",
-        help="--model unet only: width of its first level (default 64, the original UNet's "
-        "31 M parameters; 8 gives a width-reduced baseline of about 0.5 M that trains on a CPU)",
+        help="baselines only: channels of the first level, every level scaling with it "
+        "(default 64, full width: the original UNet's 31 M parameters; 8 gives width-reduced "
+        "baselines of 0.5-1 M that train on a CPU)",
     )
     p.add_argument(
         "--epochs",
@@ -462,7 +467,13 @@ def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point; returns the exit code (0 ok, 1 failed, 2 bad input, 130 ^C)."""
+    """Console entry point; returns the exit code (0 ok, 1 failed, 2 bad input, a damaged
+    shard, out of memory or a failed write (one line), 130 Ctrl-C or SIGTERM: the last
+    finished epoch is kept and the same command resumes)."""
+    from nets.cliargs import OUT_OF_MEMORY
+    from nets.fileio import os_error_message
+    from nets.processes import sigterm_as_interrupt
+
     try:
         cfg = parse_config(argv)
     except UsageError as exc:
@@ -471,9 +482,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     try:
-        train(cfg)
+        with sigterm_as_interrupt():
+            train(cfg)
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"{PROG}: error: {OUT_OF_MEMORY}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"{PROG}: error: {os_error_message(exc)}", file=sys.stderr)
         return 2
     except TrainingError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)

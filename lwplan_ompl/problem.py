@@ -133,6 +133,7 @@ def make_setup(
     start_yaw: float = 0.0,
     goal_yaw: float = 0.0,
     check: bool = True,
+    native: bool | None = None,
 ):
     """A ready ``og.SimpleSetup``: space over the grid, validity checker, motion validator,
     path-length objective, start and goal.
@@ -141,18 +142,20 @@ def make_setup(
         grid: the map.
         start, goal: world (x, y) in metres.
         space: see :func:`make_space`.
-        motion: "segment" (exact, one Python call per motion) or "discrete" (OMPL's default
+        motion: "segment" (exact, one call per motion) or "discrete" (OMPL's default
             per-state checks through the same checker).
         turning_radius: metres, for Dubins and Reeds-Shepp.
         start_yaw, goal_yaw: radians, for SE2-like spaces.
         check: validate start and goal first (:func:`validate_task`).
+        native: the compiled checks (None: when available, see :mod:`lwplan_ompl.native`;
+            False: the Python checks).
     """
     if check:
         validate_task(grid, start, goal)
     sp = make_space(grid, space, turning_radius)
     ss = og.SimpleSetup(sp)
     si = ss.getSpaceInformation()
-    install_validity(si, grid, motion)
+    install_validity(si, grid, motion, native=native)
     ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
     ss.setStartAndGoalStates(make_state(sp, *start, start_yaw), make_state(sp, *goal, goal_yaw))
     return ss

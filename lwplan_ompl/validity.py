@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from . import native as _native
 from ._ompl import ob
 from .grid import OccupancyGrid
 from .segments import SegmentChecker
@@ -127,8 +128,11 @@ class SegmentMotionValidator(ob.MotionValidator):
 
 
 def install_validity(
-    si: ob.SpaceInformation, grid: OccupancyGrid, motion: str = "segment"
-) -> GridValidityChecker:
+    si: ob.SpaceInformation,
+    grid: OccupancyGrid,
+    motion: str = "segment",
+    native: bool | None = None,
+):
     """Install the grid checker and a motion validator on ``si``.
 
     Args:
@@ -137,28 +141,39 @@ def install_validity(
         motion: "segment" (exact, one call per motion; falls back to "discrete" on curved
             Dubins/Reeds-Shepp motions) or "discrete" (OMPL's per-state checks, a quarter cell
             apart).
+        native: None (default): the compiled checks when they are available and not switched
+            off by ``LWPLAN_NATIVE=0`` (:mod:`lwplan_ompl.native`); True: the compiled checks
+            (ValueError when unavailable); False: the Python checks. Both give the same answers.
 
     Returns:
-        The installed validity checker.
+        The installed validity checker: a :class:`GridValidityChecker`, or the compiled
+        ``lwplan_ompl._native.GridChecker`` (with the same ``grid`` and ``motion_validator``
+        attributes).
     """
     if motion not in ("segment", "discrete"):
         raise ValueError(f"motion must be 'segment' or 'discrete', got {motion!r}")
-    checker = GridValidityChecker(si, grid)
-    si.setStateValidityChecker(checker)
     space = si.getStateSpace()
+    position_getter(space)  # fail early on an unsupported space
+    compiled = _native.use_native(native)
+    checker = _native.grid_checker(si, grid) if compiled else GridValidityChecker(si, grid)
+    si.setStateValidityChecker(checker)
     extent = space.getMaximumExtent()
     if extent > 0:
         si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
     if motion == "segment" and is_straight_line_space(space):
-        checker.motion_validator = SegmentMotionValidator(si, grid, checker.checker)
+        if compiled:
+            checker.motion_validator = _native.segment_validator(si, grid)
+        else:
+            checker.motion_validator = SegmentMotionValidator(si, grid, checker.checker)
         si.setMotionValidator(checker.motion_validator)
     else:
         si.setMotionValidator(ob.DiscreteMotionValidator(si))
     return checker
 
 
-def segment_validator(si: ob.SpaceInformation) -> SegmentMotionValidator | None:
-    """The :class:`SegmentMotionValidator` that :func:`install_validity` put on ``si`` (for its
-    counters: OMPL 1.7.0's bindings cannot hand a Python motion validator back), or None."""
+def segment_validator(si: ob.SpaceInformation):
+    """The segment motion validator that :func:`install_validity` put on ``si`` (for its
+    counters, ``valid_fraction()`` and ``reset_counts()``: OMPL 1.7.0's bindings cannot hand a
+    motion validator back), a :class:`SegmentMotionValidator` or the compiled one, or None."""
     checker = si.getStateValidityChecker()
     return getattr(checker, "motion_validator", None)

@@ -1,0 +1,232 @@
+"""The compiled grid checks: one door to the ``lwplan_ompl._native`` extension.
+
+The extension holds a grid checker (an ``ob.StateValidityChecker``) and a straight-motion
+validator (an ``ob.MotionValidator``) written in C++ that OMPL's planners call with no Python
+in the loop: the same answers as :class:`~lwplan_ompl.validity.GridValidityChecker` and
+:class:`~lwplan_ompl.segments.SegmentChecker` (step for step the same walk), 100-400 times
+faster per call. It is built by the ordinary install against the boost.python library of the
+``ompl==1.7.0`` wheel (see ``setup.py``).
+
+Whether it is used:
+
+* ``LWPLAN_NATIVE=0`` in the environment, or ``native=False`` where an API takes it, selects
+  the Python checks;
+* otherwise the compiled checks are used when the extension imports and passes a self-check
+  against the loaded OMPL (a virtual call through each class, and the checker's specs read back
+  by the wheel's own binding): if not, the Python checks are used and one warning says why.
+
+:func:`status` says which path is in use and why, in one line (``lwplan`` prints it).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._ompl import ob
+from .grid import OccupancyGrid
+from .segments import SegmentChecker
+
+#: space kinds of the extension: how (x, y) is read from a state
+REAL_VECTOR, SE2 = 0, 1
+
+
+@dataclass(frozen=True)
+class NativeStatus:
+    """Whether the compiled checks can be used.
+
+    Attributes:
+        available: the extension imported and passed its self-check.
+        enabled: ``available`` and not switched off by ``LWPLAN_NATIVE=0``.
+        reason: one line saying why, for logs and ``lwplan``'s output.
+    """
+
+    available: bool
+    enabled: bool
+    reason: str
+
+
+_module = None
+_status: NativeStatus | None = None
+_grids: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _self_check(mod) -> None:
+    """Raise RuntimeError unless the extension's classes behave as OMPL 1.7.0's own.
+
+    A 2 x 2 grid with one occupied cell: the wheel's ``SpaceInformation.isValid`` and
+    ``checkMotion`` (inline C++ compiled into the wheel, calling the first virtual slots of our
+    classes), the clearance slot through the wheel's binding, and ``getSpecs()`` (a data member
+    read at the wheel's offset) must give the known answers.
+    """
+    free = np.array([[True, True], [True, False]])
+    walk = _walk_for(mod, OccupancyGrid(free))
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0.0)
+    bounds.setHigh(2.0)
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    checker = mod.GridChecker(walk, REAL_VECTOR)
+    validator = mod.SegmentValidator(walk, REAL_VECTOR, 2)
+    si.setStateValidityChecker(checker)
+    si.setMotionValidator(validator)
+    a, b, c = ob.State(space), ob.State(space), ob.State(space)
+    a[0], a[1] = 0.5, 0.5
+    b[0], b[1] = 1.5, 1.5  # the occupied cell (row 1, col 1)
+    c[0], c[1] = 1.5, 0.5
+    got = (
+        si.isValid(a()),
+        si.isValid(b()),
+        si.checkMotion(a(), c()),
+        si.checkMotion(a(), b()),
+        si.getStateValidityChecker().clearance(c()),
+        si.getStateValidityChecker().getSpecs().clearanceComputationType,
+        validator.valid_count,
+        validator.invalid_count,
+    )
+    want = (True, False, True, False, 1.0, ob.StateValidityCheckerSpecs.EXACT, 1, 1)
+    if got != want:
+        raise RuntimeError(f"the loaded OMPL does not match the extension's layout ({got})")
+
+
+def status() -> NativeStatus:
+    """Load and check the extension once; say whether the compiled checks are in use."""
+    global _module, _status
+    if _status is None:
+        switched_off = os.environ.get("LWPLAN_NATIVE", "1").strip() == "0"
+        try:
+            from . import _native as mod
+
+            _self_check(mod)
+        except ImportError as exc:
+            _status = NativeStatus(False, False, f"Python checks (extension not built: {exc})")
+        except (RuntimeError, TypeError, ValueError, AttributeError) as exc:
+            _status = NativeStatus(False, False, f"Python checks ({exc})")
+        else:
+            _module = mod
+            if switched_off:
+                _status = NativeStatus(True, False, "Python checks (LWPLAN_NATIVE=0)")
+            else:
+                _status = NativeStatus(True, True, "compiled checks")
+        if not _status.available and not switched_off:
+            warnings.warn(
+                f"lwplan_ompl: compiled validity checks unavailable, using {_status.reason}",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+    return _status
+
+
+def use_native(native: bool | None = None) -> bool:
+    """Resolve an API's ``native`` flag: None = the default (:func:`status`), True = the
+    compiled checks (ValueError when they are unavailable), False = the Python checks."""
+    st = status()
+    if native is None:
+        return st.enabled
+    if native and not st.available:
+        raise ValueError(f"compiled checks requested but unavailable: {st.reason}")
+    return bool(native)
+
+
+def _walk_for(mod, grid: OccupancyGrid, checker: SegmentChecker | None = None):
+    sc = checker if checker is not None else SegmentChecker(grid)
+    occupied = np.ascontiguousarray(~grid.free).view(np.uint8)
+    bound = np.frombuffer(sc._clear, dtype=np.float32)
+    ox, oy = grid.origin
+    if "clearance_map" in vars(grid) or sc._k == 1:
+        clearance = np.ascontiguousarray(grid.clearance_map, dtype=np.float32)
+    else:
+        # a large map whose distance transform nothing has needed yet: clearance() asks the
+        # Python reference, which computes it at the first call
+        clearance = _lazy_clearance(grid)
+    return mod.Grid(
+        occupied,
+        bound,
+        clearance,
+        grid.width,
+        grid.height,
+        float(ox),
+        float(oy),
+        float(grid.resolution),
+        int(sc._k),
+        int(sc._wk),
+        bool(sc.skips),
+    )
+
+
+def _lazy_clearance(grid: OccupancyGrid):
+    """(x, y) -> clearance in metres from ``grid.clearance_map`` (computed at the first call).
+    Holds the grid weakly: the cache of native grids is keyed by the grid itself."""
+    ref = weakref.ref(grid)
+
+    def clearance(x: float, y: float) -> float:
+        g = ref()
+        if g is None:
+            return 0.0
+        row, col = g.world_to_cell(x, y)
+        row, col = min(max(row, 0), g.height - 1), min(max(col, 0), g.width - 1)
+        return float(g.clearance_map[row, col])
+
+    return clearance
+
+
+def native_grid(grid: OccupancyGrid):
+    """The extension's copy of ``grid`` (occupancy, clearance bound, clearance), made once per
+    grid object and shared by every checker built on it. Raises ValueError when the compiled
+    checks are unavailable."""
+    return _cached(grid)[0]
+
+
+def _cached(grid: OccupancyGrid):
+    """(native grid, the Python SegmentChecker it was made from), once per grid object."""
+    use_native(True)
+    entry = _grids.get(grid)
+    if entry is None:
+        sc = SegmentChecker(grid)
+        entry = (_walk_for(_module, grid, sc), sc)
+        _grids[grid] = entry
+    return entry
+
+
+def space_kind(space: ob.StateSpace) -> tuple[int, int]:
+    """(kind, dimensions) of a supported space: RealVector(>= 2) or SE2 (Dubins and
+    Reeds-Shepp included). TypeError / ValueError for anything else."""
+    if isinstance(space, ob.SE2StateSpace):
+        return SE2, 3
+    if isinstance(space, ob.RealVectorStateSpace):
+        dims = space.getDimension()
+        if dims < 2:
+            raise ValueError("a RealVectorStateSpace needs at least 2 dimensions (x, y)")
+        return REAL_VECTOR, dims
+    raise TypeError(
+        f"unsupported state space {type(space).__name__}: use RealVectorStateSpace(2), "
+        "SE2StateSpace, DubinsStateSpace or ReedsSheppStateSpace"
+    )
+
+
+def grid_checker(si: ob.SpaceInformation, grid: OccupancyGrid):
+    """A compiled state validity checker for ``si``'s space on ``grid``."""
+    kind, _ = space_kind(si.getStateSpace())
+    walk, sc = _cached(grid)
+    checker = _module_or_raise().GridChecker(walk, kind)
+    checker.grid = grid
+    checker.checker = sc  # the Python reference of the same checks (same attribute as
+    checker.motion_validator = None  # GridValidityChecker's)
+    return checker
+
+
+def segment_validator(si: ob.SpaceInformation, grid: OccupancyGrid):
+    """A compiled straight-motion validator for ``si``'s space on ``grid`` (exact grid walk;
+    OMPL's valid / invalid motion counters kept)."""
+    kind, dims = space_kind(si.getStateSpace())
+    return _module_or_raise().SegmentValidator(native_grid(grid), kind, dims)
+
+
+def _module_or_raise():
+    use_native(True)
+    return _module

@@ -1,0 +1,266 @@
+// lwplan_ompl._native: compiled grid validity checks for the ompl 1.7.0 wheel.
+//
+// GridChecker derives from ompl::base::StateValidityChecker and SegmentValidator from
+// ompl::base::MotionValidator (declared in ompl_layout.hpp). Both are exposed through
+// boost.python as subclasses of the wheel's own ob.StateValidityChecker / ob.MotionValidator
+// (boost.python keeps one class registry per process, shared with the wheel's bindings), so
+// si.setStateValidityChecker / si.setMotionValidator accept them and OMPL's planners call them
+// with no Python in the loop. Neither holds the interpreter lock nor touches Python objects
+// once built, and they only read their grid: safe for PRM's threads.
+#include <boost/python.hpp>
+
+#include <cstring>
+#include <memory>
+#include <stdexcept>
+#include <string>
+
+#include "grid_walk.hpp"
+#include "ompl_layout.hpp"
+
+namespace bp = boost::python;
+namespace ob = ompl::base;
+
+namespace lwplan {
+
+// How (x, y) is read from a state: kind 0 = RealVectorStateSpace (values[0], values[1]),
+// kind 1 = SE2 and its Dubins / Reeds-Shepp subclasses (component 0 is RealVector(2)).
+enum SpaceKind { kRealVector = 0, kSE2 = 1 };
+
+inline const double *xy_of(const ob::State *s, int kind) {
+    if (kind == kSE2) {
+        const auto *cs = static_cast<const ob::CompoundState *>(s);
+        return static_cast<const ob::RealVectorStateView *>(cs->components[0])->values;
+    }
+    return static_cast<const ob::RealVectorStateView *>(s)->values;
+}
+
+template <class T>
+std::vector<T> copy_buffer(const bp::object &obj, std::size_t count, const char *what) {
+    Py_buffer view;
+    if (PyObject_GetBuffer(obj.ptr(), &view, PyBUF_C_CONTIGUOUS) != 0) bp::throw_error_already_set();
+    std::vector<T> out;
+    const bool ok = view.len == (Py_ssize_t)(count * sizeof(T));
+    if (ok) {
+        out.resize(count);
+        if (count) std::memcpy(out.data(), view.buf, count * sizeof(T));
+    }
+    PyBuffer_Release(&view);
+    if (!ok)
+        throw std::invalid_argument(std::string(what) + ": buffer has " +
+                                    std::to_string(view.len) + " bytes, expected " +
+                                    std::to_string(count * sizeof(T)));
+    return out;
+}
+
+// A grid whose clearance map is not copied (large maps, where the distance transform of the
+// whole map is left until someone asks): clearance() calls the Python reference, under the
+// interpreter lock. Planners that never ask for clearance never pay for it.
+struct PythonClearance {
+    PyObject *fn;
+    explicit PythonClearance(PyObject *f) : fn(f) { Py_XINCREF(fn); }
+    ~PythonClearance() {
+        if (fn == nullptr || !Py_IsInitialized()) return;
+        PyGILState_STATE st = PyGILState_Ensure();
+        Py_DECREF(fn);
+        PyGILState_Release(st);
+    }
+    static double call(const void *ctx, double x, double y) {
+        const auto *self = static_cast<const PythonClearance *>(ctx);
+        PyGILState_STATE st = PyGILState_Ensure();
+        double out = 0.0;
+        PyObject *r = PyObject_CallFunction(self->fn, "dd", x, y);
+        if (r != nullptr) {
+            out = PyFloat_AsDouble(r);
+            Py_DECREF(r);
+        }
+        if (PyErr_Occurred()) {
+            PyErr_Clear();
+            out = 0.0;
+        }
+        PyGILState_Release(st);
+        return out;
+    }
+};
+
+struct GridWithFallback : GridWalk {
+    std::unique_ptr<PythonClearance> fallback;
+};
+
+std::shared_ptr<GridWalk> make_grid(const bp::object &occ, const bp::object &bound,
+                                    const bp::object &clearance, long w, long h, double ox,
+                                    double oy, double res, long k, long wk, bool skips) {
+    if (w < 1 || h < 1) throw std::invalid_argument("grid must have at least 1 x 1 cells");
+    if (!(res > 0.0) || !std::isfinite(res))
+        throw std::invalid_argument("grid resolution must be a positive number");
+    if (k < 1 || wk < 1 || wk * k < w)
+        throw std::invalid_argument("bound blocks do not cover the grid");
+    const long hk = (h + k - 1) / k;
+    auto g = std::make_shared<GridWithFallback>();
+    g->occ = copy_buffer<std::uint8_t>(occ, (std::size_t)(w * h), "occupancy");
+    g->bound = copy_buffer<float>(bound, (std::size_t)(hk * wk), "bound");
+    if (PyCallable_Check(clearance.ptr())) {
+        g->fallback = std::make_unique<PythonClearance>(clearance.ptr());
+        g->clearance_fallback = &PythonClearance::call;
+        g->fallback_ctx = g->fallback.get();
+    } else {
+        g->clearance = copy_buffer<float>(clearance, (std::size_t)(w * h), "clearance");
+    }
+    g->w = w; g->h = h; g->ox = ox; g->oy = oy; g->res = res; g->inv = 1.0 / res;
+    g->k = k; g->wk = wk; g->skips = skips;
+    return g;
+}
+
+bp::object py_first_hit(const GridWalk &g, double x0, double y0, double x1, double y1) {
+    const double t = g.first_hit(x0, y0, x1, y1);
+    return t < 0.0 ? bp::object() : bp::object(t);
+}
+
+int check_kind(int kind) {
+    if (kind != kRealVector && kind != kSE2)
+        throw std::invalid_argument("space kind must be 0 (RealVector) or 1 (SE2)");
+    return kind;
+}
+
+class GridChecker : public ob::StateValidityChecker {
+  public:
+    GridChecker(std::shared_ptr<GridWalk> grid, int kind)
+        : ob::StateValidityChecker(nullptr), grid_(std::move(grid)), kind_(check_kind(kind)) {
+        if (!grid_) throw std::invalid_argument("GridChecker needs a grid");
+        specs_.clearanceComputationType = ob::StateValidityCheckerSpecs::EXACT;
+    }
+    bool isValid(const ob::State *s) const override {
+        const double *p = xy_of(s, kind_);
+        return grid_->point_free(p[0], p[1]);
+    }
+    bool isValid(const ob::State *s, double &dist) const override {
+        const double *p = xy_of(s, kind_);
+        dist = grid_->clearance_at(p[0], p[1]);
+        return grid_->point_free(p[0], p[1]);
+    }
+    double clearance(const ob::State *s) const override {
+        const double *p = xy_of(s, kind_);
+        return grid_->clearance_at(p[0], p[1]);
+    }
+    std::shared_ptr<GridWalk> grid() const { return grid_; }
+    int kind() const { return kind_; }
+
+  private:
+    std::shared_ptr<GridWalk> grid_;
+    int kind_;
+};
+
+// Straight motions (RealVector, SE2): exact grid walk of (x, y); OMPL's valid / invalid motion
+// counters are kept. On a hit the last valid state is interpolated as OMPL's RealVector and SE2
+// spaces do (linear in every coordinate; the shorter way round for the heading).
+class SegmentValidator : public ob::MotionValidator {
+  public:
+    SegmentValidator(std::shared_ptr<GridWalk> grid, int kind, int dims)
+        : ob::MotionValidator(nullptr), grid_(std::move(grid)), kind_(check_kind(kind)),
+          dims_(dims) {
+        if (!grid_) throw std::invalid_argument("SegmentValidator needs a grid");
+        if (kind_ == kRealVector && dims_ < 2)
+            throw std::invalid_argument("a RealVector space needs at least 2 dimensions");
+    }
+    bool checkMotion(const ob::State *s1, const ob::State *s2) const override {
+        return count(hit(s1, s2) < 0.0);
+    }
+    bool checkMotion(const ob::State *s1, const ob::State *s2,
+                     std::pair<ob::State *, double> &lastValid) const override {
+        const double t_hit = hit(s1, s2);
+        if (t_hit < 0.0) return count(true);
+        const double t = std::max(0.0, t_hit - 1e-6);
+        if (lastValid.first != nullptr) interpolate(s1, s2, t, lastValid.first);
+        lastValid.second = t;
+        return count(false);
+    }
+    unsigned int valid_count() const { return __atomic_load_n(&valid_, __ATOMIC_RELAXED); }
+    unsigned int invalid_count() const { return __atomic_load_n(&invalid_, __ATOMIC_RELAXED); }
+    unsigned int checked_count() const { return valid_count() + invalid_count(); }
+    // valid / checked motions (NaN before any), as the Python validator's valid_fraction()
+    double valid_fraction() const {
+        const unsigned int n = checked_count();
+        return n ? (double)valid_count() / (double)n : std::nan("");
+    }
+    void reset_counts() {
+        __atomic_store_n(&valid_, 0u, __ATOMIC_RELAXED);
+        __atomic_store_n(&invalid_, 0u, __ATOMIC_RELAXED);
+    }
+
+  private:
+    double hit(const ob::State *s1, const ob::State *s2) const {
+        const double *a = xy_of(s1, kind_), *b = xy_of(s2, kind_);
+        return grid_->first_hit(a[0], a[1], b[0], b[1]);
+    }
+    bool count(bool ok) const {
+        __atomic_fetch_add(ok ? &valid_ : &invalid_, 1u, __ATOMIC_RELAXED);
+        return ok;
+    }
+    void interpolate(const ob::State *from, const ob::State *to, double t, ob::State *out) const {
+        if (kind_ == kRealVector) {
+            const double *a = xy_of(from, kind_), *b = xy_of(to, kind_);
+            double *o = static_cast<ob::RealVectorStateView *>(out)->values;
+            for (int i = 0; i < dims_; ++i) o[i] = a[i] + (b[i] - a[i]) * t;
+            return;
+        }
+        const auto *cf = static_cast<const ob::CompoundState *>(from);
+        const auto *ct = static_cast<const ob::CompoundState *>(to);
+        auto *co = static_cast<ob::CompoundState *>(out);
+        const double *a = static_cast<const ob::RealVectorStateView *>(cf->components[0])->values;
+        const double *b = static_cast<const ob::RealVectorStateView *>(ct->components[0])->values;
+        double *o = static_cast<ob::RealVectorStateView *>(co->components[0])->values;
+        for (int i = 0; i < 2; ++i) o[i] = a[i] + (b[i] - a[i]) * t;
+        const double ya = static_cast<const ob::SO2StateView *>(cf->components[1])->value;
+        const double yb = static_cast<const ob::SO2StateView *>(ct->components[1])->value;
+        double &yo = static_cast<ob::SO2StateView *>(co->components[1])->value;
+        double diff = yb - ya;
+        if (std::fabs(diff) <= M_PI) {
+            yo = ya + diff * t;
+        } else {  // the shorter way round, wrapped back into [-pi, pi]
+            diff = diff > 0.0 ? 2.0 * M_PI - diff : -2.0 * M_PI - diff;
+            yo = ya - diff * t;
+            if (yo > M_PI) yo -= 2.0 * M_PI;
+            else if (yo < -M_PI) yo += 2.0 * M_PI;
+        }
+    }
+
+    std::shared_ptr<GridWalk> grid_;
+    int kind_;
+    int dims_;
+};
+
+void translate_invalid_argument(const std::invalid_argument &e) {
+    PyErr_SetString(PyExc_ValueError, e.what());
+}
+
+}  // namespace lwplan
+
+BOOST_PYTHON_MODULE(_native) {
+    using namespace lwplan;
+    bp::register_exception_translator<std::invalid_argument>(&translate_invalid_argument);
+    bp::scope().attr("LAYOUT_SIZES") = bp::make_tuple(
+        sizeof(ob::StateValidityChecker), sizeof(ob::MotionValidator),
+        sizeof(ob::StateValidityCheckerSpecs));
+
+    bp::class_<GridWalk, std::shared_ptr<GridWalk>, boost::noncopyable>("Grid", bp::no_init)
+        .def("__init__", bp::make_constructor(&make_grid))
+        .def("point_free", &GridWalk::point_free)
+        .def("first_hit", &py_first_hit)
+        .def("clearance_at", &GridWalk::clearance_at)
+        .def_readonly("skips", &GridWalk::skips)
+        .def_readonly("block", &GridWalk::k);
+
+    bp::class_<GridChecker, std::shared_ptr<GridChecker>, bp::bases<ob::StateValidityChecker>,
+               boost::noncopyable>("GridChecker", bp::init<std::shared_ptr<GridWalk>, int>())
+        .add_property("kind", &GridChecker::kind)
+        .add_property("native_grid", &GridChecker::grid);
+
+    bp::class_<SegmentValidator, std::shared_ptr<SegmentValidator>,
+               bp::bases<ob::MotionValidator>, boost::noncopyable>(
+        "SegmentValidator", bp::init<std::shared_ptr<GridWalk>, int, int>())
+        .add_property("valid_count", &SegmentValidator::valid_count)
+        .add_property("invalid_count", &SegmentValidator::invalid_count)
+        .add_property("checked", &SegmentValidator::checked_count)
+        .add_property("invalid", &SegmentValidator::invalid_count)
+        .def("valid_fraction", &SegmentValidator::valid_fraction)
+        .def("reset_counts", &SegmentValidator::reset_counts);
+}

@@ -1,0 +1,96 @@
+// Our own declarations of the few OMPL 1.7.0 classes the compiled checks derive from or read.
+//
+// No OMPL header ships for the 1.7.0 wheel, so the classes below are written here from OMPL's
+// documented 1.7.0 interface: the same namespaces and names (boost.python finds the wheel's
+// Python classes by the type's name), the same virtual functions in the same order (the wheel's
+// planners call them through the vtable) and the same data members (the wheel's inline
+// accessors read them at fixed offsets). Nothing else of OMPL is declared. The layout is checked
+// against the loaded library at import (lwplan_ompl/native.py: a virtual call through each
+// type, the motion counters and the checker's specs read back through the wheel's own
+// bindings), so a mismatch falls back to the Python checks instead of calling the wrong slot.
+#pragma once
+
+#include <utility>
+
+namespace ompl {
+namespace base {
+
+class SpaceInformation;  // only ever held by pointer
+
+// A state: polymorphic (virtual destructor), no data of its own.
+class State {
+  public:
+    State(const State &) = delete;
+    State &operator=(const State &) = delete;
+
+  protected:
+    State() = default;
+    virtual ~State() = default;
+};
+
+// RealVectorStateSpace::StateType and SO2StateSpace::StateType, as far as we read them.
+struct RealVectorStateView : State {
+    double *values;
+};
+struct SO2StateView : State {
+    double value;
+};
+
+// A compound state (SE2 = RealVector(2) then SO2): an array of component pointers.
+class CompoundState : public State {
+  public:
+    State **components;
+};
+
+struct StateValidityCheckerSpecs {
+    enum ClearanceComputationType { NONE = 0, EXACT, APPROXIMATE, BOUNDED_APPROXIMATE };
+    ClearanceComputationType clearanceComputationType{NONE};
+    bool hasValidDirectionComputation{false};
+};
+
+// Virtual slots in 1.7.0's order: destructor, isValid(s), isValid(s, dist),
+// isValid(s, dist, validState, available), clearance(s), clearance(s, validState, available),
+// operator==.
+class StateValidityChecker {
+  public:
+    explicit StateValidityChecker(SpaceInformation *si) : si_(si) {}
+    virtual ~StateValidityChecker() = default;
+    virtual bool isValid(const State *state) const = 0;
+    virtual bool isValid(const State *state, double &dist) const {
+        dist = clearance(state);
+        return isValid(state);
+    }
+    virtual bool isValid(const State *state, double &dist, State *validState,
+                         bool &validStateAvailable) const {
+        dist = clearance(state, validState, validStateAvailable);
+        return isValid(state);
+    }
+    virtual double clearance(const State *) const { return 0.0; }
+    virtual double clearance(const State *state, State *, bool &validStateAvailable) const {
+        validStateAvailable = false;
+        return clearance(state);
+    }
+    virtual bool operator==(const StateValidityChecker &) const { return false; }
+
+  protected:
+    SpaceInformation *si_;
+    StateValidityCheckerSpecs specs_;
+};
+
+// Virtual slots: destructor, checkMotion(s1, s2), checkMotion(s1, s2, lastValid).
+class MotionValidator {
+  public:
+    explicit MotionValidator(SpaceInformation *si) : si_(si), valid_(0), invalid_(0) {}
+    virtual ~MotionValidator() = default;
+    virtual bool checkMotion(const State *s1, const State *s2) const = 0;
+    virtual bool checkMotion(const State *s1, const State *s2,
+                             std::pair<State *, double> &lastValid) const = 0;
+
+  protected:
+    SpaceInformation *si_;
+    mutable unsigned int valid_;
+    mutable unsigned int invalid_;
+};
+
+}  // namespace base
+}  // namespace ompl

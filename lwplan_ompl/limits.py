@@ -14,8 +14,8 @@ costs a few bytes of reading, not gigabytes. Planning needs several arrays of th
   network's activations take roughly 0.5 KB per input cell, so 4096 x 4096 needs over 8 GB.
 
 YAML (ROS ``map_server`` files) is read with PyYAML's safe loader, at most
-:data:`MAX_YAML_BYTES` bytes, :data:`MAX_YAML_ALIASES` aliases and :data:`MAX_YAML_NODES` nodes
-counted with every alias expanded: a "billion laughs" document (nested aliases that expand to
+:data:`MAX_YAML_BYTES` bytes, :data:`MAX_YAML_DEPTH` levels of nesting, :data:`MAX_YAML_ALIASES`
+aliases and :data:`MAX_YAML_NODES` nodes counted with every alias expanded: a "billion laughs" document (nested aliases that expand to
 billions of nodes) is refused after composing its few hundred nodes, and nothing ever expands
 it (error messages use :func:`short_repr`).
 
@@ -45,6 +45,8 @@ MAX_YAML_BYTES = 1 << 20
 MAX_YAML_ALIASES = 100
 #: Most nodes a YAML document may hold with its aliases expanded.
 MAX_YAML_NODES = 100_000
+#: Deepest nesting of lists and mappings in a YAML document (a ROS map's is 2).
+MAX_YAML_DEPTH = 64
 
 _REPR = reprlib.Repr()
 _REPR.maxstring = 60
@@ -297,16 +299,31 @@ def load_yaml_bounded(text: str, what: str) -> object:
             f"cannot read {what}: {len(text):,} characters of YAML, more than the "
             f"{MAX_YAML_BYTES:,} a map file may have"
         )
+    loader_class = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when there
+    aliases = depth = deepest = 0
     try:
-        aliases = sum(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, yaml.SafeLoader))
+        for event in yaml.parse(text, loader_class):
+            if isinstance(event, yaml.AliasEvent):
+                aliases += 1
+            elif isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+                depth += 1
+                deepest = max(deepest, depth)
+                if depth > MAX_YAML_DEPTH:
+                    break
+            elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                depth -= 1
     except yaml.YAMLError:
         raise LwplanError(f"cannot read {what}: not valid YAML") from None
+    if deepest > MAX_YAML_DEPTH:
+        raise LwplanError(
+            f"cannot read {what}: the YAML is nested more than {MAX_YAML_DEPTH} levels deep"
+        )
     if aliases > MAX_YAML_ALIASES:
         raise LwplanError(
             f"cannot read {what}: the YAML uses {aliases} aliases, more than the "
             f"{MAX_YAML_ALIASES} allowed"
         )
-    loader = yaml.SafeLoader(text)
+    loader = loader_class(text)
     try:
         node = loader.get_single_node()
         if node is None:
@@ -319,7 +336,5 @@ def load_yaml_bounded(text: str, what: str) -> object:
         return loader.construct_document(node)
     except yaml.YAMLError:
         raise LwplanError(f"cannot read {what}: not valid YAML") from None
-    except RecursionError:
-        raise LwplanError(f"cannot read {what}: the YAML is nested too deeply") from None
     finally:
         loader.dispose()

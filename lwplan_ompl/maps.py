@@ -68,7 +68,12 @@ def read_image_file(path: Path, what: str = "map file") -> np.ndarray:
         data = np.fromfile(str(path), dtype=np.uint8)
     except OSError as exc:
         raise LwplanError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
-    img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    try:
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error as exc:
+        if exc.code == cv2.Error.StsNoMem:
+            raise MemoryError(f"decoding {what} {path}") from None
+        img = None
     if img is None:
         raise LwplanError(f"cannot read {what} {path}: not a readable image")
     if img.dtype not in (np.uint8, np.uint16) or img.ndim not in (2, 3):

@@ -62,6 +62,7 @@ from .outdir import (
     locked,
     manifest,
     prepare_output,
+    recorded_digests,
     shard_ok,
 )
 from .params import GENERATOR_VERSION, MAX_SIZE, SPLIT_MODES, Params, map_params
@@ -266,8 +267,15 @@ def _run_locked(
         for tmp in list(sd.glob(".*.tmp")) + list(outp.glob(".*.tmp")):
             with contextlib.suppress(OSError):
                 tmp.unlink()
-        done = {s.index for s in plan if shard_ok(outp, params, s)}
-        write_manifest(outp, manifest(params, plan, done, source))
+        recorded = recorded_digests(outp)
+        nfam = len(source.families)
+        digests = {
+            s.index: d
+            for s in plan
+            if (d := shard_ok(outp, params, s, recorded.get(s.file), nfam)) is not None
+        }
+        done = set(digests)
+        write_manifest(outp, manifest(params, plan, done, source, digests))
         pending = [s for s in plan if s.index not in done and s.index in wanted]
         result = JobResult(outp, len(plan), len(done), 0, 0, 0.0)
         if not pending:
@@ -289,9 +297,9 @@ def _run_locked(
         try:
             for index, recs, stats in it:
                 spec = by_index[index]
-                write_shard(outp / spec.file, recs)
+                digests[index] = write_shard(outp / spec.file, recs)
                 done.add(index)
-                write_manifest(outp, manifest(params, plan, done, source))
+                write_manifest(outp, manifest(params, plan, done, source, digests))
                 result.shards_made += 1
                 result.scenarios_made += spec.n_scenarios
                 result.stats.add(ShardStats(**stats))

@@ -12,13 +12,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from nets.training.integrity import verify_shard
 from nets.training.shards import (
     FORMAT_VERSION,
     MANIFEST_NAME,
     SPLITS,
     ShardError,
     read_manifest,
-    read_shard,
 )
 
 from .errors import DatagenError
@@ -151,13 +151,19 @@ def prepare_output(out: Path, params: Params, force: bool, wipe: bool = True) ->
 
 
 def manifest(
-    params: Params, plan: list[ShardSpec], done: set[int], source: MapSource
+    params: Params,
+    plan: list[ShardSpec],
+    done: set[int],
+    source: MapSource,
+    digests: dict[int, str] | None = None,
 ) -> dict[str, Any]:
     """The ``manifest.json`` document of a job whose shards ``done`` (plan indices) exist.
 
-    It lists only those shards, in (split, number) order, with their family counts, and
-    says ``"complete": false`` until every planned shard is there.
+    It lists only those shards, in (split, number) order, with their family counts and, where
+    ``digests`` (plan index -> hex SHA-256 of the file) has one, their checksum (``sha256``),
+    and says ``"complete": false`` until every planned shard is there.
     """
+    digests = digests or {}
     order = sorted(
         (s for s in plan if s.index in done),
         key=lambda s: (SPLITS.index(s.split), s.split_index),
@@ -175,7 +181,11 @@ def manifest(
         "size": [int(params.size[0]), int(params.size[1])],
         "runs": params.runs,
         "families": list(source.families),
-        "shards": [{"file": s.file, "split": s.split, "count": s.n_scenarios} for s in order],
+        "shards": [
+            {"file": s.file, "split": s.split, "count": s.n_scenarios}
+            | ({"sha256": digests[s.index]} if s.index in digests else {})
+            for s in order
+        ],
         "counts": counts,
         "complete": len(done) == len(plan),
         "planned": {"shards": len(plan), "scenarios": params.count, **planned},
@@ -183,24 +193,42 @@ def manifest(
     }
 
 
-def shard_ok(out: Path, params: Params, spec: ShardSpec) -> bool:
-    """Whether the shard file of ``spec`` exists, reads and holds the planned number of
-    records (a warning on stderr when it is there but must be made again)."""
+def recorded_digests(out: Path) -> dict[str, str]:
+    """``{shard file: sha256}`` of the manifest already in ``out`` (empty when there is none,
+    it is unreadable, or it records no checksums)."""
+    try:
+        m = read_manifest(out)
+    except ShardError:
+        return {}
+    return {e["file"]: e["sha256"] for e in m["shards"] if isinstance(e.get("sha256"), str)}
+
+
+def shard_ok(
+    out: Path, params: Params, spec: ShardSpec, sha256: str | None = None, families: int = 256
+) -> str | None:
+    """The checksum of the shard file of ``spec`` when it exists and is sound, else None (a
+    warning on stderr when it is there but must be made again).
+
+    Sound: it reads, holds the planned number of records, matches ``sha256`` (the checksum
+    the manifest recorded, when there is one) and its values are in range
+    (:func:`nets.training.integrity.verify_shard`).
+
+    Args:
+        families: how many families the dataset draws (the bound of the ``family`` field).
+    """
+    from nets.training.integrity import file_sha256
+
     path = out / spec.file
     if not path.exists():
-        return False
+        return None
     try:
-        arr = read_shard(path, params.size)
+        verify_shard(path, params.size, spec.n_scenarios, params.runs, families, sha256)
+        return sha256 if sha256 is not None else file_sha256(path)
     except ShardError as exc:
         print(f"lwplan-datagen: warning: {exc}; making it again", file=sys.stderr)
-        return False
-    if len(arr) != spec.n_scenarios:
-        print(
-            f"lwplan-datagen: warning: shard {path} holds {len(arr)} records, expected {spec.n_scenarios}; making it again",
-            file=sys.stderr,
-        )
-        return False
-    return True
+    except OSError as exc:
+        print(f"lwplan-datagen: warning: shard {path}: {exc}; making it again", file=sys.stderr)
+    return None
 
 
 def dataset_status(out: str | os.PathLike[str]) -> dict[str, Any]:

@@ -43,7 +43,8 @@ and y in ``[r, r+1)``.
       "size": [H, W],
       "runs": 50,                         # RRT runs per scenario
       "families": ["maze", "corridor", "rooms", "junction", "objects"],
-      "shards": [{"file": "shards/train-00000.npy", "split": "train", "count": 1000},
+      "shards": [{"file": "shards/train-00000.npy", "split": "train", "count": 1000,
+                  "sha256": "..."},  # checksum (nets.training.integrity); older: none
                  ...],
       "counts": {"train": {"maze": n, ...}, "test": {"maze": n, ...}}
     }
@@ -174,12 +175,15 @@ def _size_of(dtype: np.dtype) -> tuple[int, int] | None:
     return int(shape[0]), int(shape[1])
 
 
-def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> None:
+def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> str:
     """Write scenario records to a shard file atomically.
 
     Args:
         path: destination ``.npy`` file (its directory is created if needed).
         records: ``(n,)`` structured array with dtype :func:`scenario_dtype`.
+
+    Returns:
+        The file's hex SHA-256, for the manifest's entry.
 
     Raises:
         ValueError: if ``records`` does not have the scenario dtype.
@@ -194,6 +198,9 @@ def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> None:
     records = np.ascontiguousarray(records)
     with atomic_writer(path, make_parents=True) as fh:
         np.save(fh, records, allow_pickle=False)
+    from nets.training.integrity import file_sha256
+
+    return file_sha256(path)
 
 
 def read_shard(path: str | os.PathLike[str], size: Sequence[int] | None = None) -> np.ndarray:
@@ -342,7 +349,8 @@ class ScenarioDataset:
         return_points: also return the start and goal coordinates.
         point_radius: disc radius in cells of the encoded points.
         limit: use only the first ``limit`` scenarios of the split (``None`` = all).
-        validate: open every shard now, so layout errors surface at construction.
+        validate: open and check every shard now (layout, count, checksum, values:
+            :func:`nets.training.integrity.verify_shard`), so damage surfaces at construction.
         indices: use only these scenarios of the split (positions in the split, before
             ``limit``; e.g. from :func:`split_by_map`); ``None`` = all.
         teacher: ``(N_split, H, W)`` uint8 ``.npy`` file of teacher maps (probability x
@@ -384,14 +392,17 @@ class ScenarioDataset:
         self.files: list[Path] = [self.directory / e["file"] for e in entries]
         counts = [int(e["count"]) for e in entries]
         self._arrays: dict[int, np.ndarray] = {}
-        if validate:
+        if validate:  # layout, count, checksum and values (nets.training.integrity)
+            from nets.training.integrity import note_missing_checksums, verify_shard
+
+            note_missing_checksums(self.directory / MANIFEST_NAME, entries)
+            n_families = len(self.manifest["families"])
             for i, f in enumerate(self.files):
-                arr = read_shard(f, self.size)
-                if len(arr) != counts[i]:
-                    raise ShardError(
-                        f"shard {f}: holds {len(arr)} records but the manifest says {counts[i]}"
-                    )
-                self._arrays[i] = arr
+                sha = entries[i].get("sha256")
+                sha = sha if isinstance(sha, str) else None
+                self._arrays[i] = verify_shard(
+                    f, self.size, counts[i], self.runs, n_families, sha
+                )
         self._offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
         total = int(self._offsets[-1])
         self._index: np.ndarray | None = None

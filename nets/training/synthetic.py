@@ -94,8 +94,8 @@ def make_synthetic_dataset(
                 rec[i]["successes"] = runs
                 task_id += 1
             rel = shard_filename(split, index)
-            write_shard(directory / rel, rec)
-            shards.append({"file": rel, "split": split, "count": k})
+            digest = write_shard(directory / rel, rec)
+            shards.append({"file": rel, "split": split, "count": k, "sha256": digest})
             for name, c in family_counts(rec).items():
                 split_counts[name] += c
         counts[split] = split_counts

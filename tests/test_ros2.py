@@ -32,7 +32,7 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
-from lwplan_ompl.ros2 import DEMO_MAP  # noqa: E402
+from lwplan_ompl.ros2 import DEMO_MAP, EXAMPLE_PARAMS  # noqa: E402
 from lwplan_ompl.ros2.occupancy import map_file_values, occupancy_msg  # noqa: E402
 from lwplan_ompl.ros2.publisher import map_qos  # noqa: E402
 
@@ -111,6 +111,8 @@ class Client:
         self.params = AsyncParameterClient(self.node, "lwplan_planner")
         self.paths: list[PathMsg] = []
         self.node.create_subscription(PathMsg, "plan", self.paths.append, map_qos())
+        self.guidance: list[GridMsg] = []
+        self.node.create_subscription(GridMsg, "guidance_map", self.guidance.append, map_qos())
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -215,8 +217,11 @@ def env(tmp_module) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def node(env, tmp_module):
-    """The planner node under test (short plans: RRT* for 0.2 s)."""
-    args = ["-m", "lwplan_ompl.ros2", "--ros-args", "-p", "time_limit:=0.2"]
+    """The planner node under test: the example parameter file, with short plans (RRT* for
+    0.2 s) and a point robot (the synthetic maps' gaps are narrow)."""
+    overrides = ["time_limit:=0.2", "robot_radius:=0.0", "turning_radius:=1.0"]
+    args = ["-m", "lwplan_ompl.ros2", "--ros-args", "--params-file", str(EXAMPLE_PARAMS)]
+    args += [a for o in overrides for a in ("-p", o)]
     proc = NodeProcess(args, env, tmp_module / "node.log")
     proc.wait_log(r"ready: GetPlan on /make_plan")
     yield proc
@@ -266,6 +271,14 @@ def test_no_map_yet_then_demo_map_plan(client, node):
     assert re.search(r"samples \d+ \(\d+% guided\); inference [\d.]+ ms; map \d+", line)
     client.spin_until(lambda: client.paths and len(client.paths[-1].poses) == len(p))
     assert client.paths[-1].header.frame_id == "map"
+    # the plan's guidance map (publish_guidance in the example file), on the map's cells
+    client.spin_until(lambda: client.guidance and client.guidance[-1].info.width == 128)
+    g = client.guidance[-1]
+    assert g.header.frame_id == "map" and g.info.resolution == pytest.approx(res)
+    assert (g.info.origin.position.x, g.info.origin.position.y) == pytest.approx(origin[:2])
+    cells = np.frombuffer(g.data, np.int8).reshape(128, 128)
+    assert np.array_equal(cells == -1, values != 0)  # obstacles and unknown cells
+    assert cells.max() > 50 and cells.min() >= -1
 
 
 def test_unknown_cells_are_obstacles_unless_a_parameter_says_free(client, node):
@@ -482,3 +495,13 @@ def test_without_rclpy_one_line_and_core_never_imports_it():
 def test_node_exits_cleanly_on_sigterm(node):
     assert node.stop(signal.SIGTERM) == 0
     assert "Traceback" not in node.text()
+
+
+def test_example_parameter_file_names_every_parameter():
+    import yaml
+
+    from lwplan_ompl.ros2.params import PARAMETER_NAMES, config_from_values
+
+    values = yaml.safe_load(EXAMPLE_PARAMS.read_text())["lwplan_planner"]["ros__parameters"]
+    assert sorted(values) == sorted(PARAMETER_NAMES)
+    assert config_from_values(values).planner == "RRTstar"

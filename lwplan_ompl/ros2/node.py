@@ -114,6 +114,12 @@ def build_node_class():
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
+    volatile = QoSProfile(
+        depth=1,
+        history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
     class PlannerNode(Node):
         """The planner node; see the module docstring.
@@ -151,7 +157,7 @@ def build_node_class():
                 GridMsg,
                 cfg.map_topic,
                 self._on_map,
-                latched,
+                latched if cfg.map_transient_local else volatile,
                 callback_group=MutuallyExclusiveCallbackGroup(),
             )
             self.create_service(

@@ -24,8 +24,11 @@ NODE_SPACES = ("realvector", "se2", "dubins")
 #: about the same again for the derived boolean grids).
 DEFAULT_MAX_CELLS = 4096 * 4096
 
-#: Read once at start-up: topics and the service are created then.
-STARTUP_ONLY = ("map_topic", "service_name", "path_topic", "guidance_topic")
+#: Names of topics and the service: read once at start-up, when they are created.
+NAMES = ("map_topic", "service_name", "path_topic", "guidance_topic")
+
+#: Read once at start-up only.
+STARTUP_ONLY = (*NAMES, "map_transient_local")
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,10 @@ class NodeConfig:
     """The node's settings (the ROS parameter of each field has the same name).
 
     Attributes:
-        map_topic: ``nav_msgs/OccupancyGrid`` input (transient-local QoS, as map_server).
+        map_topic: ``nav_msgs/OccupancyGrid`` input.
+        map_transient_local: subscribe to the map with transient-local durability, as
+            map_server and nav2 publish it (a map sent before the node started still
+            arrives); False subscribes volatile, for a publisher that offers only that.
         service_name: ``nav_msgs/srv/GetPlan`` service.
         path_topic: every answered ``nav_msgs/Path`` is also published here.
         guidance_topic: the guidance map of each plan, as an ``OccupancyGrid`` of 0..100.
@@ -66,6 +72,7 @@ class NodeConfig:
     """
 
     map_topic: str = "/map"
+    map_transient_local: bool = True
     service_name: str = "make_plan"
     path_topic: str = "plan"
     guidance_topic: str = "guidance_map"
@@ -156,7 +163,7 @@ def check_config(cfg: NodeConfig) -> NodeConfig:
         raise LwplanError(f"parameter seed must be >= 0, got {cfg.seed}")
     if cfg.max_cells < 4:
         raise LwplanError(f"parameter max_cells must be >= 4, got {cfg.max_cells}")
-    for name in STARTUP_ONLY:
+    for name in NAMES:
         if not getattr(cfg, name).strip():
             raise LwplanError(f"parameter {name} must not be empty")
     return replace(cfg, planner=planner)

@@ -3,7 +3,8 @@
 # Every key is optional; the values shown are the defaults unless a comment says otherwise.
 lwplan_planner:
   ros__parameters:
-    map_topic: /map              # nav_msgs/OccupancyGrid, transient local (start-up only)
+    map_topic: /map              # nav_msgs/OccupancyGrid (start-up only)
+    map_transient_local: true    # map QoS durability as map_server's; false = volatile (start-up only)
     service_name: make_plan      # nav_msgs/srv/GetPlan (start-up only)
     path_topic: plan             # every found nav_msgs/Path (start-up only)
     guidance_topic: guidance_map # guidance maps as OccupancyGrid 0..100 (start-up only)

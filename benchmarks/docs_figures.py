@@ -351,7 +351,9 @@ def block_guidance_when() -> str:
             ]
             row.append(spread(list(default.vs_baseline(rt, tasks).values())) if rt else "")
             if paper and gp:
-                row.append(spread(list(paper.vs_baseline(gp, paper.tasks_of(fam) or tasks).values())))
+                row.append(
+                    spread(list(paper.vs_baseline(gp, paper.tasks_of(fam) or tasks).values()))
+                )
             else:
                 row.append("-")
             row.append(verdict(median(gv)))
@@ -359,7 +361,7 @@ def block_guidance_when() -> str:
     header = [
         "suite: map type",
         "tasks",
-        "OMPL alone: best unguided planner's time",
+        "OMPL alone, default range: best unguided time",
         "default range: guided / unguided",
         "default range: route band / unguided",
         "paper step: guided / unguided",
@@ -375,7 +377,8 @@ def block_guidance_when() -> str:
         "its runs, the network's inference included), as a ratio to the best of Informed RRT\\*, "
         "BIT\\*, AIT\\* and EIT\\* unguided on that task; below 1 the guided planner is faster. "
         "Several tasks: median over tasks (range; tasks faster). 'only guided': the unguided "
-        "planners never got there. Guided planner, the best over tasks of each suite: "
+        "planners never got there (fewer than half of the runs); 'never': the guided one never "
+        "did; 'both never': neither did. Guided planner, the best over tasks of each suite: "
         + "; ".join(notes)
         + ". Sources: "
         + "; ".join(sources)
@@ -403,8 +406,10 @@ def _suite_tables(suite: str) -> str:
             fx(median(list(st.vs_baseline(best[k]).values()))) for k in kinds
         ]
         rows.append(summary)
-        title = "OMPL's default range" if rng == "default" else (
-            "the paper's 2-cell step" if rng == "paper" else f"range {rng}"
+        title = (
+            "OMPL's default range"
+            if rng == "default"
+            else ("the paper's 2-cell step" if rng == "paper" else f"range {rng}")
         )
         parts.append(f"**{suite} suite, {title}**\n\n" + table(header, rows))
     meta = next(iter(settings.values())).meta
@@ -441,11 +446,15 @@ def _twin_table(suite: str) -> str:
                     row += ["", ""]
             if any_twin:
                 rows.append(row)
-        title = "OMPL's default range" if rng == "default" else (
-            "the paper's 2-cell step" if rng == "paper" else f"range {rng}"
+        title = (
+            "OMPL's default range"
+            if rng == "default"
+            else ("the paper's 2-cell step" if rng == "paper" else f"range {rng}")
         )
-        parts.append(f"**{suite} suite, {title}**: guided row / its unguided twin, median over "
-                     "tasks of the per-task ratio\n\n" + table(header, rows))
+        parts.append(
+            f"**{suite} suite, {title}**: guided row / its unguided twin, median over "
+            "tasks of the per-task ratio\n\n" + table(header, rows)
+        )
     return "\n\n".join(parts)
 
 
@@ -458,15 +467,21 @@ def block_suite_real() -> str:
 
 
 def block_twins_quick() -> str:
-    return _twin_table("quick") + "\n\nSource: " + suite_line(
-        "quick", next(iter(suite_settings("quick").values())).meta
-    ) + "."
+    return (
+        _twin_table("quick")
+        + "\n\nSource: "
+        + suite_line("quick", next(iter(suite_settings("quick").values())).meta)
+        + "."
+    )
 
 
 def block_twins_real() -> str:
-    return _twin_table("real") + "\n\nSource: " + suite_line(
-        "real", next(iter(suite_settings("real").values())).meta
-    ) + "."
+    return (
+        _twin_table("real")
+        + "\n\nSource: "
+        + suite_line("real", next(iter(suite_settings("real").values())).meta)
+        + "."
+    )
 
 
 def block_large_map() -> str:
@@ -474,7 +489,11 @@ def block_large_map() -> str:
     b = d["this_branch"]
     rows = [
         ["load the map (`load_map`)", f"{b['load']['s']:.2f} s", f"{b['load']['mb']:.0f} MB"],
-        ["build the setup (`make_setup`)", f"{b['setup']['s']:.2f} s", f"{b['setup']['mb']:.0f} MB"],
+        [
+            "build the setup (`make_setup`)",
+            f"{b['setup']['s']:.2f} s",
+            f"{b['setup']['mb']:.0f} MB",
+        ],
         [
             "guidance (`GuidanceMap.from_model`, route band included)",
             f"{b['guidance']['s']:.2f} s (inference {b['guidance']['inference_time_s']:.2f} s)",
@@ -502,8 +521,14 @@ def _net_rows(sets) -> list[list[str]]:
     for label, f in sets:
         d = load(f)
         rows.append(
-            [label, str(d.get("n", "-")), f3(d.get("miou")), f3(d.get("mdice")),
-             f3(d.get("connectivity")), f"`{RESULTS}/{f}`"]
+            [
+                label,
+                str(d.get("n", "-")),
+                f3(d.get("miou")),
+                f3(d.get("mdice")),
+                f3(d.get("connectivity")),
+                f"`{RESULTS}/{f}`",
+            ]
         )
     return rows
 
@@ -513,7 +538,6 @@ NET_HEADER = ["evaluation set", "scenarios", "mIoU", "mDice", "connectivity", "r
 
 def block_net_test() -> str:
     text = table(NET_HEADER, _net_rows(NET_TEST))
-    d = load(NET_TEST[0][1])
     text += (
         "\n\nOne forward pass per scenario (no test-time augmentation); prediction and ground "
         "truth binarised at 0.5, IoU and Dice per scenario, averaged; connectivity: the share of "
@@ -539,7 +563,13 @@ def block_net_families() -> str:
     d = load(NET_TEST[0][1])
     fams = d.get("per_family", {})
     rows = [
-        [name, str(int(f.get("n", 0))), f3(f.get("miou")), f3(f.get("mdice")), f3(f.get("connectivity"))]
+        [
+            name,
+            str(int(f.get("n", 0))),
+            f3(f.get("miou")),
+            f3(f.get("mdice")),
+            f3(f.get("connectivity")),
+        ]
         for name, f in fams.items()
     ]
     return table(["family", "scenarios", "mIoU", "mDice", "connectivity"], rows) + (
@@ -553,7 +583,11 @@ def block_net_speed() -> str:
     lat = o.get("latency_batch1", {})
     rows = [
         ["parameters", f"{d['params']:,}", f"UNet baseline {d['baseline']['params']:,}"],
-        ["GFLOPs per 128 x 128 pass", f"{d['gflops_128']:.3f}", f"UNet {d['baseline']['gflops_128']:.1f}"],
+        [
+            "GFLOPs per 128 x 128 pass",
+            f"{d['gflops_128']:.3f}",
+            f"UNet {d['baseline']['gflops_128']:.1f}",
+        ],
         [
             "PyTorch, batch 1, 2 threads, 128 / 256 cells",
             f"{d['cpu_ms_128']:.1f} / {d['cpu_ms_256']:.1f} ms",
@@ -563,27 +597,33 @@ def block_net_speed() -> str:
     for threads in (1, 2):
         cells = [lat.get(f"{s}_threads{threads}") for s in (64, 128, 256)]
         if all(cells):
-            rows.append([
-                f"ONNX Runtime, batch 1, {threads} thread{'s' if threads > 1 else ''}, 64 / 128 / 256 cells",
-                " / ".join(f"{c['onnx_ms']:.1f}" for c in cells) + " ms",
-                "PyTorch " + " / ".join(f"{c['torch_ms']:.1f}" for c in cells) + " ms",
-            ])
+            rows.append(
+                [
+                    f"ONNX Runtime, batch 1, {threads} thread{'s' if threads > 1 else ''}, 64 / 128 / 256 cells",
+                    " / ".join(f"{c['onnx_ms']:.1f}" for c in cells) + " ms",
+                    "PyTorch " + " / ".join(f"{c['torch_ms']:.1f}" for c in cells) + " ms",
+                ]
+            )
     fp = o.get("fresh_process_plan", {})
     if "onnx" in fp and "torch" in fp:
-        rows.append([
-            "a fresh `lwplan plan` process (import, inference, plan)",
-            f"{fp['onnx']['wall_s']:.2f} s, {fp['onnx']['peak_rss_mb']:.0f} MB peak (ONNX Runtime)",
-            f"PyTorch {fp['torch']['wall_s']:.2f} s, {fp['torch']['peak_rss_mb']:.0f} MB",
-        ])
+        rows.append(
+            [
+                "a fresh `lwplan plan` process (import, inference, plan)",
+                f"{fp['onnx']['wall_s']:.2f} s, {fp['onnx']['peak_rss_mb']:.0f} MB peak (ONNX Runtime)",
+                f"PyTorch {fp['torch']['wall_s']:.2f} s, {fp['torch']['peak_rss_mb']:.0f} MB",
+            ]
+        )
     agree = o.get("agreement", {})
     if agree:
         worst = max(v["max_abs_diff"] for v in agree.values())
         same = min(v["thresholded_identical_fraction"] for v in agree.values())
-        rows.append([
-            "ONNX vs PyTorch, largest difference of a cell (64-512 cells)",
-            f"{worst:.1e}",
-            f"thresholded regions identical on {same * 100:.4g} % of cells",
-        ])
+        rows.append(
+            [
+                "ONNX vs PyTorch, largest difference of a cell (64-512 cells)",
+                f"{worst:.1e}",
+                f"thresholded regions identical on {same * 100:.4g} % of cells",
+            ]
+        )
     text = table(["figure", "value", "for comparison"], rows)
     text += (
         f"\n\nSources: `lwplan-eval-net` of the test table's first row (`{RESULTS}/{NET_TEST[0][1]}`"
@@ -598,10 +638,17 @@ def block_tta() -> str:
     d = load(TTA_FILE)
     t = load(TTA_TEST_FILE)
     fig = d["figures"]
-    names = {"identity": "1 (default)", "mirror2": "2 (mirror)", "turns4": "4 (quarter turns)",
-             "d8": "8 (turns and mirrors)"}
-    rows = [[names[k], f3(fig[k]["miou"]), f3(fig[k]["mdice"]), f3(fig[k]["connectivity"])]
-            for k in names if k in fig]
+    names = {
+        "identity": "1 (default)",
+        "mirror2": "2 (mirror)",
+        "turns4": "4 (quarter turns)",
+        "d8": "8 (turns and mirrors)",
+    }
+    rows = [
+        [names[k], f3(fig[k]["miou"]), f3(fig[k]["mdice"]), f3(fig[k]["connectivity"])]
+        for k in names
+        if k in fig
+    ]
     text = table(["views averaged", "mIoU", "mDice", "connectivity"], rows)
     text += (
         f"\n\nOn the validation maps, {d.get('n')} scenarios: `{command_of(d, '')}` "
@@ -628,7 +675,12 @@ def block_planning_check() -> str:
         cells.append(f"`{RESULTS}/{f}`")
         rows.append(cells)
     text = table(
-        ["tasks", "default range: model 1.0 / model 0.9", "paper step: model 1.0 / model 0.9", "result file"],
+        [
+            "tasks",
+            "default range: model 1.0 / model 0.9",
+            "paper step: model 1.0 / model 0.9",
+            "result file",
+        ],
         rows,
     )
     text += (
@@ -644,7 +696,11 @@ def block_planning_check() -> str:
 #: Earlier models: (version, what changed, result file on the `gen_s13` test split or None).
 LINEAGE = (
     ("0.1", "first model: 2,400 generated scenarios, L1 + Dice from scratch", None),
-    ("0.2", "fine-tuned on 9,600 generated scenarios; no adversarial term", "net_eval_test_s13.json"),
+    (
+        "0.2",
+        "fine-tuned on 9,600 generated scenarios; no adversarial term",
+        "net_eval_test_s13.json",
+    ),
     ("0.3", "three datasets at once, warehouse floors added", "net_eval_test_s13_v3.json"),
     ("0.4", "first new maps of a 16,000-scenario job", "net_eval_test_s13_v4.json"),
     ("0.5", "all of that job's new maps", "net_eval_test_s13_v5.json"),
@@ -652,7 +708,11 @@ LINEAGE = (
     ("0.7", "the fourth dataset grown", "net_eval_test_s13_v7.json"),
     ("0.8", "new maps only", "net_eval_test_s13_v8.json"),
     ("0.9", "plus 8,704 maps labelled by model 0.8's eight-view mean", "net_eval_test_s13_v9.json"),
-    ("1.0", "model 0.9 trained 7 more epochs on the ground-truth datasets (shipped)", "net_eval_test_s13_v10.json"),
+    (
+        "1.0",
+        "model 0.9 trained 7 more epochs on the ground-truth datasets (shipped)",
+        "net_eval_test_s13_v10.json",
+    ),
 )
 TRAIN_LOG = "training/stage10_plain.csv"
 TRAIN_CONFIG = "training/stage10_plain_config.json"
@@ -665,8 +725,15 @@ def block_lineage() -> str:
             rows.append([f"model {version}", what, "-", "-", "-"])
             continue
         d = load(f)
-        rows.append([f"model {version}", what, f3(d.get("miou")), f3(d.get("connectivity")),
-                     f"`{RESULTS}/{f}`"])
+        rows.append(
+            [
+                f"model {version}",
+                what,
+                f3(d.get("miou")),
+                f3(d.get("connectivity")),
+                f"`{RESULTS}/{f}`",
+            ]
+        )
     text = table(["version", "what changed", "mIoU", "connectivity", "result file"], rows)
     return text + (
         "\n\nEach model continues the one before it. Figures on the `gen_s13` test split (320 "
@@ -694,11 +761,20 @@ def block_training() -> str:
         ["training scenarios", f"{n:,} ({parts})"],
         ["validation scenarios (pick the epoch)", f"{cfg['dataset']['n_val']:,}"],
         ["epochs, batch size", f"{len(rows)}, {cfg['batch_size']}"],
-        ["losses", f"L1 x {cfg['lambda_l1']:g} + soft Dice x {cfg['lambda_dice']:g}, adversarial x {cfg['lambda_gan']:g}"],
-        ["optimiser", f"Adam, betas {cfg['betas'][0]:g} / {cfg['betas'][1]:g}, learning rate {cfg['lr_g']:g}, {cfg['lr_schedule']} schedule"],
+        [
+            "losses",
+            f"L1 x {cfg['lambda_l1']:g} + soft Dice x {cfg['lambda_dice']:g}, adversarial x {cfg['lambda_gan']:g}",
+        ],
+        [
+            "optimiser",
+            f"Adam, betas {cfg['betas'][0]:g} / {cfg['betas'][1]:g}, learning rate {cfg['lr_g']:g}, {cfg['lr_schedule']} schedule",
+        ],
         ["augmentation", "quarter turns and flips" if cfg.get("augment") else "none"],
         ["precision, device, threads", f"{cfg['precision']}, {cfg['device']}, {cfg['threads']}"],
-        ["seconds per epoch", f"{min(secs):.0f}-{max(secs):.0f} ({min(secs) / n * 1000:.0f}-{max(secs) / n * 1000:.0f} s per 1,000 scenarios)"],
+        [
+            "seconds per epoch",
+            f"{min(secs):.0f}-{max(secs):.0f} ({min(secs) / n * 1000:.0f}-{max(secs) / n * 1000:.0f} s per 1,000 scenarios)",
+        ],
         ["epoch kept", f"{best} (validation mIoU {float(last['val_miou']):.4f} at the last epoch)"],
     ]
     return table(["", "model 1.0"], out) + (
@@ -808,7 +884,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"docs_figures: {e}", file=sys.stderr)
         return 2
     if stale:
-        print("figures out of date (run python -m benchmarks.docs_figures --write):", file=sys.stderr)
+        print(
+            "figures out of date (run python -m benchmarks.docs_figures --write):", file=sys.stderr
+        )
         for s in stale:
             print(f"  {s}", file=sys.stderr)
         return 1

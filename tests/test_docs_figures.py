@@ -61,6 +61,7 @@ def _with_route_rows(tmp_path, suite: str) -> str:
     times doubled), as a rerun with the route-band baseline would have them."""
     data = json.loads((F.ROOT / F.SUITES[suite][1]).read_text())
     for setting in data["settings"].values():
+        setting.get("headlines", {}).get("best_guided", {}).pop("route", None)
         for rows in setting["per_task"].values():
             for label in list(rows):
                 if label.startswith("Guided-"):
@@ -93,8 +94,22 @@ def test_route_rows_get_their_own_column(tmp_path, monkeypatch):
     assert "Route" in F.block_twins_quick()
 
 
-def test_without_route_rows_no_route_column():
+def test_without_route_rows_no_route_column(tmp_path, monkeypatch):
+    """A summary without Route-* rows (as before they existed) gets no route column."""
+    suites = {}
+    for suite, (cmd, rel) in F.SUITES.items():
+        data = json.loads((F.ROOT / rel).read_text())
+        for setting in data["settings"].values():
+            for rows in setting["per_task"].values():
+                for label in [lab for lab in rows if lab.startswith("Route-")]:
+                    del rows[label]
+            setting.get("headlines", {}).get("best_guided", {}).pop("route", None)
+        path = tmp_path / f"{suite}.json"
+        path.write_text(json.dumps(data))
+        suites[suite] = (cmd, str(path))
+    monkeypatch.setattr(F, "SUITES", suites)
     assert "route band" not in F.block_guidance_when().splitlines()[0]
+    assert "Route-" not in F.block_suite_real()
 
 
 def test_unknown_block_is_refused():

@@ -135,3 +135,18 @@ def test_readme_example_runs():
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "path of" in out.stdout and "samples came from the guidance map" in out.stdout
+
+
+def test_readme_cli_table_names_every_console_script():
+    text = (F.ROOT / "pyproject.toml").read_text()
+    section = re.search(r"^\[project\.scripts\]\n(.*?)(?:^\[|\Z)", text, re.S | re.M).group(1)
+    scripts = re.findall(r"^([A-Za-z0-9_-]+)\s*=", section, re.M)
+    assert scripts
+    readme = (F.ROOT / "README.md").read_text()
+    rows = [line for line in readme.splitlines() if line.startswith("| `")]
+    missing = [
+        s
+        for s in scripts
+        if not any(r.startswith(f"| `{s} ") or r.startswith(f"| `{s}`") for r in rows)
+    ]
+    assert not missing, f"README's command table lacks {missing}"

@@ -50,7 +50,7 @@ benchmark keys its rows by. Every other BIT*-family setting is OMPL's default.
 
 from __future__ import annotations
 
-from ._ompl import ob, og
+from ._ompl import ob, og, ou
 from .errors import LwplanError
 
 PLANNERS = (
@@ -111,13 +111,43 @@ def planner_label(name: str, guided: bool) -> str:
     return GUIDED_PREFIX + canon if guided else canon
 
 
+def path_length_objective(si) -> ob.OptimizationObjective:
+    """OMPL's path-length objective, made by OMPL's C++ code rather than from Python.
+
+    An ``ob.PathLengthOptimizationObjective(si)`` built in Python is a boost.python wrapper
+    that looks for a Python override on every virtual call (``motionCost``, ``combineCosts``,
+    ``isCostBetterThan``: several per planner iteration, each a Python attribute lookup).
+    RRT* spends most of its time there: 3-4x fewer iterations per second than with the same
+    objective made in C++ (measured: Informed RRT* at OMPL's default range on a 256-cell map with
+    the compiled checks, 7,900 vs 29,400 iterations per second). OMPL's RRT* makes the
+    path-length objective itself when its problem has none; this takes that one.
+
+    Args:
+        si: the ``ob.SpaceInformation``.
+
+    Returns:
+        A path-length objective for ``si`` (the Python-built one if OMPL gave none back).
+    """
+    pdef = ob.ProblemDefinition(si)
+    maker = og.RRTstar(si)
+    maker.setProblemDefinition(pdef)
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_WARN)  # "no optimization objective specified" is the point here
+    try:
+        maker.setup()
+    finally:
+        ou.setLogLevel(level)
+    obj = pdef.getOptimizationObjective() if pdef.hasOptimizationObjective() else None
+    return obj if obj is not None else ob.PathLengthOptimizationObjective(si)
+
+
 class _GuidedObjective(ob.MultiOptimizationObjective):
     """Path length as a ``MultiOptimizationObjective`` (see the module docstring)."""
 
     def __init__(self, si) -> None:
         super().__init__(si)
         self._si = si
-        self.addObjective(ob.PathLengthOptimizationObjective(si), 1.0)
+        self.addObjective(path_length_objective(si), 1.0)
         self.setCostToGoHeuristic(ob.CostToGoHeuristic(ob.goalRegionCostToGo))
 
     def motionCostHeuristic(self, s1, s2):  # noqa: N802 (OMPL's name)
@@ -156,9 +186,7 @@ def set_objective(simple_setup, name: str, guided: bool) -> ob.OptimizationObjec
     )
     si = pdef.getSpaceInformation()
     obj = (
-        guided_objective(si)
-        if guided and canon in OBJECTIVE_GUIDED
-        else ob.PathLengthOptimizationObjective(si)
+        guided_objective(si) if guided and canon in OBJECTIVE_GUIDED else path_length_objective(si)
     )
     pdef.setOptimizationObjective(obj)
     return obj

@@ -13,6 +13,7 @@ import numpy as np
 from ._ompl import ob, og
 from .errors import LwplanError
 from .grid import OccupancyGrid
+from .planners import path_length_objective
 from .validity import install_validity
 
 SPACES = ("realvector", "se2", "dubins", "reedsshepp")
@@ -156,7 +157,7 @@ def make_setup(
     ss = og.SimpleSetup(sp)
     si = ss.getSpaceInformation()
     install_validity(si, grid, motion, native=native)
-    ss.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    ss.setOptimizationObjective(path_length_objective(si))
     ss.setStartAndGoalStates(make_state(sp, *start, start_yaw), make_state(sp, *goal, goal_yaw))
     return ss
 

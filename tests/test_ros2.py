@@ -412,6 +412,10 @@ def test_bad_requests_and_maps_keep_the_node_serving(client, node):
     msg.info.resolution = 0.0
     client.map_pub.publish(msg)
     node.wait_log(r"refused: map resolution must be a positive number of metres, got 0", start)
+    msg = occupancy_msg(good, RES, ORIGIN, "map")
+    msg.info.width = msg.info.height = 20000  # claimed, beyond the default cell limit
+    client.map_pub.publish(msg)
+    node.wait_log(r"refused: map is 20000 x 20000 = 400000000 cells, more than max_cells", start)
     assert client.set(max_cells=1000)[0].successful
     try:
         line = publish_and_wait(client, node, good)
@@ -422,15 +426,19 @@ def test_bad_requests_and_maps_keep_the_node_serving(client, node):
     assert len(client.plan(LEFT, RIGHT).poses) > 0
 
 
-def test_two_concurrent_requests_are_both_answered(client, node):
+def test_concurrent_requests(client, node):
+    """Two at once are both answered (max_concurrent_plans 2); a third beyond them is
+    answered at once with an empty path and a log line, unless one had already finished."""
     publish_and_wait(client, node, wall_map(slice(32, 38)))
-    futures = [
-        client.plan_client.call_async(client.request(LEFT, RIGHT)),
-        client.plan_client.call_async(client.request(RIGHT, LEFT)),
-    ]
+    start = len(node.text())
+    pairs = [(LEFT, RIGHT), (RIGHT, LEFT), (LEFT, RIGHT)]
+    futures = [client.plan_client.call_async(client.request(s, g)) for s, g in pairs]
     paths = [path_array(client.wait(f).plan) for f in futures]
-    assert all(len(p) for p in paths)
-    assert np.hypot(*(paths[1][-1, :2] - LEFT)) < 1e-6
+    assert sum(len(p) > 0 for p in paths) >= 2
+    for p, (_, g) in zip(paths, pairs, strict=True):
+        assert len(p) == 0 or np.hypot(*(p[-1, :2] - g)) < 1e-6
+    if not all(len(p) for p in paths):
+        node.wait_log(r"plan \d+ refused: 2 plans are running \(max_concurrent_plans\)", start)
 
 
 def test_map_publisher_script(env, tmp_module, client):
@@ -492,11 +500,6 @@ def test_without_rclpy_one_line_and_core_never_imports_it():
     )
 
 
-def test_node_exits_cleanly_on_sigterm(node):
-    assert node.stop(signal.SIGTERM) == 0
-    assert "Traceback" not in node.text()
-
-
 def test_example_parameter_file_names_every_parameter():
     import yaml
 
@@ -505,3 +508,8 @@ def test_example_parameter_file_names_every_parameter():
     values = yaml.safe_load(EXAMPLE_PARAMS.read_text())["lwplan_planner"]["ros__parameters"]
     assert sorted(values) == sorted(PARAMETER_NAMES)
     assert config_from_values(values).planner == "RRTstar"
+
+
+def test_node_exits_cleanly_on_sigterm(node):
+    assert node.stop(signal.SIGTERM) == 0
+    assert "Traceback" not in node.text()

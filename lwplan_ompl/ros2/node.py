@@ -40,8 +40,9 @@ from .params import (
 PROG = "lwplan-ros2"
 NODE_NAME = "lwplan_planner"
 
-#: Executor threads: the map subscription, parameter services and a few plans at once.
-EXECUTOR_THREADS = 4
+#: Executor threads beyond ``max_concurrent_plans``: the map subscription and the parameter
+#: services always find one free.
+SPARE_THREADS = 2
 
 USAGE = f"""usage: {PROG} [--ros-args -p NAME:=VALUE ... --params-file FILE]
 
@@ -150,6 +151,7 @@ def build_node_class():
             self._map_error: str | None = None
             self._maps_seen = 0
             self._plans = 0
+            self._slots = threading.BoundedSemaphore(self._cfg.max_concurrent_plans)
             cfg = self._cfg
             self._path_pub = self.create_publisher(Path, cfg.path_topic, latched)
             self._guidance_pub = self.create_publisher(GridMsg, cfg.guidance_topic, latched)
@@ -245,8 +247,6 @@ def build_node_class():
             return out[0], out[1]
 
         def _on_plan(self, request, response):
-            from .query import run_query
-
             t0 = time.perf_counter()
             cfg = self._cfg
             snap, why = self.current_map()
@@ -257,6 +257,22 @@ def build_node_class():
             response.plan.header.frame_id = frame
             response.plan.header.stamp = self.get_clock().now().to_msg()
             log = self.get_logger()
+            if not self._slots.acquire(blocking=False):
+                log.error(
+                    f"plan {n} refused: {cfg.max_concurrent_plans} plans are running "
+                    "(max_concurrent_plans)"
+                )
+                return response
+            try:
+                return self._answer(n, t0, cfg, snap, why, request, response)
+            finally:
+                self._slots.release()
+
+        def _answer(self, n: int, t0: float, cfg: NodeConfig, snap, why, request, response):
+            from .query import run_query
+
+            log = self.get_logger()
+            frame = response.plan.header.frame_id
             try:
                 if snap is None:
                     raise LwplanError(
@@ -366,8 +382,9 @@ def _quiet_shutdown(rclpy, context) -> None:
         pass
 
 
-def run_until_signal(rclpy, context, make_node, prog: str, threads: int) -> int:
-    """Build a node with ``make_node()`` and spin it until SIGINT / SIGTERM.
+def run_until_signal(rclpy, context, make_node, prog: str, threads: int | None) -> int:
+    """Build a node with ``make_node()`` and spin it until SIGINT / SIGTERM on ``threads``
+    executor threads (None: the node's ``max_concurrent_plans`` plus spare ones).
 
     rclpy's handlers shut the context down (which wakes the executor); a signal that lands
     while the node is still being built (the network loads for a second or two) arrives as a
@@ -395,7 +412,10 @@ def run_until_signal(rclpy, context, make_node, prog: str, threads: int) -> int:
         print(f"{prog}: error: {(text.splitlines() or [''])[0]}", file=sys.stderr)
         _quiet_shutdown(rclpy, context)
         return 2
-    grace_s = node.config.time_limit + 1.0 if hasattr(node, "config") else 1.0
+    cfg = getattr(node, "config", None)
+    grace_s = cfg.time_limit + 1.0 if cfg is not None else 1.0
+    if threads is None:
+        threads = cfg.max_concurrent_plans + SPARE_THREADS if cfg is not None else 1
     try:
         if threads > 1:
             executor = MultiThreadedExecutor(num_threads=threads, context=context)
@@ -427,7 +447,7 @@ def main(argv: list[str] | None = None) -> int:
     if context is None:
         return 2
     return run_until_signal(
-        rclpy, context, lambda: build_node_class()(context=context), PROG, EXECUTOR_THREADS
+        rclpy, context, lambda: build_node_class()(context=context), PROG, threads=None
     )
 
 

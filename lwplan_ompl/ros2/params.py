@@ -28,7 +28,7 @@ DEFAULT_MAX_CELLS = 4096 * 4096
 NAMES = ("map_topic", "service_name", "path_topic", "guidance_topic")
 
 #: Read once at start-up only.
-STARTUP_ONLY = (*NAMES, "map_transient_local")
+STARTUP_ONLY = (*NAMES, "map_transient_local", "max_concurrent_plans")
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,9 @@ class NodeConfig:
         device: "cpu" or "cuda[:N]" for the network.
         seed: seed of every plan's random numbers (>= 0).
         max_cells: maps with more cells are refused (memory bound), >= 4.
+        max_concurrent_plans: plans that may run at once (>= 1); a request beyond them is
+            answered at once with an empty path. The executor gets two threads more, so
+            maps and parameter changes are never queued behind plans.
         interpolate: add poses along straight segments so that consecutive poses are at most
             one cell apart (controllers expect dense paths); Dubins paths are always sampled
             along their curves.
@@ -93,6 +96,7 @@ class NodeConfig:
     device: str = "cpu"
     seed: int = 0
     max_cells: int = DEFAULT_MAX_CELLS
+    max_concurrent_plans: int = 2
     interpolate: bool = True
 
 
@@ -161,6 +165,10 @@ def check_config(cfg: NodeConfig) -> NodeConfig:
         raise LwplanError(f"parameter model {cfg.model}: no such file")
     if cfg.seed < 0:
         raise LwplanError(f"parameter seed must be >= 0, got {cfg.seed}")
+    if cfg.max_concurrent_plans < 1:
+        raise LwplanError(
+            f"parameter max_concurrent_plans must be >= 1, got {cfg.max_concurrent_plans}"
+        )
     if cfg.max_cells < 4:
         raise LwplanError(f"parameter max_cells must be >= 4, got {cfg.max_cells}")
     for name in NAMES:

@@ -25,4 +25,5 @@ lwplan_planner:
     device: cpu                  # cpu, cuda or cuda:N
     seed: 0                      # random seed of every plan
     max_cells: 16777216          # larger maps are refused
+    max_concurrent_plans: 2      # more requests at once are refused (start-up only)
     interpolate: true            # poses at most one cell apart

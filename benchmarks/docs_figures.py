@@ -57,15 +57,27 @@ SUITES = {
 
 #: The shipped model's evaluation files: (set, split and size label, file).
 NET_TEST = (
-    ("generated scenes, five families (`gen_s13` test split)", "net_eval_test_s13_v10.json"),
-    ("generated scenes, larger test split (`gen_s14`)", "net_eval_test_s14_v10.json"),
-    ("warehouse floors (`shelves` test split)", "net_eval_test_shelves_v10.json"),
-    ("MP dataset maps (real, 201-512 cells)", "net_eval_mp_v10.json"),
-    ("Moving AI maps (real)", "net_eval_movingai_v10.json"),
+    (
+        "generated scenes, five families (`gen_s13` test split)",
+        "data/gen_s13",
+        "net_eval_test_s13_v10.json",
+    ),
+    (
+        "generated scenes, larger test split (`gen_s14`)",
+        "data/gen_s14",
+        "net_eval_test_s14_v10.json",
+    ),
+    ("warehouse floors (`shelves` test split)", "data/shelves", "net_eval_test_shelves_v10.json"),
+    ("MP dataset maps (real, 201-512 cells)", "data/eval_mp", "net_eval_mp_v10.json"),
+    ("Moving AI maps (real)", "data/eval_movingai", "net_eval_movingai_v10.json"),
 )
 NET_VAL = (
-    ("generated validation maps (`val16k`)", "net_eval_val16k_s19_plain.json"),
-    ("warehouse validation split (`shelves`)", "net_eval_val_shelves_s19_plain.json"),
+    ("generated validation maps (`val16k`)", "data/val16k", "net_eval_val16k_s19_plain.json"),
+    (
+        "warehouse validation split (`shelves`)",
+        "data/shelves",
+        "net_eval_val_shelves_s19_plain.json",
+    ),
 )
 TTA_FILE = "tta_views_v10.json"
 TTA_TEST_FILE = "net_eval_test_s13_v10_tta.json"
@@ -518,8 +530,9 @@ def block_large_map() -> str:
 
 def _net_rows(sets) -> list[list[str]]:
     rows = []
-    for label, f in sets:
+    for label, data, f in sets:
         d = load(f)
+        args = f"--data {data} --split {d.get('split', 'test')} --repeats {d.get('repeats', 3)}"
         rows.append(
             [
                 label,
@@ -527,13 +540,20 @@ def _net_rows(sets) -> list[list[str]]:
                 f3(d.get("miou")),
                 f3(d.get("mdice")),
                 f3(d.get("connectivity")),
-                f"`{RESULTS}/{f}`",
+                f"`{RESULTS}/{f}` (`{args}`)",
             ]
         )
     return rows
 
 
-NET_HEADER = ["evaluation set", "scenarios", "mIoU", "mDice", "connectivity", "result file"]
+NET_HEADER = [
+    "evaluation set",
+    "scenarios",
+    "mIoU",
+    "mDice",
+    "connectivity",
+    "result file (`lwplan-eval-net` arguments)",
+]
 
 
 def block_net_test() -> str:
@@ -542,9 +562,9 @@ def block_net_test() -> str:
         "\n\nOne forward pass per scenario (no test-time augmentation); prediction and ground "
         "truth binarised at 0.5, IoU and Dice per scenario, averaged; connectivity: the share of "
         "scenarios whose predicted region holds start and goal in one 8-connected component. "
-        "Command: `lwplan-eval-net lwplan_ompl/data/models/default.pt --data "
-        "DATASET --split test --json` (the datasets are made by `lwplan-datagen`, see "
-        "docs/datagen.md)."
+        "Command: `lwplan-eval-net lwplan_ompl/data/models/default.pt ARGUMENTS --json` "
+        "with each row's arguments; the datasets are made by `lwplan-datagen` (commands in "
+        "the model card)."
     )
     return text
 
@@ -552,15 +572,15 @@ def block_net_test() -> str:
 def block_net_val() -> str:
     text = table(NET_HEADER, _net_rows(NET_VAL))
     text += (
-        "\n\nThe sets that chose the epoch (validation, not test). Command: `lwplan-eval-net "
-        "lwplan_ompl/data/models/default.pt --data data/val16k --split train --json` and "
-        "`--data data/shelves --split val`."
+        "\n\nThe sets that chose the epoch (validation, not test; `val16k` is a dataset of its "
+        "own, whose one split is called `train`). Command: `lwplan-eval-net "
+        "lwplan_ompl/data/models/default.pt ARGUMENTS --json` with each row's arguments."
     )
     return text
 
 
 def block_net_families() -> str:
-    d = load(NET_TEST[0][1])
+    d = load(NET_TEST[0][2])
     fams = d.get("per_family", {})
     rows = [
         [
@@ -573,12 +593,12 @@ def block_net_families() -> str:
         for name, f in fams.items()
     ]
     return table(["family", "scenarios", "mIoU", "mDice", "connectivity"], rows) + (
-        f"\n\nSource: `{RESULTS}/{NET_TEST[0][1]}` (the first row of the test table)."
+        f"\n\nSource: `{RESULTS}/{NET_TEST[0][2]}` (the first row of the test table)."
     )
 
 
 def block_net_speed() -> str:
-    d = load(NET_TEST[0][1])
+    d = load(NET_TEST[0][2])
     o = load(ONNX_FILE)
     lat = o.get("latency_batch1", {})
     rows = [
@@ -626,7 +646,7 @@ def block_net_speed() -> str:
         )
     text = table(["figure", "value", "for comparison"], rows)
     text += (
-        f"\n\nSources: `lwplan-eval-net` of the test table's first row (`{RESULTS}/{NET_TEST[0][1]}`"
+        f"\n\nSources: `lwplan-eval-net` of the test table's first row (`{RESULTS}/{NET_TEST[0][2]}`"
         f", {d.get('cpu_threads', '?')} threads); `{command_of(o, 'python -m benchmarks.onnx_speed')}` "
         f"(`{RESULTS}/{ONNX_FILE}`, run with model 0.8, which has the same architecture and size; "
         "latency does not depend on the weights). Timings are of a shared 2-core cloud machine."

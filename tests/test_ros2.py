@@ -218,8 +218,8 @@ def env(tmp_module) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def node(env, tmp_module):
     """The planner node under test: the example parameter file, with short plans (RRT* for
-    0.2 s) and a point robot (the synthetic maps' gaps are narrow)."""
-    overrides = ["time_limit:=0.2", "robot_radius:=0.0", "turning_radius:=1.0"]
+    0.2 s), a point robot (the synthetic maps' gaps are narrow) and a misspelt name."""
+    overrides = ["time_limit:=0.2", "robot_radius:=0.0", "turning_radius:=1.0", "time_limt:=9"]
     args = ["-m", "lwplan_ompl.ros2", "--ros-args", "--params-file", str(EXAMPLE_PARAMS)]
     args += [a for o in overrides for a in ("-p", o)]
     proc = NodeProcess(args, env, tmp_module / "node.log")
@@ -245,6 +245,7 @@ def publish_and_wait(client, node, values, resolution=RES, origin=ORIGIN, frame=
 
 
 def test_no_map_yet_then_demo_map_plan(client, node):
+    assert "unknown parameters ignored: time_limt" in node.text()
     start = len(node.text())
     assert client.plan((0.0, 0.0), (1.0, 1.0)).poses == []
     node.wait_log(r"plan \d+ refused: no map received on /map yet", start)
@@ -465,6 +466,7 @@ def test_bad_start_up_input_is_one_line_exit_2(env):
     cases = [
         ["-m", "lwplan_ompl.ros2", "--ros-args", "-p", "planner:=NoSuchPlanner"],
         ["-m", "lwplan_ompl.ros2", "--frobnicate"],
+        ["-m", "lwplan_ompl.ros2", "--ros-args", "--params-file", "/nonexistent/params.yaml"],
         ["-m", "lwplan_ompl.ros2.publisher", "/nonexistent/map.yaml"],
     ]
     procs = [
@@ -474,7 +476,9 @@ def test_bad_start_up_input_is_one_line_exit_2(env):
         for a in cases
     ]
     for p, expect in zip(
-        procs, ("parameter planner", "unknown argument", "cannot read map file"), strict=True
+        procs,
+        ("parameter planner", "unknown argument", "No such file", "cannot read map file"),
+        strict=True,
     ):
         _, err = p.communicate(timeout=WAIT_S)
         assert p.returncode == 2, err

@@ -69,6 +69,11 @@ def _parameter_descriptions() -> dict[str, str]:
     return out
 
 
+def _one_line(exc: BaseException) -> str:
+    """An exception's message as one log line (its first line)."""
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 def _check_model(cfg: NodeConfig) -> None:
     """Load the guidance network now (cached), so a bad model fails at once, not per plan,
     and run it once on a small map: the first forward pass of a session allocates its
@@ -145,6 +150,14 @@ def build_node_class():
                 )
             values = {n: self.get_parameter(n).value for n in PARAMETER_NAMES}
             self._cfg = config_from_values(values)
+            # rclpy drops overrides of names nobody declares: say so (a misspelt name would
+            # otherwise leave its default in force without a word)
+            given = getattr(self, "_parameter_overrides", {})
+            unknown = sorted(n for n in given if n not in PARAMETER_NAMES and n != "use_sim_time")
+            if unknown:
+                self.get_logger().warning(
+                    f"unknown parameters ignored: {', '.join(unknown)} (see --help for the names)"
+                )
             _check_model(self._cfg)
             self._lock = threading.Lock()
             self._map: MapSnapshot | None = None
@@ -194,8 +207,8 @@ def build_node_class():
                 if any(n in changes for n in ("model", "backend", "device", "guided")):
                     _check_model(cfg)
             except LwplanError as exc:
-                self.get_logger().warning(f"parameter change refused: {exc}")
-                return SetParametersResult(successful=False, reason=str(exc))
+                self.get_logger().warning(f"parameter change refused: {_one_line(exc)}")
+                return SetParametersResult(successful=False, reason=_one_line(exc))
             self._cfg = cfg
             shown = ", ".join(f"{n}={getattr(cfg, n)!r}" for n in changes)
             self.get_logger().info(f"parameters set: {shown}")
@@ -216,7 +229,7 @@ def build_node_class():
                 grid = snap.grid(cfg.occupied_threshold, cfg.unknown_is_free, cfg.robot_radius)
                 grid.component_labels  # noqa: B018 (computed now, not in the first plan)
             except (LwplanError, MemoryError) as exc:
-                reason = str(exc) if isinstance(exc, LwplanError) else "out of memory"
+                reason = _one_line(exc) if isinstance(exc, LwplanError) else "out of memory"
                 with self._lock:
                     if seq == self._maps_seen:
                         self._map, self._map_error = None, reason
@@ -283,13 +296,13 @@ def build_node_class():
                 start, goal = self._poses(request, frame)
                 q = run_query(snap, start, goal, cfg, tolerance=float(request.tolerance))
             except LwplanError as exc:
-                log.error(f"plan {n} refused: {exc}")
+                log.error(f"plan {n} refused: {_one_line(exc)}")
                 return response
             except MemoryError:
                 log.error(f"plan {n} failed: out of memory")
                 return response
             except Exception as exc:  # a fault in one plan must not stop the node serving
-                log.error(f"plan {n} failed: {type(exc).__name__}: {exc}")
+                log.error(f"plan {n} failed: {type(exc).__name__}: {_one_line(exc)}")
                 return response
             res = q.result
             for x, y, yaw in q.poses:
@@ -348,19 +361,46 @@ def import_rclpy(prog: str):
     return rclpy
 
 
+def _params_file_problem(argv: list[str]) -> str | None:
+    """Why a ``--params-file`` in ``argv`` cannot be used (missing, unreadable, not a YAML
+    mapping), or None: checked here so the reason is one line (rcl adds a log line of its
+    own to every error it finds)."""
+    import yaml
+
+    for i, arg in enumerate(argv[:-1]):
+        if arg != "--params-file":
+            continue
+        path = argv[i + 1]
+        try:
+            with open(path, encoding="utf-8") as fh:
+                data = yaml.safe_load(fh)
+        except OSError as exc:
+            return f"--params-file {path}: {exc.strerror or exc}"
+        except (yaml.YAMLError, UnicodeDecodeError):
+            return f"--params-file {path}: not valid YAML"
+        if not isinstance(data, dict):
+            return f"--params-file {path}: not a YAML mapping of node names to ros__parameters"
+    return None
+
+
 def init_context(rclpy, argv: list[str], prog: str, allow_extra: bool = False):
     """A fresh rclpy context initialised with ``argv``'s ROS arguments, or None after a
     one-line error (malformed ``--ros-args``; non-ROS arguments unless ``allow_extra``)."""
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
+    bad = _params_file_problem(argv)
+    if bad:
+        print(f"{prog}: error: {bad}", file=sys.stderr)
+        return None
     context = rclpy.Context()
     try:
         # rclpy installs its SIGINT / SIGTERM handlers only for the default context unless
         # asked: they shut the context down, which wakes the executor and ends the spin
         rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.ALL)
     except Exception as exc:  # rclpy raises its own RCLError types for malformed arguments
-        print(f"{prog}: error: bad ROS arguments: {str(exc).splitlines()[0]}", file=sys.stderr)
+        text = _one_line(exc).split(", at /")[0]  # rcl appends its source locations
+        print(f"{prog}: error: bad ROS arguments: {text}", file=sys.stderr)
         return None
     extra = remove_ros_args(argv)[1:]
     if extra and not allow_extra:
@@ -408,8 +448,10 @@ def run_until_signal(rclpy, context, make_node, prog: str, threads: int | None) 
     except Exception as exc:  # LwplanError, or rclpy's parameter errors (a bad --params-file)
         if not context.ok():
             return 0  # stopped by a signal during start-up
-        text = str(exc) if isinstance(exc, LwplanError) else f"{type(exc).__name__}: {exc}"
-        print(f"{prog}: error: {(text.splitlines() or [''])[0]}", file=sys.stderr)
+        text = _one_line(exc)
+        if not isinstance(exc, LwplanError):
+            text = f"{type(exc).__name__}: {text}"
+        print(f"{prog}: error: {text}", file=sys.stderr)
         _quiet_shutdown(rclpy, context)
         return 2
     cfg = getattr(node, "config", None)

@@ -297,6 +297,30 @@ def test_unknown_cells_are_obstacles_unless_a_parameter_says_free(client, node):
         assert client.set(unknown_is_free=False)[0].successful
 
 
+def test_occupied_threshold_and_robot_radius(client, node):
+    graded = wall_map(slice(0, 0))
+    graded[:, 29:31] = 50  # a wall of cells 50 % likely occupied
+    publish_and_wait(client, node, graded)
+    assert len(client.plan(LEFT, RIGHT).poses) > 0  # below the default threshold of 65: free
+    try:
+        assert client.set(occupied_threshold=50)[0].successful
+        start = len(node.text())
+        assert client.plan(LEFT, RIGHT).poses == []
+        node.wait_log(r"plan \d+ refused: start .* different free components", start)
+    finally:
+        assert client.set(occupied_threshold=65)[0].successful
+    publish_and_wait(client, node, wall_map(slice(2, 8)))  # a 0.6 m gap
+    try:
+        assert client.set(robot_radius=0.35)[0].successful
+        start = len(node.text())
+        assert client.plan(LEFT, RIGHT).poses == []  # a 0.7 m robot does not fit through
+        node.wait_log(r"plan \d+ refused: start .* different free components", start)
+        assert client.set(robot_radius=0.1)[0].successful
+        assert len(client.plan(LEFT, RIGHT).poses) > 0
+    finally:
+        assert client.set(robot_radius=0.0)[0].successful
+
+
 def test_origin_and_resolution_are_honoured(client, node):
     values = wall_map(slice(2, 8))
     publish_and_wait(client, node, values)

@@ -118,42 +118,73 @@ def yaw_of(q) -> float:
 
 
 def snapshot_from_msg(msg, max_cells: int, seq: int = 0) -> MapSnapshot:
-    """Check a ``nav_msgs/OccupancyGrid`` and keep its cells.
+    """Check a ``nav_msgs/OccupancyGrid`` and keep its cells (see :func:`make_snapshot`)."""
+    info = msg.info
+    pos, q = info.origin.position, info.origin.orientation
+    return make_snapshot(
+        int(info.width),
+        int(info.height),
+        float(info.resolution),
+        (float(pos.x), float(pos.y)),
+        (float(q.x), float(q.y), float(q.z), float(q.w)),
+        msg.data,
+        str(msg.header.frame_id),
+        max_cells,
+        seq,
+    )
+
+
+def make_snapshot(
+    width: int,
+    height: int,
+    resolution: float,
+    origin: tuple[float, float],
+    orientation: tuple[float, float, float, float],
+    data,
+    frame_id: str,
+    max_cells: int,
+    seq: int = 0,
+) -> MapSnapshot:
+    """Check a map's fields and keep its cells.
 
     Args:
-        msg: the message (anything with its ``header``, ``info`` and ``data`` fields).
+        width, height: cells.
+        resolution: metres per cell.
+        origin: world (x, y) of the origin cell's corner, metres.
+        orientation: the origin's quaternion (x, y, z, w).
+        data: ``width * height`` int8 cells in message order (any buffer: bytes, array('b')).
+        frame_id: the map's frame.
         max_cells: refuse larger maps (checked before the cells are copied).
         seq: stored in the snapshot.
 
     Raises:
-        LwplanError: zero size, more than ``max_cells`` cells, ``width * height`` different
-            from the data's length, a resolution that is not a positive finite number, an
-            origin that is not finite, or a rotated origin.
+        LwplanError: fewer than 2 x 2 or more than ``max_cells`` cells, ``width * height``
+            different from the data's length, a resolution that is not a positive finite
+            number, an origin that is not finite, or a rotated origin.
     """
-    info = msg.info
-    w, h = int(info.width), int(info.height)
+    w, h = int(width), int(height)
     if w < 2 or h < 2:
         raise LwplanError(f"map is {w} x {h} cells; need at least 2 x 2")
     if w * h > max_cells:
         raise LwplanError(f"map is {w} x {h} = {w * h} cells, more than max_cells = {max_cells}")
-    n = len(msg.data)
+    n = len(data)
     if n != w * h:
         raise LwplanError(f"map data has {n} cells, but width x height = {w} x {h} = {w * h}")
-    res = float(info.resolution)
+    res = float(resolution)
     if not (math.isfinite(res) and res > 0):
         raise LwplanError(f"map resolution must be a positive number of metres, got {res}")
-    pos, q = info.origin.position, info.origin.orientation
-    ox, oy = float(pos.x), float(pos.y)
+    ox, oy = float(origin[0]), float(origin[1])
     if not (math.isfinite(ox) and math.isfinite(oy)):
         raise LwplanError(f"map origin ({ox}, {oy}) is not finite")
-    if not is_identity_rotation(float(q.x), float(q.y), float(q.z), float(q.w)):
+    qx, qy, qz, qw = (float(v) for v in orientation)
+    if not is_identity_rotation(qx, qy, qz, qw):
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         raise LwplanError(
-            f"map origin is rotated (yaw {yaw_of(q):.4g} rad, quaternion "
-            f"{float(q.x):g} {float(q.y):g} {float(q.z):g} {float(q.w):g}); only maps with "
-            "an identity origin orientation are supported"
+            f"map origin is rotated (yaw {yaw:.4g} rad, quaternion {qx:g} {qy:g} {qz:g} "
+            f"{qw:g}); only maps with an identity origin orientation are supported"
         )
-    values = np.frombuffer(msg.data, dtype=np.uint8, count=n).reshape(h, w).copy()
-    return MapSnapshot(values, res, (ox, oy), str(msg.header.frame_id), seq)
+    values = np.frombuffer(data, dtype=np.uint8, count=n).reshape(h, w).copy()
+    return MapSnapshot(values, res, (ox, oy), str(frame_id), seq)
 
 
 def map_file_values(path: str | Path) -> tuple[np.ndarray, float, tuple[float, float, float]]:

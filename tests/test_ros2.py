@@ -538,6 +538,12 @@ def test_example_parameter_file_names_every_parameter():
     assert config_from_values(values).planner == "RRTstar"
 
 
-def test_node_exits_cleanly_on_sigterm(node):
+def test_node_exits_cleanly_on_sigterm_during_a_plan(client, node):
+    publish_and_wait(client, node, wall_map(slice(2, 8)))
+    assert client.set(time_limit=1.0)[0].successful
+    client.plan_client.call_async(client.request(LEFT, RIGHT))
+    pause = time.monotonic() + 0.3  # let the request reach the node
+    while time.monotonic() < pause:
+        client.executor.spin_once(timeout_sec=0.05)
     assert node.stop(signal.SIGTERM) == 0
-    assert "Traceback" not in node.text()
+    assert "Traceback" not in node.text() and "exception" not in node.text().lower()

@@ -76,7 +76,7 @@ def _one_line(exc: BaseException) -> str:
 
 def _check_model(cfg: NodeConfig) -> None:
     """Load the guidance network now (cached), so a bad model fails at once, not per plan,
-    and run it once on a small map: the first forward pass of a session allocates its
+    and run it once on a small map: the first forward pass after loading allocates its
     buffers, which would otherwise land on the first plan's inference time."""
     if not cfg.guided:
         return
@@ -308,6 +308,8 @@ def build_node_class():
             for x, y, yaw in q.poses:
                 ps = _pose_stamped(response.plan.header, x, y, yaw)
                 response.plan.poses.append(ps)
+            if not self.context.ok():
+                return response  # shutting down (a signal came during the plan): say nothing
             if res.solved:
                 self._path_pub.publish(response.plan)
             if cfg.publish_guidance and q.guidance is not None:

@@ -37,7 +37,7 @@ UNKNOWN_BYTE = 255
 _ROTATION_EPS = 1e-6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MapSnapshot:
     """One received map, as it came (the grid for planning is derived per settings).
 

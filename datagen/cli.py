@@ -16,11 +16,12 @@ command resumes the job.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 
-from nets.cliargs import OneLineParser, UsageError
+from nets.cliargs import OUT_OF_MEMORY, OneLineParser, UsageError
+from nets.fileio import os_error_message
+from nets.processes import sigterm_as_interrupt
 
 from .scenes import DEFAULT_FAMILIES, FAMILIES
 
@@ -245,10 +246,6 @@ def _fail(message: str) -> int:
     return 2
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def _generate(args: argparse.Namespace) -> int:
     from .errors import DatagenError
     from .job import run_job
@@ -288,7 +285,6 @@ def _generate(args: argparse.Namespace) -> int:
         if args.count is None:
             raise DatagenError("--count N (scenarios to make) or --maps MAPDIR is required")
         params = Params(count=args.count, families=args.families or DEFAULT_FAMILIES, **common)
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         result = run_job(
             args.out,
@@ -306,8 +302,6 @@ def _generate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, old)
     if result.shards_made == 0:
         what = "complete" if args.shards is None else "complete in --shards"
         print(
@@ -331,7 +325,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv: arguments without the program name (None = ``sys.argv[1:]``).
 
     Returns:
-        Exit code: 0 done, 2 bad input, 130 interrupted.
+        Exit code: 0 done, 2 bad input, out of memory or a failed write (one line; finished
+        shards are kept and the same command resumes), 130 interrupted (Ctrl-C or SIGTERM;
+        worker processes stop with this one, even when it is killed with SIGKILL).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
@@ -345,7 +341,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .errors import DatagenError
 
     try:
-        return _dispatch(command, rest)
+        with sigterm_as_interrupt():
+            return _dispatch(command, rest)
+    except KeyboardInterrupt:  # outside a generation run (reading maps, preview, export)
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError:
+        return _fail(OUT_OF_MEMORY)
+    except OSError as exc:  # e.g. a full disk; every file is written atomically
+        return _fail(f"{os_error_message(exc)}; finished shards are kept, run again to resume")
     except SystemExit as exc:  # argparse: --help
         return int(exc.code) if isinstance(exc.code, int) else 2
     except UsageError as exc:

@@ -11,9 +11,14 @@ Dask cluster, behind one call.
   that process-global state (OMPL's seed can be set only before its first random number) is
   as new as in a local fresh worker, and the results are the same.
 
-The module needs only the standard library; ``distributed`` is imported when a cluster is
-used. It lives in ``datagen`` (the first tool that ran on a cluster) and imports nothing of it,
-so ``benchmarks`` may use it without pulling the generator in.
+Local workers and fresh processes never outlive the process that started them: each one
+asks Linux for SIGKILL when its parent dies (:func:`nets.processes.die_with_parent`), so a
+coordinator killed even with SIGKILL leaves nothing computing or writing behind.
+
+The module needs only the standard library (and :mod:`nets.processes`, which is standard
+library too); ``distributed`` is imported when a cluster is used. It lives in ``datagen``
+(the first tool that ran on a cluster) and imports nothing of it, so ``benchmarks`` may use it
+without pulling the generator in.
 """
 
 from __future__ import annotations
@@ -27,6 +32,8 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
+
+from nets.processes import die_with_parent, worker_init
 
 __all__ = ["SchedulerError", "connect_dask", "imap_unordered", "run_fresh"]
 
@@ -130,8 +137,8 @@ def _iter_pool(
     ctx = mp.get_context("spawn")
     pool = ctx.Pool(
         min(max(1, workers), len(jobs)),
-        initializer=initializer,
-        initargs=initargs,
+        initializer=worker_init,
+        initargs=(os.getpid(), initializer, initargs),
         maxtasksperchild=1 if fresh else None,
     )
     try:
@@ -208,7 +215,9 @@ def run_fresh(
         What ``fn`` raised (as a ``RuntimeError`` with its traceback when that exception
         cannot be pickled), or ``RuntimeError`` when the child dies without an answer.
     """
-    payload = pickle.dumps((fn, job, initializer, initargs), protocol=pickle.HIGHEST_PROTOCOL)
+    payload = pickle.dumps(
+        (fn, job, initializer, initargs, os.getpid()), protocol=pickle.HIGHEST_PROTOCOL
+    )
     proc = subprocess.run(
         [sys.executable, "-m", "datagen.executor"],
         input=payload,
@@ -233,7 +242,8 @@ def _child_main() -> None:
     stdout, then exit without interpreter finalisation (see the caller's initializer)."""
     out_fd = os.dup(1)
     os.dup2(2, 1)  # anything fn prints must not mix with the answer
-    fn, job, initializer, initargs = pickle.loads(sys.stdin.buffer.read())
+    fn, job, initializer, initargs, parent_pid = pickle.loads(sys.stdin.buffer.read())
+    die_with_parent(parent_pid)
     try:
         if initializer is not None:
             initializer(*initargs)

@@ -116,6 +116,8 @@ def evaluate_accuracy(
     """
     from torch.utils.data import DataLoader
 
+    from nets.processes import loader_worker_init
+
     device = torch.device(device)
     h, w = dataset.size
     identity = network_shape((h, w), input_size, native) == (h, w, h, w)
@@ -123,7 +125,11 @@ def evaluate_accuracy(
     model.eval()
     acc = MetricAccumulator()
     loader = DataLoader(
-        dataset, batch_size=batch_size if identity else 1, shuffle=False, num_workers=workers
+        dataset,
+        batch_size=batch_size if identity else 1,
+        shuffle=False,
+        num_workers=workers,
+        worker_init_fn=loader_worker_init if workers > 0 else None,
     )
 
     def run_np(a: np.ndarray) -> np.ndarray:
@@ -490,7 +496,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console entry point; returns the exit code."""
+    """Console entry point; returns the exit code (0 done, 2 bad input, a damaged shard or out
+    of memory, one line; 130 interrupted)."""
+    from nets.cliargs import OUT_OF_MEMORY
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -498,6 +507,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"{PROG}: error: {OUT_OF_MEMORY}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     if args.json:

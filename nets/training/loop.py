@@ -27,6 +27,7 @@ from torch import nn
 
 from nets.checkpoint import save_checkpoint
 from nets.fileio import atomic_write_json
+from nets.processes import loader_worker_init
 from nets.training.config import PROG, TrainConfig, TrainingError, UsageError
 from nets.training.evaluate import evaluate_accuracy
 from nets.training.losses import GANLoss, GeneratorObjective, LossWeights
@@ -386,6 +387,7 @@ def train(cfg: TrainConfig | argparse.Namespace) -> dict[str, Any]:
         drop_last=False,
         pin_memory=device.type == "cuda",
         persistent_workers=cfg.workers > 0,
+        worker_init_fn=loader_worker_init if cfg.workers > 0 else None,
     )
 
     start_epoch = progress.start_epoch

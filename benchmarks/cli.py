@@ -9,6 +9,7 @@ running, 2 bad input (one line on stderr, nothing written), 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -30,8 +31,9 @@ from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_task
 from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
-from nets.cliargs import OneLineParser, UsageError, integer, number
-from nets.fileio import atomic_write_text
+from nets.cliargs import OUT_OF_MEMORY, OneLineParser, UsageError, integer, number
+from nets.fileio import atomic_write_text, os_error_message
+from nets.processes import sigterm_as_interrupt
 
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
@@ -485,7 +487,24 @@ def finish(out: Path, tasks: list[Task], cfg: BenchConfig, results: list, wall_t
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``lwplan-bench``; returns the exit code."""
+    """Entry point of ``lwplan-bench``; returns the exit code: 0 done, 1 a task failed, 2 bad
+    input, out of memory or a failed write (one line; files are written atomically, so the
+    same command resumes), 130 interrupted (Ctrl-C or SIGTERM; the workers stop with it)."""
+    try:
+        with sigterm_as_interrupt():
+            return _main(argv)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print(f"{PROG}: error: {OUT_OF_MEMORY}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. a full disk
+        print(f"{PROG}: error: {os_error_message(exc)}; run again to resume", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except UsageError as exc:
@@ -562,7 +581,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except WorkerError as exc:
         msg = str(exc)
-        (out / "error.txt").write_text(msg + "\n")
+        with contextlib.suppress(OSError):
+            atomic_write_text(out / "error.txt", msg + "\n")
         print(
             f"{PROG}: error: {msg.splitlines()[0]} (traceback in {out / 'error.txt'})",
             file=sys.stderr,

@@ -387,6 +387,18 @@ def _init_worker(q, threads: int) -> None:
         os.environ[var] = str(threads)
 
 
+def _progress_manager():
+    """A started ``multiprocessing`` manager (spawned) for the progress queue, which dies
+    with this process (:func:`nets.processes.die_with_parent`) even after SIGKILL."""
+    from multiprocessing.managers import SyncManager
+
+    from nets.processes import die_with_parent
+
+    manager = SyncManager(ctx=mp.get_context("spawn"))
+    manager.start(die_with_parent, (os.getpid(),))
+    return manager
+
+
 def _tick(n: int = 1) -> None:
     if _QUEUE is not None:
         _QUEUE.put(n)
@@ -400,7 +412,7 @@ def _worker(args) -> TaskResult:
     task, cfg, out_dir, index, setting = args
     try:
         return run_task(task, cfg, out_dir, index, _tick, setting)
-    except LwplanError:
+    except (LwplanError, MemoryError, OSError):  # the main process reports these in one line
         raise
     except Exception as exc:  # OMPL's Boost.Python errors cannot be pickled back
         import traceback
@@ -500,10 +512,10 @@ def run_all(
         dynamic_ncols=True,
     )
     results: list[TaskResult | None] = [None] * len(todo)
-    manager = q = None
+    manager = q = running = None
     try:
         if client is None:
-            manager = mp.get_context("spawn").Manager()
+            manager = _progress_manager()
             q = manager.Queue()
 
         def drain() -> None:
@@ -513,7 +525,7 @@ def run_all(
                 except queue_mod.Empty:
                     break
 
-        for i, res in imap_unordered(
+        running = imap_unordered(
             _worker if client is None else _remote_worker,
             todo,
             workers=workers,
@@ -523,13 +535,16 @@ def run_all(
             initargs=(q, cfg.inference_threads),
             poll=drain,
             key="lwplan-bench-task",
-        ):
+        )
+        for i, res in running:
             if client is not None:
                 res = _unpack_remote(*res, out_dir)
                 bar.update(counts[i])
             results[i] = res
         drain()
     finally:
+        if running is not None:
+            running.close()  # stops the workers now, before their progress queue goes away
         bar.close()
         if manager is not None:
             manager.shutdown()

@@ -52,17 +52,27 @@ def _boost_include() -> Path | None:
 
 
 class OptionalBuildExt(build_ext):
-    """Build the extension when its inputs are there; never fail the install over it."""
+    """Build the extension when its inputs are there; never fail the install over it.
 
-    def build_extension(self, ext: Extension) -> None:
+    An extension that is skipped or fails to compile is dropped from the command's list, so
+    that the install (editable ones included, which copy the built files next) goes on without
+    it.
+    """
+
+    def build_extensions(self) -> None:
+        for ext in list(self.extensions):
+            if not self._build_one(ext):
+                self.extensions.remove(ext)
+
+    def _build_one(self, ext: Extension) -> bool:
         if os.environ.get("LWPLAN_NATIVE_BUILD", "1") == "0":
             print("lwplan-ompl: LWPLAN_NATIVE_BUILD=0, compiled checks not built")
-            return
+            return False
         lib, inc = _wheel_boost_python(), _boost_include()
         if lib is None or inc is None:
             missing = "the ompl wheel's libboost_python" if lib is None else "boost headers"
             print(f"lwplan-ompl: {missing} not found, compiled checks not built")
-            return
+            return False
         ext.include_dirs += [str(inc), sysconfig.get_paths()["include"]]
         ext.library_dirs += [str(lib.parent)]
         ext.extra_link_args += [
@@ -72,9 +82,11 @@ class OptionalBuildExt(build_ext):
             "-Wl,-rpath,$ORIGIN/../ompl.libs",
         ]
         try:
-            super().build_extension(ext)
+            self.build_extension(ext)
         except Exception as exc:  # a compiler error must not fail the install
             print(f"lwplan-ompl: compiled checks not built ({exc}); using the Python checks")
+            return False
+        return True
 
 
 setup(

@@ -31,12 +31,13 @@ from lwplan_ompl import ob, og
 
 from .fastcheck import IterationLimit, TableMotionValidator, reach_for
 
-#: ``validator`` values of :func:`ground_truth`: "table" (default, :mod:`datagen.fastcheck`) or
-#: "segment" (the previous code path: ``lwplan_ompl``'s segment validator and a Python
-#: iteration counter); both give the same paths. The environment variable
-#: ``LWPLAN_DATAGEN_VALIDATOR`` picks the default, so that ``benchmarks/datagen_speed.py`` can
-#: time the previous path in worker processes too.
-VALIDATORS = ("table", "segment")
+#: ``validator`` values of :func:`ground_truth`: "native" (the compiled checks of
+#: :mod:`lwplan_ompl.native`, the default where they are available), "table"
+#: (:mod:`datagen.fastcheck`, the fastest Python path, the default elsewhere) or "segment"
+#: (``lwplan_ompl``'s Python segment validator and a Python iteration counter); all give the
+#: same paths. The environment variable ``LWPLAN_DATAGEN_VALIDATOR`` picks the default, so that
+#: ``benchmarks/datagen_speed.py`` can time each path in worker processes too.
+VALIDATORS = ("native", "table", "segment")
 #: Sub-cell precision (bits) used when rasterising paths with cv2.
 _SHIFT = 4
 
@@ -142,16 +143,17 @@ def make_rrt_setup(
         start: (x, y) in world units (cells for the generator's unit grids).
         goal: (x, y) in world units.
         range_cells: RRT step size in cells.
-        validator: "segment" (``lwplan_ompl``'s) or "table"
-            (:class:`datagen.fastcheck.TableMotionValidator`, same answers, faster; unit
-            grids only).
+        validator: "native" (the compiled checker and motion validator), "segment"
+            (``lwplan_ompl``'s Python ones) or "table" (the Python checker and
+            :class:`datagen.fastcheck.TableMotionValidator`, same answers, faster than
+            "segment"; unit grids only).
 
     Returns:
         The set-up ``og.SimpleSetup`` with its RRT planner installed.
     """
     if validator not in VALIDATORS:
         raise ValueError(f"validator must be one of {VALIDATORS}, got {validator!r}")
-    ss = lwplan_ompl.make_setup(grid, start, goal, check=False)
+    ss = lwplan_ompl.make_setup(grid, start, goal, check=False, native=validator == "native")
     if validator == "table":
         si = ss.getSpaceInformation()
         si.setMotionValidator(TableMotionValidator(si, grid, reach_for(range_cells)))
@@ -219,7 +221,8 @@ def ground_truth(
     grid = lwplan_ompl.OccupancyGrid(free)
     lwplan_ompl.seed_everything(seed)
     if validator is None:
-        validator = os.environ.get("LWPLAN_DATAGEN_VALIDATOR", "table")
+        default = "native" if lwplan_ompl.native.status().enabled else "table"
+        validator = os.environ.get("LWPLAN_DATAGEN_VALIDATOR", default)
     ss = make_rrt_setup(grid, start, goal, range_cells, validator)
     h, w = free.shape
     counts = np.zeros((h, w), np.uint16)
@@ -236,7 +239,7 @@ def ground_truth(
         if streak and run >= streak and successes == 0:
             break  # the first runs all failed: give the task up
         ss.clear()
-        if validator == "table":
+        if validator != "segment":
             stop = IterationLimit(limit)
             ss.solve(stop.condition)
             total_iters += stop.calls

@@ -20,6 +20,7 @@ Whether it is used:
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 import weakref
@@ -230,3 +231,123 @@ def segment_validator(si: ob.SpaceInformation, grid: OccupancyGrid):
 def _module_or_raise():
     use_native(True)
     return _module
+
+
+#: Draws between two looks at a pending guidance future (a short interval: each look also lets
+#: the thread making the map take the interpreter lock, which the planning thread holds).
+PENDING_EVERY = 8
+#: Draws between two reads of an informed planner's best cost (as the Python sampler's
+#: informed batch) and two updates of the rewiring tuner.
+READY_EVERY = 1024
+
+
+def guidance_table(guidance):
+    """The extension's table of a :class:`~lwplan_ompl.guidance.GuidanceMap` (cells of
+    non-zero weight and their running sum), made once per map; None for a map without mass."""
+    if guidance.is_uniform:
+        return None
+    table = getattr(guidance, "_native_table", None)
+    if table is None:
+        cdf = guidance._cdf
+        cells = np.flatnonzero(np.diff(cdf, prepend=0.0) > 0.0).astype(np.int64)
+        cum = np.ascontiguousarray(cdf[cells], dtype=np.float64)
+        g = guidance.grid
+        ox, oy = g.origin
+        table = _module_or_raise().GuidanceTable(
+            cells, cum, len(cells), g.width, g.height, float(ox), float(oy), float(g.resolution)
+        )
+        guidance._native_table = table
+    return table
+
+
+def guided_sampler(
+    space,
+    guidance,
+    bias: float,
+    seed: int,
+    stats,
+    informed=None,
+    tuner=None,
+    on_map=None,
+):
+    """A compiled hybrid sampler (``ob.StateSampler``) for ``space``: the same distribution as
+    :class:`~lwplan_ompl.sampler.HybridStateSampler` (guided with probability ``bias``, uniform
+    over the bounds otherwise; informed ellipse for informed planners), drawn in C++.
+
+    Args:
+        space: RealVectorStateSpace(>= 2) or an SE2-like space.
+        guidance: a GuidanceMap, or a GuidanceFuture (uniform until it is ready).
+        bias: the guided share in [0, 1].
+        seed: seed of the sampler's own generator (a 64-bit integer).
+        stats: the :class:`~lwplan_ompl.stats.SamplerStats` that counts its draws.
+        informed: an :class:`~lwplan_ompl.informed.InformedSet` (RealVector(2) only) or None.
+        tuner: a :class:`~lwplan_ompl.informed.RewireTuner` to update, or None.
+        on_map: called with a future's map when it arrives (the caller's bookkeeping); returns
+            the map to use.
+
+    Returns:
+        The sampler; Python is called only every :data:`PENDING_EVERY` draws while a future is
+        pending and every :data:`READY_EVERY` draws for ``informed`` / ``tuner``.
+    """
+    mod = _module_or_raise()
+    kind, dims = space_kind(space)
+    b = space.getBounds()
+    n = 2 if kind == SE2 else dims
+    low = [float(b.low[i]) for i in range(n)]
+    high = [float(b.high[i]) for i in range(n)]
+    if stats._native is None:
+        stats._native = mod.SampleCounters()
+    smp = mod.GuidedSampler(
+        kind,
+        dims,
+        low,
+        high,
+        float(bias),
+        int(seed),
+        space.allocDefaultStateSampler(),
+        stats._native,
+    )
+    pending = guidance if not hasattr(guidance, "is_uniform") else None
+    if pending is None:
+        if tuner is not None:
+            tuner.on_map(guidance)
+        table = guidance_table(guidance)
+        if table is None:
+            guidance.warn_if_uniform()
+        else:
+            smp.set_guidance(table)
+    if informed is not None:
+        smp.set_informed(*informed.start, *informed.goal)
+    if pending is not None or informed is not None or tuner is not None:
+        smp.set_refresh(
+            _refresh(smp, pending, informed, tuner, on_map),
+            PENDING_EVERY,
+            READY_EVERY,
+            informed is not None or tuner is not None,
+        )
+    return smp
+
+
+def _refresh(smp, pending, informed, tuner, on_map):
+    """The sampler's periodic Python step. Holds the sampler weakly (the sampler holds it)."""
+    ref = weakref.ref(smp)
+    state = {"pending": pending}
+
+    def refresh() -> float:
+        fut = state["pending"]
+        if fut is not None and fut.done():
+            state["pending"] = None
+            gm = on_map(fut) if on_map is not None else None
+            s = ref()
+            if gm is not None and s is not None:
+                table = guidance_table(gm)
+                if table is not None:
+                    s.set_guidance(table)
+                else:
+                    gm.warn_if_uniform()
+        cost = informed.best_cost() if informed is not None else math.inf
+        if tuner is not None:
+            tuner.update(cost)
+        return float(cost)
+
+    return refresh

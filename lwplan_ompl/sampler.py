@@ -29,6 +29,7 @@ import weakref
 
 import numpy as np
 
+from . import native as _native
 from ._ompl import ob
 from .errors import LwplanError
 from .guidance import GuidanceFuture, GuidanceMap
@@ -67,6 +68,26 @@ def _space_bounds(space: ob.StateSpace) -> tuple[np.ndarray, np.ndarray]:
     low = np.array([b.low[i] for i in range(n)], dtype=float)
     high = np.array([b.high[i] for i in range(n)], dtype=float)
     return low, high
+
+
+def future_arrived(fut: GuidanceFuture, stats: SamplerStats, tuner: RewireTuner | None):
+    """The map of a finished future, with the samplers' bookkeeping (the tuner sized for it,
+    ``stats.guidance`` and ``stats.guidance_ready_at`` set by the first sampler to switch). A
+    future that failed leaves the samplers uniform, with one warning, and gives None."""
+    if fut.error is not None:
+        warnings.warn(
+            f"guidance could not be made ({fut.error}); sampling stays uniform",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None
+    gm = fut.result()
+    if tuner is not None:
+        tuner.on_map(gm)
+    if stats.guidance_ready_at is None:
+        stats.guidance_ready_at = time.perf_counter()
+        stats.guidance = gm
+    return gm
 
 
 class _BatchedHybrid:
@@ -181,27 +202,14 @@ class _BatchedHybrid:
         return np.concatenate([out, rng.uniform(low, high, size=(rest, 2))])
 
     def _arrived(self) -> GuidanceMap | None:
-        """The future's map once it is ready (then used from the next batch on), else None.
-        A future that failed leaves the sampler uniform, with one warning."""
+        """The future's map once it is ready (then used from the next batch on), else None."""
         fut = self._pending
         if not fut.done():
             return None
         self._pending = None
-        if fut.error is not None:
-            warnings.warn(
-                f"guidance could not be made ({fut.error}); sampling stays uniform",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return None
-        gm = fut.result()
-        self._guidance = gm
-        if self._tuner is not None:
-            self._tuner.on_map(gm)
-        st = self._stats
-        if st.guidance_ready_at is None:
-            st.guidance_ready_at = time.perf_counter()
-            st.guidance = gm
+        gm = future_arrived(fut, self._stats, self._tuner)
+        if gm is not None:
+            self._guidance = gm
         return gm
 
     def _write(self, state, i: int) -> None:
@@ -397,6 +405,7 @@ def use_guidance(
     informed=None,
     planner=None,
     density_radius: bool = True,
+    native: bool | None = None,
 ) -> SamplerStats:
     """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
 
@@ -443,9 +452,14 @@ def use_guidance(
             guided samples' density with ``density_radius``. Other planners, k-nearest
             rewiring (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
         density_radius: with ``planner``, also shrink the r-disc radius for the density of
-            the guided samples (faster iterations in a dense band; on by default since
-            session 15, when repeated suite runs measured it faster on most tasks of both
-            suites with no lost run; ``False`` keeps OMPL's radius, see ``RewireTuner``).
+            the guided samples (faster iterations in a dense band; on by default: repeated
+            suite runs measured it faster on most tasks of both suites with no lost run;
+            ``False`` keeps OMPL's radius, see ``RewireTuner``).
+        native: the state sampler in C++ (:func:`lwplan_ompl.native.guided_sampler`: the same
+            distribution, no Python call per sample). None (default): when the compiled part
+            is available and ``LWPLAN_NATIVE`` is not 0; False: the Python
+            :class:`HybridStateSampler` (always so with ``record``, which keeps every sample
+            in Python). The valid-state sampler of the PRM family stays in Python.
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map
@@ -472,8 +486,10 @@ def use_guidance(
     if isinstance(guidance, GuidanceMap):
         stats.guidance = guidance
     tuner = None
-    wants_tuner = informed is not None or density_radius
-    if planner is not None and bias > 0.0 and wants_tuner and hasattr(planner, "setRewireFactor"):
+    # the informed set's radius whatever the bias (OMPL shrinks it with its own informed sampler,
+    # which a guided planner does not use); the density's only where guided draws exist
+    wants_tuner = informed is not None or (density_radius and bias > 0.0)
+    if planner is not None and wants_tuner and hasattr(planner, "setRewireFactor"):
         task = setup_task(simple_setup)
         if task is not None:
             low, high = _space_bounds(space)
@@ -500,7 +516,22 @@ def use_guidance(
         stats.allocations += 1
         return np.random.default_rng([int(seed), k])
 
+    compiled = not record and _native.use_native(native)
+
     def alloc_state(sp):
+        if compiled:
+            plain = isinstance(sp, ob.RealVectorStateSpace) and sp.getDimension() == 2
+            seed64 = int(next_rng().integers(2**63))
+            return _native.guided_sampler(
+                sp,
+                guidance,
+                bias,
+                seed64,
+                stats,
+                inf_set if plain else None,
+                tuner,
+                on_map=lambda fut: future_arrived(fut, stats, tuner),
+            )
         return HybridStateSampler.allocate(sp, guidance, bias, next_rng(), stats, inf_set, tuner)
 
     space.setStateSamplerAllocator(ob.StateSamplerAllocator(alloc_state))

@@ -64,7 +64,7 @@ class SamplerStats:
 
     def __init__(self, record: bool = False) -> None:
         self.record = record
-        self.near_samples = 0
+        self._near = 0  # near draws of the Python samplers (the compiled ones count their own)
         self.allocations = 0
         self.guidance: GuidanceMap | None = None
         self.guidance_ready_at: float | None = None
@@ -73,6 +73,9 @@ class SamplerStats:
         self._live: weakref.WeakSet = weakref.WeakSet()
         self._at_reset = (0, 0)
         self._batches: list[_BatchRecord] = []
+        #: the counters of the compiled samplers (``lwplan_ompl.native``), shared by all of them
+        self._native = None
+        self._native_near_at_reset = 0
 
     def _totals(self) -> tuple[int, int]:
         n, g = self._done, self._done_guided
@@ -81,7 +84,19 @@ class SamplerStats:
             n += i
             if i:
                 g += smp._guided_cum[i - 1]
+        if self._native is not None:
+            n += self._native.drawn
+            g += self._native.guided
         return n, g
+
+    @property
+    def near_samples(self) -> int:
+        native = self._native.near if self._native is not None else 0
+        return self._near + native - self._native_near_at_reset
+
+    @near_samples.setter
+    def near_samples(self, value: int) -> None:
+        self._near += int(value) - self.near_samples
 
     @property
     def samples(self) -> int:
@@ -101,7 +116,8 @@ class SamplerStats:
     def reset(self) -> None:
         """Start counting from zero again and drop recorded points (allocations are kept)."""
         self._at_reset = self._totals()
-        self.near_samples = 0
+        self._near = 0
+        self._native_near_at_reset = self._native.near if self._native is not None else 0
         for b in self._batches:
             b.skip = b.served_now()
         self._batches = [b for b in self._batches if callable(b.served)]

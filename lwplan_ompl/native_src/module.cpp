@@ -8,6 +8,7 @@
 // with no Python in the loop. Neither holds the interpreter lock nor touches Python objects
 // once built, and they only read their grid: safe for PRM's threads.
 #include <boost/python.hpp>
+#include <boost/python/stl_iterator.hpp>
 
 #include <cstring>
 #include <memory>
@@ -15,6 +16,7 @@
 #include <string>
 
 #include "grid_walk.hpp"
+#include "guided_sampler.hpp"
 #include "ompl_layout.hpp"
 
 namespace bp = boost::python;
@@ -228,6 +230,46 @@ class SegmentValidator : public ob::MotionValidator {
     int dims_;
 };
 
+std::shared_ptr<GuidanceTable> make_table(const bp::object &cells, const bp::object &cum,
+                                          long n, long w, long h, double ox, double oy,
+                                          double res) {
+    if (n < 1) throw std::invalid_argument("guidance table needs at least one cell");
+    if (w < 1 || h < 1 || !(res > 0.0))
+        throw std::invalid_argument("guidance table needs a grid of >= 1 x 1 cells");
+    auto t = std::make_shared<GuidanceTable>();
+    t->cells = copy_buffer<std::int64_t>(cells, (std::size_t)n, "cells");
+    t->cum = copy_buffer<double>(cum, (std::size_t)n, "weights");
+    for (std::size_t i = 0; i < t->cells.size(); ++i) {
+        if (t->cells[i] < 0 || t->cells[i] >= (std::int64_t)w * h)
+            throw std::invalid_argument("guidance table cell outside the grid");
+        if (!(t->cum[i] > (i ? t->cum[i - 1] : 0.0)) || !std::isfinite(t->cum[i]))
+            throw std::invalid_argument("guidance weights must be positive and finite");
+    }
+    t->w = w; t->ox = ox; t->oy = oy; t->res = res;
+    return t;
+}
+
+std::shared_ptr<GuidedSampler> make_sampler(int kind, int dims, const bp::object &low,
+                                            const bp::object &high, double bias,
+                                            unsigned long long seed,
+                                            std::shared_ptr<ob::StateSampler> fallback,
+                                            std::shared_ptr<SampleCounters> counters) {
+    std::vector<double> lo{bp::stl_input_iterator<double>(low), bp::stl_input_iterator<double>()};
+    std::vector<double> hi{bp::stl_input_iterator<double>(high), bp::stl_input_iterator<double>()};
+    return std::make_shared<GuidedSampler>(kind, dims, lo, hi, bias, seed, std::move(fallback),
+                                           std::move(counters));
+}
+
+void sampler_set_guidance(GuidedSampler &s, std::shared_ptr<GuidanceTable> t) {
+    s.set_guidance(std::move(t));
+}
+
+void sampler_set_refresh(GuidedSampler &s, const bp::object &fn, long every_pending,
+                         long every_ready, bool after_map) {
+    if (!PyCallable_Check(fn.ptr())) throw std::invalid_argument("refresh must be callable");
+    s.set_refresh(fn.ptr(), every_pending, every_ready, after_map);
+}
+
 void translate_invalid_argument(const std::invalid_argument &e) {
     PyErr_SetString(PyExc_ValueError, e.what());
 }
@@ -248,6 +290,26 @@ BOOST_PYTHON_MODULE(_native) {
         .def("clearance_at", &GridWalk::clearance_at)
         .def_readonly("skips", &GridWalk::skips)
         .def_readonly("block", &GridWalk::k);
+
+    bp::class_<GuidanceTable, std::shared_ptr<GuidanceTable>, boost::noncopyable>(
+        "GuidanceTable", bp::no_init)
+        .def("__init__", bp::make_constructor(&make_table));
+
+    bp::class_<SampleCounters, std::shared_ptr<SampleCounters>, boost::noncopyable>(
+        "SampleCounters")
+        .add_property("drawn", +[](const SampleCounters &c) { return c.drawn.load(); })
+        .add_property("guided", +[](const SampleCounters &c) { return c.guided.load(); })
+        .add_property("near", +[](const SampleCounters &c) { return c.near.load(); });
+
+    bp::class_<GuidedSampler, std::shared_ptr<GuidedSampler>, bp::bases<ob::StateSampler>,
+               boost::noncopyable>("GuidedSampler", bp::no_init)
+        .def("__init__", bp::make_constructor(&make_sampler))
+        .def("set_guidance", &sampler_set_guidance)
+        .def("set_informed", &GuidedSampler::set_informed)
+        .def("set_refresh", &sampler_set_refresh)
+
+        .add_property("has_guidance", &GuidedSampler::has_guidance)
+        .add_property("cost", &GuidedSampler::cost);
 
     bp::class_<GridChecker, std::shared_ptr<GridChecker>, bp::bases<ob::StateValidityChecker>,
                boost::noncopyable>("GridChecker", bp::init<std::shared_ptr<GridWalk>, int>())

@@ -10,12 +10,16 @@
 // bindings), so a mismatch falls back to the Python checks instead of calling the wrong slot.
 #pragma once
 
+#include <cstdint>
+#include <memory>
+#include <random>
 #include <utility>
 
 namespace ompl {
 namespace base {
 
 class SpaceInformation;  // only ever held by pointer
+class StateSpace;        // only ever held by pointer
 
 // A state: polymorphic (virtual destructor), no data of its own.
 class State {
@@ -90,6 +94,33 @@ class MotionValidator {
     SpaceInformation *si_;
     mutable unsigned int valid_;
     mutable unsigned int invalid_;
+};
+
+// ompl::RNG's data members (seed, Mersenne twister, two distributions, a shared pointer), so that
+// a StateSampler below has 1.7.0's size and member offsets; nothing outside a sampler's own code
+// reads them, and the compiled sampler draws from a generator of its own.
+struct RngLayout {
+    std::uint_fast32_t localSeed_{0};
+    std::mt19937 generator_;
+    std::uniform_real_distribution<> uniDist_{0, 1};
+    std::normal_distribution<> normalDist_{0, 1};
+    std::shared_ptr<void> sphericalDataPtr_;
+};
+
+// Virtual slots: destructor, sampleUniform, sampleUniformNear, sampleGaussian.
+class StateSampler {
+  public:
+    StateSampler(const StateSampler &) = delete;
+    StateSampler &operator=(const StateSampler &) = delete;
+    explicit StateSampler(const StateSpace *space) : space_(space) {}
+    virtual ~StateSampler() = default;
+    virtual void sampleUniform(State *state) = 0;
+    virtual void sampleUniformNear(State *state, const State *near, double distance) = 0;
+    virtual void sampleGaussian(State *state, const State *mean, double stdDev) = 0;
+
+  protected:
+    const StateSpace *space_;
+    RngLayout rng_;
 };
 
 }  // namespace base

@@ -25,7 +25,7 @@ import numpy as np
 from .backends import INPUT_SIZE
 from .errors import LwplanError
 from .grid import OccupancyGrid
-from .repair import RepairConfig, connect
+from .repair import RepairConfig, connect, route_band
 
 DEFAULT_THRESHOLD = 0.1
 
@@ -346,6 +346,61 @@ class GuidanceMap:
 
         load_runner(kw.get("checkpoint"), kw.get("backend", "auto"), kw.get("device", "cpu"))
         return GuidanceFuture(lambda: cls.from_model(grid, start, goal, **kw), grid)
+
+    @classmethod
+    def route(
+        cls,
+        grid: OccupancyGrid,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        config: RepairConfig | None = None,
+    ) -> GuidanceMap:
+        """Learning-free guidance: the band along the shortest route from start to goal.
+
+        The band the connectivity repair adds (:func:`~lwplan_ompl.repair.route_band`): the
+        shortest 8-connected route over free cells pulled taut into straight collision-free
+        segments, painted ``config.band_cells`` cells wide (default 3) on free cells; every
+        guided draw lands uniformly on the band. No network: a grid search of a few
+        milliseconds that tells a planner which way round the obstacles the shortest path goes,
+        so it is the baseline a learned map has to beat. Maps of more than
+        ``config.large_cells`` cells (default 1024 x 1024) are routed on blocks of
+        ``ceil(longer side / config.large_side)`` cells and the band is the route's blocks.
+
+        Cost (``python -m benchmarks.route_speed``, ``benchmarks/results/route_speed.json``):
+        about 10 ms on a 256 x 256 map and a few hundred ms on a 4000 x 4000 one; the time is
+        in ``info.inference_time_s``. The map is made for this start and goal: ``use_guidance``
+        finds it connected and does not repair it again.
+
+        Args:
+            grid: the map the planner sees (robot radius already applied).
+            start, goal: world (x, y), metres.
+            config: band width and search settings (default
+                :class:`~lwplan_ompl.repair.RepairConfig`).
+
+        Returns:
+            The map (``info.source`` "route", ``info.repaired`` True).
+
+        Raises:
+            LwplanError: start or goal outside the map or in an obstacle, or start and goal in
+                different free components (no path exists); checked before any search.
+        """
+        t0 = time.perf_counter()
+        cfg = config or RepairConfig()
+        rep = route_band(grid, start, goal, cfg)
+        gm = cls(rep.band.astype(np.float32), grid, band=rep.band, route_share=1.0)
+        made = time.perf_counter() - t0
+        gm.info = InferenceInfo(
+            source="route",
+            inference_time_s=made,
+            repaired=True,
+            repair_time_s=made,
+            was_connected=True,
+        )
+        # made for this task: connected() (and so use_guidance's repair) returns the map itself
+        for c in {cfg, RepairConfig()}:
+            key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), c)
+            gm._connected[key] = _ITSELF
+        return gm
 
     @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:

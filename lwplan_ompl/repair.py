@@ -248,7 +248,10 @@ def find_route(
             corridor[coarse[:, 0], coarse[:, 1]] = 1
             corridor = cv2.dilate(corridor, np.ones((3, 3), np.uint8))
             mask = np.kron(corridor, np.ones((f, f), np.uint8))[:h, :w].astype(bool)
-            route = _mcp_route(np.where(mask, cost, np.inf), s, g)
+            # a coarse cell is free when any of its cells is, so the corridor can cross a wall
+            # that has no gap at full resolution: then skip its (futile) search
+            if support_connects(mask & free, s, g):
+                route = _mcp_route(np.where(mask, cost, np.inf), s, g)
     if route is None:
         route = _mcp_route(cost, s, g)
     if route is None:
@@ -404,10 +407,67 @@ def connect(
         band, route = found
         return Repair(before, True, band, route, time.perf_counter() - t0)
     route = find_route(prob, grid.free, s, g, cfg)
+    band, corners = route_band_cells(route, grid, s, g, cfg)
+    return Repair(before, True, band, route, time.perf_counter() - t0, corners)
+
+
+def route_band_cells(
+    route: np.ndarray,
+    grid: OccupancyGrid,
+    s: tuple[int, int],
+    g: tuple[int, int],
+    cfg: RepairConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The band of a full-resolution route: along the route pulled taut when ``cfg.taut`` and
+    that band joins cells ``s`` and ``g``, else along the grid route itself.
+
+    Returns:
+        ((H, W) bool band on free cells, (K, 2) int64 corners of the taut route; empty when
+        the band follows the grid route).
+    """
     if cfg.taut:
         corners = taut_route(route, grid)
         straight = paint_polyline(corners, grid.free, cfg.band_cells)
         if support_connects(straight, s, g):
-            return Repair(before, True, straight, route, time.perf_counter() - t0, corners)
-    band = paint_band(route, grid.free, cfg.band_cells)  # the grid band (or the fallback)
-    return Repair(before, True, band, route, time.perf_counter() - t0)
+            return straight, corners
+    return paint_band(route, grid.free, cfg.band_cells), np.zeros((0, 2), np.int64)
+
+
+def route_band(
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    cfg: RepairConfig | None = None,
+) -> Repair:
+    """The band along the shortest route from ``start`` to ``goal``, with no guidance values:
+    the band :func:`connect` adds to a map that holds nothing (every free cell costs the same,
+    so the route is the shortest 8-connected one, then pulled taut). Large maps (more than
+    ``cfg.large_cells``) are routed on blocks, as :func:`connect` does; where the blocks hold no
+    route (a passage narrower than about two blocks) the full grid is searched instead, which
+    takes seconds on a 4000 x 4000 map but always finds the route.
+
+    Args:
+        grid: the map the planner sees.
+        start, goal: world (x, y), metres.
+        cfg: band width, taut band, coarse grids (default :class:`RepairConfig`; the cost
+            weight, share and ``always`` do not apply).
+
+    Returns:
+        A :class:`Repair` with ``repaired`` True and the band in ``band``.
+
+    Raises:
+        LwplanError: start or goal off the map or in an obstacle, or the two in different free
+            components.
+    """
+    cfg = cfg or RepairConfig()
+    t0 = time.perf_counter()
+    s, g = task_cells(grid, start, goal)
+    zeros = np.zeros(grid.shape, dtype=np.float32)
+    if grid.height * grid.width > cfg.large_cells:
+        found = block_band(zeros, grid.free, s, g, cfg)
+        if found is not None:
+            band, route = found
+            return Repair(False, True, band, route, time.perf_counter() - t0)
+    route = find_route(zeros, grid.free, s, g, cfg)
+    band, corners = route_band_cells(route, grid, s, g, cfg)
+    return Repair(False, True, band, route, time.perf_counter() - t0, corners)

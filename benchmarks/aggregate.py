@@ -16,6 +16,9 @@ Rules (issue 10):
 * Against the strongest unguided planners: per task, the best (smallest) per-task median of
   :data:`BASELINES` (Informed RRT*, BIT*, AIT*, EIT*, those that ran) is the reference of every
   guided planner's time to near optimal incl. inference.
+* Against the learning-free route band: per task, the best per-task median of the Route-*
+  rows (``GuidanceMap.route``, set-up time included) is the reference of every network-guided
+  (and oracle) row, the same way.
 """
 
 from __future__ import annotations
@@ -185,9 +188,12 @@ def guided_vs_unguided(
     return out
 
 
-def best_baseline(by_planner: dict[str, dict], key: str = "near_time") -> tuple[str, float]:
-    """(planner, per-task median) of the best unguided baseline on one task."""
-    cands = [(by_planner[b][key], b) for b in BASELINES if b in by_planner]
+def best_baseline(
+    by_planner: dict[str, dict], key: str = "near_time", among: tuple[str, ...] = BASELINES
+) -> tuple[str, float]:
+    """(planner, per-task median) of the best unguided baseline on one task (or the best of
+    the rows ``among``, e.g. the Route-* rows: ``inf`` when none of them got there)."""
+    cands = [(by_planner[b][key], b) for b in among if b in by_planner]
     if not cands:
         return "", math.nan
     finite = [c for c in cands if not math.isnan(c[0])]
@@ -198,14 +204,18 @@ def best_baseline(by_planner: dict[str, dict], key: str = "near_time") -> tuple[
 
 
 def versus_best_baseline(
-    per_task: dict[str, dict[str, dict]], guided: str, key: str = "near_time"
+    per_task: dict[str, dict[str, dict]],
+    guided: str,
+    key: str = "near_time",
+    among: tuple[str, ...] = BASELINES,
 ) -> dict[str, float]:
-    """task -> ``guided``'s per-task median over the best baseline's on that task."""
+    """task -> ``guided``'s per-task median over the best baseline's on that task (the best
+    of the rows ``among``; NaN on a task where none of them ran)."""
     out = {}
     for task, by in per_task.items():
         if guided not in by:
             continue
-        _, ref = best_baseline(by, key)
+        _, ref = best_baseline(by, key, among)
         out[task] = ratio_inf(by[guided][key], ref)
     return out
 

@@ -107,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=list(PLANNERS),
         metavar="NAME",
         help=f"planners to run (default all: {' '.join(PLANNERS)}); each also runs "
-        "guided (Guided-NAME, with a model) and with the oracle (Oracle-NAME)",
+        "guided (Guided-NAME, with a model), with the route band (Route-NAME) and with the "
+        "oracle (Oracle-NAME)",
     )
     p.add_argument(
         "--runs",
@@ -172,6 +173,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-raw",
         action="store_true",
         help="leave out the GuidedRaw-* rows (raw network map, no repair)",
+    )
+    p.add_argument(
+        "--route",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="add the Route-* rows (the default): planners guided by the learning-free route "
+        "band (GuidanceMap.route: the band along the shortest route pulled taut, no network), "
+        "made once per task with its set-up time added to their times; --no-route leaves "
+        "them out (and resumes output folders made before the rows existed)",
     )
     p.add_argument(
         "--density-radius",
@@ -544,6 +554,7 @@ def _main(argv: list[str] | None) -> int:
             density_radius=args.density_radius,
             taut_band=args.taut_band,
             tta=args.tta,
+            route=args.route,
         )
         out = (
             Path(args.out)

@@ -13,8 +13,12 @@ from lwplan_ompl.planners import GUIDED_PREFIX, RANGED
 #: Row-name prefixes (``Guided-`` is the plugin's own, :func:`lwplan_ompl.planner_label`).
 ORACLE_PREFIX = "Oracle-"
 GUIDEDRAW_PREFIX = "GuidedRaw-"
-#: Row kinds guided by the network (the others: "unguided", "oracle").
+#: Rows guided by the learning-free route band (``GuidanceMap.route``).
+ROUTE_PREFIX = "Route-"
+#: Row kinds guided by the network (the others: "unguided", "route", "oracle").
 NETWORK_KINDS = ("guided", "guidedraw")
+#: Every row kind, in table order.
+ROW_KINDS = ("unguided", "guided", "guidedraw", "route", "oracle")
 #: Planners run unguided only, and why (measured on the quick suite's junction task, whose
 #: optimal path is the straight segment: guided AIT* kept drawing inside OMPL's
 #: RejectionInfSampler, 0.5-4 million draws in 18-50 s for a 0.5 s limit, because AIT* adds
@@ -73,6 +77,10 @@ class BenchConfig:
             planners).
         tta: the Guided-* maps average the network's maps of each task's symmetric views
             (``GuidanceMap.from_model(..., tta=True)``; recorded only when on).
+        route: add the Route-* rows, guided by the learning-free route band
+            (``GuidanceMap.route``, made once per task; its set-up time is added to every time
+            figure of those rows). Recorded only when on: a folder whose configuration lacks
+            it was run without Route-* rows and resumes with ``--no-route``.
         taut_band: the repaired maps' route band follows the route pulled taut
             (``RepairConfig(taut=True)``, the default there too); False (``--no-taut-band``):
             along the 8-connected grid route, as every run before session 17 had.
@@ -100,14 +108,15 @@ class BenchConfig:
     density_radius: bool = True
     taut_band: bool = True
     tta: bool = False
+    route: bool = True
 
     def to_json(self) -> dict:
-        """A JSON-ready dict (``density_radius``, ``taut_band`` and ``tta`` only when on: a
-        folder whose configuration lacks one was run without it, as every run before the
+        """A JSON-ready dict (``density_radius``, ``taut_band``, ``tta`` and ``route`` only when
+        on: a folder whose configuration lacks one was run without it, as every run before the
         option existed was, and such runs still resume with ``--no-density-radius`` /
-        ``--no-taut-band`` / no ``--tta``)."""
+        ``--no-taut-band`` / no ``--tta`` / ``--no-route``)."""
         d = asdict(self)
-        for key in ("density_radius", "taut_band", "tta"):
+        for key in ("density_radius", "taut_band", "tta", "route"):
             if not d[key]:
                 del d[key]
         d["planners"] = list(self.planners)
@@ -175,7 +184,7 @@ class PlannerSpec:
 
     name: str
     canon: str
-    kind: str  # "unguided", "guided" or "oracle"
+    kind: str  # one of ROW_KINDS
     bias: float
 
 
@@ -183,7 +192,7 @@ def planner_specs(
     cfg: BenchConfig, have_model: bool, have_oracle: bool, setting: str = "default"
 ) -> list[PlannerSpec]:
     """The planner rows of one experiment, in the order they run (at a non-default range
-    setting only the planners with a step size)."""
+    setting only the planners with a step size; Route-* rows when ``cfg.route``)."""
     multi = len(cfg.biases) > 1
     specs = []
     for canon in cfg.planners:
@@ -195,6 +204,7 @@ def planner_specs(
         for kind, prefix, ok in (
             ("guided", GUIDED_PREFIX, have_model),
             ("guidedraw", GUIDEDRAW_PREFIX, have_model and raw_rows(cfg)),
+            ("route", ROUTE_PREFIX, cfg.route),
             ("oracle", ORACLE_PREFIX, have_oracle),
         ):
             if not ok:
@@ -203,6 +213,13 @@ def planner_specs(
                 name = f"{prefix}{canon}" + (f"-b{b:g}" if multi else "")
                 specs.append(PlannerSpec(name, canon, kind, float(b)))
     return specs
+
+
+def time_added(kind: str, cfg: BenchConfig) -> bool:
+    """Whether a row kind's guidance time is added to its runs' time figures: the route band's
+    always (made before the run), the network's in infer-first mode (overlapped inference runs
+    inside the run's clock instead), the oracle's never (it stands for perfect guidance)."""
+    return kind == "route" or (kind in NETWORK_KINDS and not cfg.overlap)
 
 
 def raw_rows(cfg: BenchConfig) -> bool:

@@ -16,6 +16,11 @@ For each task the experiment holds, for every planner P of the configuration:
   inference time is added to every time figure.
 * ``GuidedRaw-P`` -- the same, with the network's raw map (no repair), so that the network's
   own quality stays visible (only when repair is on).
+* ``Route-P`` -- guided by the learning-free route band (``GuidanceMap.route``: the band along
+  the shortest route pulled taut, every guided draw on it; no network), made once per task
+  before the runs; its set-up time (a warm call, ``route_time``) is added to every time figure
+  of these rows (``inference time`` and ``inference added`` hold it), so they pay for their
+  guidance as the Guided-* rows do. ``BenchConfig.route`` (on by default; ``--no-route``).
 * ``Oracle-P`` -- guided by the task's perfect guidance (dataset mask or a band around the
   near-optimal path): the upper bound of what a perfect network could give. Costs no inference.
 
@@ -43,8 +48,10 @@ from the end of the run.
 Run properties added to OMPL's own in the post-run event (names are part of the interface):
 ``samples drawn INTEGER``, ``guided samples INTEGER``, ``first solution samples INTEGER``,
 ``first solution time REAL``, ``first solution length REAL``, ``inference time REAL`` (what
-the guidance map cost to make: forward pass incl. resizing plus repair), ``inference added REAL``
-(what was added to this run's times: the inference time in infer-first mode, else 0),
+the guidance map cost to make: forward pass incl. resizing plus repair; the route band's
+set-up for Route-* rows), ``inference added REAL``
+(what was added to this run's times: the inference time in infer-first mode and for Route-*
+rows, else 0),
 ``guidance ready time REAL`` (overlapped: seconds from the run's start until the map was ready,
 0 when it was ready before the run's clock started; empty if it came after the run ended), ``guidance repaired BOOLEAN``,
 ``time incl inference REAL``, plus ``success BOOLEAN`` (exact solution), ``bias factor REAL``,
@@ -63,7 +70,8 @@ Times are seconds, lengths metres. Experiment parameters: ``bias_factor``, ``mod
 Reeds-Shepp tasks), ``oracle``, ``near_optimal_length``, ``near_optimal_tolerance``,
 ``step_size`` (metres; OMPL's self-configured range in the default setting), ``time_limit``,
 ``guidance_mode`` ("overlapped" or "infer-first"), ``repair`` ("on"/"off"), ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
-process's first, cold pass, not counted), ``lost_runs`` (runs OMPL dropped from the log, by planner:
+process's first, cold pass, not counted), ``route_time`` and ``route_time_first`` (the route
+band's set-up, a warm and the process's first call; 0 without Route-* rows), ``lost_runs`` (runs OMPL dropped from the log, by planner:
 ``PRM:1,...`` or ``none``; the summary counts them as failures).
 
 Every task runs in a fresh process: OMPL's global seed (``ou.RNG.setSeed``) can only be set
@@ -88,6 +96,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     GUIDEDRAW_PREFIX,
     ORACLE_PREFIX,
     RANGE_SETTINGS,
+    ROUTE_PREFIX,
     UNGUIDED_ONLY,
     BenchConfig,
     PlannerSpec,
@@ -287,6 +296,12 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
         )
         if out.guided is not None and raw_rows(cfg):
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
+    if cfg.route:
+        # the first call in a process pays imports (and the grid's free-component labels,
+        # which make_setup would compute anyway); the recorded time is a second call's
+        first = GuidanceMap.route(task.grid, task.start, task.goal)
+        out.first_route = float(first.info.inference_time_s)
+        out.route = GuidanceMap.route(task.grid, task.start, task.goal)
     if cfg.oracle and task.oracle is not None:
         out.oracle = GuidanceMap(
             task.oracle, task.grid, info=InferenceInfo(source=f"oracle:{task.oracle_source}")
@@ -322,6 +337,12 @@ def experiment_parameters(
         ("near_optimal_tolerance", "REAL", repr(float(cfg.tolerance))),
         ("inference_time", "REAL", repr(guidance.inference)),
         ("inference_time_first", "REAL", first),
+        ("route_time", "REAL", repr(guidance.route_time)),
+        (
+            "route_time_first",
+            "REAL",
+            repr(guidance.first_route) if guidance.route is not None else "0.0",
+        ),
         ("inference_threads", "INTEGER", str(int(cfg.inference_threads))),
     ]
 

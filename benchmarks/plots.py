@@ -37,12 +37,14 @@ COLOURS = {
     "unguided": "#8c8c8c",
     "guided": "#1f77b4",
     "guidedraw": "#9467bd",
+    "route": "#ff7f0e",
     "oracle": "#2ca02c",
 }
 KIND_NAMES = {
     "unguided": "unguided",
     "guided": "guided (network)",
     "guidedraw": "guided (raw network, no repair)",
+    "route": "route band (no network)",
     "oracle": "oracle guidance",
 }
 

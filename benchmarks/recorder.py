@@ -23,6 +23,7 @@ from benchmarks.config import (
     job_name,
     model_kwargs,
     repair_setting,
+    time_added,
 )
 from benchmarks.tasks import Task
 from lwplan_ompl import (
@@ -66,14 +67,19 @@ class TaskGuidance:
         guided: the network's map (repaired when ``BenchConfig.repair``), or None.
         raw: the network's raw map (``GuidedRaw-*`` rows), or None.
         oracle: the task's perfect guidance (``Oracle-*`` rows), or None.
+        route: the learning-free route band (``Route-*`` rows, ``GuidanceMap.route``), or None.
         first_inference: seconds of the process's first, cold forward pass (NaN: none).
+        first_route: seconds of the process's first route call (imports, the grid's
+            free-component labels; NaN: none); ``route.info.inference_time_s`` is a second one.
         note: why there is no network map (empty when there is one).
     """
 
     guided: GuidanceMap | None = None
     raw: GuidanceMap | None = None
     oracle: GuidanceMap | None = None
+    route: GuidanceMap | None = None
     first_inference: float = math.nan
+    first_route: float = math.nan
     note: str = ""
 
     @property
@@ -86,13 +92,19 @@ class TaskGuidance:
         """Seconds the (warm) network map took to make, incl. repair; 0 without one."""
         return float(self.guided.info.inference_time_s) if self.guided is not None else 0.0
 
+    @property
+    def route_time(self) -> float:
+        """Seconds the route band took to make (a warm call); 0 without one."""
+        return float(self.route.info.inference_time_s) if self.route is not None else 0.0
+
     def map_for(self, kind: str) -> GuidanceMap | None:
-        """The map of a row kind ("guided", "guidedraw" or "oracle")."""
-        return {"guided": self.guided, "guidedraw": self.raw, "oracle": self.oracle}[kind]
+        """The map of a row kind ("guided", "guidedraw", "route" or "oracle")."""
+        maps = {"guided": self.guided, "guidedraw": self.raw, "oracle": self.oracle}
+        return self.route if kind == "route" else maps[kind]
 
     def inference_for(self, kind: str) -> float:
         """Seconds the map of a row kind took to make (0 for the oracle)."""
-        gm = self.map_for(kind) if kind in NETWORK_KINDS else None
+        gm = self.map_for(kind) if kind in (*NETWORK_KINDS, "route") else None
         return float(gm.info.inference_time_s) if gm is not None else 0.0
 
 
@@ -293,7 +305,7 @@ class _Recorder:
         if near is None and success and c.first_stop and length <= self.near_cost:
             near = run_time
         made, ready, repaired, used = self._guidance_facts(spec, run_time)
-        inf_t = made if spec.kind in NETWORK_KINDS and not self.cfg.overlap else 0.0
+        inf_t = made if time_added(spec.kind, self.cfg) else 0.0
         vals = {
             "samples drawn INTEGER": samples,
             "guided samples INTEGER": guided,

@@ -58,7 +58,8 @@ def _hl(h: dict | None) -> str:
 def _short(label: str) -> str:
     for prefix, k in KIND_PREFIXES:
         if label.startswith(prefix):
-            return {"guided": "G-", "guidedraw": "GR-", "oracle": "O-"}[k] + label[len(prefix) :]
+            short = {"guided": "G-", "guidedraw": "GR-", "route": "R-", "oracle": "O-"}[k]
+            return short + label[len(prefix) :]
     return label
 
 
@@ -117,6 +118,7 @@ def _setting_section(st: str, sd: dict, meta: dict) -> list[str]:
         lines.append("")
         lines.append(f"Best {kind} planner against the baseline: **{b['planner']}**, {_hl(b)}.")
     lines.append("")
+    lines += _route_lines(h)
     # per-task tables
     per_task = sd["per_task"]
     tasks = list(per_task)
@@ -149,16 +151,22 @@ def _setting_section(st: str, sd: dict, meta: dict) -> list[str]:
                 cells.append(c)
             lines.append(_row(cells))
         if key == "near_time":
-            lines.append(
-                _row(
-                    ["best baseline"]
-                    + [
-                        f"{base.get(t, {}).get('planner', '') or '-'} "
-                        f"{_fmt(base.get(t, {}).get('median'), 's')}"
-                        for t in tasks
-                    ]
+            for what_row, best in (
+                ("best baseline", base),
+                ("best route", h.get("route_per_task")),
+            ):
+                if best is None:
+                    continue
+                lines.append(
+                    _row(
+                        [what_row]
+                        + [
+                            f"{_short(best.get(t, {}).get('planner', '')) or '-'} "
+                            f"{_fmt(best.get(t, {}).get('median'), 's')}"
+                            for t in tasks
+                        ]
+                    )
                 )
-            )
         lines.append("")
     lines += [
         "Pooled over all runs of all tasks: medians with [25 %, 75 %]. Lengths are ratios to the "
@@ -177,6 +185,31 @@ def _setting_section(st: str, sd: dict, meta: dict) -> list[str]:
         row = [label, runs_txt, f"{100 * e['success_rate']:.0f} %"]
         row += [_cell(e[k], u) for k, _, u in figs]
         lines.append(_row(row))
+    lines.append("")
+    return lines
+
+
+def _route_lines(h: dict) -> list[str]:
+    """The comparison with the learning-free route band (none without Route-* rows)."""
+    if not h.get("vs_best_route"):
+        return []
+    lines = [
+        "Against the learning-free route band (Route-* rows: `GuidanceMap.route`, the band "
+        "along the shortest route pulled taut, no network; its set-up time included): per task, "
+        "the best (smallest median) time to near-opt of the Route-* rows is the reference.",
+        "",
+    ]
+    net = h.get("network_vs_route")
+    if net is not None:
+        lines += [
+            f"Best network-guided planner **{net['planner']}**: against the best unguided "
+            f"baseline {_hl(net['vs_best_baseline'])}; against the best Route-* row "
+            f"{_hl(net['vs_best_route'])}.",
+            "",
+        ]
+    lines += _head(["planner", "time to near-opt / best Route-* row (per task)"])
+    for lab, hh in h["vs_best_route"].items():
+        lines.append(_row([lab, _hl(hh)]))
     lines.append("")
     return lines
 

@@ -10,13 +10,14 @@ that tasks of different size mix):
 
 * ``first solution samples``: samples drawn up to the first solution; also divided by the
   lower bound ``near-optimal length / step size`` (the fewest steps any tree needs);
-* ``first solution time incl inference`` (s): inference time added for Guided-* planners;
+* ``first solution time incl inference`` (s): inference time added for Guided-* planners in
+  infer-first mode, the route band's set-up time for Route-* planners;
 * ``first solution length / opt`` and ``final length / opt`` (successful runs);
 * ``time to near optimal incl inference`` (s): first time the best path was within the
   tolerance (1.05) of the near-optimal length; runs that never got there count as +inf, so a
   median of ``inf`` means fewer than half of the runs got there;
-* ``inference time`` (s): the network's forward pass for the task (0 for unguided and
-  Oracle-* planners), the figure added to the two "incl. inference" times;
+* ``inference time`` (s): the network's forward pass for the task, or the route band's set-up
+  for Route-* planners (0 for unguided and Oracle-* planners);
 * ``samples drawn`` (all samples of the run).
 """
 
@@ -31,7 +32,13 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.aggregate import json_safe
-from benchmarks.config import GUIDED_PREFIX, GUIDEDRAW_PREFIX, ORACLE_PREFIX
+from benchmarks.config import (
+    GUIDED_PREFIX,
+    GUIDEDRAW_PREFIX,
+    ORACLE_PREFIX,
+    ROUTE_PREFIX,
+    ROW_KINDS,
+)
 from benchmarks.logdb import read_progress, read_runs
 from lwplan_ompl import PLANNERS
 from nets.fileio import atomic_write_text
@@ -55,9 +62,10 @@ RATIO_FIGURES = ("first_samples", "first_time", "final_length", "near_time")
 KIND_PREFIXES = (
     (GUIDEDRAW_PREFIX, "guidedraw"),
     (GUIDED_PREFIX, "guided"),
+    (ROUTE_PREFIX, "route"),
     (ORACLE_PREFIX, "oracle"),
 )
-KINDS = ("unguided", "guided", "guidedraw", "oracle")
+KINDS = ROW_KINDS
 
 
 def label_from_db(db_name: str) -> str:
@@ -357,11 +365,25 @@ def _group(by_planner: dict[str, list[dict]], lost: dict[str, int]) -> tuple[dic
 
 def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
     """Per guided-like planner: per-task headline of each figure vs its unguided twin, and
-    of the time to near optimal vs the best baseline; plus the best guided planner."""
+    of the time to near optimal vs the best baseline; plus the best guided planner of each
+    kind.
+
+    Against the learning-free route band (only where Route-* rows ran): ``vs_best_route``,
+    every network-guided and oracle row's time to near optimal over the best Route-* row's
+    per task (tasks with Route-* rows only); ``network_vs_route``, the best network-guided
+    planner (``best_guided["guided"]``) against the best unguided baseline and against the
+    best Route-* row, side by side; ``route_per_task``, the best Route-* row of each task."""
     from benchmarks import aggregate as A
 
     labels = sorted({p for by in per_task.values() for p in by}, key=_order)
-    out: dict = {"vs_unguided": {}, "vs_best_baseline": {}, "best_guided": {}}
+    routes = tuple(lab for lab in labels if split_label(lab)[0] == "route")
+    routed = {t: by for t, by in per_task.items() if any(r in by for r in routes)}
+    out: dict = {
+        "vs_unguided": {},
+        "vs_best_baseline": {},
+        "vs_best_route": {},
+        "best_guided": {},
+    }
     for lab in labels:
         kind, base, _ = split_label(lab)
         if kind == "unguided":
@@ -377,7 +399,10 @@ def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
         if figs:
             out["vs_unguided"][lab] = figs
         out["vs_best_baseline"][lab] = A.headline(A.versus_best_baseline(per_task, lab)).to_json()
-    for kind in ("guided", "guidedraw", "oracle"):
+        if routed and kind != "route":
+            per = A.versus_best_baseline(routed, lab, among=routes)
+            out["vs_best_route"][lab] = A.headline(per).to_json()
+    for kind in ROW_KINDS[1:]:
         cands = [lab for lab in labels if split_label(lab)[0] == kind]
         name, h = A.best_guided(per_task, cands)
         if h is not None:
@@ -386,6 +411,18 @@ def _headlines(per_task: dict[str, dict[str, dict]], pooled_all: dict) -> dict:
         t: dict(zip(("planner", "median"), A.best_baseline(by), strict=True))
         for t, by in per_task.items()
     }
+    if routed:
+        out["route_per_task"] = {
+            t: dict(zip(("planner", "median"), A.best_baseline(by, among=routes), strict=True))
+            for t, by in routed.items()
+        }
+        net = out["best_guided"].get("guided")
+        if net is not None:
+            out["network_vs_route"] = {
+                "planner": net["planner"],
+                "vs_best_baseline": out["vs_best_baseline"][net["planner"]],
+                "vs_best_route": out["vs_best_route"][net["planner"]],
+            }
     return out
 
 

@@ -84,8 +84,9 @@ def quick_suite_subset(folder: Path, names: tuple[str, ...]) -> Path:
 
 
 def tiny_bench_argv(maps: Path, out: Path, *extra: str) -> list[str]:
-    """``lwplan-bench`` arguments for a tiny run (2 runs of 0.25 s, no network, pictures of the
-    first task) of the tasks file of :func:`quick_suite_subset` into ``out``, plus ``extra``."""
+    """``lwplan-bench`` arguments for a tiny run (2 runs of 0.25 s, no network, no Route-* rows,
+    pictures of the first task) of the tasks file of :func:`quick_suite_subset` into ``out``,
+    plus ``extra`` (``--route`` puts the Route-* rows back)."""
     base = ["--maps", str(maps), "--tasks", str(maps / "tasks.json"), "--out", str(out)]
     return [
         *base,
@@ -97,5 +98,6 @@ def tiny_bench_argv(maps: Path, out: Path, *extra: str) -> list[str]:
         "--pictures",
         "1",
         "--no-model",
+        "--no-route",
         *extra,
     ]

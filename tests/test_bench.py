@@ -93,7 +93,7 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     """The default model guides Guided-RRT; its inference time is recorded and summarised."""
     out = tmp_path / "out"
     argv = ["--planners", "RRT", "--runs", "2", "--time", "1", "--no-oracle", "--pictures", "0"]
-    argv += ["--range", "default", "--infer-first", "--no-raw"]
+    argv += ["--range", "default", "--infer-first", "--no-raw", "--no-route"]
     argv += ["--out", str(out), "--no-progress"]
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
@@ -120,6 +120,7 @@ def test_overlapped_inference_rows(tmp_path):
     out = tmp_path / "out"
     argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.3", "--no-oracle"]
     argv += ["--pictures", "0", "--range", "default", "--out", str(out), "--no-progress"]
+    argv += ["--no-route"]
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
     by = {}
@@ -296,12 +297,18 @@ def test_planner_specs_sweep():
         "Guided-RRT-b0.5",
         "GuidedRaw-RRT-b0.1",
         "GuidedRaw-RRT-b0.5",
+        "Route-RRT-b0.1",
+        "Route-RRT-b0.5",
         "Oracle-RRT-b0.1",
         "Oracle-RRT-b0.5",
         "AITstar",  # unguided only (see benchmarks.harness.UNGUIDED_ONLY)
     ]
     # the paper step runs only the planners with a step size
-    assert [s.name for s in planner_specs(cfg, False, False, "paper")] == ["RRT"]
+    assert [s.name for s in planner_specs(cfg, False, False, "paper")] == [
+        "RRT",
+        "Route-RRT-b0.1",
+        "Route-RRT-b0.5",
+    ]
 
 
 # ------------------------------------------------------------------ bad input
@@ -415,6 +422,7 @@ def test_runs_record_the_segment_validators_valid_fraction(tmp_path):
                 "default",
                 "--no-model",
                 "--no-oracle",
+                "--no-route",
                 "--no-progress",
                 "--pictures",
                 "0",
@@ -512,7 +520,7 @@ def test_density_radius_option_reaches_the_guided_runs(tmp_path):
         out = tmp_path / ("on" if on else "off")
         argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.2", "--no-oracle"]
         argv += ["--no-raw", "--infer-first", "--pictures", "0", "--range", "default"]
-        argv += ["--out", str(out), "--no-progress", *flag]
+        argv += ["--out", str(out), "--no-progress", "--no-route", *flag]
         assert bench_main(argv) == 0
         cfg = json.loads((out / "config.json").read_text())["config"]
         assert cfg.get("density_radius", False) == on

@@ -18,9 +18,10 @@ For each task the experiment holds, for every planner P of the configuration:
   own quality stays visible (only when repair is on).
 * ``Route-P`` -- guided by the learning-free route band (``GuidanceMap.route``: the band along
   the shortest route pulled taut, every guided draw on it; no network), made once per task
-  before the runs; its set-up time (a warm call, ``route_time``) is added to every time figure
-  of these rows (``inference time`` and ``inference added`` hold it), so they pay for their
-  guidance as the Guided-* rows do. ``BenchConfig.route`` (on by default; ``--no-route``).
+  before the runs; its set-up time (median of three warm calls, ``route_time``) is added to
+  every time figure of these rows (``inference time`` and ``inference added`` hold it), so
+  they pay for their guidance as the Guided-* rows do. ``BenchConfig.route`` (on by default;
+  ``--no-route``).
 * ``Oracle-P`` -- guided by the task's perfect guidance (dataset mask or a band around the
   near-optimal path): the upper bound of what a perfect network could give. Costs no inference.
 
@@ -71,7 +72,8 @@ Reeds-Shepp tasks), ``oracle``, ``near_optimal_length``, ``near_optimal_toleranc
 ``step_size`` (metres; OMPL's self-configured range in the default setting), ``time_limit``,
 ``guidance_mode`` ("overlapped" or "infer-first"), ``repair`` ("on"/"off"), ``inference_time`` (a warm forward pass), ``inference_time_first`` (the
 process's first, cold pass, not counted), ``route_time`` and ``route_time_first`` (the route
-band's set-up, a warm and the process's first call; 0 without Route-* rows), ``lost_runs`` (runs OMPL dropped from the log, by planner:
+band's set-up: the median of three warm calls, and the process's first call; 0 without
+Route-* rows), ``lost_runs`` (runs OMPL dropped from the log, by planner:
 ``PRM:1,...`` or ``none``; the summary counts them as failures).
 
 Every task runs in a fresh process: OMPL's global seed (``ou.RNG.setSeed``) can only be set
@@ -298,10 +300,12 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
     if cfg.route:
         # the first call in a process pays imports (and the grid's free-component labels,
-        # which make_setup would compute anyway); the recorded time is a second call's
+        # which make_setup would compute anyway); the recorded time is the median of three
+        # more calls (one call of a few ms is easily doubled by another job on a shared core)
         first = GuidanceMap.route(task.grid, task.start, task.goal)
         out.first_route = float(first.info.inference_time_s)
-        out.route = GuidanceMap.route(task.grid, task.start, task.goal)
+        warm = [GuidanceMap.route(task.grid, task.start, task.goal) for _ in range(3)]
+        out.route = sorted(warm, key=lambda gm: gm.info.inference_time_s)[1]
     if cfg.oracle and task.oracle is not None:
         out.oracle = GuidanceMap(
             task.oracle, task.grid, info=InferenceInfo(source=f"oracle:{task.oracle_source}")

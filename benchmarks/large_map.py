@@ -18,7 +18,11 @@ every 2 ms:
 * ``guidance``: ``GuidanceMap.from_model`` (shrink, inference, scale back, connectivity repair);
 * ``install``: ``use_guidance`` on the setup;
 * ``plan``: a 1 s ``solve`` of guided RRT* (range 20 cells = 1 m; the paper's 2 cells is for
-  128-cell maps).
+  128-cell maps);
+* ``route``: ``GuidanceMap.route`` (the learning-free route band: validation, the route on the
+  map's blocks, the band and its sampling table), on the loaded grid;
+* ``plan_route``: the same 1 s guided RRT* on a second setup, guided by the route band instead
+  of the network (``use_guidance`` with the route map; the setup is made outside the phase).
 
 ``s`` is wall-clock seconds, ``cpu_s`` the process's CPU seconds (all threads; less sensitive to
 other jobs on a shared machine), ``mb`` the peak resident set above the level just before the
@@ -158,6 +162,23 @@ def run_phases(yaml_path: str) -> dict:
         guided_samples=int(stats.guided_samples),
     )
     out["guidance"]["inference_time_s"] = round(gm.info.inference_time_s, 3)
+    rgm = phase("route", lambda: GuidanceMap.route(grid, START, GOAL))
+    out["route"]["band_cells"] = int(rgm.band.sum())
+    ss2 = make_setup(grid, START, GOAL)
+    rstats = use_guidance(ss2, rgm, bias_factor=0.9, seed=0)
+    si2 = ss2.getSpaceInformation()
+    ss2.setPlanner(
+        make_planner("RRTstar", si2, guided=True, range_cells=RANGE_CELLS, resolution=RES)
+    )
+    seed_everything(0)
+    phase("plan_route", lambda: ss2.solve(1.0))
+    solved = bool(ss2.haveExactSolutionPath())
+    out["plan_route"].update(
+        solved=solved,
+        path_length_m=round(float(ss2.getSolutionPath().length()), 2) if solved else None,
+        samples=int(rstats.samples),
+        guided_samples=int(rstats.guided_samples),
+    )
     peak.stop()
     return out
 

@@ -52,6 +52,10 @@ line cut by a corner), the grid band is used. Large maps routed on blocks keep t
 The share (0.5) and width (3 cells) were swept again with the taut band on the same validation
 tasks and kept (``repair_options_val16k_taut_sweep_stage{8,7}.json``, README).
 
+A route that steps diagonally between two obstacles touching at a corner (8-connected on the
+grid, but no straight motion passes there) is replaced by the least-cost 4-connected route,
+which never does; the taut band straightens its steps anyway.
+
 Maps above 96 cells: the search runs on a coarse grid first (longer side at most
 ``coarse_cells``, a coarse cell free when any of its cells is) and then on the full grid inside a
 corridor around the coarse route; only if the corridor does not hold a path (a wall thinner
@@ -187,11 +191,14 @@ def support_connects(support: np.ndarray, s: tuple[int, int], g: tuple[int, int]
     return bool(labels[s] == labels[g])
 
 
-def _mcp_route(cost: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> np.ndarray | None:
-    """Least-cost 8-connected route over finite-cost cells, or None if there is none."""
+def _mcp_route(
+    cost: np.ndarray, s: tuple[int, int], g: tuple[int, int], diagonal: bool = True
+) -> np.ndarray | None:
+    """Least-cost 8-connected (4-connected without ``diagonal``) route over finite-cost
+    cells, or None if there is none."""
     from skimage.graph import MCP_Geometric
 
-    mcp = MCP_Geometric(cost, fully_connected=True)
+    mcp = MCP_Geometric(cost, fully_connected=diagonal)
     cum, _ = mcp.find_costs([s], [g])
     if not np.isfinite(cum[g]):
         return None
@@ -256,7 +263,23 @@ def find_route(
         route = _mcp_route(cost, s, g)
     if route is None:
         raise LwplanError("start and goal are not connected in free space: no route for guidance")
+    if pinch_steps(route, free).any():
+        # a diagonal step between two obstacles that touch at a corner: 8-connected on the
+        # grid, but no straight motion passes there, so a band through it leads the planner
+        # into a dead end. The 4-connected route never takes such a step (kept only if one
+        # exists: without it the two cells are joined through pinches alone)
+        straight = _mcp_route(cost, s, g, diagonal=False)
+        if straight is not None:
+            route = straight
     return route
+
+
+def pinch_steps(route: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """(N - 1,) bool: which steps of an 8-connected route are diagonal steps between two
+    occupied cells (obstacles touching at the corner the step crosses)."""
+    a, b = route[:-1], route[1:]
+    diagonal = (a[:, 0] != b[:, 0]) & (a[:, 1] != b[:, 1])
+    return diagonal & ~free[a[:, 0], b[:, 1]] & ~free[b[:, 0], a[:, 1]]
 
 
 def block_band(

@@ -83,6 +83,24 @@ def test_route_on_a_large_map_is_routed_on_blocks_and_joins(two_rooms):
     assert _joined(gm.band, s, g) and gm.band[192:216, 152:168].any()
 
 
+def test_route_band_does_not_lead_through_a_corner_pinch():
+    """A wall whose two halves touch at a corner: 8-connected on the grid, but no motion
+    passes there; the band takes the real gap at the bottom."""
+    from lwplan_ompl.repair import pinch_steps, route_band
+
+    free = np.ones((40, 40), dtype=bool)
+    free[0:20, 20] = False
+    free[20:40, 21] = False
+    free[36:40, 21] = True
+    grid = OccupancyGrid(free)
+    start, goal = (5.5, 10.5), (35.5, 10.5)
+    rep = route_band(grid, start, goal)
+    assert not pinch_steps(rep.route, free).any()
+    assert (rep.route[:, 0] >= 36).any()
+    gm = GuidanceMap.route(grid, start, goal)
+    assert gm.band[36:40, 21].any() and not (gm.band[19, 21] and gm.band[20, 20])
+
+
 @pytest.mark.parametrize(
     ("start", "goal", "message"),
     [
@@ -186,3 +204,31 @@ def test_tiny_benchmark_has_route_rows_with_their_time_included(tmp_path):
     assert h["best_guided"]["route"]["planner"].startswith("Route-")
     assert "Route-InformedRRTstar" in h["vs_best_baseline"]
     assert "best Route-* row" in (out / "summary.md").read_text()
+
+
+def test_early_waypoints_are_the_first_guided_draws_then_the_band(two_rooms):
+    from benchmarks.route_waypoints import EarlyWaypoints, waypoints
+
+    gm = GuidanceMap.route(two_rooms, START, GOAL)
+    pts = waypoints(two_rooms, START, GOAL, spacing=2.0)
+    assert np.allclose(pts[-1], GOAL) and (np.hypot(*np.diff(pts, axis=0).T) <= 2.0 + 1e-9).all()
+    early = EarlyWaypoints(gm, pts)
+    rng = np.random.default_rng(0)
+    head = early.sample(len(pts) - 1, rng)
+    tail = early.sample(50, rng)
+    assert np.array_equal(head, pts[:-1]) and np.array_equal(tail[0], pts[-1])
+    assert gm.mass_at(tail[1:, 0], tail[1:, 1]).all()
+
+
+@pytest.mark.parametrize(
+    ("module", "argv"),
+    [("route_waypoints", ["--runs", "0"]), ("route_speed", ["--repeats", "0"])],
+)
+def test_route_scripts_refuse_bad_numbers_in_one_line(module, argv, tmp_path, capsys):
+    import importlib
+
+    main = importlib.import_module(f"benchmarks.{module}").main
+    assert main([*argv, "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error" in err
+    assert not (tmp_path / "x.json").exists()

@@ -39,12 +39,16 @@ class InferenceInfo:
         inference_time_s: seconds spent making the map: the network's forward pass incl.
             resizing, plus the connectivity check and repair (``repair_time_s``); for maps read
             from files only the latter.
-        repaired: a route band was added to join start and goal (:mod:`lwplan_ompl.repair`).
+        band_added: a route band from start to goal was added (:mod:`lwplan_ompl.repair`).
+            The default repair (``RepairConfig(always=True)``) adds one to every map it is
+            given, connected or not, so this says what the map holds, not that it was broken;
+            ``was_connected`` says that. ``repaired`` is a read-only alias.
         repair_time_s: seconds the connectivity check and the repair took (part of
             ``inference_time_s``).
         backend: what ran the network, "onnx" or "torch"; "" for maps not from a network.
-        was_connected: whether the map's own support joined start and goal before the repair
-            (None: not checked).
+        was_connected: whether the map's own support (the cells that get guided draws) already
+            joined start and goal before any band was added (None: not checked); False means
+            the band was needed for a connected map.
         input_shape: ``(rows, cols)`` of the network's input canvas, cells (see
             :mod:`nets.resize`); None for maps not from a network.
         views: how many views of the task the network's map averages (test-time
@@ -53,12 +57,17 @@ class InferenceInfo:
 
     source: str = "array"
     inference_time_s: float = 0.0
-    repaired: bool = False
+    band_added: bool = False
     repair_time_s: float = 0.0
     backend: str = ""
     was_connected: bool | None = None
     input_shape: tuple[int, int] | None = None
     views: int = 1
+
+    @property
+    def repaired(self) -> bool:
+        """Read-only alias of :attr:`band_added` (a route band was added)."""
+        return self.band_added
 
 
 #: marks "this map itself" in :attr:`GuidanceMap._connected` (see :meth:`GuidanceMap.connected`);
@@ -135,7 +144,7 @@ class GuidanceMap:
     ) -> GuidanceMap:
         """This map, made to join ``start`` and ``goal`` (see :mod:`lwplan_ompl.repair`).
 
-        A new map with a route band from start to goal (``info.repaired`` True; whether the
+        A new map with a route band from start to goal (``info.band_added`` True; whether the
         map's own support already joined them in ``info.was_connected``; the check's and the
         repair's time in ``info.repair_time_s``, also added to ``info.inference_time_s``),
         without mass where the start cannot reach. With ``RepairConfig(always=False)`` the band
@@ -168,7 +177,7 @@ class GuidanceMap:
             band = rep.band if self.band is None else (rep.band | self.band)
             info = replace(
                 self.info,
-                repaired=True,
+                band_added=True,
                 was_connected=rep.connected_before,
                 repair_time_s=self.info.repair_time_s + rep.time_s,
                 inference_time_s=self.info.inference_time_s + rep.time_s,
@@ -366,9 +375,10 @@ class GuidanceMap:
         ``config.large_cells`` cells (default 1024 x 1024) are routed on blocks of
         ``ceil(longer side / config.large_side)`` cells and the band is the route's blocks.
 
-        Cost (``python -m benchmarks.route_speed``, ``benchmarks/results/route_speed.json``):
-        about 10 ms on a 256 x 256 map and a few hundred ms on a 4000 x 4000 one; the time is
-        in ``info.inference_time_s``. The map is made for this start and goal: ``use_guidance``
+        Cost (``python -m benchmarks.route_speed``, ``benchmarks/results/route_speed.json``,
+        CPU time on a shared machine): 10-14 ms on 201 x 201 maps, 33 ms on a 256 x 256 street
+        map whose route needs three full-grid searches, 0.4 s on a 4000 x 4000 map; the time
+        is in ``info.inference_time_s``. The map is made for this start and goal: ``use_guidance``
         finds it connected and does not repair it again.
 
         Args:
@@ -378,7 +388,7 @@ class GuidanceMap:
                 :class:`~lwplan_ompl.repair.RepairConfig`).
 
         Returns:
-            The map (``info.source`` "route", ``info.repaired`` True).
+            The map (``info.source`` "route", ``info.band_added`` True).
 
         Raises:
             LwplanError: start or goal outside the map or in an obstacle, or start and goal in
@@ -392,7 +402,7 @@ class GuidanceMap:
         gm.info = InferenceInfo(
             source="route",
             inference_time_s=made,
-            repaired=True,
+            band_added=True,
             repair_time_s=made,
             was_connected=True,
         )

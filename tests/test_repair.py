@@ -71,10 +71,13 @@ def test_connected_map_is_left_alone_and_cached():
     assert _connected(raw)
     only_if_needed = L.RepairConfig(always=False)
     assert raw.connected(START, GOAL, only_if_needed) is raw
-    assert not raw.info.repaired and raw.info.was_connected
+    assert not raw.info.band_added and raw.info.was_connected
     # by default the route band is added to connected maps too, and says they were connected
     banded = raw.connected(START, GOAL)
-    assert banded is not raw and banded.info.repaired and banded.info.was_connected
+    assert banded is not raw and banded.info.band_added and banded.info.was_connected
+    assert banded.info.repaired is True  # the read-only alias of band_added
+    with pytest.raises(AttributeError):
+        banded.info.repaired = False
     twice = L.GuidanceMap(_blobs(grid), grid)
     assert twice.connected(START, GOAL) is twice.connected(START, GOAL)
 

@@ -213,7 +213,7 @@ def _plan_oriented(grid, start, goal, cfg: NodeConfig, guidance) -> tuple[PlanRe
         inference_time_s=used.info.inference_time_s if used is not None else 0.0,
         bias_factor=cfg.bias_factor if guided else 0.0,
         seed=cfg.seed,
-        repaired=bool(used is not None and used.info.repaired),
+        repaired=bool(used is not None and used.info.band_added),
         guidance_ready_s=ready,
     )
     return res, poses

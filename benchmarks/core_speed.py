@@ -85,7 +85,7 @@ def iterations_per_s(
         )
     elif sampler == "hybrid0":
         use_guidance(ss, _guidance(grid), 0.0, seed=seed, valid_sampler=False, repair=False)
-    p = make_planner(planner, ss.getSpaceInformation(), guided=sampler.startswith("guided"))
+    p = make_planner(planner, ss.getSpaceInformation(), sampler.startswith("guided"), 2.0)
     ss.setPlanner(p)
     t0 = time.perf_counter()
     ss.solve(seconds)

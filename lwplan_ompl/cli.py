@@ -28,6 +28,27 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _range(text: str) -> float | None:
+    """argparse type of ``--range``: "default" (OMPL's range: None), "paper" (2 cells) or a
+    positive number of cells."""
+    from .planners import PAPER_RANGE_CELLS
+
+    key = text.strip().lower()
+    if key == "default":
+        return None
+    if key == "paper":
+        return PAPER_RANGE_CELLS
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number, 'default' or 'paper': {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(
+            f"must be 'default', 'paper' or a positive number of cells, got {text!r}"
+        )
+    return v
+
+
 def _seed(text: str) -> int:
     v = integer(text)
     if v < 0:
@@ -132,10 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument(
         "--range",
-        type=_positive_float,
-        default=2.0,
+        type=_range,
+        default=None,
         dest="range_cells",
-        help="tree planners' step size in cells (default 2, the paper's)",
+        metavar="{default,paper,CELLS}",
+        help="step size of RRT, RRT* and Informed RRT*: default (OMPL's own range, a fifth of "
+        "the map's diagonal; the default), paper (the paper's 2 cells) or a number of "
+        "cells > 0",
     )
     q.add_argument(
         "--resolution",
@@ -362,7 +386,7 @@ def _cmd_plan(args) -> int:
             f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
             f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
             f"guidance inference {res.inference_time_s * 1000:.1f} ms"
-            + (" (repaired)" if res.repaired else "")
+            + (" (route band added)" if res.repaired else "")
             + (
                 f" ({guidance.info.views} views)"
                 if guidance is not None and guidance.info.views > 1

@@ -3,10 +3,10 @@
 Planners: RRT, RRT*, Informed RRT*, PRM, and OMPL's strongest asymptotically optimal planners of
 the 1.7.0 wheel: BIT*, ABIT*, AIT*, EIT*.
 
-Range (step size): ``range_cells=None`` leaves it to OMPL's self-configuration (a fifth of the
-space's maximum extent for RRT, RRT* and Informed RRT*), the setting OMPL users run; a number
-sets that many cells (the paper: 2). PRM and the BIT* family have no step size; the argument
-does not apply to them. Guided planners are named ``Guided-<name>`` (``Guided-RRTstar``, ...) so
+Range (step size): ``range_cells=None`` (the default) leaves it to OMPL's self-configuration (a
+fifth of the space's maximum extent for RRT, RRT* and Informed RRT*), the setting OMPL users
+run; a number sets that many cells (the paper's step: :data:`PAPER_RANGE_CELLS`, 2 cells). PRM
+and the BIT* family have no step size; the argument does not apply to them. Guided planners are named ``Guided-<name>`` (``Guided-RRTstar``, ...) so
 OMPL's logs and the Planner Arena database keep them apart from their unguided twins.
 
 How guided sampling reaches each planner:
@@ -27,7 +27,8 @@ How guided sampling reaches each planner:
   goal region; motion-cost heuristic: the space's distance, one Python call each). Without
   them the BIT* family loses its informed ordering and the rejection sampler cannot reject
   (measured on the quick rooms task, 0.5 s: guided BIT* drew 632 samples without, 1,601 with).
-  :func:`set_objective` installs the right objective on a setup before a run.
+  :func:`set_objective` installs the right objective on a setup before a run;
+  :func:`lwplan_ompl.use_guidance` does it for the planner it finds on the setup.
 
 The unguided Informed RRT* and BIT* family keep OMPL's direct informed samplers: they are the
 strongest unguided baselines.
@@ -50,6 +51,9 @@ benchmark keys its rows by. Every other BIT*-family setting is OMPL's default.
 
 from __future__ import annotations
 
+import math
+import numbers
+
 from ._ompl import ob, og, ou
 from .errors import LwplanError
 
@@ -70,6 +74,9 @@ OBJECTIVE_GUIDED = ("BITstar", "ABITstar", "AITstar", "EITstar")
 INFORMED_PLANNERS = ("InformedRRTstar", *OBJECTIVE_GUIDED)
 #: Planners with a step size (``setRange``).
 RANGED = ("RRT", "RRTstar", "InformedRRTstar")
+#: The paper's tree step, cells (``make_planner(..., range_cells=PAPER_RANGE_CELLS)``,
+#: ``lwplan plan --range paper``); the default is OMPL's own range.
+PAPER_RANGE_CELLS = 2.0
 #: Planners that, unguided, draw through the project's sampler at bias 0 (uniform, counted, the
 #: same per-sample overhead as guided); the informed ones keep OMPL's direct informed samplers
 #: (the strongest unguided baselines), whose "samples" are their iteration counts.
@@ -192,11 +199,28 @@ def set_objective(simple_setup, name: str, guided: bool) -> ob.OptimizationObjec
     return obj
 
 
+def check_range_cells(range_cells) -> float | None:
+    """Validate a tree step: None (OMPL's range) or a finite number of cells > 0.
+
+    Raises:
+        LwplanError: anything else (zero, negative, NaN, infinite, not a number).
+    """
+    if range_cells is None:
+        return None
+    ok = isinstance(range_cells, numbers.Real) and not isinstance(range_cells, bool)
+    if not (ok and math.isfinite(range_cells) and range_cells > 0):
+        raise LwplanError(
+            f"planner range must be None (OMPL's) or a positive number of cells, got "
+            f"{range_cells!r}"
+        )
+    return float(range_cells)
+
+
 def make_planner(
     name: str,
     si,
     guided: bool = False,
-    range_cells: float | None = 2.0,
+    range_cells: float | None = None,
     resolution: float = 1.0,
 ):
     """Build an OMPL planner.
@@ -207,8 +231,11 @@ def make_planner(
         guided: name it ``Guided-...``; for Informed RRT* also route its informed sampling
             through the space's (guided) state sampler. The guided BIT* family also needs
             :func:`set_objective` (or :func:`guided_objective`) on the problem definition.
-        range_cells: step size in cells of RRT, RRT* and Informed RRT* (paper: 2); ``None``
-            leaves it to OMPL's self-configuration. Not used by the other planners.
+            :func:`~lwplan_ompl.use_guidance` on a setup holding the planner does that wiring
+            itself, for a planner made here or by OMPL's own constructor.
+        range_cells: step size in cells of RRT, RRT* and Informed RRT*; ``None`` (default)
+            leaves it to OMPL's self-configuration (a fifth of the space's maximum extent),
+            :data:`PAPER_RANGE_CELLS` is the paper's 2 cells. Not used by the other planners.
         resolution: metres per cell, to turn ``range_cells`` into metres.
 
     Returns:
@@ -218,8 +245,7 @@ def make_planner(
         LwplanError: unknown planner, or a range that is not a positive number.
     """
     canon = canonical_planner_name(name)
-    if range_cells is not None and not range_cells > 0:
-        raise LwplanError(f"planner range must be > 0 cells, got {range_cells}")
+    check_range_cells(range_cells)
     step = None if range_cells is None else float(range_cells) * float(resolution)
     if canon == "RRT":
         planner = og.RRT(si)

@@ -20,6 +20,7 @@ from .planners import (
     COUNTED_UNGUIDED,
     INFORMED_PLANNERS,
     canonical_planner_name,
+    check_range_cells,
     make_planner,
     set_objective,
 )
@@ -44,7 +45,8 @@ class PlanResult:
         planning_time_s: wall-clock seconds in ``solve``.
         inference_time_s: seconds spent making the guidance map, repair included (0 if none;
             for overlapped inference, the time the map took, whether or not it arrived in time).
-        repaired: the guidance was repaired to join start and goal.
+        repaired: a route band was added to the guidance to join start and goal (the
+            default repair adds one to every map; ``info.band_added`` of the map used).
         guidance_ready_s: overlapped inference: seconds after the start of ``solve`` when the
             samplers switched to the map (None if it never arrived during the run, and for a
             map that was ready before planning).
@@ -118,7 +120,7 @@ def plan(
     time_limit: float = 1.0,
     seed: int = 0,
     space: str = "realvector",
-    range_cells: float = 2.0,
+    range_cells: float | None = None,
     record: bool = False,
     repair: bool = True,
     density_radius: bool = True,
@@ -128,7 +130,9 @@ def plan(
     Args:
         grid: the map.
         start, goal: world (x, y) in metres.
-        planner: "RRT", "RRTstar", "InformedRRTstar" or "PRM".
+        planner: one of :data:`~lwplan_ompl.planners.PLANNERS` ("RRT", "RRTstar",
+            "InformedRRTstar", "PRM", "BITstar", "ABITstar", "AITstar", "EITstar"; any
+            spelling :func:`~lwplan_ompl.planners.canonical_planner_name` accepts).
         guidance: a guidance map, a :class:`~lwplan_ompl.guidance.GuidanceFuture` (planning
             starts at once, uniformly, and switches to the map when it arrives; see
             :meth:`GuidanceMap.from_model_async`), or None to plan unguided (the hybrid sampler then runs with
@@ -138,7 +142,9 @@ def plan(
         time_limit: seconds (> 0). RRT stops at its first solution; the others use all of it.
         seed: seeds OMPL's RNG and the samplers.
         space: "realvector", "se2", "dubins" or "reedsshepp".
-        range_cells: tree step size in cells (paper: 2).
+        range_cells: step size of RRT, RRT* and Informed RRT*, cells; None (default): OMPL's
+            self-configured range (a fifth of the map's diagonal), the setting OMPL users
+            run; :data:`~lwplan_ompl.planners.PAPER_RANGE_CELLS` (2) is the paper's step.
         record: keep the tree and every sample for pictures.
         repair: make the guidance join start and goal first (see
             :meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`).
@@ -147,7 +153,7 @@ def plan(
             OMPL's radius.
 
     Raises:
-        LwplanError: bad start/goal, bias, seed, time limit or planner name.
+        LwplanError: bad start/goal, bias, seed, time limit, range or planner name.
     """
     canon = canonical_planner_name(planner)
     bias = check_bias_factor(bias_factor)
@@ -155,10 +161,7 @@ def plan(
         raise LwplanError(f"seed must be an integer >= 0, got {seed!r}")
     if space not in SPACES:
         raise LwplanError(f"unknown state space {space!r}; choose one of {', '.join(SPACES)}")
-    if not (
-        isinstance(range_cells, (int, float)) and math.isfinite(range_cells) and range_cells > 0
-    ):
-        raise LwplanError(f"range must be a positive number of cells, got {range_cells}")
+    check_range_cells(range_cells)
     if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
         raise LwplanError(f"time limit must be a positive number of seconds, got {time_limit}")
     validate_task(grid, start, goal)
@@ -228,7 +231,7 @@ def plan(
         inference_time_s=used.info.inference_time_s if used is not None else 0.0,
         bias_factor=bias if guided else 0.0,
         seed=seed,
-        repaired=bool(used is not None and used.info.repaired),
+        repaired=bool(used is not None and used.info.band_added),
         guidance_ready_s=ready,
         rewire_factor=float(p.getRewireFactor()) if hasattr(p, "getRewireFactor") else None,
     )

@@ -272,3 +272,38 @@ def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
     assert runs["raw"]["repaired"] is False
     assert runs["tta"]["repaired"] is True and runs["tta"]["guided_samples"] > 0
     assert runs["tta"]["guidance_views"] == 8 and runs["first"]["guidance_views"] == 1
+
+
+def test_range_is_ompls_by_default_paper_or_cells_when_asked(capsys):
+    """--range: OMPL's self-configured range unless 'paper' (2 cells) or a number is given;
+    make_planner and plan default to OMPL's range as well."""
+    import inspect
+
+    from lwplan_ompl.cli import build_parser
+    from lwplan_ompl.planners import PAPER_RANGE_CELLS
+
+    base = ["plan", str(DEMO), "--start", "10", "10", "--goal", "30", "110"]
+
+    def parsed(*extra):
+        return build_parser().parse_args([*base, *extra]).range_cells
+
+    assert parsed() is None and parsed("--range", "default") is None
+    assert parsed("--range", "paper") == PAPER_RANGE_CELLS == 2.0
+    assert parsed("--range", "3.5") == 3.5
+    assert inspect.signature(L.plan).parameters["range_cells"].default is None
+    grid = L.OccupancyGrid(np.ones((50, 50), bool), resolution=0.5)
+    ranges = {}
+    for label, kw in (("ours", {}), ("paper", {"range_cells": PAPER_RANGE_CELLS})):
+        ss = L.make_setup(grid, (2, 2), (22, 22))
+        p = L.make_planner("RRTstar", ss.getSpaceInformation(), resolution=0.5, **kw)
+        ss.setPlanner(p)
+        ss.setup()
+        ranges[label] = p.getRange()
+    ss = L.make_setup(grid, (2, 2), (22, 22))
+    ompl = L.og.RRTstar(ss.getSpaceInformation())
+    ss.setPlanner(ompl)
+    ss.setup()
+    assert ranges["ours"] == pytest.approx(ompl.getRange())  # a fifth of the diagonal
+    assert ranges["paper"] == pytest.approx(1.0)  # 2 cells of 0.5 m
+    rc = main([*base, "--planner", "RRT", "--no-guidance", "--time", "2", "--range", "paper"])
+    assert rc == 0 and "RRT: solved" in capsys.readouterr().out

@@ -22,7 +22,8 @@ def test_every_planner_really_calls_the_guided_sampler(wall_grid, planner):
     L.seed_everything(0)
     ss = L.make_setup(wall_grid, (5, 30), (55, 30))
     stats = L.use_guidance(ss, _band_guidance(wall_grid), bias_factor=0.9, seed=0)
-    p = L.make_planner(planner, ss.getSpaceInformation(), guided=True)
+    # the paper's 2-cell step: RRT, which stops at its first path, then draws a few hundred
+    p = L.make_planner(planner, ss.getSpaceInformation(), guided=True, range_cells=2.0)
     ss.setPlanner(p)
     ss.solve(0.3)
     assert p.getName() == f"Guided-{planner}"

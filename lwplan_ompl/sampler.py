@@ -17,7 +17,8 @@ numpy call would cost several times more than the planner's own work per iterati
 it draws from the same hybrid distribution and returns only states whose cell is free (the
 check is made in numpy on the whole batch).
 
-:func:`use_guidance` installs both on an existing ``SimpleSetup`` in one call.
+:func:`use_guidance` installs both on an existing ``SimpleSetup`` in one call and wires the
+setup's planner for them (:func:`wire_planner`).
 """
 
 from __future__ import annotations
@@ -30,10 +31,11 @@ import weakref
 import numpy as np
 
 from . import native as _native
-from ._ompl import ob
+from ._ompl import ob, og
 from .errors import LwplanError
 from .guidance import GuidanceFuture, GuidanceMap
 from .informed import INFORMED_BATCH, InformedSet, RewireTuner, planner_best_cost
+from .planners import PLANNERS, _GuidedObjective, guided_objective
 from .repair import RepairConfig
 from .stats import SamplerStats, _BatchRecord
 from .validity import position_getter
@@ -381,6 +383,165 @@ class GuidedValidStateSampler(_BatchedHybrid, ob.ValidStateSampler):
         return False
 
 
+#: How the planners :func:`wire_planner` knows are told apart: by exact OMPL class, so that a
+#: subclass with other sampling (SORRT*, PRM*) is not wired as its base class.
+_PLANNER_CLASSES = tuple((name, getattr(og, name)) for name in PLANNERS)
+_LABELS = {
+    "RRT": "RRT",
+    "RRTstar": "RRT*",
+    "InformedRRTstar": "Informed RRT*",
+    "PRM": "PRM",
+    "BITstar": "BIT*",
+    "ABITstar": "ABIT*",
+    "AITstar": "AIT*",
+    "EITstar": "EIT*",
+}
+
+
+def planner_kind(planner) -> str | None:
+    """The name in :data:`~lwplan_ompl.planners.PLANNERS` of a planner's OMPL class, or None
+    for any other class (subclasses included)."""
+    cls = type(planner)
+    return next((name for name, c in _PLANNER_CLASSES if cls is c), None)
+
+
+def _path_length_problem(pdef) -> bool:
+    """Whether the problem's objective is path length (OMPL's, the guided one, or none yet:
+    OMPL's planners then make a path-length one), so that the informed set is the ellipse
+    of :class:`~lwplan_ompl.informed.InformedSet`."""
+    if not pdef.hasOptimizationObjective():
+        return True
+    obj = pdef.getOptimizationObjective()
+    return isinstance(obj, (ob.PathLengthOptimizationObjective, _GuidedObjective))
+
+
+def wire_planner(simple_setup) -> tuple[object, object, tuple[str, ...]]:
+    """Make the setup's planner reach the guided samplers (what :func:`use_guidance` does when
+    it is given neither ``planner`` nor ``informed``).
+
+    By the planner's class (``ss.getPlanner()``):
+
+    * RRT, PRM: nothing; they draw from the state space's sampler (PRM through the valid-state
+      sampler) already.
+    * RRT*: passed on as ``planner`` (its rewiring radius sized for the guided samples).
+    * Informed RRT* (or an RRT* set to informed or rejection sampling): switched to rejection
+      sampling (``setInformedSampling(False)``, ``setSampleRejection(True)``), because OMPL's
+      direct informed sampler draws from the space's default sampler and never from a custom
+      one; with a path-length objective passed on as ``informed`` and ``planner``.
+    * BIT*, ABIT*, EIT*, AIT*: :func:`~lwplan_ompl.planners.guided_objective` installed on the
+      problem definition in place of a path-length objective (or none), because OMPL's
+      path-length objective gives them its direct informed sampler; passed on as ``informed``
+      and ``planner``. A problem with another objective keeps it (one warning): the planner
+      then reaches the guided sampler only if that objective's informed sampler draws from the
+      state space. AIT* is guided with one warning: OMPL's rejection sampler can keep it
+      drawing far past its time limit once its informed set is a tiny share of where the
+      guided sampler draws (measured: 18-50 s for a 0.5 s limit), which is why the benchmark
+      runs AIT* unguided only; prefer EIT* or BIT*.
+    * No planner set yet: nothing (call :func:`use_guidance` after ``ss.setPlanner``: an
+      Informed RRT* or BIT*-family planner set later samples without the guidance).
+    * Any other class (KPIECE1, SST, RRTConnect, PRM*, SORRT*, ...): one ``RuntimeWarning``;
+      it is guided only as far as it draws from the state space's sampler or the valid-state
+      sampler.
+
+    A planner already set up (``ss.setup()`` or an earlier ``solve``) is cleared
+    (``planner.clear()``: its tree or roadmap goes), because OMPL's planners take their samplers
+    at set-up or after a clear only. The planner's neighbourhood (k-nearest or r-disc), name
+    and range stay as they are (:func:`~lwplan_ompl.make_planner` builds the r-disc versions,
+    measured faster).
+
+    Args:
+        simple_setup: an ``og.SimpleSetup``.
+
+    Returns:
+        ``(informed, planner, changed)``: the arguments :func:`use_guidance` goes on with, and
+        short names of what was changed on the setup ("rejection sampling", "guided
+        objective"; :attr:`SamplerStats.wired <lwplan_ompl.stats.SamplerStats.wired>`).
+    """
+    planner = simple_setup.getPlanner()
+    if planner is None:
+        return None, None, ()
+    wiring = _wire(simple_setup, planner)
+    if planner.isSetup():
+        # a planner allocates its samplers (and the BIT* family its informed sampler, from
+        # the objective) at set-up or after clear(): clear it so that this wiring is used
+        planner.clear()
+    return wiring
+
+
+def _wire(simple_setup, planner) -> tuple[object, object, tuple[str, ...]]:
+    """:func:`wire_planner` for a planner that is there."""
+    kind = planner_kind(planner)
+    if kind is None:
+        warnings.warn(
+            f"use_guidance: planner {planner.getName()} ({type(planner).__name__}) is guided "
+            "only through the state sampler and the valid-state sampler; nothing else is "
+            f"wired for it (wired planners: {', '.join(_LABELS.values())})",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None, None, ()
+    if kind in ("RRT", "PRM"):
+        return None, None, ()
+    pdef = simple_setup.getProblemDefinition()
+    path_length = _path_length_problem(pdef)
+    if kind in ("RRTstar", "InformedRRTstar"):
+        informed = (
+            kind == "InformedRRTstar"
+            or bool(planner.getInformedSampling())
+            or bool(planner.getSampleRejection())
+        )
+        if not informed:
+            return None, planner, ()
+        planner.setInformedSampling(False)  # first: OMPL refuses both on at once
+        planner.setSampleRejection(True)
+        return (planner if path_length else None), planner, ("rejection sampling",)
+    # the BIT* family (OBJECTIVE_GUIDED)
+    if kind == "AITstar":
+        warnings.warn(
+            "use_guidance: guided AIT* can run far past its time limit (OMPL's rejection "
+            "sampler keeps drawing once the informed set is a tiny share of the guided "
+            "samples); prefer EIT* or BIT*",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+    if not path_length:
+        desc = pdef.getOptimizationObjective().getDescription() or "a custom objective"
+        warnings.warn(
+            f"use_guidance: {_LABELS[kind]} keeps the problem's objective ({desc}); it draws "
+            "from the guided sampler only if that objective's informed sampler draws from "
+            "the state space",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None, planner, ()
+    if pdef.hasOptimizationObjective() and isinstance(
+        pdef.getOptimizationObjective(), _GuidedObjective
+    ):
+        return planner, planner, ()
+    pdef.setOptimizationObjective(guided_objective(pdef.getSpaceInformation()))
+    return planner, planner, ("guided objective",)
+
+
+def _check_task(simple_setup) -> None:
+    """One-line error for a ``SimpleSetup`` without a start state or a goal."""
+    if not hasattr(simple_setup, "getProblemDefinition"):
+        return
+    pdef = simple_setup.getProblemDefinition()
+    missing = [
+        what
+        for what, absent in (
+            ("start state", pdef.getStartStateCount() < 1),
+            ("goal", pdef.getGoal() is None),
+        )
+        if absent
+    ]
+    if missing:
+        raise LwplanError(
+            f"use_guidance: the setup has no {' and no '.join(missing)}; set them "
+            "(ss.setStartAndGoalStates) before use_guidance"
+        )
+
+
 def setup_task(simple_setup) -> tuple[tuple[float, float], tuple[float, float]] | None:
     """World (x, y) of the first start state and of the goal state of a ``SimpleSetup``, or
     None when it has no start or its goal is not a single state (a goal region)."""
@@ -407,12 +568,26 @@ def use_guidance(
     density_radius: bool = True,
     native: bool | None = None,
 ) -> SamplerStats:
-    """Make every planner of an existing ``SimpleSetup`` sample from ``guidance``.
+    """Guide the planner of an existing ``SimpleSetup`` with ``guidance``: one call, after
+    ``ss.setPlanner(...)`` and before ``ss.solve``.
 
     Installs a :class:`HybridStateSampler` allocator on the state space (used by RRT, RRT*,
     RRTConnect, KPIECE, ... and, through OMPL's uniform valid-state sampler, by PRM) and, with
     ``valid_sampler``, a :class:`GuidedValidStateSampler` allocator on the SpaceInformation
-    (used by PRM, PRM*, SPARS, EST, ...). Nothing else in the setup changes.
+    (used by PRM, PRM*, SPARS, EST, ...).
+
+    The planner: given neither ``planner`` nor ``informed``, the setup's planner
+    (``ss.getPlanner()``) is wired by its class (:func:`wire_planner`): Informed RRT* switched
+    to rejection sampling through the guided sampler, the BIT* family given
+    :func:`~lwplan_ompl.planners.guided_objective` (both reach a custom sampler only that way),
+    the informed set (Informed RRT*, the BIT* family) and the rewiring radius (RRT*, Informed
+    RRT*, BIT*, ABIT*, AIT*) sized for the guided samples; RRT and PRM need nothing; any
+    other planner gets one ``RuntimeWarning`` (guided through the samplers only), guided AIT*
+    one warning about its time limit. With no planner set yet nothing planner-specific is
+    wired: call this after ``ss.setPlanner``. Given ``planner`` or ``informed``, those are used
+    as given and the setup's planner is not inspected; at bias 0 (no guided draws: uniform
+    sampling, counted) it is left alone too, since OMPL's own informed samplers are the better
+    unguided choice. What was wired is in ``stats.wired``.
 
     Connected guidance: with ``repair`` (default), a map whose sampled region does not join
     the setup's start and goal gets a route band first
@@ -426,11 +601,9 @@ def use_guidance(
     ties) with :func:`lwplan_ompl.seed_everything` before creating the planner. With a future,
     when the map arrives depends on timing, so runs are not reproducible sample for sample.
 
-    Informed RRT* uses its own direct informed sampler and ignores this; build it with
-    :func:`lwplan_ompl.make_planner` (``guided=True``) to route it through the guided sampler.
-
     Args:
-        simple_setup: an ``og.SimpleSetup`` (or anything with ``getSpaceInformation()``).
+        simple_setup: an ``og.SimpleSetup`` with its start and goal set (or an
+            ``ob.SpaceInformation``: samplers only, no repair, no planner wiring).
         guidance: the guidance map, on the same world coordinates as the space's (x, y), or a
             future of one (overlapped inference).
         bias_factor: probability of drawing from the guidance map, in [0, 1] (default 0.9).
@@ -441,17 +614,18 @@ def use_guidance(
             :class:`~lwplan_ompl.repair.RepairConfig`); False uses it as it is.
         informed: the planner (an ``og.Planner``) when it samples the informed set of a
             path-length objective (Informed RRT*, BIT*, ABIT*, AIT*, EIT* through OMPL's
-            rejection sampler), or a function returning the best cost so far: once a solution
-            exists, the uniform share is drawn inside the ellipse it defines and guided draws
-            outside it are dropped (:class:`~lwplan_ompl.informed.InformedSet`; ``RealVectorStateSpace(2)`` only,
-            ignored elsewhere). None for planners that sample the whole space (RRT*, RRT, PRM).
+            rejection sampler), or a function returning the best cost so far (metres): once a
+            solution exists, the uniform share is drawn inside the ellipse it defines and
+            guided draws outside it are dropped (:class:`~lwplan_ompl.informed.InformedSet`;
+            ``RealVectorStateSpace(2)`` only, ignored elsewhere). None with ``planner`` given:
+            a planner that samples the whole space (RRT*, RRT, PRM).
         planner: the setup's planner: if it has a rewire factor (RRT*, Informed RRT*, BIT*,
             ABIT*, AIT*), its rewiring radius is sized for the samples it really gets
             (:class:`~lwplan_ompl.informed.RewireTuner`): shrunk with the informed set as
             OMPL's own informed sampler would have it when ``informed`` is given, and for the
             guided samples' density with ``density_radius``. Other planners, k-nearest
             rewiring (OMPL's default for ``og.RRTstar``) and bias 0 are left alone.
-        density_radius: with ``planner``, also shrink the r-disc radius for the density of
+        density_radius: with a planner, also shrink the r-disc radius for the density of
             the guided samples (faster iterations in a dense band; on by default: repeated
             suite runs measured it faster on most tasks of both suites with no lost run;
             ``False`` keeps OMPL's radius, see ``RewireTuner``).
@@ -463,11 +637,12 @@ def use_guidance(
 
     Returns:
         The live counters of all samplers this call installs (``stats.guidance`` is the map
-        they use).
+        they use, ``stats.wired`` what was wired besides the samplers).
 
     Raises:
-        LwplanError: bias factor outside [0, 1] or NaN; with ``repair``, start and goal not
-            connected in free space.
+        LwplanError: bias factor outside [0, 1] or NaN; a state space other than
+            RealVector (x, y first), SE2, Dubins or Reeds-Shepp; a setup without a start
+            state or a goal; with ``repair``, start and goal not connected in free space.
     """
     bias = check_bias_factor(bias_factor)
     si = (
@@ -476,12 +651,19 @@ def use_guidance(
         else simple_setup
     )
     space = si.getStateSpace()
-    _space_bounds(space)  # fail now on an unsupported space, not inside OMPL
+    try:
+        _space_bounds(space)  # fail now on an unsupported space, not inside OMPL
+    except TypeError as exc:
+        raise LwplanError(f"use_guidance: {exc}") from None
+    _check_task(simple_setup)
     if isinstance(guidance, GuidanceMap) and repair is not False:
         task = setup_task(simple_setup)
         if task is not None:
             cfg = repair if isinstance(repair, RepairConfig) else None
             guidance = guidance.connected(task[0], task[1], cfg)
+    changed: tuple[str, ...] = ()
+    if informed is None and planner is None and bias > 0.0 and hasattr(simple_setup, "getPlanner"):
+        informed, planner, changed = wire_planner(simple_setup)  # after the last error
     stats = SamplerStats(record=record)
     if isinstance(guidance, GuidanceMap):
         stats.guidance = guidance
@@ -510,6 +692,12 @@ def use_guidance(
                 else planner_best_cost(informed)
             )
             inf_set = InformedSet(task[0], task[1], best)
+    plain = isinstance(space, ob.RealVectorStateSpace) and space.getDimension() == 2
+    stats.wired = (
+        changed
+        + (("informed set",) if inf_set is not None and plain else ())
+        + (("rewiring radius",) if tuner is not None else ())
+    )
 
     def next_rng() -> np.random.Generator:
         k = stats.allocations

@@ -60,6 +60,11 @@ class SamplerStats:
             :class:`~lwplan_ompl.guidance.GuidanceFuture`, None until it has arrived).
         guidance_ready_at: ``time.perf_counter()`` when a sampler first switched to a map that
             arrived from a future (None before, and for maps given ready).
+        wired: what :func:`~lwplan_ompl.use_guidance` set up for the planner besides the
+            samplers, in short names: "rejection sampling" (Informed RRT* switched to OMPL's
+            rejection sampler), "guided objective" (the BIT* family's objective), "informed
+            set" (uniform draws inside the planner's informed ellipse), "rewiring radius"
+            (sized for the guided samples); empty for RRT, PRM and unwired planners.
     """
 
     def __init__(self, record: bool = False) -> None:
@@ -68,6 +73,7 @@ class SamplerStats:
         self.allocations = 0
         self.guidance: GuidanceMap | None = None
         self.guidance_ready_at: float | None = None
+        self.wired: tuple[str, ...] = ()
         self._done = 0  # served by samplers that are gone or batches that are used up
         self._done_guided = 0
         self._live: weakref.WeakSet = weakref.WeakSet()

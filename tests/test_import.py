@@ -60,3 +60,62 @@ def test_nets_never_import_ompl_or_the_runtime():
     root = Path(__file__).resolve().parents[1] / "nets"
     for py in root.rglob("*.py"):
         assert not pattern.search(py.read_text()), py
+
+
+#: What a user needs: ``from lwplan_ompl import *`` gives exactly these.
+USER_API = {
+    "GuidanceMap",
+    "LwplanError",
+    "OccupancyGrid",
+    "PlanResult",
+    "load_map",
+    "make_planner",
+    "make_setup",
+    "ob",
+    "og",
+    "ot",
+    "ou",
+    "plan",
+    "seed_everything",
+    "use_guidance",
+}
+
+
+def test_all_is_the_user_api_and_the_rest_stays_importable():
+    import lwplan_ompl as L
+
+    assert set(L.__all__) == USER_API and len(L.__all__) == len(USER_API)
+    namespace: dict = {}
+    exec("from lwplan_ompl import *", namespace)
+    assert {k for k in namespace if not k.startswith("__")} == USER_API
+    # out of __all__ but still importable from the package, as code written before reads them
+    for name in (
+        "GuidanceFuture",
+        "InferenceInfo",
+        "INFORMED_PLANNERS",
+        "PLANNERS",
+        "RepairConfig",
+        "SamplerStats",
+        "SegmentChecker",
+        "GridValidityChecker",
+        "SegmentMotionValidator",
+        "HybridStateSampler",
+        "GuidedValidStateSampler",
+        "canonical_planner_name",
+        "guided_objective",
+        "set_objective",
+        "planner_label",
+        "planner_graph_edges",
+        "make_space",
+        "make_state",
+        "path_xy",
+        "validate_task",
+        "render_plan",
+        "install_validity",
+        "segment_validator",
+        "wire_planner",
+    ):
+        assert hasattr(L, name), name
+    from lwplan_ompl.sampler import wire_planner
+
+    assert L.wire_planner is wire_planner

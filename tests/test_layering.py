@@ -1,6 +1,6 @@
 """Dependencies point training -> networks <- runtime, and the log converter needs no OMPL.
 
-Rules (issue 12):
+Rules:
 
 * ``lwplan_ompl/`` and ``nets/`` outside ``nets/training/`` never import training code,
   ``datagen`` or ``benchmarks``;

@@ -477,7 +477,7 @@ def _wire(simple_setup, planner) -> tuple[object, object, tuple[str, ...]]:
             "only through the state sampler and the valid-state sampler; nothing else is "
             f"wired for it (wired planners: {', '.join(_LABELS.values())})",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,  # the caller of use_guidance
         )
         return None, None, ()
     if kind in ("RRT", "PRM"):
@@ -502,7 +502,7 @@ def _wire(simple_setup, planner) -> tuple[object, object, tuple[str, ...]]:
             "sampler keeps drawing once the informed set is a tiny share of the guided "
             "samples); prefer EIT* or BIT*",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,  # the caller of use_guidance
         )
     if not path_length:
         desc = pdef.getOptimizationObjective().getDescription() or "a custom objective"
@@ -511,7 +511,7 @@ def _wire(simple_setup, planner) -> tuple[object, object, tuple[str, ...]]:
             "from the guided sampler only if that objective's informed sampler draws from "
             "the state space",
             RuntimeWarning,
-            stacklevel=3,
+            stacklevel=4,  # the caller of use_guidance
         )
         return None, planner, ()
     if pdef.hasOptimizationObjective() and isinstance(

@@ -19,6 +19,7 @@ from nets.cliargs import OneLineParser, UsageError, integer, number
 from .backends import BACKENDS
 from .errors import LwplanError
 from .limits import check_input_size, max_cells, max_input_cells
+from .native import status as native_status
 
 
 def _positive_float(text: str) -> float:
@@ -377,6 +378,7 @@ def _cmd_plan(args) -> int:
         d["map"] = str(args.map)
         d["guidance"] = guidance.info.source if guidance is not None else None
         d["guidance_views"] = guidance.info.views if guidance is not None else None
+        d["checks"] = native_status().reason
         print(json.dumps(d))
     else:
         status = (
@@ -398,6 +400,7 @@ def _cmd_plan(args) -> int:
                 else ""
             )
         )
+        print(f"validity checks and sampler: {native_status().reason}")
         if out is not None:
             print(f"picture: {out}")
     return 0 if res.solved else 1

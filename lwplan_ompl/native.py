@@ -113,7 +113,7 @@ def status() -> NativeStatus:
             if switched_off:
                 _status = NativeStatus(True, False, "Python checks (LWPLAN_NATIVE=0)")
             else:
-                _status = NativeStatus(True, True, "compiled checks")
+                _status = NativeStatus(True, True, "compiled checks and sampler")
         if not _status.available and not switched_off:
             warnings.warn(
                 f"lwplan_ompl: compiled validity checks unavailable, using {_status.reason}",
@@ -308,32 +308,40 @@ def guided_sampler(
         stats._native,
     )
     pending = guidance if not hasattr(guidance, "is_uniform") else None
-    if pending is None:
+    massless = None  # a ready map without mass: warned about at the first draw, as the Python
+    if pending is None:  # sampler does
         if tuner is not None:
             tuner.on_map(guidance)
         table = guidance_table(guidance)
         if table is None:
-            guidance.warn_if_uniform()
+            massless = guidance
         else:
             smp.set_guidance(table)
     if informed is not None:
         smp.set_informed(*informed.start, *informed.goal)
-    if pending is not None or informed is not None or tuner is not None:
+    periodic = informed is not None or tuner is not None
+    if pending is not None or periodic or massless is not None:
+        # the "pending" interval applies while the sampler has no map: a future's, or for a
+        # massless map the periodic one (or, with nothing periodic, only the first draw)
+        first = PENDING_EVERY if pending is not None else READY_EVERY if periodic else 1 << 62
         smp.set_refresh(
-            _refresh(smp, pending, informed, tuner, on_map),
-            PENDING_EVERY,
+            _refresh(smp, pending, informed, tuner, on_map, massless),
+            first,
             READY_EVERY,
-            informed is not None or tuner is not None,
+            periodic,
         )
     return smp
 
 
-def _refresh(smp, pending, informed, tuner, on_map):
+def _refresh(smp, pending, informed, tuner, on_map, massless=None):
     """The sampler's periodic Python step. Holds the sampler weakly (the sampler holds it)."""
     ref = weakref.ref(smp)
-    state = {"pending": pending}
+    state = {"pending": pending, "massless": massless}
 
     def refresh() -> float:
+        if state["massless"] is not None:
+            state["massless"].warn_if_uniform()
+            state["massless"] = None
         fut = state["pending"]
         if fut is not None and fut.done():
             state["pending"] = None

@@ -277,3 +277,15 @@ def test_large_map_clearance_is_left_until_asked():
     value = checker.clearance(s())
     row, col = grid.world_to_cell(30.06, 60.31)
     assert value == pytest.approx(float(grid.clearance_map[row, col])) and value > 0
+
+
+@pytest.mark.parametrize("switch", ["1", "0"])
+def test_lwplan_says_which_path_it_uses(switch):
+    env = dict(os.environ, LWPLAN_NATIVE=switch)
+    demo = str(DEMO_MAPS / "demo_rooms.png")
+    args = [sys.executable, "-m", "lwplan_ompl.cli", "plan", demo, "--start", "10", "10"]
+    args += ["--goal", "118", "118", "--time", "0.2", "--no-guidance"]
+    out = subprocess.run(args, capture_output=True, text=True, cwd=REPO, env=env)
+    assert out.returncode == 0, out.stderr
+    want = "compiled checks and sampler" if switch == "1" else "Python checks (LWPLAN_NATIVE=0)"
+    assert f"validity checks and sampler: {want}" in out.stdout

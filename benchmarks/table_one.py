@@ -177,7 +177,7 @@ def training_record(run: Path) -> dict[str, Any]:
     rows = _log_rows(run)
     if not rows:
         return {}
-    best = max(rows, key=lambda r: r["val_miou"])
+    best = max(reversed(rows), key=lambda r: r["val_miou"])  # ties: the latest, as saved
     last = rows[-1]
     return {
         "budget_s": last["budget_s"],

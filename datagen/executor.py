@@ -13,7 +13,11 @@ Dask cluster, behind one call.
 
 Local workers and fresh processes never outlive the process that started them: each one
 asks Linux for SIGKILL when its parent dies (:func:`nets.processes.die_with_parent`), so a
-coordinator killed even with SIGKILL leaves nothing computing or writing behind.
+coordinator killed even with SIGKILL leaves nothing computing or writing behind. A pool worker
+asks when it starts a job, not when it starts: Linux sends the signal when the parent
+*thread* ends, and the pool's replacement workers are started by a helper thread that ends
+when the pool closes; a worker that got no job would then be killed while it waits for one,
+holding the pool's queue lock, and the pool's clean-up would wait for that lock for ever.
 
 The module needs only the standard library (and :mod:`nets.processes`, which is standard
 library too); ``distributed`` is imported when a cluster is used. It lives in ``datagen``
@@ -33,7 +37,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from nets.processes import die_with_parent, worker_init
+from nets.processes import die_with_parent
 
 __all__ = ["SchedulerError", "connect_dask", "imap_unordered", "run_fresh"]
 
@@ -120,8 +124,9 @@ def imap_unordered(
         yield from _iter_pool(fn, jobs, workers, fresh, initializer, initargs, poll)
 
 
-def _indexed(args: tuple[Callable[[Any], Any], int, Any]) -> tuple[int, Any]:
-    fn, i, job = args
+def _indexed(args: tuple[Callable[[Any], Any], int, Any, int]) -> tuple[int, Any]:
+    fn, i, job, parent_pid = args
+    die_with_parent(parent_pid)  # from the job's start (see the module docstring)
     return i, fn(job)
 
 
@@ -137,12 +142,13 @@ def _iter_pool(
     ctx = mp.get_context("spawn")
     pool = ctx.Pool(
         min(max(1, workers), len(jobs)),
-        initializer=worker_init,
-        initargs=(os.getpid(), initializer, initargs),
+        initializer=initializer,
+        initargs=initargs,
         maxtasksperchild=1 if fresh else None,
     )
     try:
-        results = pool.imap_unordered(_indexed, [(fn, i, j) for i, j in enumerate(jobs)], 1)
+        pid = os.getpid()
+        results = pool.imap_unordered(_indexed, [(fn, i, j, pid) for i, j in enumerate(jobs)], 1)
         for _ in range(len(jobs)):
             while True:
                 try:

@@ -70,7 +70,8 @@ class TaskGuidance:
         route: the learning-free route band (``Route-*`` rows, ``GuidanceMap.route``), or None.
         first_inference: seconds of the process's first, cold forward pass (NaN: none).
         first_route: seconds of the process's first route call (imports, the grid's
-            free-component labels; NaN: none); ``route.info.inference_time_s`` is a second one.
+            free-component labels; NaN: none); ``route.info.inference_time_s`` is the median of
+            three more calls.
         note: why there is no network map (empty when there is one).
     """
 
@@ -94,7 +95,7 @@ class TaskGuidance:
 
     @property
     def route_time(self) -> float:
-        """Seconds the route band took to make (a warm call); 0 without one."""
+        """Seconds the route band took to make (warm calls' median); 0 without one."""
         return float(self.route.info.inference_time_s) if self.route is not None else 0.0
 
     def map_for(self, kind: str) -> GuidanceMap | None:

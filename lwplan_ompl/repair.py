@@ -66,7 +66,9 @@ Large maps (more than ``large_cells``, e.g. a 200 m ROS map at 5 cm: 4000 x 4000
 search would take seconds and gigabytes, and the network saw such a map shrunk to 128 cells
 anyway. The route is then found on blocks (longer side ``large_side``), a block usable only
 when all its cells are free, so that neighbouring usable blocks always join at full
-resolution; the band is the route's blocks (on their free cells). Passages narrower than about
+resolution; the band is the route's blocks (on their free cells). A diagonal step past two unusable
+blocks is replaced as at full resolution (the 4-connected block route), since it may cross
+a corner pinch. Passages narrower than about
 two blocks are closed on that grid; if the blocks hold no route, or the band does not join
 start and goal at full resolution (a start or goal in a block with an obstacle), the map gets
 no band, with one warning.
@@ -304,6 +306,11 @@ def block_band(
     route = _mcp_route(cost, bs, bg)
     if route is None:
         return None
+    if pinch_steps(route, usable).any():
+        # a diagonal step past two unusable blocks may cross a corner pinch at full
+        # resolution (see find_route): the 4-connected block route never does
+        straight = _mcp_route(cost, bs, bg, diagonal=False)
+        route = route if straight is None else straight
     blocks = np.zeros((hh, ww), dtype=np.uint8)
     blocks[route[:, 0], route[:, 1]] = 1
     band = cv2.resize(blocks, (ww * f, hh * f), interpolation=cv2.INTER_NEAREST)[:h, :w] > 0

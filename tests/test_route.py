@@ -232,3 +232,16 @@ def test_route_scripts_refuse_bad_numbers_in_one_line(module, argv, tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "error" in err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_block_route_does_not_step_past_two_unusable_blocks():
+    """The same wall on blocks: its halves touch at a block corner; the band takes the gap."""
+    free = np.ones((40, 40), dtype=bool)
+    free[0:20, 20] = False
+    free[20:40, 21] = False
+    free[36:40, 21] = True
+    big = OccupancyGrid(np.kron(free, np.ones((4, 4), bool)), resolution=0.25)
+    cfg = RepairConfig(large_cells=10_000, large_side=40)  # 4 x 4-cell blocks: the 40-cell map
+    gm = GuidanceMap.route(big, (5.5, 10.5), (35.5, 10.5), cfg)
+    assert gm.band[144:160, 84:88].any()  # the gap
+    assert not (gm.band[76:80, 84:88].any() and gm.band[80:84, 80:84].any())  # the pinch

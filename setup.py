@@ -1,9 +1,10 @@
-"""Build of the compiled grid checks (``lwplan_ompl._native``); everything else is in
-pyproject.toml.
+"""Build of the compiled checks, sampler and objective (``lwplan_ompl._native``); everything
+else is in pyproject.toml.
 
-The extension links the boost.python library that the ``ompl==1.7.0`` wheel vendors (found by
-glob in the wheel's ``ompl.libs`` folder, whose file names carry a hash that differs per Python
-version and architecture), so that it shares the wheel's class registry; headers come from the
+The extension links the boost.python library and the libompl that the ``ompl==1.7.0`` wheel
+vendors (found by glob in the wheel's ``ompl.libs`` folder, whose file names carry a hash that
+differs per Python version and architecture), so that it shares the wheel's class registry and
+its objective can inherit OMPL's own code; headers come from the
 ``libboost-headers==1.87.0`` package (the wheel's boost version). Both are build requirements.
 If anything is missing or the compiler fails, the build says so and goes on without the
 extension: the package then uses its Python checks (``lwplan`` prints which path is in use).
@@ -45,6 +46,15 @@ def _wheel_boost_python() -> Path | None:
     return Path(hits[0]) if hits else None
 
 
+def _wheel_libompl() -> Path | None:
+    """The ompl wheel's vendored libompl, or None."""
+    ompl_dir = _package_dir("ompl")
+    if ompl_dir is None:
+        return None
+    hits = sorted(glob.glob(str(ompl_dir.parent / "ompl.libs" / "libompl-*.so*")))
+    return Path(hits[0]) if hits else None
+
+
 def _boost_include() -> Path | None:
     d = _package_dir("libboost_headers")
     inc = d / "include" if d is not None else None
@@ -68,15 +78,22 @@ class OptionalBuildExt(build_ext):
         if os.environ.get("LWPLAN_NATIVE_BUILD", "1") == "0":
             print("lwplan-ompl: LWPLAN_NATIVE_BUILD=0, compiled checks not built")
             return False
-        lib, inc = _wheel_boost_python(), _boost_include()
-        if lib is None or inc is None:
-            missing = "the ompl wheel's libboost_python" if lib is None else "boost headers"
+        lib, inc, ompl_lib = _wheel_boost_python(), _boost_include(), _wheel_libompl()
+        if lib is None or inc is None or ompl_lib is None:
+            missing = (
+                "the ompl wheel's libboost_python"
+                if lib is None
+                else "boost headers"
+                if inc is None
+                else "the ompl wheel's libompl"
+            )
             print(f"lwplan-ompl: {missing} not found, compiled checks not built")
             return False
         ext.include_dirs += [str(inc), sysconfig.get_paths()["include"]]
         ext.library_dirs += [str(lib.parent)]
         ext.extra_link_args += [
             f"-l:{lib.name}",
+            f"-l:{ompl_lib.name}",  # the objective's base class (constructor, virtuals)
             "-Wl,--disable-new-dtags",
             # installed: lwplan_ompl/ sits beside ompl.libs/ in site-packages
             "-Wl,-rpath,$ORIGIN/../ompl.libs",

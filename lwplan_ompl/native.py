@@ -90,7 +90,10 @@ def _self_check(mod) -> None:
         validator.valid_count,
         validator.invalid_count,
     )
+    objective = mod.GuidedPathLength(si, 2, 1.5, 0.5)
+    got += (objective.getDescription(), objective.hasCostToGoHeuristic())
     want = (True, False, True, False, 1.0, ob.StateValidityCheckerSpecs.EXACT, 1, 1)
+    want += ("Guided path length", True)
     if got != want:
         raise RuntimeError(f"the loaded OMPL does not match the extension's layout ({got})")
 
@@ -231,6 +234,18 @@ def segment_validator(si: ob.SpaceInformation, grid: OccupancyGrid):
 def _module_or_raise():
     use_native(True)
     return _module
+
+
+def guided_objective(si, goal: tuple[float, float]):
+    """The compiled path-length objective for guided BIT*-family planners on a RealVector
+    space (see :func:`lwplan_ompl.planners.guided_objective`)."""
+    dims = si.getStateSpace().getDimension()
+    return _module_or_raise().GuidedPathLength(si, int(dims), float(goal[0]), float(goal[1]))
+
+
+def is_guided_objective(obj) -> bool:
+    """Whether ``obj`` is the compiled guided objective."""
+    return _module is not None and isinstance(obj, _module.GuidedPathLength)
 
 
 #: Draws between two looks at a pending guidance future (a short interval: each look also lets

@@ -54,6 +54,7 @@ from __future__ import annotations
 import math
 import numbers
 
+from . import native as _native
 from ._ompl import ob, og, ou
 from .errors import LwplanError
 
@@ -161,16 +162,50 @@ class _GuidedObjective(ob.MultiOptimizationObjective):
         return ob.Cost(self._si.distance(s1, s2))
 
 
-def guided_objective(si) -> ob.OptimizationObjective:
+def guided_objective(
+    si, goal: tuple[float, float] | None = None, native: bool | None = None
+) -> ob.OptimizationObjective:
     """A path-length objective that makes the BIT* family sample through the space's sampler.
+
+    With the goal's world (x, y) on a RealVector space and the compiled part available
+    (``native``: None = when available, see :mod:`lwplan_ompl.native`), the objective is the
+    compiled one (``lwplan_ompl._native.GuidedPathLength``: the same costs and heuristics, no
+    Python call per cost; the Python-built one made guided BIT* 10-25x slower than unguided on
+    the quick suite). Otherwise it is a Python ``ob.MultiOptimizationObjective``.
 
     Args:
         si: the ``ob.SpaceInformation``.
+        goal: world (x, y) of the goal state, metres (the cost-to-go heuristic's target).
+        native: as above; False: the Python-built objective.
 
     Returns:
-        An ``ob.MultiOptimizationObjective`` (costs equal path lengths in metres).
+        An objective whose costs equal path lengths in metres.
     """
+    space = si.getStateSpace()
+    if (
+        goal is not None
+        and isinstance(space, ob.RealVectorStateSpace)
+        and not isinstance(space, ob.SE2StateSpace)
+        and _native.use_native(native)
+    ):
+        return _native.guided_objective(si, goal)
     return _GuidedObjective(si)
+
+
+def is_guided_objective(obj) -> bool:
+    """Whether ``obj`` is a :func:`guided_objective` (compiled or Python-built)."""
+    return isinstance(obj, _GuidedObjective) or _native.is_guided_objective(obj)
+
+
+def _goal_xy(pdef) -> tuple[float, float] | None:
+    """World (x, y) of a problem's goal state (None for a goal region or no goal)."""
+    goal = pdef.getGoal()
+    if goal is None or not hasattr(goal, "getState"):
+        return None
+    s = goal.getState()
+    if isinstance(pdef.getSpaceInformation().getStateSpace(), ob.SE2StateSpace):
+        return float(s.getX()), float(s.getY())
+    return float(s[0]), float(s[1])
 
 
 def set_objective(simple_setup, name: str, guided: bool) -> ob.OptimizationObjective:
@@ -193,7 +228,9 @@ def set_objective(simple_setup, name: str, guided: bool) -> ob.OptimizationObjec
     )
     si = pdef.getSpaceInformation()
     obj = (
-        guided_objective(si) if guided and canon in OBJECTIVE_GUIDED else path_length_objective(si)
+        guided_objective(si, _goal_xy(pdef))
+        if guided and canon in OBJECTIVE_GUIDED
+        else path_length_objective(si)
     )
     pdef.setOptimizationObjective(obj)
     return obj

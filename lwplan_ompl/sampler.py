@@ -35,7 +35,7 @@ from ._ompl import ob, og
 from .errors import LwplanError
 from .guidance import GuidanceFuture, GuidanceMap
 from .informed import INFORMED_BATCH, InformedSet, RewireTuner, planner_best_cost
-from .planners import PLANNERS, _GuidedObjective, guided_objective
+from .planners import PLANNERS, _GuidedObjective, guided_objective, is_guided_objective
 from .repair import RepairConfig
 from .stats import SamplerStats, _BatchRecord
 from .validity import position_getter
@@ -412,7 +412,9 @@ def _path_length_problem(pdef) -> bool:
     if not pdef.hasOptimizationObjective():
         return True
     obj = pdef.getOptimizationObjective()
-    return isinstance(obj, (ob.PathLengthOptimizationObjective, _GuidedObjective))
+    return isinstance(obj, (ob.PathLengthOptimizationObjective, _GuidedObjective)) or (
+        is_guided_objective(obj)
+    )
 
 
 def wire_planner(simple_setup) -> tuple[object, object, tuple[str, ...]]:
@@ -514,11 +516,11 @@ def _wire(simple_setup, planner) -> tuple[object, object, tuple[str, ...]]:
             stacklevel=4,  # the caller of use_guidance
         )
         return None, planner, ()
-    if pdef.hasOptimizationObjective() and isinstance(
-        pdef.getOptimizationObjective(), _GuidedObjective
-    ):
+    if pdef.hasOptimizationObjective() and is_guided_objective(pdef.getOptimizationObjective()):
         return planner, planner, ()
-    pdef.setOptimizationObjective(guided_objective(pdef.getSpaceInformation()))
+    task = setup_task(simple_setup)
+    goal = task[1] if task is not None else None
+    pdef.setOptimizationObjective(guided_objective(pdef.getSpaceInformation(), goal))
     return planner, planner, ("guided objective",)
 
 

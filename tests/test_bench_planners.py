@@ -1,4 +1,4 @@
-"""The planner factory (issue 10): OMPL's BIT*, ABIT*, AIT*, EIT* run from Python on our setups;
+"""The planner factory: OMPL's BIT*, ABIT*, AIT*, EIT* run from Python on our setups;
 guided ones sample through our sampler (the guided objective), unguided ones keep OMPL's; the
 range setting; unknown names."""
 
@@ -34,7 +34,9 @@ def _solve(task, name: str, guided: bool, time: float = 0.3):
 def test_bit_family_guided_draws_guided_samples(task, name):
     ss, p, stats, obj = _solve(task, name, guided=True, time=0.5)
     assert p.getName() == f"Guided-{name}"
-    assert isinstance(obj, L.ob.MultiOptimizationObjective) and obj.hasCostToGoHeuristic()
+    from lwplan_ompl.planners import is_guided_objective
+
+    assert is_guided_objective(obj) and obj.hasCostToGoHeuristic()
     assert stats.guided_samples > 0 and stats.samples > stats.guided_samples
     # the guided objective's costs are path lengths
     if ss.haveExactSolutionPath():

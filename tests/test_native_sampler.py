@@ -225,3 +225,36 @@ def _after(n: int):
     import itertools
 
     return functools.partial(next, itertools.repeat(False, n), True)
+
+
+def test_compiled_guided_objective_costs_and_planning():
+    from lwplan_ompl.planners import _GuidedObjective, guided_objective, is_guided_objective
+
+    grid = load_map(DEMO_MAPS / "demo_rooms.png")
+    ss = make_setup(grid, (10.0, 10.0), (118.0, 118.0))
+    si = ss.getSpaceInformation()
+    compiled = guided_objective(si, (118.0, 118.0))
+    python = guided_objective(si, (118.0, 118.0), native=False)
+    assert isinstance(compiled, nat._module.GuidedPathLength)
+    assert isinstance(python, _GuidedObjective)
+    assert is_guided_objective(compiled) and is_guided_objective(python)
+    a, b = ob.State(si.getStateSpace()), ob.State(si.getStateSpace())
+    a[0], a[1], b[0], b[1] = 10.0, 10.0, 13.0, 14.0
+    for obj in (compiled, python):
+        assert obj.motionCost(a(), b()).value() == pytest.approx(5.0)
+        assert obj.motionCostHeuristic(a(), b()).value() == pytest.approx(5.0)
+        assert obj.stateCost(a()).value() == 0.0
+        assert obj.hasCostToGoHeuristic()
+    # guided BIT* through the compiled objective: the rejection sampler draws from the guided
+    # sampler, and the run solves
+    gm = GuidanceMap.route(grid, (10.0, 10.0), (118.0, 118.0))
+    seed_everything(0)
+    p = make_planner("BITstar", si, guided=True)
+    ss.setPlanner(p)
+    stats = use_guidance(ss, gm, bias_factor=0.9, seed=0)
+    assert is_guided_objective(ss.getProblemDefinition().getOptimizationObjective())
+    assert "guided objective" in stats.wired
+    ss.solve(ob.PlannerTerminationCondition(ob.PlannerTerminationConditionFn(_after(3000))))
+    assert ss.haveExactSolutionPath() and stats.guided_samples > 0
+    with pytest.raises(ValueError, match="finite"):
+        nat._module.GuidedPathLength(si, 2, math.nan, 0.0)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import lwplan_ompl as L
-from lwplan_ompl.planners import INFORMED_PLANNERS, OBJECTIVE_GUIDED, _GuidedObjective
+from lwplan_ompl.planners import INFORMED_PLANNERS, OBJECTIVE_GUIDED, is_guided_objective
 
 START, GOAL = (5, 30), (55, 30)
 SUPPORTED = (
@@ -97,7 +97,7 @@ def test_one_call_wires_each_planner_as_the_explicit_calls_do(wall_grid, name):
     obj = ss.getProblemDefinition().getOptimizationObjective()
     eobj = ess.getProblemDefinition().getOptimizationObjective()
     assert type(obj) is type(eobj)
-    assert isinstance(obj, _GuidedObjective) == (name in OBJECTIVE_GUIDED)
+    assert is_guided_objective(obj) == (name in OBJECTIVE_GUIDED)
     # the planner itself is left as the user made it (name, neighbourhood)
     assert p.getName() == getattr(L.og, name)(ss.getSpaceInformation()).getName()
     ss.solve(0.3)

@@ -16,6 +16,7 @@
 #include <string>
 
 #include "grid_walk.hpp"
+#include "guided_objective.hpp"
 #include "guided_sampler.hpp"
 #include "ompl_layout.hpp"
 
@@ -310,6 +311,11 @@ BOOST_PYTHON_MODULE(_native) {
 
         .add_property("has_guidance", &GuidedSampler::has_guidance)
         .add_property("cost", &GuidedSampler::cost);
+
+    bp::class_<GuidedPathLength, std::shared_ptr<GuidedPathLength>,
+               bp::bases<ob::OptimizationObjective>, boost::noncopyable>(
+        "GuidedPathLength",
+        bp::init<std::shared_ptr<ob::SpaceInformation>, int, double, double>());
 
     bp::class_<GridChecker, std::shared_ptr<GridChecker>, bp::bases<ob::StateValidityChecker>,
                boost::noncopyable>("GridChecker", bp::init<std::shared_ptr<GridWalk>, int>())

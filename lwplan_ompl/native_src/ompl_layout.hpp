@@ -11,15 +11,24 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <iosfwd>
 #include <memory>
 #include <random>
+#include <string>
 #include <utility>
 
 namespace ompl {
+namespace control {
+class Control;  // only named in a signature
+}
 namespace base {
 
 class SpaceInformation;  // only ever held by pointer
 class StateSpace;        // only ever held by pointer
+class Goal;              // only ever held by pointer
+class ProblemDefinition;
+class InformedSampler;
 
 // A state: polymorphic (virtual destructor), no data of its own.
 class State {
@@ -121,6 +130,55 @@ class StateSampler {
   protected:
     const StateSpace *space_;
     RngLayout rng_;
+};
+
+// A cost: one double, passed by value (trivially copyable, as OMPL's).
+class Cost {
+  public:
+    explicit Cost(double v = 0.0) : v_(v) {}
+    double value() const { return v_; }
+
+  private:
+    double v_;
+};
+
+using CostToGoHeuristic = std::function<Cost(const State *, const Goal *)>;
+
+// Virtual slots in 1.7.0's order. The constructor and every non-pure virtual are defined in the
+// wheel's libompl (exported), which a subclass here links and inherits.
+class OptimizationObjective {
+  public:
+    OptimizationObjective(const OptimizationObjective &) = delete;
+    OptimizationObjective &operator=(const OptimizationObjective &) = delete;
+    explicit OptimizationObjective(std::shared_ptr<SpaceInformation> si);
+    virtual ~OptimizationObjective() = default;
+    virtual bool isSatisfied(Cost c) const;
+    virtual bool isCostBetterThan(Cost c1, Cost c2) const;
+    virtual bool isCostEquivalentTo(Cost c1, Cost c2) const;
+    virtual bool isFinite(Cost cost) const;
+    virtual Cost betterCost(Cost c1, Cost c2) const;
+    virtual Cost stateCost(const State *s) const = 0;
+    virtual Cost motionCost(const State *s1, const State *s2) const = 0;
+    virtual Cost controlCost(const control::Control *c, unsigned int steps) const;
+    virtual Cost combineCosts(Cost c1, Cost c2) const;
+    virtual Cost subtractCosts(Cost c1, Cost c2) const;
+    virtual Cost identityCost() const;
+    virtual Cost infiniteCost() const;
+    virtual Cost initialCost(const State *s) const;
+    virtual Cost terminalCost(const State *s) const;
+    virtual bool isSymmetric() const;
+    virtual Cost averageStateCost(unsigned int numStates) const;
+    virtual Cost motionCostHeuristic(const State *s1, const State *s2) const;
+    virtual Cost motionCostBestEstimate(const State *s1, const State *s2) const;
+    virtual std::shared_ptr<InformedSampler> allocInformedStateSampler(
+        const std::shared_ptr<ProblemDefinition> &probDefn, unsigned int maxNumberCalls) const;
+    virtual void print(std::ostream &out) const;
+
+  protected:
+    std::shared_ptr<SpaceInformation> si_;
+    std::string description_;
+    Cost threshold_;
+    CostToGoHeuristic costToGoFn_;
 };
 
 }  // namespace base

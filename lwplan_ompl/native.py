@@ -61,8 +61,10 @@ def _self_check(mod) -> None:
 
     A 2 x 2 grid with one occupied cell: the wheel's ``SpaceInformation.isValid`` and
     ``checkMotion`` (inline C++ compiled into the wheel, calling the first virtual slots of our
-    classes), the clearance slot through the wheel's binding, and ``getSpecs()`` (a data member
-    read at the wheel's offset) must give the known answers.
+    classes), the clearance slot through the wheel's binding, ``getSpecs()`` (a data member
+    read at the wheel's offset), the objective's description and cost-to-go heuristic (data
+    members read by the wheel's code) and the sampler's draw slots (through the wheel's
+    ``StateSampler`` binding) must give the known answers.
     """
     free = np.array([[True, True], [True, False]])
     walk = _walk_for(mod, OccupancyGrid(free))
@@ -92,8 +94,17 @@ def _self_check(mod) -> None:
     )
     objective = mod.GuidedPathLength(si, 2, 1.5, 0.5)
     got += (objective.getDescription(), objective.hasCostToGoHeuristic())
+    # the sampler's slots, called through the wheel's StateSampler binding
+    counters = mod.SampleCounters()
+    sampler = mod.GuidedSampler(
+        REAL_VECTOR, 2, [0.0, 0.0], [2.0, 2.0], 0.0, 1, space.allocDefaultStateSampler(), counters
+    )
+    sampler.sampleUniform(b())
+    sampler.sampleUniformNear(c(), a(), 0.1)
+    inside = 0.0 <= b[0] < 2.0 and 0.0 <= b[1] < 2.0
+    got += (inside, counters.drawn, counters.near)
     want = (True, False, True, False, 1.0, ob.StateValidityCheckerSpecs.EXACT, 1, 1)
-    want += ("Guided path length", True)
+    want += ("Guided path length", True, True, 1, 1)
     if got != want:
         raise RuntimeError(f"the loaded OMPL does not match the extension's layout ({got})")
 

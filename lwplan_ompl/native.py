@@ -385,3 +385,9 @@ def _refresh(smp, pending, informed, tuner, on_map, massless=None):
         return float(cost)
 
     return refresh
+
+
+# Load and check the extension now, at import: the self-check allocates an OMPL state sampler,
+# which takes a seed from OMPL's global seed sequence; done lazily it could fall between a
+# user's seed_everything() and their planner and shift every random draw of that run.
+status()

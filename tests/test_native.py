@@ -289,3 +289,23 @@ def test_lwplan_says_which_path_it_uses(switch):
     assert out.returncode == 0, out.stderr
     want = "compiled checks and sampler" if switch == "1" else "Python checks (LWPLAN_NATIVE=0)"
     assert f"validity checks and sampler: {want}" in out.stdout
+
+
+@pytest.mark.parametrize("first", ["native", "table"])
+def test_dataset_ground_truth_is_the_same_on_both_paths(first):
+    """A fresh process (the extension's self-check must not shift OMPL's seeds between a
+    seed_everything() and the first planner): the generator's stacked RRT paths are
+    byte-identical with the compiled checks and with the Python table validator."""
+    second = "table" if first == "native" else "native"
+    code = (
+        "import numpy as np\n"
+        "from datagen.groundtruth import ground_truth\n"
+        "free = np.ones((48, 48), bool); free[8:40, 20:24] = False\n"
+        f"a = ground_truth(free, (5.5, 24.5), (42.5, 24.5), runs=8, seed=3, min_successes=1, validator={first!r})\n"
+        f"b = ground_truth(free, (5.5, 24.5), (42.5, 24.5), runs=8, seed=3, min_successes=1, validator={second!r})\n"
+        "print(a.successes, np.array_equal(a.counts, b.counts), a.iterations == b.iterations)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    successes, same_counts, same_iterations = out.stdout.split()
+    assert int(successes) > 0 and same_counts == "True" and same_iterations == "True"

@@ -1,4 +1,4 @@
-"""Benchmarks of lwplan-ompl: guided vs unguided OMPL planners (issue 5), plus speed scripts.
+"""Benchmarks of lwplan-ompl: guided vs unguided OMPL planners, plus speed scripts.
 
 ``lwplan-bench`` (:mod:`benchmarks.cli`) runs a suite through ``ompl.tools.Benchmark``:
 

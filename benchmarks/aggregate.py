@@ -1,6 +1,6 @@
 """Per-task aggregation of benchmark runs: what a user reads per map, and the headline figures.
 
-Rules (issue 10):
+Rules:
 
 * Each run's figures come from :func:`benchmarks.summary.run_figures`; a run that never gets
   within the tolerance of the reference length has ``near_time = inf`` (never), not a missing

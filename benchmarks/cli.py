@@ -190,8 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="guided rows whose planner has a rewiring radius (RRT*, Informed RRT*, BIT*, "
         "ABIT*) size it for the density of the guided samples (use_guidance(..., "
         "density_radius=True), the default); --no-density-radius: OMPL's radius (shrunk with "
-        "the informed set for the informed planners), as every run before session 15 had "
-        "unless it named --density-radius",
+        "the informed set for the informed planners), which converged more slowly on most "
+        "tasks of both suites (benchmarks/results/density_radius/)",
     )
     p.add_argument(
         "--tta",
@@ -206,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="the repaired maps' route band follows the route pulled taut "
         "(RepairConfig(taut=True), the default); --no-taut-band: along the 8-connected grid "
-        "route, as every run before session 17 had",
+        "route, the earlier default",
     )
     p.add_argument(
         "--inference-threads",

@@ -1,4 +1,4 @@
-"""Speed of the core plugin, measured side by side in one process (issue 2's targets).
+"""Speed of the core plugin, measured side by side in one process.
 
 1. RRT* iterations per second with the guided hybrid sampler (bias 0.9, a band guidance) vs
    OMPL's own C++ sampler, on the same map with the same validity checker and segment motion

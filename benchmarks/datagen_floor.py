@@ -6,7 +6,7 @@ runs (same maps, tasks, seeds: the same trees, checked) with five checks and rep
 microseconds per RRT iteration for each:
 
 * ``segment``: the previous code path (``lwplan_ompl``'s segment validator and a Python
-  iteration counter), the baseline of the issue's 2.5x;
+  iteration counter), the baseline of the 2.5x speed-up target;
 * ``table``: the generator's :class:`datagen.fastcheck.TableMotionValidator` (the shipped path);
 * ``replay_read``: a callback that reads the end point's two coordinates (``s2[0]``, ``s2[1]``,
   the least any check must read) and returns the answer recorded from ``table``: a check whose

@@ -4,7 +4,7 @@ Runs the real generator (:func:`datagen.job.run_job`, the same code as ``lwplan-
 temporary directory and writes ``benchmarks/results/datagen_speed.json``:
 
 * ``overall``: one job over all five families with ``--workers`` processes (default 2), the
-  figure the issue asks for (scenarios / s, wall clock, this machine), and the CPU seconds its
+  headline figure (scenarios / s, wall clock, this machine), and the CPU seconds its
   workers used;
 * ``per_family`` (with ``--per-family K``): K scenarios of each family in this process alone,
   CPU seconds per scenario, RRT iterations per run and tasks dropped;

@@ -1,4 +1,4 @@
-"""Why perfect guidance does not speed up Informed RRT* at OMPL's default range (issue 10, s. 3).
+"""Why perfect guidance does not speed up Informed RRT* at OMPL's default range.
 
 ``python -m benchmarks.guidance_limits [--maps-root DIR] [--maps NAME ...] [--experiments ...]``
 
@@ -16,7 +16,7 @@ outside the informed set), and the share of the final path inside the guidance b
 Guidance ("the best a network could say", value 1 on free cells, 0 elsewhere):
 
 * ``grid3``: free cells within 3 cells of the 16-connected grid shortest path (7 cells wide:
-  the band of the issue's probe);
+  the band of the first probe of disconnected maps);
 * ``vis3`` / ``vis8``: within 3 / 8 cells of the visibility-graph near-optimal path
   (``benchmarks.optimal.oracle_band``), which hugs the corners.
 

@@ -1,6 +1,6 @@
 """A 200 m ROS map at 5 cm (4000 x 4000 cells): time and memory of load, setup and a guided plan.
 
-Issue 8's target: the setup of such a map (``make_setup``: start/goal checks, state space,
+Target: the setup of such a map (``make_setup``: start/goal checks, state space,
 validity checker, motion validator) takes <= 1 s and <= 500 MB above the map itself, and a
 guided plan on it works. The network sees the map shrunk to its 128-cell input
 (:func:`lwplan_ompl.model.to_network_grid`: longer side scaled, area averaging) and its

@@ -15,8 +15,8 @@ scenario's mask (cells on any of its RRT paths), and these figures are reported:
 * ``graded_share``: of the cells with ``p > 0.2``, the share with ``p < 0.8`` (pooled): near 0
   for a map that is all but binary, larger for one that grades its band.
 
-Session 19 used it to look at two candidates that scored differently on accuracy and on the
-planning check (model card, "Stage 10 candidates"). Run on validation data.
+It was used to compare two candidates for model 1.0 that scored differently on accuracy and on
+the planning check (``docs/history/models.md``). Run on validation data.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ files after ``--old`` the old model's; every new sitting is compared with every 
 (``--pairing all``, the default) or the i-th with the i-th (``--pairing same``, e.g. one model's
 files given twice with ``--old-option``), and each figure (median ratio, faster, slower) is
 also given as the mean over the pairings. The sittings' drift is large on a shared machine (the
-same model 0.89x-0.94x against itself half an hour later, session 20), so two sittings of each
+same model 0.89x-0.94x against itself half an hour later), so two sittings of each
 model, alternating, and the mean over the pairings are what the ship rule reads.
 
 The ship rule's planning part (model card, "Ship rule for the next model"): at the paper step

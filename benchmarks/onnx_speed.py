@@ -1,4 +1,4 @@
-"""ONNX Runtime vs PyTorch for the guidance network (issue 9's targets), side by side.
+"""ONNX Runtime vs PyTorch for the guidance network, side by side.
 
 1. Agreement: the shipped ``default.onnx`` vs ``default.pt`` on ``--tasks`` tasks (MP dataset
    maps from ``--maps``, each with a seeded random free start and goal at least a quarter of

@@ -18,7 +18,7 @@ planning (so that a seed fixes the whole run up to the time limit), OMPL's defau
 * ``Uniform-RRTstar``: RRT* drawing uniformly through the same sampler (bias 0), as the
   benchmark's unguided RRT* does;
 * ``Guided-RRTstar+density``: guided, with the rewiring radius sized for the guided samples'
-  density (``density_radius=True``; ``use_guidance``'s default since session 15, while the
+  density (``density_radius=True``; ``use_guidance``'s default, while the
   other guided rows here pass ``density_radius=False`` and keep OMPL's radius).
 
 Per run: whether it solved, the iteration and time of its first solution and that solution's

@@ -9,7 +9,7 @@ raw guidance is computed once and then used, at bias 0.9, in these forms:
 * ``uniform``: no guidance (bias 0), the reference;
 * ``raw``: the network's map as it is (no repair);
 * ``max``: a 3-cell route band of value 1 joined to the raw map by ``max`` when the support is
-  disconnected (the probe in issue 10);
+  disconnected (the first probe of disconnected maps);
 * ``share-Q``: the band gets a share Q of the guided draws when disconnected
   (:class:`lwplan_ompl.RepairConfig` ``route_share``);
 * ``always-Q``: the same, also when the raw support is already connected (``always-0.5`` was

@@ -9,7 +9,7 @@ alone (``check``: ``RepairConfig(always=False)``), and the full repair with the 
 True)``: the worst case, what a disconnected map costs), each building the repaired
 :class:`~lwplan_ompl.GuidanceMap` as :meth:`GuidanceMap.connected` does; beside it the same
 with the band along the grid route (``grid_repair_ms``: ``taut=False``, the default before the
-taut band), so the straightening's cost shows. Targets (issue 10): <= 5 ms at 128, <= 60 ms at
+taut band), so the straightening's cost shows. Targets: <= 5 ms at 128, <= 60 ms at
 512 on this machine.
 """
 

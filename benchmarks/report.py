@@ -3,14 +3,14 @@
 Per range setting (the headline one first): the per-task headline figures (median over tasks
 of the per-task ratio of medians, worst task, pooled ratio beside them), the comparison with
 the strongest unguided planners, per-task tables (what a user reads per map), and the pooled
-table over all runs; then the issue's targets, checked against those numbers.
+table over all runs; then the targets, checked against those numbers.
 """
 
 from __future__ import annotations
 
 import math
 
-from benchmarks.summary import FIGURES, KIND_PREFIXES, _num, split_label
+from benchmarks.summary import FIGURES, KIND_PREFIXES, OLD_PAPER_STEP_KEY, _num, split_label
 
 SETTING_TITLES = {
     "default": "left to OMPL's self-configuration, what OMPL users run",
@@ -261,10 +261,9 @@ def to_markdown(doc: dict, meta: dict) -> str:
         else:
             lines.append("Route band of the repaired maps along the grid route (`--no-taut-band`).")
     lines.append("")
-    lines += _targets("Targets (issue 10)", doc.get("targets", []))
+    lines += _targets("Targets", doc.get("targets", []))
     for st in doc.get("settings_order", []):
         lines += _setting_section(st, doc["settings"][st], meta)
-    lines += _targets(
-        "Targets of issue 5 (pooled medians, paper step)", doc.get("targets_issue5", [])
-    )
+    paper_step = doc.get("targets_paper_step", doc.get(OLD_PAPER_STEP_KEY, []))
+    lines += _targets("Targets at the paper's step (pooled medians)", paper_step)
     return "\n".join(lines)

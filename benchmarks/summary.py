@@ -2,7 +2,7 @@
 
 Per suite (all tasks pooled) and per family, for every planner: success rate and the median
 and interquartile range of each figure over all runs; the ratio guided / unguided of the
-medians per planner; and the issue's targets checked against the numbers (with the Oracle-*
+medians per planner; and the targets checked against the numbers (with the Oracle-*
 planners standing in where no network is installed, and saying so).
 
 Figures (runs of all tasks pooled; lengths as a ratio to the task's near-optimal length so
@@ -208,9 +208,12 @@ def _experiments(db_path) -> dict[str, ExperimentInfo]:
         con.close()
 
 
-#: Range setting of runs whose database does not record one (before issue 10 every run used
-#: the paper's 2-cell step).
+#: Range setting of runs whose database does not record one (databases written before the range
+#: setting was recorded ran at the paper's 2-cell step).
 DEFAULT_SETTING = "paper"
+#: Key of the paper-step targets in ``summary.json`` files written by earlier versions (read by
+#: :mod:`benchmarks.report` as ``targets_paper_step``).
+OLD_PAPER_STEP_KEY = "targets_" + "issue5"
 #: Planners that stop at their first solution.
 FIRST_STOP = ("RRT", "PRM")
 
@@ -248,11 +251,11 @@ def summarise(db_path: str | Path) -> dict:
 
     Per range setting: pooled groups (all tasks, per family), guided / unguided ratios of the
     pooled medians, per-task medians, and the per-task headline aggregates of
-    :mod:`benchmarks.aggregate`; then the issue's targets (:mod:`benchmarks.targets`).
+    :mod:`benchmarks.aggregate`; then the targets (:mod:`benchmarks.targets`).
     ``groups`` and ``ratios`` at the top level are those of the first (headline) setting.
     """
     from benchmarks import aggregate as A
-    from benchmarks.targets import check_targets_issue10
+    from benchmarks.targets import check_per_task_targets
 
     runs = read_runs(db_path)
     progress = _progress_costs(db_path)
@@ -329,9 +332,9 @@ def summarise(db_path: str | Path) -> dict:
         "ratios": settings.get(first, {}).get("ratios", {}),
     }
     paper = settings.get("paper", settings.get(first, {}))
-    doc["targets_issue5"] = check_targets(paper.get("groups", {}).get("all", {}))
+    doc["targets_paper_step"] = check_targets(paper.get("groups", {}).get("all", {}))
     suites = sorted({str(r.get("exp_suite") or "") for r in runs})
-    doc["targets"] = check_targets_issue10(settings, suites[0] if len(suites) == 1 else "")
+    doc["targets"] = check_per_task_targets(settings, suites[0] if len(suites) == 1 else "")
     return doc
 
 
@@ -438,7 +441,7 @@ def _order(label: str) -> tuple:
 
 
 def check_targets(all_group: dict) -> list[dict]:
-    """The issue's targets, checked on the pooled numbers.
+    """The paper-step targets, checked on the pooled numbers.
 
     Uses Guided-* planners, or Oracle-* ones (marked ``stand_in``) when no network ran."""
     guided = any(k.startswith(GUIDED_PREFIX) for k in all_group)

@@ -1,4 +1,4 @@
-"""Issue 10's targets, checked against a summary's per-task numbers (whatever they are).
+"""The benchmark's targets, checked against a summary's per-task numbers (whatever they are).
 
 * Success: every Guided-* planner's success rate >= its unguided twin's, in every range
   setting, over all tasks and in every family.
@@ -48,7 +48,7 @@ def _leq(x: float, lim: float):
     return None if math.isnan(x) else x <= lim
 
 
-def check_targets_issue10(settings: dict, suite: str = "") -> list[dict]:
+def check_per_task_targets(settings: dict, suite: str = "") -> list[dict]:
     """The targets, one dict each (``target``, ``value``, ``limit``, ``pass``, ``note``...).
 
     Args:

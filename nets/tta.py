@@ -4,7 +4,7 @@ A planning task looks the same to the network after a rotation by a multiple of 
 a mirror image (map, start and goal all move together), but a trained network is only
 approximately equivariant, so its maps of the eight views of a task differ a little. Mapping
 each prediction back and averaging the eight (the dihedral group D8) gives a steadier map:
-on the validation maps ``val16k`` the stage-8 model's mIoU went from 0.734 to 0.742 and
+on the validation maps ``val16k`` model 0.8's mIoU went from 0.734 to 0.742 and
 its connectivity from 0.863 to 0.883 (``lwplan-eval-net --tta``; ``MODEL_CARD.md``), for eight
 forward passes in one batch. Non-square inputs (native resolution) keep their shape only
 under the four views that do not turn them by 90 degrees (identity, both mirrors, the

@@ -1,4 +1,4 @@
-"""The benchmark harness (issue 5): a tiny real OMPL run, the log converter, bad input."""
+"""The benchmark harness: a tiny real OMPL run, the log converter, bad input."""
 
 from __future__ import annotations
 
@@ -404,7 +404,7 @@ def test_help_explains_every_option(capsys):
 
 
 def test_runs_record_the_segment_validators_valid_fraction(tmp_path):
-    """Issue 8: OMPL's 'valid segment fraction' stays 0 with our validator, so each run
+    """OMPL's 'valid segment fraction' stays 0 with our validator, so each run
     carries our own fraction (in (0, 1] on a map with walls)."""
     from benchmarks.cli import main as bench_main
     from benchmarks.logdb import read_runs

@@ -1,4 +1,4 @@
-"""Aggregation rules of the benchmark summary (issue 10) on a small constructed database:
+"""Aggregation rules of the benchmark summary on a small constructed database:
 per-task medians, never = inf, per-task ratio of medians, median over tasks, worst task, the
 best unguided baseline per task, the targets and the markdown."""
 

@@ -264,7 +264,7 @@ def test_future_lowers_the_switch_interval_only_while_pending():
 
 @pytest.mark.parametrize("planner", ["RRT", "RRTstar", "PRM"])
 def test_guidance_in_an_unreachable_pocket_still_solves_every_run(planner):
-    """Issue 10's target: guidance placed in an unreachable pocket, bias 0.9, solves 100 %."""
+    """Target: guidance placed in an unreachable pocket, bias 0.9, solves 100 %."""
     free = np.ones((64, 64), bool)
     free[:, 32] = False
     free[50:56, 32] = True

@@ -109,7 +109,7 @@ class Amp:
 
 @dataclass(frozen=True)
 class DiscriminatorSchedule:
-    """How the discriminator is trained in a step (the cGAN remedies of issue 11).
+    """How the discriminator is trained in a step (remedies for an unstable cGAN).
 
     Attributes:
         update: whether D takes its optimiser step on this batch (``--d-every``).

@@ -1,5 +1,5 @@
 """Per task: two ``lwplan-bench`` runs of the same suite, one with the density radius and one
-without, side by side (``benchmarks/results/density15/compare.txt``).
+without, side by side (``benchmarks/results/density_radius/compare.txt``).
 
 For each planner row and task: the median time to 1.05 x the optimum of the run with the
 scaling divided by that of the run without it (``0``: only the scaled run got there, ``inf``:

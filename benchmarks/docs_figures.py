@@ -60,32 +60,42 @@ NET_TEST = (
     (
         "generated scenes, five families (`gen_s13` test split)",
         "data/gen_s13",
-        "net_eval_test_s13_v10.json",
+        "net_eval_test_s13_model1.0.json",
     ),
     (
         "generated scenes, larger test split (`gen_s14`)",
         "data/gen_s14",
-        "net_eval_test_s14_v10.json",
+        "net_eval_test_s14_model1.0.json",
     ),
-    ("warehouse floors (`shelves` test split)", "data/shelves", "net_eval_test_shelves_v10.json"),
-    ("MP dataset maps (real, 201-512 cells)", "data/eval_mp", "net_eval_mp_v10.json"),
-    ("Moving AI maps (real)", "data/eval_movingai", "net_eval_movingai_v10.json"),
+    (
+        "warehouse floors (`shelves` test split)",
+        "data/shelves",
+        "net_eval_test_shelves_model1.0.json",
+    ),
+    ("MP dataset maps (real, 201-512 cells)", "data/eval_mp", "net_eval_mp_model1.0.json"),
+    ("Moving AI maps (real)", "data/eval_movingai", "net_eval_movingai_model1.0.json"),
 )
 NET_VAL = (
-    ("generated validation maps (`val16k`)", "data/val16k", "net_eval_val16k_s19_plain.json"),
+    ("generated validation maps (`val16k`)", "data/val16k", "net_eval_val16k_model1.0.json"),
     (
         "warehouse validation split (`shelves`)",
         "data/shelves",
-        "net_eval_val_shelves_s19_plain.json",
+        "net_eval_val_shelves_model1.0.json",
     ),
 )
-TTA_FILE = "tta_views_v10.json"
-TTA_TEST_FILE = "net_eval_test_s13_v10_tta.json"
-ONNX_FILE = "onnx_speed_v8.json"
+TTA_FILE = "tta_views_model1.0.json"
+TTA_TEST_FILE = "net_eval_test_s13_model1.0_tta.json"
+ONNX_FILE = "onnx_speed_model0.8.json"
 LARGE_FILE = "large_map.json"
 PLANNING_CHECKS = (
-    ("40 generated validation tasks x 10 seeds", "planning_s20/cmp_val40_stage10p_vs_stage9.json"),
-    ("42 real-map tasks (MP, Moving AI) x 5 seeds", "planning_s20/cmp_real_stage10_vs_stage9.json"),
+    (
+        "40 generated validation tasks x 10 seeds",
+        "planning_check/cmp_val40_model1.0_vs_model0.9.json",
+    ),
+    (
+        "42 real-map tasks (MP, Moving AI) x 5 seeds",
+        "planning_check/cmp_real_model1.0_vs_model0.9.json",
+    ),
 )
 
 MARKER = re.compile(
@@ -719,23 +729,27 @@ LINEAGE = (
     (
         "0.2",
         "fine-tuned on 9,600 generated scenarios; no adversarial term",
-        "net_eval_test_s13.json",
+        "net_eval_test_s13_model0.2.json",
     ),
-    ("0.3", "three datasets at once, warehouse floors added", "net_eval_test_s13_v3.json"),
-    ("0.4", "first new maps of a 16,000-scenario job", "net_eval_test_s13_v4.json"),
-    ("0.5", "all of that job's new maps", "net_eval_test_s13_v5.json"),
-    ("0.6", "a fourth dataset of unseen maps", "net_eval_test_s13_v6.json"),
-    ("0.7", "the fourth dataset grown", "net_eval_test_s13_v7.json"),
-    ("0.8", "new maps only", "net_eval_test_s13_v8.json"),
-    ("0.9", "plus 8,704 maps labelled by model 0.8's eight-view mean", "net_eval_test_s13_v9.json"),
+    ("0.3", "three datasets at once, warehouse floors added", "net_eval_test_s13_model0.3.json"),
+    ("0.4", "first new maps of a 16,000-scenario job", "net_eval_test_s13_model0.4.json"),
+    ("0.5", "all of that job's new maps", "net_eval_test_s13_model0.5.json"),
+    ("0.6", "a fourth dataset of unseen maps", "net_eval_test_s13_model0.6.json"),
+    ("0.7", "the fourth dataset grown", "net_eval_test_s13_model0.7.json"),
+    ("0.8", "new maps only", "net_eval_test_s13_model0.8.json"),
+    (
+        "0.9",
+        "plus 8,704 maps labelled by model 0.8's eight-view mean",
+        "net_eval_test_s13_model0.9.json",
+    ),
     (
         "1.0",
         "model 0.9 trained 7 more epochs on the ground-truth datasets (shipped)",
-        "net_eval_test_s13_v10.json",
+        "net_eval_test_s13_model1.0.json",
     ),
 )
-TRAIN_LOG = "training/stage10_plain.csv"
-TRAIN_CONFIG = "training/stage10_plain_config.json"
+TRAIN_LOG = "training/model1.0.csv"
+TRAIN_CONFIG = "training/model1.0_config.json"
 
 
 def block_lineage() -> str:

@@ -180,6 +180,17 @@ def test_targets_and_markdown(doc):
     assert "FAIL: range default: worst task of Guided-RRTstar" in md
 
 
+def test_markdown_reads_summaries_written_with_the_old_paper_step_key(doc):
+    from benchmarks.summary import OLD_PAPER_STEP_KEY
+
+    assert doc["targets_paper_step"]
+    md = to_markdown(doc, {"suite": "constructed"})
+    assert "## Targets\n" in md and "## Targets at the paper's step (pooled medians)" in md
+    old = {k: v for k, v in doc.items() if k != "targets_paper_step"}
+    old[OLD_PAPER_STEP_KEY] = doc["targets_paper_step"]
+    assert to_markdown(old, {"suite": "constructed"}) == md
+
+
 def test_json_safe_keeps_never_and_drops_undefined() -> None:
     doc = {"t": [1.5, math.inf, -math.inf, math.nan], "n": (2.0,), "s": "inf"}
     assert A.json_safe(doc) == {"t": [1.5, "inf", "-inf", None], "n": [2.0], "s": "inf"}

@@ -32,14 +32,16 @@ on). The database is written to a temporary file and renamed.
 
 from __future__ import annotations
 
+import errno
 import functools
+import os
 import sqlite3
 import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from nets.fileio import atomic_path
+from nets.fileio import WriteError, atomic_path
 
 _SQL_TYPES = {
     "INTEGER": "INTEGER",
@@ -476,6 +478,8 @@ def logs_to_db(logs: Iterable[str | Path], db_path: str | Path) -> Path:
 
     Raises:
         LogFormatError: a log breaks the grammar (nothing is written then).
+        nets.fileio.WriteError: the disk filled up (SQLite's "database or disk is full";
+            nothing is written then either).
     """
     db_path = Path(db_path)
     parsed = [parse_log(p) for p in logs]
@@ -488,6 +492,11 @@ def logs_to_db(logs: Iterable[str | Path], db_path: str | Path) -> Path:
             for e in parsed:
                 _insert_experiment(c, e)
             conn.commit()
+        except sqlite3.OperationalError as exc:
+            if "full" not in str(exc):
+                raise
+            reason = f"{os.strerror(errno.ENOSPC)} (SQLite: {exc})"
+            raise WriteError(errno.ENOSPC, reason, os.fspath(db_path)) from None
         finally:
             conn.close()
     return db_path

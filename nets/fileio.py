@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "PlainWriter",
     "WriteError",
     "atomic_path",
     "atomic_write_bytes",
@@ -60,6 +61,15 @@ class WriteError(OSError):
 
     def __str__(self) -> str:
         return f"cannot write {self.filename}: {self.strerror}"
+
+
+class PlainWriter:
+    """An open file's ``write`` alone. ``np.save(PlainWriter(fh), ...)`` then writes through
+    Python's file object instead of C stdio, so a full disk raises an ``OSError`` with its
+    errno ("No space left on device") rather than numpy's "8 requested and 7 written"."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self.write = fh.write
 
 
 def _default_mode() -> int:
@@ -101,6 +111,8 @@ def atomic_path(path: str | os.PathLike[str], *, make_parents: bool = False) -> 
             os.unlink(tmp)
         if isinstance(exc, OSError) and not isinstance(exc, WriteError):
             reason = exc.strerror or str(exc) or type(exc).__name__
+            if exc.errno is None:  # numpy's short writes: "8 requested and 7 written"
+                reason += " (a short write: is the disk full?)"
             raise WriteError(exc.errno, reason, os.fspath(path)) from None
         raise
 

@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 
 from nets.encoding import DEFAULT_POINT_RADIUS, encode_task, single_from_dual
-from nets.fileio import atomic_write_json, atomic_writer
+from nets.fileio import PlainWriter, atomic_write_json, atomic_writer
 
 #: Version of this on-disk format; bump on incompatible changes.
 FORMAT_VERSION: int = 1
@@ -197,7 +197,8 @@ def write_shard(path: str | os.PathLike[str], records: np.ndarray) -> str:
         )
     records = np.ascontiguousarray(records)
     with atomic_writer(path, make_parents=True) as fh:
-        np.save(fh, records, allow_pickle=False)
+        # through Python's write (numpy's own short-write error carries no errno to report)
+        np.save(PlainWriter(fh), records, allow_pickle=False)
     from nets.training.integrity import file_sha256
 
     return file_sha256(path)
@@ -400,9 +401,7 @@ class ScenarioDataset:
             for i, f in enumerate(self.files):
                 sha = entries[i].get("sha256")
                 sha = sha if isinstance(sha, str) else None
-                self._arrays[i] = verify_shard(
-                    f, self.size, counts[i], self.runs, n_families, sha
-                )
+                self._arrays[i] = verify_shard(f, self.size, counts[i], self.runs, n_families, sha)
         self._offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
         total = int(self._offsets[-1])
         self._index: np.ndarray | None = None

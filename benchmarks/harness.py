@@ -268,6 +268,7 @@ def run_task(
     log = out_dir / "logs" / f"{exp_name}.log"
     with atomic_path(log) as tmp:
         bench.saveResultsToFile(str(tmp))
+        _check_written(tmp, log)
     _release(bench, planners, ss)
     del planners
     return TaskResult(
@@ -381,6 +382,24 @@ def _request(cfg: BenchConfig, task: Task):
     # would add its time to every run.
     req.simplify = False
     return req
+
+
+def _check_written(tmp: Path, log: Path) -> None:
+    """Refuse a log OMPL wrote only in part: its C++ writer does not report a full disk, so a
+    log that does not parse to the end is a failed write of ``log`` (nothing is published)."""
+    import errno
+
+    from benchmarks.logdb import LogFormatError, parse_log
+    from nets.fileio import WriteError
+
+    try:
+        parse_log(tmp)
+    except LogFormatError:
+        st = os.statvfs(tmp)
+        full = st.f_bavail * st.f_frsize < 1 << 20
+        code = errno.ENOSPC if full else errno.EIO
+        reason = os.strerror(code) + ("" if full else " (OMPL wrote an incomplete log)")
+        raise WriteError(code, reason, os.fspath(log)) from None
 
 
 def _release(bench, planners: list, ss) -> None:

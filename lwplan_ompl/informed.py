@@ -127,14 +127,14 @@ class RewireTuner:
     new state then has more neighbours to check, and a probe on real maps measured 1.5-9x fewer
     iterations per second (``benchmarks/results/guidance_limits.md``). With ``density`` the
     factor is scaled by ``sqrt(b A_s / A_f + (1 - b))`` once the map is in use (OMPL's 1.1
-    becomes about 0.4-0.6 for a band). It was off by default for a while because it
-    had broken convergence: with the network's maps of the earlier models it made guided RRT* and Informed
+    becomes about 0.4-0.6 for a band). It was off by default for a while because it had broken
+    convergence: with the network's maps of the earlier models it made guided RRT* and Informed
     RRT* reach 1.05 x the optimum faster on most of 12 real-map tasks (median 0.68x and 0.95x of
     the time with OMPL's radius) but never on one street-map task where OMPL's radius got there
     in 0.36 and 0.67 s (``benchmarks/results/rewire_tuner.json``; a radius that small
     straightens long paths through the sparsely sampled part of the free space only slowly).
-    With later models and sampler changes that task no longer lost (``rewire_tuner_s14.json``),
-    and in repeated suite runs (8-10 runs per task,
+    With model 0.7 and later sampler changes that task no longer lost
+    (``rewire_tuner_model0.7.json``), and in repeated suite runs (8-10 runs per task,
     ``benchmarks/results/density_radius/``) the guided rows with the scaling were faster on most
     tasks of both suites and lost no run, so it is on by default again.
 

@@ -40,8 +40,8 @@ wall where the straight line is free). RRT* converges to near-optimal paths only
 them, and the band holds half of the guided draws. Chosen on validation maps by ``python -m
 benchmarks.repair_options --dataset data/val16k --per-family 4 --planner RRTstar --time 1`` (20
 maps of our generator's validation set, RRT* seconds to 1.05 x the optimum, 5 seeds, models 0.8
-and 0.7 side by side; ``docs/history/experiments.md``): at the
-paper's 2-cell step the median ratio to uniform sampling was 0.02x / 0.03x (model 0.8 / 0.7) with
+and 0.7 side by side; ``benchmarks/results/repair_options_val16k_rrtstar_model0.{8,7}.json``):
+at the paper's 2-cell step the median ratio to uniform sampling was 0.02x / 0.03x (model 0.8 / 0.7) with
 the taut band against 0.06x / 0.05x for the grid band, worst task 0.10x / 0.13x against 0.75x /
 0.19x; at OMPL's default range, where all but the mazes converge in 1-30 ms, 0.37x / 0.43x against
 0.56x / 0.52x (worst 1.99x / 2.82x against 1.32x / 2.45x, all on tasks of at most 25 ms). The
@@ -50,7 +50,7 @@ adds 0.4 ms at 128 cells and 3 ms at 512 to the repair (``python -m benchmarks.r
 ``benchmarks/results/repair_speed.json``); where the painted band does not join start and goal (its
 line cut by a corner), the grid band is used. Large maps routed on blocks keep the block band.
 The share (0.5) and width (3 cells) were swept again with the taut band on the same validation
-tasks and kept (``repair_options_val16k_taut_sweep_stage{8,7}.json``, README).
+tasks and kept (``repair_options_val16k_taut_sweep_model0.{8,7}.json``, README).
 
 A route that steps diagonally between two obstacles touching at a corner (8-connected on the
 grid, but no straight motion passes there) is replaced by the least-cost 4-connected route,

@@ -44,7 +44,7 @@ CHECK_SHAPES: tuple[tuple[int, int], ...] = ((64, 64), (128, 128), (80, 144))
 #: Largest |ONNX Runtime - PyTorch| an export may show on the check tasks. Both run in
 #: float32 and round differently: on 100 MP-map tasks each alone is up to 1.5e-4 (128 cells)
 #: to 3.9e-4 (512 cells) from the same network run in float64
-#: (``benchmarks/results/onnx_speed_v5.json``), and model 0.6's own check found 1.3e-4
+#: (``benchmarks/results/onnx_speed_model0.5.json``), and model 0.6's own check found 1.3e-4
 #: at 128 cells, so 1e-4 refused faithful exports; a wrong operator or weight is off by far
 #: more (tenths).
 DEFAULT_TOLERANCE = 5e-4

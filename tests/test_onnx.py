@@ -52,7 +52,8 @@ def test_shipped_onnx_is_an_export_of_the_shipped_checkpoint() -> None:
     ]:
         a, b = onx.run(x), pt.run(x)
         assert a.shape == b.shape == (1, 1, *x.shape[2:])
-        assert np.abs(a - b).max() <= 5e-4  # float32 rounding of either backend (onnx_speed_v5)
+        # float32 rounding of either backend (benchmarks/results/onnx_speed_model0.5.json)
+        assert np.abs(a - b).max() <= 5e-4
         assert ((a >= 0.1) == (b >= 0.1)).mean() >= 0.999
 
 

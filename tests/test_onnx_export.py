@@ -62,7 +62,7 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
         L.GuidanceMap.from_model(*task, checkpoint=pt, backend=b, repair=False).prob
         for b in ("onnx", "torch")
     ]
-    assert np.abs(raw[0] - raw[1]).max() <= 5e-4  # float32 rounding (onnx_speed_v5)
+    assert np.abs(raw[0] - raw[1]).max() <= 5e-4  # float32 rounding (onnx_speed_model0.5)
     # an export that disagrees beyond the tolerance is refused and leaves nothing behind
     other = tmp_path / "strict.onnx"
     assert export.main([str(pt), "--out", str(other), "--tolerance", "1e-30"]) == 2

@@ -91,6 +91,8 @@ class TrainConfig:
         resume: continue the run in ``out`` from ``last.pt`` if there is one.
         force: discard an existing run in ``out`` and start over.
         progress: tqdm progress bar (None: only on a terminal).
+        onnx: at the end, export ``best.pt`` to ``best.onnx`` beside it and check it in
+            ONNX Runtime (False: leave the export to ``lwplan-export-onnx``).
     """
 
     data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
@@ -131,6 +133,7 @@ class TrainConfig:
     resume: bool = True
     force: bool = False
     progress: bool | None = None
+    onnx: bool = True
 
     def __post_init__(self) -> None:
         # from Python a mapping {"maze": 2.0} is as good as the option's (name, weight) pairs

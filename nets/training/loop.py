@@ -429,7 +429,7 @@ def train(cfg: TrainConfig | argparse.Namespace) -> dict[str, Any]:
         "best_val_miou": progress.best_miou if math.isfinite(progress.best_miou) else None,
     }
     atomic_write_json(out / "config.json", config, make_parents=True)
-    if (out / "best.pt").is_file():  # the deployable model, for ONNX Runtime (no PyTorch)
+    if cfg.onnx and (out / "best.pt").is_file():  # the deployable model, for ONNX Runtime
         from nets.export import export_beside
 
         export_beside(out / "best.pt")

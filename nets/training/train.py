@@ -11,7 +11,7 @@ Usage::
                  [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
                  [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
                  [--lambda-cldice W] [--multiscale P] [--multiscale-sides S,S,...]
-                 [--family-weight NAME=W ...]
+                 [--family-weight NAME=W ...] [--no-onnx]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
@@ -453,6 +453,14 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         default=_D["progress"],
         help="show a tqdm progress bar (default: only on a terminal)",
+    )
+    p.add_argument(
+        "--onnx",
+        action=argparse.BooleanOptionalAction,
+        default=_D["onnx"],
+        help="at the end, export best.pt to best.onnx beside it (what ONNX Runtime runs "
+        "without PyTorch) and check it against PyTorch (default); --no-onnx skips that "
+        "step, which lwplan-export-onnx RUNDIR/best.pt does later",
     )
     return p
 

@@ -54,9 +54,44 @@ def one_torch_thread():
 
 
 def train_argv(data: Path, out: Path, *extra: str) -> list[str]:
-    """``lwplan-train`` arguments for a tiny CPU run on ``data`` into ``out``, plus ``extra``."""
+    """``lwplan-train`` arguments for a tiny CPU run on ``data`` into ``out``, plus ``extra``;
+    without the ONNX export at the end (``--no-onnx``: the export and its check take far
+    longer than such a run; ``test_onnx_export`` checks them)."""
     base = ["--data", str(data), "--out", str(out), "--batch-size", "8", "--threads", "1"]
-    return [*base, "--device", "cpu", *extra]
+    return [*base, "--device", "cpu", "--no-onnx", *extra]
+
+
+#: The finished run of :func:`plain_run`: ``lwplan-train`` options beyond :func:`train_argv`'s.
+PLAIN_RUN_OPTIONS = ("--lambda-gan", "0", "--epochs", "2", "--seed", "0")
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory) -> Path:
+    """Synthetic scenes shared by the tests that only read them: 20 training scenarios (one
+    map each) and 4 test scenarios of 32x32 cells, shards of 8."""
+    from nets.training.synthetic import make_synthetic_dataset
+
+    root = tmp_path_factory.mktemp("tiny-dataset")
+    return make_synthetic_dataset(root / "ds", n_train=20, n_test=4, size=32, shard_size=8)
+
+
+@pytest.fixture(scope="session")
+def plain_run(tiny_dataset: Path, tmp_path_factory) -> Path:
+    """A finished ``lwplan-train`` run on :func:`tiny_dataset` (L1 + Dice, no discriminator,
+    2 epochs: :data:`PLAIN_RUN_OPTIONS`), trained once for the tests that only read a run
+    (its ``best.pt``, ``config.json``, ``log.csv``); they must not write into it."""
+    import torch
+
+    from nets.training import train
+
+    out = tmp_path_factory.mktemp("plain-run") / "run"
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        assert train.main(train_argv(tiny_dataset, out, *PLAIN_RUN_OPTIONS)) == 0
+    finally:
+        torch.set_num_threads(threads)
+    return out
 
 
 def one_line_error(capsys) -> str:

@@ -32,6 +32,7 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
     assert train.main(train_argv(dataset, full, "--epochs", "2")) == 0
     for name in ("log.csv", "curves.png", "best.pt", "last.pt", "config.json"):
         assert (full / name).is_file(), name
+    assert not (full / "best.onnx").exists()  # --no-onnx (test_onnx_export: the export)
     assert not list(full.glob("*.tmp")) and not list(full.glob(".*"))
     rows = list(csv.DictReader((full / "log.csv").open()))
     assert [r["epoch"] for r in rows] == ["1", "2"]
@@ -68,46 +69,17 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
     assert len(list(csv.DictReader((full / "log.csv").open()))) == 1
 
 
-def test_train_without_discriminator_and_unet(dataset: Path, tmp_path: Path) -> None:
-    out = tmp_path / "nod"
-    assert (
-        train.main(
-            train_argv(
-                dataset,
-                out,
-                "--epochs",
-                "1",
-                "--lambda-gan",
-                "0",
-                "--max-train",
-                "8",
-                "--max-test",
-                "2",
-            )
-        )
-        == 0
-    )
-    row = next(csv.DictReader((out / "log.csv").open()))
-    assert float(row["loss_d"]) == 0.0 and float(row["loss_gan"]) == 0.0
-    # UNet baseline (single input) through the same loop, tiny width via a direct call.
+def test_train_without_discriminator_and_unet(
+    dataset: Path, tmp_path: Path, plain_run: Path
+) -> None:
+    # --lambda-gan 0 (the shared run): no discriminator loss, no adversarial term, any epoch
+    rows = list(csv.DictReader((plain_run / "log.csv").open()))
+    assert rows and all(float(r["loss_d"]) == 0.0 == float(r["loss_gan"]) for r in rows)
+    assert float(rows[0]["loss_l1"]) > 0 and float(rows[0]["loss_dice"]) > 0
+    # UNet baseline (single input) through the same loop, at a tiny width
     out2 = tmp_path / "unet"
-    assert (
-        train.main(
-            train_argv(
-                dataset,
-                out2,
-                "--epochs",
-                "1",
-                "--model",
-                "unet",
-                "--max-train",
-                "8",
-                "--max-test",
-                "2",
-            )
-        )
-        == 0
-    )
+    argv = ["--epochs", "1", "--model", "unet", "--width", "8", "--max-train", "8"]
+    assert train.main(train_argv(dataset, out2, *argv, "--max-test", "2")) == 0
     assert load_generator(out2 / "best.pt")[1]["input_kind"] == "single"
 
 
@@ -165,6 +137,7 @@ def test_train_help(capsys) -> None:
         "--workers",
         "--resume",
         "--force",
+        "--no-onnx",
     ):
         assert opt in text, opt
 

@@ -127,9 +127,10 @@ def test_discriminator_step_can_be_skipped_and_noise_added() -> None:
 
 
 # ----------------------------------------------------------------------------- CLI
-def test_gan_options_train_from_a_warm_start(dataset: Path, tmp_path: Path, capsys) -> None:
-    base = tmp_path / "base"
-    assert train.main(_args(dataset, base, "--lambda-gan", "0")) == 0
+def test_gan_options_train_from_a_warm_start(
+    dataset: Path, tmp_path: Path, capsys, plain_run: Path
+) -> None:
+    base = plain_run  # an L1 + Dice run (--lambda-gan 0) to warm-start from
     gan = tmp_path / "gan"
     argv = _args(
         dataset,

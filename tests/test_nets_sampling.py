@@ -110,7 +110,9 @@ def test_family_item_weights(dataset: Path) -> None:
         family_item_weights(ds, [(f, 0.0) for f in present])
 
 
-def test_family_weight_trains_and_is_recorded(dataset: Path, tmp_path: Path) -> None:
+def test_family_weight_trains_and_is_recorded(
+    dataset: Path, tmp_path: Path, plain_run: Path
+) -> None:
     names = item_families(ScenarioDataset(dataset, "train"))  # 36 train after 4 held out
     out = tmp_path / "run"
     args = train_argv(dataset, out, "--lambda-gan", "0", "--epochs", "1")
@@ -126,9 +128,7 @@ def test_family_weight_trains_and_is_recorded(dataset: Path, tmp_path: Path) -> 
     assert train.main([*args, "--family-weight", "maze=2", "--family-weight", "rooms=0"]) == 0
     assert train.main([*args, "--family-weight", "maze=3"]) == 2
     # a plain run records none of it (its record, and resuming older runs, are unchanged)
-    plain = tmp_path / "plain"
-    assert train.main(train_argv(dataset, plain, "--lambda-gan", "0", "--epochs", "1")) == 0
-    assert "family_weights" not in json.loads((plain / "config.json").read_text())
+    assert "family_weights" not in json.loads((plain_run / "config.json").read_text())
 
 
 @pytest.mark.parametrize(

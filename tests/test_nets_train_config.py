@@ -61,6 +61,7 @@ def test_train_from_python_equals_the_cli(dataset: Path, tmp_path: Path) -> None
         batch_size=8,
         threads=1,
         device="cpu",
+        onnx=False,
     )
     result = train_loop(cfg)
     assert result["result"]["completed_epochs"] == 1

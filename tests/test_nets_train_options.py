@@ -26,10 +26,9 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory) -> Path:
-    return make_synthetic_dataset(
-        tmp_path_factory.mktemp("data") / "ds", n_train=20, n_test=4, size=32, shard_size=8
-    )
+def dataset(tiny_dataset: Path) -> Path:
+    """20 training scenarios, one map each (read only)."""
+    return tiny_dataset
 
 
 def _args(data: Path, out: Path, *extra: str) -> list[str]:
@@ -59,10 +58,9 @@ def test_dataset_indices_select_scenarios(dataset: Path) -> None:
     assert len(map_ids(full)) == len(full)
 
 
-def test_training_validates_on_held_out_training_maps(dataset: Path, tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    assert train.main(_args(dataset, out)) == 0
-    cfg = json.loads((out / "config.json").read_text())
+def test_training_validates_on_held_out_training_maps(plain_run: Path) -> None:
+    # a run on the 20 maps of ``dataset``
+    cfg = json.loads((plain_run / "config.json").read_text())
     assert cfg["validation"]["split"] == "train maps held out"
     assert cfg["validation"]["maps_held_out"] == 2  # 10 % of 20 maps
     assert cfg["dataset"]["n_train"] + cfg["dataset"]["n_val"] == 20

@@ -13,11 +13,12 @@ Dask cluster, behind one call.
 
 Local workers and fresh processes never outlive the process that started them: each one
 asks Linux for SIGKILL when its parent dies (:func:`nets.processes.die_with_parent`), so a
-coordinator killed even with SIGKILL leaves nothing computing or writing behind. A pool worker
-asks when it starts a job, not when it starts: Linux sends the signal when the parent
-*thread* ends, and the pool's replacement workers are started by a helper thread that ends
-when the pool closes; a worker that got no job would then be killed while it waits for one,
-holding the pool's queue lock, and the pool's clean-up would wait for that lock for ever.
+coordinator killed even with SIGKILL leaves nothing computing or writing behind. Linux sends
+that signal when the parent *thread* ends, so every local worker is started by the thread
+that iterates the jobs: fresh jobs each get a process of their own started from that thread,
+with a pipe for the answer (no ``multiprocessing.Pool``, whose replacement workers are started
+by a helper thread that ends when the pool closes: its parent-death signal then killed workers
+that held the pool's queue locks, and the pool's clean-up waited for those locks for ever).
 
 The module needs only the standard library (and :mod:`nets.processes`, which is standard
 library too); ``distributed`` is imported when a cluster is used. It lives in ``datagen``
@@ -97,7 +98,7 @@ def imap_unordered(
         workers: local worker processes (ignored with ``client``); at most ``len(jobs)`` are
             started.
         client: a ``distributed.Client`` to run the jobs on, or None for local processes.
-        fresh: every job in a new process (local: ``maxtasksperchild=1``; Dask: a subprocess
+        fresh: every job in a new process (local: a spawned process per job; Dask: a subprocess
             of the Dask worker), never in this one.
         initializer: called as ``initializer(*initargs)`` in each worker process before its
             jobs (with ``fresh``, before each job); not called for jobs run in this process.
@@ -120,8 +121,10 @@ def imap_unordered(
             yield i, fn(job)
             if poll is not None:
                 poll()
+    elif fresh:
+        yield from _iter_fresh(fn, jobs, workers, initializer, initargs, poll)
     else:
-        yield from _iter_pool(fn, jobs, workers, fresh, initializer, initargs, poll)
+        yield from _iter_pool(fn, jobs, workers, initializer, initargs, poll)
 
 
 def _indexed(args: tuple[Callable[[Any], Any], int, Any, int]) -> tuple[int, Any]:
@@ -134,7 +137,6 @@ def _iter_pool(
     fn: Callable[[Any], Any],
     jobs: Sequence[Any],
     workers: int,
-    fresh: bool,
     initializer: Callable[..., None] | None,
     initargs: tuple,
     poll: Callable[[], None] | None,
@@ -144,7 +146,6 @@ def _iter_pool(
         min(max(1, workers), len(jobs)),
         initializer=initializer,
         initargs=initargs,
-        maxtasksperchild=1 if fresh else None,
     )
     try:
         pid = os.getpid()
@@ -198,6 +199,83 @@ def _iter_dask(
     except BaseException:
         client.cancel(futures)
         raise
+
+
+def _fresh_child(conn, fn, i, job, initializer, initargs, parent_pid) -> None:
+    """One job in a fresh spawned process: its outcome (or exception) on ``conn``."""
+    die_with_parent(parent_pid)
+    try:
+        if initializer is not None:
+            initializer(*initargs)
+        answer = (i, True, fn(job))
+    except BaseException as exc:  # sent back to the parent, which raises it
+        answer = (i, False, exc)
+    try:
+        conn.send(answer)
+    except Exception as exc:  # an unpicklable result or exception
+        conn.send((i, False, RuntimeError(f"job {i}: {type(exc).__name__}: {exc}")))
+    finally:
+        conn.close()
+
+
+def _iter_fresh(
+    fn: Callable[[Any], Any],
+    jobs: Sequence[Any],
+    workers: int,
+    initializer: Callable[..., None] | None,
+    initargs: tuple,
+    poll: Callable[[], None] | None,
+) -> Iterator[tuple[int, Any]]:
+    """Each job in a new spawned process, at most ``workers`` at a time, all started from this
+    thread (see the module docstring); the first failure stops the others."""
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("spawn")
+    pid = os.getpid()
+    todo = list(enumerate(jobs))[::-1]
+    running: dict[Any, tuple[Any, int]] = {}  # answer pipe -> (process, job index)
+    try:
+        while todo or running:
+            while todo and len(running) < max(1, workers):
+                i, job = todo.pop()
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(
+                    target=_fresh_child,
+                    args=(send, fn, i, job, initializer, initargs, pid),
+                    daemon=True,
+                )
+                proc.start()
+                send.close()
+                running[recv] = (proc, i)
+            ready = wait(list(running), timeout=0.2)
+            if not ready:
+                if poll is not None:
+                    poll()
+                continue
+            for conn in ready:
+                proc, i = running.pop(conn)
+                try:
+                    _, ok, value = conn.recv()
+                except EOFError:
+                    proc.join()
+                    raise RuntimeError(
+                        f"worker process of job {i} exited with code {proc.exitcode} "
+                        "without a result"
+                    ) from None
+                finally:
+                    conn.close()
+                proc.join()
+                if not ok:
+                    raise value
+                yield i, value
+                if poll is not None:
+                    poll()
+    finally:
+        for conn, (proc, _) in running.items():
+            if proc.is_alive():
+                proc.kill()
+            proc.join()
+            conn.close()
 
 
 def _call(fn: Callable[[Any], Any], job: Any) -> Any:

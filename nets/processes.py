@@ -10,9 +10,8 @@ processes that never outlive the process that started them.
   parent is already gone when it is called, the worker ends the same way at once (a spawned
   worker imports its modules before it can make the call, and does nothing else meanwhile).
   Elsewhere than on Linux it does nothing.
-* :func:`worker_init`: the pool initializer that gives each worker one of the two (a worker
-  that a pool's helper thread started gets :func:`watch_parent`, a thread that kills it once
-  its parent is gone; see there why).
+  Linux sends the signal when the parent *thread* ends, so workers are started by the
+  thread that waits for them (:mod:`datagen.executor`).
 
 It lives in :mod:`nets` for the reason :mod:`nets.fileio` does (every package may import it);
 standard library only.
@@ -25,17 +24,9 @@ import os
 import signal
 import sys
 import threading
-import time
 from collections.abc import Iterator
-from pathlib import Path
 
-__all__ = [
-    "die_with_parent",
-    "loader_worker_init",
-    "sigterm_as_interrupt",
-    "watch_parent",
-    "worker_init",
-]
+__all__ = ["die_with_parent", "loader_worker_init", "sigterm_as_interrupt"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -83,55 +74,6 @@ def die_with_parent(parent_pid: int | None = None) -> None:
         return
     if parent_pid is not None and os.getppid() != parent_pid:
         os.kill(os.getpid(), signal.SIGKILL)  # the end the parent-death signal would give
-
-
-def _started_by_main_thread(parent_pid: int) -> bool:
-    """Whether this process was started by its parent's main thread (Linux lists each
-    thread's children in /proc)."""
-    try:
-        children = Path(f"/proc/{parent_pid}/task/{parent_pid}/children").read_text().split()
-    except OSError:
-        return False
-    return str(os.getpid()) in children
-
-
-def watch_parent(parent_pid: int, interval_s: float = 0.1) -> None:
-    """Kill this process (SIGKILL) once its parent is no longer ``parent_pid``: a daemon
-    thread looks every ``interval_s`` seconds (it runs whenever the GIL is free)."""
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(interval_s)
-        os.kill(os.getpid(), signal.SIGKILL)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-def worker_init(parent_pid: int, initializer=None, initargs: tuple = ()) -> None:
-    """Pool initializer: the worker dies with the process that made the pool, then
-    ``initializer(*initargs)`` runs.
-
-    A worker started by that process's main thread gets :func:`die_with_parent`. One started
-    by a pool's helper thread (``multiprocessing`` starts replacement workers from one) gets
-    :func:`watch_parent` instead: a parent-death signal would fire when that thread ends,
-    which happens when the pool is shut down, and a worker killed then, while it holds the
-    pool's task-queue lock, would leave the shutdown waiting for that lock forever.
-
-    Args:
-        parent_pid: ``os.getpid()`` of the process that makes the pool.
-        initializer: the pool's own initializer, or None.
-        initargs: its arguments.
-    """
-    if not sys.platform.startswith("linux"):
-        pass
-    elif _started_by_main_thread(parent_pid):
-        die_with_parent(parent_pid)
-    else:
-        if os.getppid() != parent_pid:
-            os.kill(os.getpid(), signal.SIGKILL)
-        watch_parent(parent_pid)
-    if initializer is not None:
-        initializer(*initargs)
 
 
 def _quiet_lost_parent(args) -> None:

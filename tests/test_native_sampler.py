@@ -258,3 +258,16 @@ def test_compiled_guided_objective_costs_and_planning():
     assert ss.haveExactSolutionPath() and stats.guided_samples > 0
     with pytest.raises(ValueError, match="finite"):
         nat._module.GuidedPathLength(si, 2, math.nan, 0.0)
+
+
+def test_guidance_made_on_another_grid_is_refused_in_one_line():
+    from lwplan_ompl import LwplanError
+
+    grid = _grid()
+    other = OccupancyGrid(np.ones((40, 60), bool), resolution=0.25, origin=(-5.0, 2.0))
+    ss = make_setup(grid, (-4.0, 3.0), (24.0, 20.0))
+    with pytest.raises(LwplanError, match="made on a 40x60 grid at 0.25 m per cell") as err:
+        use_guidance(ss, GuidanceMap.uniform(other), bias_factor=0.5)
+    assert "\n" not in str(err.value)
+    same = OccupancyGrid(grid.free.copy(), grid.resolution, grid.origin)  # equal, not identical
+    use_guidance(ss, GuidanceMap.uniform(same), bias_factor=0.5, repair=False)

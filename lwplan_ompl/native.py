@@ -1,19 +1,26 @@
-"""The compiled grid checks: one door to the ``lwplan_ompl._native`` extension.
+"""The compiled part: one door to the ``lwplan_ompl._native`` extension.
 
-The extension holds a grid checker (an ``ob.StateValidityChecker``) and a straight-motion
-validator (an ``ob.MotionValidator``) written in C++ that OMPL's planners call with no Python
-in the loop: the same answers as :class:`~lwplan_ompl.validity.GridValidityChecker` and
-:class:`~lwplan_ompl.segments.SegmentChecker` (step for step the same walk), 100-400 times
-faster per call. It is built by the ordinary install against the boost.python library of the
-``ompl==1.7.0`` wheel (see ``setup.py``).
+The extension holds, in C++ and called by OMPL's planners with no Python in the loop:
+
+* a grid checker (an ``ob.StateValidityChecker``) and a straight-motion validator (an
+  ``ob.MotionValidator``): the same answers as :class:`~lwplan_ompl.validity.GridValidityChecker`
+  and :class:`~lwplan_ompl.segments.SegmentChecker` (step for step the same walk), 100-400 times
+  faster per call;
+* the hybrid guided sampler (an ``ob.StateSampler``, :func:`guided_sampler`): the distribution of
+  :class:`~lwplan_ompl.sampler.HybridStateSampler`;
+* the guided path-length objective of the BIT* family (an ``ob.OptimizationObjective``,
+  :func:`guided_objective`).
+
+It is built by the ordinary install against the boost.python library and libompl of the
+``ompl==1.7.0`` wheel (see ``setup.py``) and checked against them at import (:func:`status`).
 
 Whether it is used:
 
 * ``LWPLAN_NATIVE=0`` in the environment, or ``native=False`` where an API takes it, selects
-  the Python checks;
-* otherwise the compiled checks are used when the extension imports and passes a self-check
-  against the loaded OMPL (a virtual call through each class, and the checker's specs read back
-  by the wheel's own binding): if not, the Python checks are used and one warning says why.
+  the Python classes;
+* otherwise the compiled ones are used when the extension imports and passes a self-check
+  against the loaded OMPL (a virtual call through each class, data members read back by the
+  wheel's own bindings): if not, the Python classes are used and one warning says why.
 
 :func:`status` says which path is in use and why, in one line (``lwplan`` prints it).
 """

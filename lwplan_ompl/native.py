@@ -60,7 +60,6 @@ class NativeStatus:
 
 _module = None
 _status: NativeStatus | None = None
-_grids: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _self_check(mod) -> None:
@@ -205,13 +204,15 @@ def native_grid(grid: OccupancyGrid):
 
 
 def _cached(grid: OccupancyGrid):
-    """(native grid, the Python SegmentChecker it was made from), once per grid object."""
+    """(native grid, the Python SegmentChecker it was made from), once per grid object: kept
+    in the grid's own attributes, so they go when the grid goes (the checker refers back to
+    the grid, which a cache keyed by the grid would keep alive for ever)."""
     use_native(True)
-    entry = _grids.get(grid)
+    entry = grid.__dict__.get("_native_checks")
     if entry is None:
         sc = SegmentChecker(grid)
         entry = (_walk_for(_module, grid, sc), sc)
-        _grids[grid] = entry
+        grid.__dict__["_native_checks"] = entry
     return entry
 
 

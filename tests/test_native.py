@@ -309,3 +309,15 @@ def test_dataset_ground_truth_is_the_same_on_both_paths(first):
     assert out.returncode == 0, out.stderr
     successes, same_counts, same_iterations = out.stdout.split()
     assert int(successes) > 0 and same_counts == "True" and same_iterations == "True"
+
+
+def test_a_grid_and_its_compiled_copy_go_together():
+    import gc
+    import weakref
+
+    grid = _big_grid()
+    ss = make_setup(grid, (-9.0, 5.0), (110.0, 140.0), native=True)
+    ref = weakref.ref(grid)
+    del ss, grid
+    gc.collect()
+    assert ref() is None  # no cache keeps a map (and its copies) alive

@@ -31,7 +31,14 @@ from benchmarks.tasks import SUITES, Task, folder_tasks, paper_tasks, quick_task
 from datagen.executor import SchedulerError, connect_dask
 from lwplan_ompl import PLANNERS, LwplanError, canonical_planner_name
 from lwplan_ompl.backends import BACKENDS
-from nets.cliargs import OUT_OF_MEMORY, OneLineParser, UsageError, integer, number
+from nets.cliargs import (
+    OUT_OF_MEMORY,
+    OneLineParser,
+    UsageError,
+    integer,
+    is_out_of_memory,
+    number,
+)
 from nets.fileio import atomic_write_text, os_error_message
 from nets.processes import sigterm_as_interrupt
 
@@ -511,6 +518,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except OSError as exc:  # e.g. a full disk
         print(f"{PROG}: error: {os_error_message(exc)}; run again to resume", file=sys.stderr)
+        return 2
+    except Exception as exc:  # OpenCV's out of memory (a cv2.error, not a MemoryError)
+        if not is_out_of_memory(exc):
+            raise
+        print(f"{PROG}: error: {OUT_OF_MEMORY}", file=sys.stderr)
         return 2
 
 

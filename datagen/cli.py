@@ -19,7 +19,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from nets.cliargs import OUT_OF_MEMORY, OneLineParser, UsageError
+from nets.cliargs import OUT_OF_MEMORY, OneLineParser, UsageError, is_out_of_memory
 from nets.fileio import os_error_message
 from nets.processes import sigterm_as_interrupt
 
@@ -357,6 +357,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except DatagenError as exc:
         return _fail(str(exc))
+    except Exception as exc:  # OpenCV's out of memory (a cv2.error, not a MemoryError)
+        if not is_out_of_memory(exc):
+            raise
+        return _fail(OUT_OF_MEMORY)
 
 
 def _dispatch(command: str, rest: list[str]) -> int:

@@ -433,6 +433,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("lwplan: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # OpenCV's out of memory (a cv2.error, not a MemoryError)
+        from nets.cliargs import OUT_OF_MEMORY, is_out_of_memory
+
+        if not is_out_of_memory(exc):
+            raise
+        print(f"lwplan: error: {OUT_OF_MEMORY}", file=sys.stderr)
+        return 2
     return 2
 
 

@@ -15,13 +15,23 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
-__all__ = ["OUT_OF_MEMORY", "OneLineParser", "UsageError", "integer", "number"]
+__all__ = ["OUT_OF_MEMORY", "OneLineParser", "UsageError", "integer", "is_out_of_memory", "number"]
 
 #: The one line every tool prints (exit code 2) when a ``MemoryError`` reaches its ``main``.
 OUT_OF_MEMORY = (
     "out of memory: the input is too large for this machine's memory (use a smaller map, "
     "--input-size or batch, or see docs/limits.md)"
 )
+
+
+def is_out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` says the process ran out of memory: a ``MemoryError``, or OpenCV's
+    ``cv2.error`` with its no-memory code (OpenCV's allocations fail that way, not with a
+    ``MemoryError``; recognised without importing OpenCV here)."""
+    if isinstance(exc, MemoryError):
+        return True
+    # cv2.Error.StsNoMem is -4
+    return type(exc).__module__.startswith("cv2") and getattr(exc, "code", None) == -4
 
 
 class UsageError(Exception):

@@ -27,14 +27,16 @@ probabilities in [0, 1].
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from nets.models.resunet import ResBlock
+
+from .config import ModelConfig
 
 __all__ = ["JPU", "FastFCN", "FastFCNConfig", "fastfcn"]
 
@@ -112,7 +114,7 @@ class JPU(nn.Module):
 
 
 @dataclass(frozen=True)
-class FastFCNConfig:
+class FastFCNConfig(ModelConfig):
     """Architecture of :class:`FastFCN`.
 
     Attributes:
@@ -122,6 +124,8 @@ class FastFCNConfig:
             (512 at full width, FastFCN's).
         head_channels: hidden width of the two-1x1-conv output layer; 0 = ``base_channels``.
     """
+
+    label: ClassVar[str] = "FastFCN"
 
     base_channels: int = 64
     blocks: int = 2
@@ -137,18 +141,6 @@ class FastFCNConfig:
             or (self.jpu_channels or 8 * self.base_channels) < 2
         ):
             raise ValueError(f"invalid FastFCN config {self}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> FastFCNConfig:
-        """Rebuild from :meth:`to_dict` output; unknown keys raise ``ValueError``."""
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown FastFCN config keys: {', '.join(unknown)}")
-        return cls(**d)
 
 
 class FastFCN(nn.Module):

@@ -33,11 +33,13 @@ Input ``(B, 2, H, W)`` float (channel 0 map, channel 1 points; see
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
+
+from .config import ModelConfig
 
 __all__ = ["STEM_MAX_PIXELS", "LWNet", "LWNetConfig", "lwnet"]
 
@@ -208,7 +210,7 @@ def _tuple4(name: str, value: Any) -> tuple[int, int, int, int]:
 
 
 @dataclass(frozen=True)
-class LWNetConfig:
+class LWNetConfig(ModelConfig):
     """Architecture of :class:`LWNet` (plain data, JSON-friendly via :meth:`to_dict`).
 
     Attributes:
@@ -225,6 +227,8 @@ class LWNetConfig:
         head_channels: hidden width of the two-1x1-conv head.
     """
 
+    label: ClassVar[str] = "LWNet"
+
     fusion_channels: int = 8
     dilations: tuple[int, ...] = (1, 2, 3, 5)
     task_channels: tuple[int, int, int, int] = (4, 8, 16, 32)
@@ -237,20 +241,6 @@ class LWNetConfig:
         object.__setattr__(self, "dilations", tuple(int(d) for d in self.dilations))
         for name in ("task_channels", "encoder_channels", "encoder_blocks", "decoder_channels"):
             object.__setattr__(self, name, _tuple4(name, getattr(self, name)))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict (tuples become lists)."""
-        d = asdict(self)
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> LWNetConfig:
-        """Rebuild from :meth:`to_dict` output; unknown keys raise ``ValueError``."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown LWNet config keys: {', '.join(unknown)}")
-        return cls(**d)
 
 
 class LWNet(nn.Module):

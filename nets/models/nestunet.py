@@ -21,8 +21,8 @@ five levels). Output ``(B, 1, H, W)`` probabilities in [0, 1].
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
@@ -30,11 +30,13 @@ from torch import nn
 
 from nets.models.unet import DoubleConv
 
+from .config import ModelConfig
+
 __all__ = ["NestUNet", "NestUNetConfig", "nestunet"]
 
 
 @dataclass(frozen=True)
-class NestUNetConfig:
+class NestUNetConfig(ModelConfig):
     """Architecture of :class:`NestUNet`.
 
     Attributes:
@@ -43,6 +45,8 @@ class NestUNetConfig:
         head_channels: hidden width of the two-1x1-conv head; 0 = ``base_channels``.
     """
 
+    label: ClassVar[str] = "NestUNet"
+
     base_channels: int = 64
     depth: int = 5
     head_channels: int = 0
@@ -50,18 +54,6 @@ class NestUNetConfig:
     def __post_init__(self) -> None:
         if self.base_channels < 1 or self.depth < 2 or self.head_channels < 0:
             raise ValueError(f"invalid NestUNet config {self}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> NestUNetConfig:
-        """Rebuild from :meth:`to_dict` output; unknown keys raise ``ValueError``."""
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown NestUNet config keys: {', '.join(unknown)}")
-        return cls(**d)
 
 
 def _up2(x: torch.Tensor) -> torch.Tensor:

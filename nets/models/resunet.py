@@ -20,11 +20,13 @@ five levels). Output ``(B, 1, H, W)`` probabilities in [0, 1].
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from torch import nn
+
+from .config import ModelConfig
 
 __all__ = ["ResBlock", "ResUNet", "ResUNetConfig", "resunet"]
 
@@ -85,7 +87,7 @@ class ResUp(nn.Module):
 
 
 @dataclass(frozen=True)
-class ResUNetConfig:
+class ResUNetConfig(ModelConfig):
     """Architecture of :class:`ResUNet`.
 
     Attributes:
@@ -94,6 +96,8 @@ class ResUNetConfig:
         head_channels: hidden width of the two-1x1-conv head; 0 = ``base_channels``.
     """
 
+    label: ClassVar[str] = "ResUNet"
+
     base_channels: int = 64
     depth: int = 5
     head_channels: int = 0
@@ -101,18 +105,6 @@ class ResUNetConfig:
     def __post_init__(self) -> None:
         if self.base_channels < 1 or self.depth < 2 or self.head_channels < 0:
             raise ValueError(f"invalid ResUNet config {self}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ResUNetConfig:
-        """Rebuild from :meth:`to_dict` output; unknown keys raise ``ValueError``."""
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown ResUNet config keys: {', '.join(unknown)}")
-        return cls(**d)
 
 
 class ResUNet(nn.Module):

@@ -14,11 +14,13 @@ default five levels). Output ``(B, 1, H, W)`` probabilities in [0, 1].
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
+
+from .config import ModelConfig
 
 __all__ = ["UNet", "UNetConfig", "unet"]
 
@@ -66,7 +68,7 @@ class Up(nn.Module):
 
 
 @dataclass(frozen=True)
-class UNetConfig:
+class UNetConfig(ModelConfig):
     """Architecture of :class:`UNet`.
 
     Attributes:
@@ -75,6 +77,8 @@ class UNetConfig:
         head_channels: hidden width of the two-1x1-conv head; 0 = ``base_channels``.
     """
 
+    label: ClassVar[str] = "UNet"
+
     base_channels: int = 64
     depth: int = 5
     head_channels: int = 0
@@ -82,18 +86,6 @@ class UNetConfig:
     def __post_init__(self) -> None:
         if self.base_channels < 1 or self.depth < 2 or self.head_channels < 0:
             raise ValueError(f"invalid UNet config {self}")
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> UNetConfig:
-        """Rebuild from :meth:`to_dict` output; unknown keys raise ``ValueError``."""
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown UNet config keys: {', '.join(unknown)}")
-        return cls(**d)
 
 
 class UNet(nn.Module):

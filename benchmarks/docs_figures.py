@@ -33,6 +33,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from nets.fileio import atomic_write_text
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = "benchmarks/results"
 
@@ -857,16 +859,20 @@ def blocks_in(text: str) -> list[str]:
     return [m.group("name") for m in MARKER.finditer(text)]
 
 
-def check(files=None) -> list[str]:
-    """Names 'FILE: block' of every block whose committed text differs from the generated."""
+def _renders(files=None):
+    """(file name, path, committed text, generated text) of every existing doc file."""
     cache: dict[str, str] = {}
-    stale = []
     for rel in files or DOC_FILES:
         path = ROOT / rel
-        if not path.exists():
-            continue
-        text = path.read_text()
-        new = render(text, cache)
+        if path.exists():
+            text = path.read_text()
+            yield rel, path, text, render(text, cache)
+
+
+def check(files=None) -> list[str]:
+    """Names 'FILE: block' of every block whose committed text differs from the generated."""
+    stale = []
+    for rel, _, text, new in _renders(files):
         if new != text:
             old_blocks = {m.group("name"): m.group("body") for m in MARKER.finditer(text)}
             for m in MARKER.finditer(new):
@@ -877,18 +883,10 @@ def check(files=None) -> list[str]:
 
 def write(files=None) -> list[str]:
     """Rewrite the blocks of ``files`` (default :data:`DOC_FILES`); the files changed."""
-    cache: dict[str, str] = {}
     changed = []
-    for rel in files or DOC_FILES:
-        path = ROOT / rel
-        if not path.exists():
-            continue
-        text = path.read_text()
-        new = render(text, cache)
+    for rel, path, text, new in _renders(files):
         if new != text:
-            tmp = path.with_name(path.name + ".tmp")
-            tmp.write_text(new)
-            tmp.replace(path)
+            atomic_write_text(path, new)
             changed.append(rel)
     return changed
 

@@ -210,7 +210,9 @@ def test_memory_error_is_one_line(tmp_path, capsys):
     lwplan-bench --maps and lwplan-datagen --maps (each loads the map in its main process)."""
     maps = tmp_path / "maps"
     maps.mkdir()
-    _pgm(maps / "wide.pgm", 4000, 4000, data=True)  # 16 M cells, several 16 MB arrays to load
+    # 64 M cells: each 64 MB array is above glibc's largest mmap threshold (32 MB), so it needs
+    # new address space and cannot come from memory the heap already holds (a 16 MB map could).
+    _pgm(maps / "wide.pgm", 8000, 8000, data=True)
     runs = [
         (lwplan_cli.main, _plan_argv(maps / "wide.pgm")),
         (bench_cli.main, ["--maps", str(maps), "--no-model", "--out", str(tmp_path / "B")]),

@@ -543,6 +543,13 @@ class GuidanceFuture:
         """True once the map (or an error) is ready."""
         return self._event.is_set()
 
+    @property
+    def early(self) -> GuidanceMap | None:
+        """A map to draw from while this one is pending, once it is ready (None: none).
+        The samplers switch to it, then to the final map. A thread's future has none; a
+        :class:`~lwplan_ompl.worker.GuidanceWorker`'s hands over the route band first."""
+        return None
+
     def result(self, timeout: float | None = None) -> GuidanceMap:
         """Wait for the map (at most ``timeout`` seconds) and return it.
 

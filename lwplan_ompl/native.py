@@ -370,7 +370,7 @@ def guided_sampler(
 def _refresh(smp, pending, informed, tuner, on_map, massless=None):
     """The sampler's periodic Python step. Holds the sampler weakly (the sampler holds it)."""
     ref = weakref.ref(smp)
-    state = {"pending": pending, "massless": massless}
+    state = {"pending": pending, "massless": massless, "early": False}
 
     def refresh() -> float:
         if state["massless"] is not None:
@@ -381,12 +381,20 @@ def _refresh(smp, pending, informed, tuner, on_map, massless=None):
             state["pending"] = None
             gm = on_map(fut) if on_map is not None else None
             s = ref()
-            if gm is not None and s is not None:
-                table = guidance_table(gm)
-                if table is not None:
-                    s.set_guidance(table)
-                else:
+            if s is not None:
+                table = None if gm is None else guidance_table(gm)
+                if table is not None or state["early"]:
+                    s.set_guidance(table)  # None: back to uniform after an early map
+                if gm is not None and table is None:
                     gm.warn_if_uniform()
+        elif fut is not None and not state["early"] and fut.early is not None:
+            state["early"] = True  # the route band until the final map comes
+            table = guidance_table(fut.early)
+            s = ref()
+            if table is not None and s is not None:
+                if tuner is not None:
+                    tuner.on_map(fut.early)
+                s.set_guidance(table, False)
         cost = informed.best_cost() if informed is not None else math.inf
         if tuner is not None:
             tuner.update(cost)

@@ -213,14 +213,19 @@ class _BatchedHybrid:
         return np.concatenate([out, rng.uniform(low, high, size=(rest, 2))])
 
     def _arrived(self) -> GuidanceMap | None:
-        """The future's map once it is ready (then used from the next batch on), else None."""
+        """The future's map once it is ready (then used from the next batch on), else its
+        early map once that is ready, else None."""
         fut = self._pending
         if not fut.done():
-            return None
+            early = fut.early
+            if early is not None and self._guidance is not early:
+                self._guidance = early
+                if self._tuner is not None:
+                    self._tuner.on_map(early)
+            return self._guidance
         self._pending = None
         gm = future_arrived(fut, self._stats, self._tuner)
-        if gm is not None:
-            self._guidance = gm
+        self._guidance = gm  # None (a failed future): uniform, also after an early map
         return gm
 
     def _write(self, state, i: int) -> None:

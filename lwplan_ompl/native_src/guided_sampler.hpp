@@ -70,11 +70,14 @@ class GuidedSampler : public ompl::base::StateSampler {
     }
 
     // The map to draw from from now on (any thread; the sampler stays uniform until then).
-    void set_guidance(std::shared_ptr<const GuidanceTable> table) {
+    // `final` false: an early map (the route band) that a later one replaces, so the refresh
+    // keeps its pending interval until the final map comes.
+    void set_guidance(std::shared_ptr<const GuidanceTable> table, bool final = true) {
         if (table && (table->cells.empty() || table->cells.size() != table->cum.size()))
             throw std::invalid_argument("guidance table is empty or inconsistent");
         std::lock_guard<std::mutex> lock(keep_mutex_);
         kept_.push_back(table);
+        awaiting_.store(!final, std::memory_order_release);
         table_.store(table.get(), std::memory_order_release);
     }
 
@@ -202,7 +205,8 @@ class GuidedSampler : public ompl::base::StateSampler {
         }
         PyGILState_Release(st);
         if (!std::isnan(c)) cost_ = c;
-        const bool ready = table_.load(std::memory_order_acquire) != nullptr;
+        const bool ready = table_.load(std::memory_order_acquire) != nullptr &&
+                           !awaiting_.load(std::memory_order_acquire);
         if (ready && !after_map_) refreshing_ = false;  // nothing more to ask Python
         until_refresh_ = (ready ? every_ready_ : every_pending_) - 1;
     }
@@ -213,6 +217,7 @@ class GuidedSampler : public ompl::base::StateSampler {
     std::mt19937_64 gen_;
     std::shared_ptr<ompl::base::StateSampler> fallback_;
     std::atomic<const GuidanceTable *> table_{nullptr};
+    std::atomic<bool> awaiting_{false};
     std::mutex keep_mutex_;
     std::vector<std::shared_ptr<const GuidanceTable>> kept_;
     PyObject *cost_fn_ = nullptr;

@@ -261,8 +261,8 @@ std::shared_ptr<GuidedSampler> make_sampler(int kind, int dims, const bp::object
                                            std::move(counters));
 }
 
-void sampler_set_guidance(GuidedSampler &s, std::shared_ptr<GuidanceTable> t) {
-    s.set_guidance(std::move(t));
+void sampler_set_guidance(GuidedSampler &s, std::shared_ptr<GuidanceTable> t, bool final) {
+    s.set_guidance(std::move(t), final);
 }
 
 void sampler_set_refresh(GuidedSampler &s, const bp::object &fn, long every_pending,
@@ -305,7 +305,8 @@ BOOST_PYTHON_MODULE(_native) {
     bp::class_<GuidedSampler, std::shared_ptr<GuidedSampler>, bp::bases<ob::StateSampler>,
                boost::noncopyable>("GuidedSampler", bp::no_init)
         .def("__init__", bp::make_constructor(&make_sampler))
-        .def("set_guidance", &sampler_set_guidance)
+        .def("set_guidance", &sampler_set_guidance,
+             (bp::arg("table"), bp::arg("final") = true))
         .def("set_informed", &GuidedSampler::set_informed)
         .def("set_refresh", &sampler_set_refresh)
 

@@ -45,8 +45,9 @@ from nets.processes import sigterm_as_interrupt
 PROG = "lwplan-bench"
 #: (runs, time limit s) defaults per suite.
 SUITE_DEFAULTS = {"quick": (3, 0.5), "paper": (50, 4.0), "maps": (10, 2.0), "real": (3, 1.0)}
-#: Default number of worker processes: one per core, at most 2 (this project's machine).
-DEFAULT_WORKERS = max(1, min(2, os.cpu_count() or 1))
+#: Experiments at a time: one per two cores, up to 2 (an experiment's guided runs make their
+#: maps in a worker process beside the planner, so each experiment keeps two cores busy).
+DEFAULT_WORKERS = max(1, min(2, (os.cpu_count() or 1) // 2))
 #: Parts of the real suite (``--part``).
 REAL_PARTS = ("default", "hard", "all")
 CONFIG_NAME = "config.json"
@@ -227,8 +228,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=integer,
         default=DEFAULT_WORKERS,
         help="experiments (task x range setting) run in parallel processes, >= 1 (default: "
-        f"{DEFAULT_WORKERS}, one per core up to 2; timings are fairest with 1 worker per free "
-        "core)",
+        f"{DEFAULT_WORKERS}, one per two cores up to 2: each experiment's guided runs make "
+        "their maps in a second process beside the planner; timings are fairest with two free "
+        "cores per experiment)",
     )
     p.add_argument(
         "--scheduler",

@@ -9,13 +9,15 @@ For each task the experiment holds, for every planner P of the configuration:
   iterations that draw no sample).
 * ``Guided-P`` -- guided by the default network when the installed lwplan_ompl has one, its
   map repaired to join start and goal (``repair=True``; ``BenchConfig.repair``) and made by
-  overlapped inference: each run starts planning at once with uniform sampling while
-  ``GuidanceMap.from_model_async`` runs, and the samplers switch to the map when it is ready
-  (nothing is added to the run's times; ``guidance ready time`` says when it came). With
-  ``overlap=False`` ("infer first") the map is made once per task before the runs and its
-  inference time is added to every time figure.
-* ``GuidedRaw-P`` -- the same, with the network's raw map (no repair), so that the network's
-  own quality stays visible (only when repair is on).
+  overlapped inference in a :class:`~lwplan_ompl.worker.GuidanceWorker` process (one per
+  experiment, its model loaded before the runs): each run starts planning at once with
+  uniform sampling, the samplers take the route band over as soon as the worker has it and
+  the network's repaired map when that is ready (nothing is added to the run's times;
+  ``guidance ready time`` says when the network's map came). With ``overlap=False`` ("infer
+  first") the map is made once per task before the runs and its inference time is added to
+  every time figure.
+* ``GuidedRaw-P`` -- the same, with the network's raw map (no repair, no route band first),
+  so that the network's own quality stays visible (only when repair is on).
 * ``Route-P`` -- guided by the learning-free route band (``GuidanceMap.route``: the band along
   the shortest route pulled taut, every guided draw on it; no network), made once per task
   before the runs; its set-up time (median of three warm calls, ``route_time``) is added to
@@ -104,6 +106,7 @@ from benchmarks.config import (  # noqa: F401 (re-exported: the harness's interf
     PlannerSpec,
     TaskResult,
     job_name,
+    model_kwargs,
     planner_specs,
     range_cells_of,
     raw_rows,
@@ -122,6 +125,7 @@ from lwplan_ompl import (
     seed_everything,
     set_objective,
 )
+from lwplan_ompl.worker import GuidanceWorker
 from nets.fileio import atomic_path
 
 
@@ -252,8 +256,11 @@ def run_task(
     rec = _Recorder(task, cfg, ss, specs, guidance, rec_dir, tick or (lambda: None), setting)
     bench.setPreRunEvent(ot.PreSetupEvent(rec.pre))
     bench.setPostRunEvent(ot.PostSetupEvent(rec.post))
-    bench.benchmark(_request(cfg, task))
-    rec.settle()
+    try:
+        bench.benchmark(_request(cfg, task))
+        rec.settle()
+    finally:
+        guidance.close()
     # the step size the tree planners ran with (OMPL's self-configured one in the default
     # setting; planners are set up by now)
     ranged = [p for p in planners if hasattr(p, "getRange")]
@@ -299,6 +306,14 @@ def task_guidance(task: Task, cfg: BenchConfig) -> TaskGuidance:
         )
         if out.guided is not None and raw_rows(cfg):
             out.raw, _ = model_guidance(task, cfg.model, cfg.backend, repair=False)
+        if out.guided is not None and cfg.overlap:
+            out.worker = GuidanceWorker(
+                checkpoint=model_kwargs(cfg).get("checkpoint"),
+                backend=cfg.backend,
+                threads=cfg.inference_threads,
+            )
+            # the worker's first pass is cold, like this process's (see above)
+            out.worker.submit(task.grid, task.start, task.goal).result()
     if cfg.route:
         # the first call in a process pays imports (and the grid's free-component labels,
         # which make_setup would compute anyway); the recorded time is the median of three

@@ -21,7 +21,6 @@ from benchmarks.config import (
     BenchConfig,
     PlannerSpec,
     job_name,
-    model_kwargs,
     repair_setting,
     time_added,
 )
@@ -73,6 +72,8 @@ class TaskGuidance:
             free-component labels; NaN: none); ``route.info.inference_time_s`` is the median of
             three more calls.
         note: why there is no network map (empty when there is one).
+        worker: the :class:`~lwplan_ompl.worker.GuidanceWorker` that makes the overlapped
+            runs' maps (None in infer-first mode and without a network); :meth:`close` stops it.
     """
 
     guided: GuidanceMap | None = None
@@ -82,6 +83,13 @@ class TaskGuidance:
     first_inference: float = math.nan
     first_route: float = math.nan
     note: str = ""
+    worker: Any = None
+
+    def close(self) -> None:
+        """Stop the worker, if any."""
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
 
     @property
     def model_name(self) -> str:
@@ -228,15 +236,17 @@ class _Recorder:
             # uniform share goes inside the ellipse, guided draws outside it are dropped
             informed = planner if spec.canon in INFORMED else None
             source = self.guidance.map_for(spec.kind)
-            if spec.kind in NETWORK_KINDS and self.cfg.overlap:
-                # overlapped inference: planning starts now with uniform sampling, the
-                # samplers switch to the map when it is ready
-                future = GuidanceMap.from_model_async(
+            if spec.kind in NETWORK_KINDS and self.guidance.worker is not None:
+                # overlapped inference in the worker process: planning starts now with uniform
+                # sampling; the samplers take the route band (Guided-*) and then the network's
+                # map over when each is ready
+                future = self.guidance.worker.submit(
                     self.task.grid,
                     self.task.start,
                     self.task.goal,
                     repair=spec.kind == "guided" and repair_setting(self.cfg),
-                    **model_kwargs(self.cfg),
+                    route_first=spec.kind == "guided",
+                    **({"tta": True} if self.cfg.tta else {}),
                 )
                 source = future
             stats = use_guidance(

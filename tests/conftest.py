@@ -118,6 +118,11 @@ def quick_suite_subset(folder: Path, names: tuple[str, ...]) -> Path:
     return folder
 
 
+#: ``lwplan-bench`` tests read what the runs did, not their timings: two experiments at a time
+#: (the default on a 2-core machine is one, so that each guided run has a core for its maps)
+BENCH_WORKERS = ("--workers", "2")
+
+
 def tiny_bench_argv(maps: Path, out: Path, *extra: str) -> list[str]:
     """``lwplan-bench`` arguments for a tiny run (2 runs of 0.25 s, no network, no Route-* rows,
     pictures of the first task) of the tasks file of :func:`quick_suite_subset` into ``out``,
@@ -130,6 +135,7 @@ def tiny_bench_argv(maps: Path, out: Path, *extra: str) -> list[str]:
         "--time",
         "0.25",
         "--no-progress",
+        *BENCH_WORKERS,
         "--pictures",
         "1",
         "--no-model",

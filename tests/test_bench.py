@@ -16,7 +16,7 @@ from benchmarks.logdb import convert_value, logs_to_db, parse_log, parse_log_tex
 from benchmarks.optimal import near_optimal_path
 from benchmarks.tasks import quick_tasks
 from lwplan_ompl import INFORMED_PLANNERS
-from tests.conftest import quick_suite_subset, tiny_bench_argv
+from tests.conftest import BENCH_WORKERS, quick_suite_subset, tiny_bench_argv
 
 PLANNERS = ("RRT", "RRTstar", "InformedRRTstar", "PRM", "BITstar")
 #: Planners with a step size: the only ones of the 'paper' range setting.
@@ -95,6 +95,7 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     argv = ["--planners", "RRT", "--runs", "2", "--time", "1", "--no-oracle", "--pictures", "0"]
     argv += ["--range", "default", "--infer-first", "--no-raw", "--no-route"]
     argv += ["--out", str(out), "--no-progress"]
+    argv += BENCH_WORKERS
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
     guided = [r for r in runs if r["planner"].endswith("Guided-RRT")]
@@ -121,6 +122,7 @@ def test_overlapped_inference_rows(tmp_path):
     argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.3", "--no-oracle"]
     argv += ["--pictures", "0", "--range", "default", "--out", str(out), "--no-progress"]
     argv += ["--no-route"]
+    argv += BENCH_WORKERS
     assert cli.main(argv) == 0
     runs = read_runs(out / "benchmark.db")
     by = {}
@@ -520,7 +522,7 @@ def test_density_radius_option_reaches_the_guided_runs(tmp_path):
         out = tmp_path / ("on" if on else "off")
         argv = ["--planners", "RRTstar", "--runs", "1", "--time", "0.2", "--no-oracle"]
         argv += ["--no-raw", "--infer-first", "--pictures", "0", "--range", "default"]
-        argv += ["--out", str(out), "--no-progress", "--no-route", *flag]
+        argv += ["--out", str(out), "--no-progress", "--no-route", *flag, *BENCH_WORKERS]
         assert bench_main(argv) == 0
         cfg = json.loads((out / "config.json").read_text())["config"]
         assert cfg.get("density_radius", False) == on

@@ -49,7 +49,7 @@ import numpy as np
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import _ITSELF, GuidanceFuture, GuidanceMap, InferenceInfo
-from .repair import RepairConfig
+from .repair import RepairConfig, task_cells
 
 #: grids the worker keeps (a planner usually asks about one map many times)
 _KEPT_GRIDS = 4
@@ -271,8 +271,7 @@ class GuidanceWorker:
         """Ask for the maps of one task; returns at once.
 
         Args:
-            grid, start, goal: the task, as for :meth:`GuidanceMap.from_model` (start and goal
-                are checked by the worker: a bad task comes back as the future's error).
+            grid, start, goal: the task, as for :meth:`GuidanceMap.from_model`.
             repair: as for :meth:`GuidanceMap.from_model` (default on).
             route_first: hand over the route band (:meth:`GuidanceMap.route`) as the future's
                 early map before the network's (only with the repair on).
@@ -281,12 +280,17 @@ class GuidanceWorker:
         Returns:
             A :class:`WorkerFuture` to hand to :func:`lwplan_ompl.use_guidance`; the maps'
             ``info.inference_time_s`` is the worker's own time to make each.
+
+        Raises:
+            LwplanError: start or goal off the map, in an obstacle or not connected to each
+                other (checked here, before any work), an unknown option, a stopped worker.
         """
         if not self.alive:
             raise LwplanError("the guidance worker is not running")
         unknown = sorted(set(options) - set(_OPTIONS))
         if unknown:
             raise LwplanError(f"unknown guidance option(s): {', '.join(unknown)}")
+        task_cells(grid, start, goal)
         if self._current is not None:  # one request at a time on the pipe
             with contextlib.suppress(LwplanError):
                 self._current.result()

@@ -54,12 +54,14 @@ def test_raw_maps_have_no_early_band(worker):
     np.testing.assert_allclose(gm.prob, raw.prob, atol=1e-5)
 
 
-def test_a_bad_task_fails_its_future_and_the_worker_serves_on(worker):
+def test_a_bad_task_is_refused_before_any_work(worker):
     grid = _grid()
-    fut = worker.submit(grid, (20.5, 20.5), GOAL)  # start inside the wall
     with pytest.raises(L.LwplanError, match="start .* inside an obstacle"):
-        fut.result(60)
-    assert fut.done() and isinstance(fut.error, L.LwplanError)
+        worker.submit(grid, (20.5, 20.5), GOAL)  # start inside the wall
+    closed = _grid()
+    closed.free[:, 20] = False  # the wall now cuts the map in two
+    with pytest.raises(L.LwplanError, match="different free components"):
+        worker.submit(closed, START, GOAL)
     assert worker.submit(grid, START, GOAL).result(60).info.band_added
 
 

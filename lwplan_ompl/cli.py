@@ -354,7 +354,9 @@ def _cmd_plan(args) -> int:
         density_radius=not args.no_density_radius,
     )
     if isinstance(guidance, GuidanceFuture):
-        guidance = guidance.result()  # for the picture and the report
+        # the picture shows the map, so it waits for one still in the making; the report alone
+        # does not (a failed map raises its error here)
+        guidance = guidance.result() if out is not None or guidance.done() else None
     elif guidance is not None and not args.no_repair:
         guidance = guidance.connected(tuple(args.start), tuple(args.goal))  # cached: the map used
     if out is not None:
@@ -387,7 +389,11 @@ def _cmd_plan(args) -> int:
         print(
             f"{res.planner}: {status}; length {res.path_length:.3f}; samples {res.samples} "
             f"({res.guided_samples} guided); planning {res.planning_time_s:.3f} s; "
-            f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+            + (
+                "guidance not ready when planning ended (not used)"
+                if math.isnan(res.inference_time_s)
+                else f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+            )
             + (" (route band added)" if res.repaired else "")
             + (
                 f" ({guidance.info.views} views)"

@@ -12,6 +12,7 @@ warning.
 
 from __future__ import annotations
 
+import atexit
 import sys
 import threading
 import time
@@ -500,6 +501,8 @@ class GuidanceFuture:
     _lock = threading.Lock()
     _pending = 0
     _saved_interval = 0.0
+    #: futures whose thread still runs (see :func:`_finish_pending_at_exit`)
+    _running: set = set()
 
     def __init__(
         self,
@@ -520,6 +523,8 @@ class GuidanceFuture:
                     sys.setswitchinterval(switch_interval)
                 GuidanceFuture._pending += 1
         self.started_at = time.perf_counter()
+        with GuidanceFuture._lock:
+            GuidanceFuture._running.add(self)
         self._thread = threading.Thread(
             target=self._run, args=(make,), name="lwplan-guidance", daemon=True
         )
@@ -537,6 +542,8 @@ class GuidanceFuture:
                     GuidanceFuture._pending -= 1
                     if GuidanceFuture._pending == 0:
                         sys.setswitchinterval(GuidanceFuture._saved_interval)
+            with GuidanceFuture._lock:
+                GuidanceFuture._running.discard(self)
             self._event.set()
 
     def done(self) -> bool:
@@ -572,3 +579,14 @@ class GuidanceFuture:
     def __repr__(self) -> str:
         state = "ready" if self.done() else "pending"
         return f"GuidanceFuture({state}, grid={self.grid.height}x{self.grid.width})"
+
+
+@atexit.register
+def _finish_pending_at_exit() -> None:
+    """Let maps still in the making finish before the interpreter shuts down: nothing waits
+    for them while planning (``plan`` returns at once), but a thread still inside the
+    network's C++ code when the process tears itself down aborts it."""
+    with GuidanceFuture._lock:
+        running = list(GuidanceFuture._running)
+    for fut in running:
+        fut._thread.join(60.0)

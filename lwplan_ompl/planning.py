@@ -44,7 +44,8 @@ class PlanResult:
         guided_samples: of those, drawn from the guidance map.
         planning_time_s: wall-clock seconds in ``solve``.
         inference_time_s: seconds spent making the guidance map, repair included (0 if none;
-            for overlapped inference, the time the map took, whether or not it arrived in time).
+            for overlapped inference, the time the map took if it was ready when planning
+            ended, NaN if it was not: nothing waits for a map that can no longer be used).
         repaired: a route band was added to the guidance to join start and goal (the
             default repair adds one to every map; ``info.band_added`` of the map used).
         guidance_ready_s: overlapped inference: seconds after the start of ``solve`` when the
@@ -84,6 +85,8 @@ class PlanResult:
             d.pop(k)
         d["path"] = [[float(x), float(y)] for x, y in self.path]
         d["path_length"] = None if math.isnan(self.path_length) else float(self.path_length)
+        if math.isnan(self.inference_time_s):
+            d["inference_time_s"] = None  # a map still in the making when planning ended
         return d
 
 
@@ -213,8 +216,8 @@ def plan(
         if isinstance(guidance, GuidanceFuture):
             if stats.guidance_ready_at is not None:
                 ready = stats.guidance_ready_at - t0
-            if used is None and guidance.error is None:
-                used = guidance.result()  # arrived too late to be used: report what it cost
+            if used is None and guidance.done() and guidance.error is None:
+                used = guidance.result()  # ready, but after the last sample: what it cost
     if stats is not None:
         samples, guided_n = stats.samples, stats.guided_samples
     else:
@@ -228,7 +231,13 @@ def plan(
         samples=int(samples),
         guided_samples=int(guided_n),
         planning_time_s=elapsed,
-        inference_time_s=used.info.inference_time_s if used is not None else 0.0,
+        inference_time_s=(
+            used.info.inference_time_s
+            if used is not None
+            else math.nan
+            if isinstance(guidance, GuidanceFuture) and guided
+            else 0.0
+        ),
         bias_factor=bias if guided else 0.0,
         seed=seed,
         repaired=bool(used is not None and used.info.band_added),

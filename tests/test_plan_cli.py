@@ -307,3 +307,27 @@ def test_range_is_ompls_by_default_paper_or_cells_when_asked(capsys):
     assert ranges["paper"] == pytest.approx(1.0)  # 2 cells of 0.5 m
     rc = main([*base, "--planner", "RRT", "--no-guidance", "--time", "2", "--range", "paper"])
     assert rc == 0 and "RRT: solved" in capsys.readouterr().out
+
+
+def test_plan_that_ends_before_its_map_reports_at_once_and_exits_cleanly():
+    """RRT on the demo map is done in about a millisecond, long before the network's map: the
+    report says the map was not used (nothing waited for it), and the process still exits 0
+    (a map thread inside ONNX Runtime at interpreter shutdown used to abort it)."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import DEMO_MAPS
+
+    base = [sys.executable, "-m", "lwplan_ompl.cli", "plan", str(DEMO_MAPS / "demo_rooms.png")]
+    base += ["--start", "10", "10", "--goal", "118", "118", "--planner", "RRT", "--time", "1"]
+    for extra in ([], ["--json"]):
+        out = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert "terminate called" not in out.stderr
+        if extra:
+            res = json.loads(out.stdout)
+            assert res["solved"] and res["guided_samples"] == 0
+            assert res["inference_time_s"] is None and res["guidance_ready_s"] is None
+        else:
+            assert "guidance not ready when planning ended (not used)" in out.stdout

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import cv2
@@ -214,6 +215,23 @@ def test_future_switches_the_sampler_when_ready():
     # after at most one short pending batch, every draw (bias 1) is guided
     assert stats.guided_samples >= 1000 - 64
     assert stats.guidance is fut.result()
+
+
+def test_plan_does_not_wait_for_a_map_still_in_the_making():
+    grid = _room_grid()
+    gate = __import__("threading").Event()
+    fut = L.GuidanceFuture(lambda: (gate.wait(30), L.GuidanceMap.uniform(grid))[1], grid)
+    try:
+        res = L.plan(grid, START, GOAL, planner="RRTstar", guidance=fut, time_limit=0.05)
+        assert not fut.done()  # plan returned without waiting for the map
+        assert math.isnan(res.inference_time_s) and res.guidance_ready_s is None
+        assert res.guided_samples == 0 and res.to_json()["inference_time_s"] is None
+    finally:
+        gate.set()
+    fut.result(30)
+    # a map that is ready when planning ends reports what it cost, used or not
+    res = L.plan(grid, START, GOAL, planner="RRTstar", guidance=fut, time_limit=0.05)
+    assert res.inference_time_s >= 0.0
 
 
 def test_failed_future_leaves_sampling_uniform_with_a_warning():

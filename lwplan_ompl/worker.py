@@ -248,6 +248,7 @@ class GuidanceWorker:
         self._conn = Connection(ours.detach())
         self._tokens: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._next_token = 0
+        self._held: list[int] = []  # the tokens of the grids the worker keeps, oldest first
         self._current: WorkerFuture | None = None
         self._finalizer = weakref.finalize(self, _stop, self._conn, self._proc)
         try:
@@ -298,9 +299,12 @@ class GuidanceWorker:
         first = bool(route_first) and repair is not False
         token = self._tokens.get(grid)
         parts = None
-        if token is None:
+        if token is None or token not in self._held:
             token = self._next_token = self._next_token + 1
             self._tokens[grid] = token
+            self._held.append(token)  # the worker drops its oldest grid as this list does
+            if len(self._held) > _KEPT_GRIDS:
+                self._held.pop(0)
             parts = (grid.free, grid.resolution, grid.origin, grid.name, grid.y_up)
         fut = WorkerFuture(self, grid, task, repair, first)
         try:

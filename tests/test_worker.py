@@ -65,6 +65,12 @@ def test_a_bad_task_is_refused_before_any_work(worker):
     assert worker.submit(grid, START, GOAL).result(60).info.band_added
 
 
+def test_grids_beyond_the_ones_the_worker_keeps_are_sent_again(worker):
+    grids = [_grid() for _ in range(6)]  # more than the worker keeps
+    for grid in [*grids, grids[0], grids[3]]:
+        assert worker.submit(grid, START, GOAL).result(60).grid is grid
+
+
 def test_unknown_option_is_refused(worker):
     with pytest.raises(L.LwplanError, match="unknown guidance option"):
         worker.submit(_grid(), START, GOAL, checkpoint="x")

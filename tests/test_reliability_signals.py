@@ -123,6 +123,9 @@ def _sigkill(proc: subprocess.Popen, workers: set[int]) -> None:
         workers |= _descendants(proc.pid)
         names = {p: _cmdline(p) for p in workers}
         trackers = {p for p in workers if "resource_tracker" in names[p]}
+        # a short-lived helper that had already exited (a zombie: no command line left) ends
+        # with its own status; only processes still running can show the parent-death signal
+        ended = {p for p in workers if not names[p]}
         proc.send_signal(signal.SIGKILL)
         proc.communicate(timeout=PATIENCE)
         ends = {}
@@ -140,7 +143,7 @@ def _sigkill(proc: subprocess.Popen, workers: set[int]) -> None:
         libc.prctl(PR_SET_CHILD_SUBREAPER, 0, 0, 0, 0)
     _assert_all_gone(workers)
     for pid, status in ends.items():
-        if pid not in trackers:
+        if pid not in trackers and pid not in ended:
             assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL, (
                 f"worker {pid} ({names[pid]}) ended with status {status}, "
                 "not by its parent-death signal"

@@ -398,8 +398,26 @@ class GuidanceMap:
         t0 = time.perf_counter()
         cfg = config or RepairConfig()
         rep = route_band(grid, start, goal, cfg)
-        gm = cls(rep.band.astype(np.float32), grid, band=rep.band, route_share=1.0)
-        made = time.perf_counter() - t0
+        return cls.band_map(rep.band, grid, start, goal, cfg, t0=t0)
+
+    @classmethod
+    def band_map(
+        cls,
+        band: np.ndarray,
+        grid: OccupancyGrid,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        config: RepairConfig | None = None,
+        t0: float | None = None,
+        made: float = 0.0,
+    ) -> GuidanceMap:
+        """A route band (an (H, W) bool array, :meth:`route`'s ``band``) as the map
+        :meth:`route` returns: every guided draw on it, made for this start and goal (so
+        ``use_guidance`` does not repair it). ``info.inference_time_s`` is ``made`` seconds,
+        or the time since ``t0`` (``time.perf_counter()``) when that is given."""
+        gm = cls(band.astype(np.float32), grid, band=band, route_share=1.0)
+        if t0 is not None:
+            made = time.perf_counter() - t0
         gm.info = InferenceInfo(
             source="route",
             inference_time_s=made,
@@ -408,7 +426,7 @@ class GuidanceMap:
             was_connected=True,
         )
         # made for this task: connected() (and so use_guidance's repair) returns the map itself
-        for c in {cfg, RepairConfig()}:
+        for c in {config or RepairConfig(), RepairConfig()}:
             key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), c)
             gm._connected[key] = _ITSELF
         return gm

@@ -44,8 +44,6 @@ from dataclasses import asdict
 from multiprocessing.connection import Connection
 from pathlib import Path
 
-import numpy as np
-
 from .errors import LwplanError
 from .grid import OccupancyGrid
 from .guidance import _ITSELF, GuidanceFuture, GuidanceMap, InferenceInfo
@@ -134,10 +132,8 @@ class WorkerFuture(GuidanceFuture):
     def _take(self, msg) -> None:
         now = time.perf_counter()
         if msg[0] == "early":
-            band = msg[1]
-            gm = GuidanceMap(band.astype(np.float32), self.grid, band=band, route_share=1.0)
-            gm.info = InferenceInfo("route", msg[2], True, msg[2], was_connected=True)
-            gm._connected[(*self._task, self._cfg)] = _ITSELF
+            start, goal = self._task[:2], self._task[2:]
+            gm = GuidanceMap.band_map(msg[1], self.grid, start, goal, self._cfg, made=msg[2])
             self._early, self.early_at = gm, now
             return
         if msg[0] == "ok":

@@ -226,8 +226,8 @@ class GuidanceWorker:
         device: str = "cpu",
         threads: int = 1,
     ) -> None:
-        if int(threads) < 1:
-            raise LwplanError(f"worker threads must be >= 1, got {threads}")
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise LwplanError(f"worker threads must be an integer >= 1, got {threads!r}")
         # a fresh interpreter (not multiprocessing's spawn, which would run the caller's
         # unguarded main script again) talking over a socket pair
         ours, theirs = socket.socketpair()

@@ -98,6 +98,12 @@ def test_bad_model_fails_at_start(tmp_path):
     assert "\n" not in str(info.value) and "bad.onnx" in str(info.value)
 
 
+@pytest.mark.parametrize("threads", [0, "2", 1.5])
+def test_bad_thread_count_is_one_line(threads):
+    with pytest.raises(L.LwplanError, match="worker threads must be an integer >= 1"):
+        GuidanceWorker(threads=threads)
+
+
 def test_closed_worker_refuses_requests():
     w = GuidanceWorker()
     assert w.alive

@@ -10,8 +10,10 @@ import pytest
 import torch
 
 import nets.training.evaluate as evaluate
+from lwplan_ompl.backends import DEFAULT_MODEL
 from nets.checkpoint import load_checkpoint, load_generator, save_checkpoint
 from nets.training import train
+from nets.training.config import defaults
 from nets.training.factory import define_G
 from nets.training.shards import ScenarioDataset, read_manifest, write_manifest
 from nets.training.synthetic import make_synthetic_dataset
@@ -27,9 +29,22 @@ def dataset(tmp_path_factory) -> Path:
     )
 
 
+#: the paper's recipe (adversarial term, constant learning rates): the resume check below
+#: covers the discriminator's state too; the defaults are the shipped model's (next test)
+PAPER = ("--lambda-gan", "1", "--lr-g", "0.005", "--lr-schedule", "constant")
+
+
+def test_train_defaults_are_the_shipped_models_recipe() -> None:
+    """``lwplan-train`` with no recipe options trains the way the shipped model was trained."""
+    shipped = load_checkpoint(DEFAULT_MODEL)["train_config"]
+    ours = defaults()
+    for key in ("lambda_gan", "lr_g", "lr_schedule", "lambda_l1", "lambda_dice", "batch_size"):
+        assert ours[key] == shipped[key], key
+
+
 def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> None:
     full = tmp_path / "full"
-    assert train.main(train_argv(dataset, full, "--epochs", "2")) == 0
+    assert train.main(train_argv(dataset, full, "--epochs", "2", *PAPER)) == 0
     for name in ("log.csv", "curves.png", "best.pt", "last.pt", "config.json"):
         assert (full / name).is_file(), name
     assert not (full / "best.onnx").exists()  # --no-onnx (test_onnx_export: the export)
@@ -46,9 +61,9 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
 
     # Interrupted after epoch 1 (simulated by --epochs 1), then resumed to 2 epochs.
     part = tmp_path / "part"
-    assert train.main(train_argv(dataset, part, "--epochs", "1")) == 0
+    assert train.main(train_argv(dataset, part, "--epochs", "1", *PAPER)) == 0
     assert load_checkpoint(part / "last.pt")["epoch"] == 1
-    assert train.main(train_argv(dataset, part, "--epochs", "2")) == 0
+    assert train.main(train_argv(dataset, part, "--epochs", "2", *PAPER)) == 0
     a = load_checkpoint(full / "last.pt")
     b = load_checkpoint(part / "last.pt")
     assert b["epoch"] == 2
@@ -59,13 +74,13 @@ def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> N
 
     # A finished run is left alone; a different configuration is refused...
     capsys.readouterr()
-    assert train.main(train_argv(dataset, full, "--epochs", "2")) == 0
-    assert train.main(train_argv(dataset, full, "--epochs", "2", "--lr-g", "0.001")) == 2
+    assert train.main(train_argv(dataset, full, "--epochs", "2", *PAPER)) == 0
+    assert train.main(train_argv(dataset, full, "--epochs", "2", *PAPER, "--lr-g", "0.002")) == 2
     assert "lr_g" in one_line_error(capsys)
-    assert train.main(train_argv(dataset, full, "--epochs", "2", "--no-resume")) == 2
+    assert train.main(train_argv(dataset, full, "--epochs", "2", *PAPER, "--no-resume")) == 2
     assert "--force" in one_line_error(capsys)
-    # ...unless forced, which starts over.
-    assert train.main(train_argv(dataset, full, "--epochs", "1", "--lr-g", "0.001", "--force")) == 0
+    # ...unless forced, which starts over (here with the default recipe).
+    assert train.main(train_argv(dataset, full, "--epochs", "1", "--force")) == 0
     assert len(list(csv.DictReader((full / "log.csv").open()))) == 1
 
 

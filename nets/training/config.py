@@ -52,6 +52,9 @@ class TrainConfig:
         batch_size: scenarios per batch.
         lr_g, lr_d: Adam learning rates of generator and discriminator.
         lr_schedule: ``constant`` or ``cosine`` (per-step decay to 0 at the end of ``epochs``).
+            The defaults of ``lr_g``, ``lr_schedule`` and ``lambda_gan`` are the shipped
+            model's recipe (L1 + Dice, no adversarial term, 0.001 on a cosine schedule); the
+            paper's is ``lr_g=0.005, lr_schedule="constant", lambda_gan=1.0``.
         beta1: Adam beta1 of both networks (beta2 is 0.999).
         lambda_gan, lambda_l1, lambda_dice, lambda_cldice: weights of the generator
             objective's terms; ``lambda_gan`` 0 trains without a discriminator.
@@ -101,11 +104,11 @@ class TrainConfig:
     unet_width: int | None = None
     epochs: int = 25
     batch_size: int = 16
-    lr_g: float = 0.005
+    lr_g: float = 0.001
     lr_d: float = 0.001
-    lr_schedule: str = "constant"
+    lr_schedule: str = "cosine"
     beta1: float = 0.5
-    lambda_gan: float = LossWeights.gan
+    lambda_gan: float = 0.0
     lambda_l1: float = LossWeights.l1
     gan_mode: str = "bce"
     d_every: int = 1

@@ -3,8 +3,9 @@
 Usage::
 
     lwplan-train --data DIR [DIR ...] --out RUNDIR [--model NAME] [--width C] [--epochs 25]
-                 [--batch-size 16] [--lr-g 0.005] [--lr-d 0.001]
-                 [--lambda-gan 1] [--lambda-l1 100] [--lambda-dice 10]
+                 [--batch-size 16] [--lr-g 0.001] [--lr-d 0.001]
+                 [--lr-schedule cosine|constant]
+                 [--lambda-gan 0] [--lambda-l1 100] [--lambda-dice 10]
                  [--device auto|cpu|cuda] [--precision auto|fp32|bf16] [--seed 0]
                  [--val-data DIR | --val-fraction 0.1] [--max-train N] [--max-val N]
                  [--workers 0] [--threads N] [--resume/--no-resume] [--force]
@@ -14,14 +15,17 @@ Usage::
                  [--family-weight NAME=W ...] [--no-onnx]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
-Adam for generator (lr 0.005) and discriminator (lr 0.001), ``betas = (0.5, 0.999)`` as
-in pix2pix; per batch one discriminator step (real pair vs. detached generated pair,
-:class:`nets.training.losses.GANLoss`) then one generator step on
-``lambda_gan * GAN + lambda_l1 * L1 + lambda_dice * Dice``
-(:class:`nets.training.losses.GeneratorObjective`). ``--lambda-gan 0`` trains without a
-discriminator. Targets are the dataset's binary ``mask``.
+Adam with ``betas = (0.5, 0.999)`` as in pix2pix; per batch one discriminator step (real
+pair vs. detached generated pair, :class:`nets.training.losses.GANLoss`) then one generator
+step on ``lambda_gan * GAN + lambda_l1 * L1 + lambda_dice * Dice``
+(:class:`nets.training.losses.GeneratorObjective`). Targets are the dataset's binary
+``mask``. The defaults are the shipped model's recipe: no adversarial term
+(``--lambda-gan 0``, so no discriminator is trained), the generator at lr 0.001 decaying to 0
+on a cosine schedule. The paper's recipe is ``--lambda-gan 1 --lr-g 0.005 --lr-schedule
+constant`` (discriminator at ``--lr-d 0.001``); from scratch its adversarial term collapsed or
+fell behind L1 + Dice on our data (MODEL_CARD.md).
 
-cGAN remedies (all off by default, so the paper's recipe is unchanged): ``--init-from``
+cGAN remedies (all off by default): ``--init-from``
 (warm start the generator from an L1 + Dice run's ``best.pt``), a small ``--lambda-gan``,
 ``--gan-mode lsgan|hinge``, a lower ``--lr-d`` and ``--d-every K`` (D updates on every K-th
 batch only), ``--label-smoothing`` (one-sided), ``--instance-noise`` (on the guidance map
@@ -222,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--lr-g",
         type=float,
         default=_D["lr_g"],
-        help=f"generator Adam learning rate (default: {_D['lr_g']}, the paper's)",
+        help=f"generator Adam learning rate (default: {_D['lr_g']}, the shipped model's; "
+        "the paper's is 0.005)",
     )
     p.add_argument(
         "--lr-d",
@@ -234,9 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--lr-schedule",
         choices=("constant", "cosine"),
         default=_D["lr_schedule"],
-        help="learning rates over the run: constant (default, the paper's) or cosine (both "
-        "decay step by step from --lr-g/--lr-d to 0 at the end of --epochs; suits a short "
-        "fine-tuning run; raising --epochs on resume stretches the rest of the curve)",
+        help="learning rates over the run: cosine (default, the shipped model's: both decay "
+        "step by step from --lr-g/--lr-d to 0 at the end of --epochs; raising --epochs on "
+        "resume stretches the rest of the curve) or constant (the paper's)",
     )
     p.add_argument(
         "--beta1",
@@ -248,8 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--lambda-gan",
         type=float,
         default=_D["lambda_gan"],
-        help=f"weight of the adversarial loss (default: {_D['lambda_gan']}); "
-        "0 trains without a discriminator",
+        help=f"weight of the adversarial loss (default: {_D['lambda_gan']:g}: no discriminator, "
+        "as in the shipped model; the paper's recipe uses 1)",
     )
     p.add_argument(
         "--lambda-l1",

@@ -718,8 +718,8 @@ def block_planning_check() -> str:
     text += (
         "\n\nGuided RRT\\*'s time to 1.05x the near-optimal length, model 1.0 over model 0.9, "
         "median over tasks of the per-task ratio, mean over the four pairings of two sittings "
-        "per model (tasks faster: mean over the pairings; `python -m benchmarks.model_compare NEW_A.json NEW_B.json --old OLD_A.json "
-        "OLD_B.json`, each sitting made by `python -m benchmarks.repair_options`; the exact "
+        "per model (tasks faster: mean over the pairings; `python -m benchmarks.studies.model_compare NEW_A.json NEW_B.json --old OLD_A.json "
+        "OLD_B.json`, each sitting made by `python -m benchmarks.studies.repair_options`; the exact "
         "commands are in each file's `command`)."
     )
     return text

@@ -23,7 +23,7 @@ instead. By default the band is added to every map, also to those whose support 
 joins start and goal: the route is the network's most likely corridor, and drawing half the
 guided samples there helped more often than it hurt. The defaults (``always``, q = 0.5, 3
 cells) were chosen on real maps from outside the training data by
-``python -m benchmarks.repair_options`` (RRT's samples to a first solution, 44 tasks,
+``python -m benchmarks.studies.repair_options`` (RRT's samples to a first solution, 44 tasks,
 ``benchmarks/results/repair_options.json``: at the paper's 2-cell step the median over tasks
 of the ratio to uniform sampling was 0.62 with the band always added against 0.71 with it
 added only when disconnected and 0.73 for the raw map, worst task 1.13 against 1.55 and 2.07)
@@ -38,7 +38,7 @@ collision-free segments, so the band lies along the shortest path of that way ro
 along a grid path, which on open ground can run several cells off it (a staircase, or an L along a
 wall where the straight line is free). RRT* converges to near-optimal paths only with samples near
 them, and the band holds half of the guided draws. Chosen on validation maps by ``python -m
-benchmarks.repair_options --dataset data/val16k --per-family 4 --planner RRTstar --time 1`` (20
+benchmarks.studies.repair_options --dataset data/val16k --per-family 4 --planner RRTstar --time 1`` (20
 maps of our generator's validation set, RRT* seconds to 1.05 x the optimum, 5 seeds, models 0.8
 and 0.7 side by side; ``benchmarks/results/repair_options_val16k_rrtstar_model0.{8,7}.json``):
 at the paper's 2-cell step the median ratio to uniform sampling was 0.02x / 0.03x (model 0.8 / 0.7) with
@@ -46,7 +46,7 @@ the taut band against 0.06x / 0.05x for the grid band, worst task 0.10x / 0.13x 
 0.19x; at OMPL's default range, where all but the mazes converge in 1-30 ms, 0.37x / 0.43x against
 0.56x / 0.52x (worst 1.99x / 2.82x against 1.32x / 2.45x, all on tasks of at most 25 ms). The
 straightening (exact segment checks from each kept cell, found by doubling and halving the jump)
-adds 0.4 ms at 128 cells and 3 ms at 512 to the repair (``python -m benchmarks.repair_speed``,
+adds 0.4 ms at 128 cells and 3 ms at 512 to the repair (``python -m benchmarks.studies.repair_speed``,
 ``benchmarks/results/repair_speed.json``); where the painted band does not join start and goal (its
 line cut by a corner), the grid band is used. Large maps routed on blocks keep the block band.
 The share (0.5) and width (3 cells) were swept again with the taut band on the same validation

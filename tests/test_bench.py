@@ -583,7 +583,7 @@ def test_solution_callback_cycle_is_broken_by_detach():
     "argv", [["--runs", "0"], ["--time", "0"], ["--out", "/no/such/dir/x.json"]]
 )
 def test_callback_memory_bad_input(argv, capsys):
-    from benchmarks import callback_memory
+    from benchmarks.studies import callback_memory
 
     assert callback_memory.main(argv) == 2
     err = capsys.readouterr().err.strip()
@@ -680,7 +680,7 @@ def test_paper_tasks_from_a_training_split_one_per_map(train_split_dataset):
 def test_repair_options_on_a_dataset_writes_every_option_and_counts_never(
     train_split_dataset, tmp_path, capsys
 ):
-    from benchmarks import repair_options
+    from benchmarks.studies import repair_options
 
     out = tmp_path / "ro.json"
     argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
@@ -715,7 +715,7 @@ def test_repair_options_on_a_dataset_writes_every_option_and_counts_never(
     ],
 )
 def test_repair_options_bad_input_is_one_line_exit_2(argv, needle, tmp_path, capsys):
-    from benchmarks import repair_options
+    from benchmarks.studies import repair_options
 
     out = tmp_path / "ro.json"
     assert repair_options.main([*argv, "--out", str(out)]) == 2
@@ -725,7 +725,7 @@ def test_repair_options_bad_input_is_one_line_exit_2(argv, needle, tmp_path, cap
 
 
 def test_tta_views_scores_every_view_set(tmp_path, capsys):
-    from benchmarks import tta_views
+    from benchmarks.studies import tta_views
     from nets.checkpoint import save_checkpoint
     from nets.training.factory import define_G
     from nets.training.synthetic import make_synthetic_dataset
@@ -751,7 +751,7 @@ def test_tta_views_scores_every_view_set(tmp_path, capsys):
 
 
 def test_tta_speed_bad_input_is_one_line_exit_2(tmp_path, capsys):
-    from benchmarks import tta_speed
+    from benchmarks.studies import tta_speed
 
     for argv in (["--maps-root", str(tmp_path)], ["--repeats", "0"]):
         assert tta_speed.main([*argv, "--out", str(tmp_path / "t.json")]) == 2
@@ -761,7 +761,7 @@ def test_tta_speed_bad_input_is_one_line_exit_2(tmp_path, capsys):
 
 def test_repair_options_variants_are_the_configurations_they_name():
     import lwplan_ompl as L
-    from benchmarks.repair_options import variant
+    from benchmarks.studies.repair_options import variant
 
     free = np.ones((40, 40), bool)
     free[10:30, 18:22] = False
@@ -779,7 +779,7 @@ def test_repair_options_variants_are_the_configurations_they_name():
 
 def test_repair_options_softenings_parse_and_change_the_map_as_named():
     import lwplan_ompl as L
-    from benchmarks.repair_options import parse_option, soften
+    from benchmarks.studies.repair_options import parse_option, soften
 
     assert parse_option("taut-0.5") == ("taut-0.5", None, 0.0)
     assert parse_option("raw+pow0.5") == ("raw", "pow", 0.5)
@@ -804,7 +804,7 @@ def test_repair_options_softenings_parse_and_change_the_map_as_named():
 def test_repair_options_measures_a_softened_option_beside_the_plain_one(
     train_split_dataset, tmp_path, capsys
 ):
-    from benchmarks import model_compare, repair_options
+    from benchmarks.studies import model_compare, repair_options
 
     out = tmp_path / "ro.json"
     argv = ["--dataset", str(train_split_dataset), "--per-family", "1", "--seeds", "1"]
@@ -824,7 +824,7 @@ def test_repair_options_measures_a_softened_option_beside_the_plain_one(
 
 
 def test_model_compare_old_option_reads_the_other_option(tmp_path):
-    from benchmarks.model_compare import compare
+    from benchmarks.studies.model_compare import compare
 
     doc = json.loads(
         _ro_result(tmp_path / "a.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)}).read_text()
@@ -853,7 +853,7 @@ def _ro_result(path, figures, seeds=5):
 
 
 def test_model_compare_ratios_per_task_and_the_ship_rule(tmp_path, capsys):
-    from benchmarks import model_compare
+    from benchmarks.studies import model_compare
 
     inf = float("inf")
     old = _ro_result(tmp_path / "old.json", {"a": (0.2, 0.4), "b": (0.5, 0.5), "c": (inf, inf)})
@@ -877,7 +877,7 @@ def test_model_compare_ratios_per_task_and_the_ship_rule(tmp_path, capsys):
 
 
 def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
-    from benchmarks import model_compare
+    from benchmarks.studies import model_compare
 
     old = _ro_result(tmp_path / "old.json", {"a": (0.2, 0.4), "b": (0.5, 0.5)})
     other = _ro_result(tmp_path / "other.json", {"a": (0.2, 0.4), "z": (0.5, 0.5)})
@@ -899,7 +899,7 @@ def test_model_compare_bad_input_is_one_line_exit_2(tmp_path, capsys):
 
 
 def test_model_compare_sittings_pairs_and_means(tmp_path, capsys):
-    from benchmarks import model_compare
+    from benchmarks.studies import model_compare
 
     n1 = _ro_result(tmp_path / "n1.json", {"a": (0.1, 0.2), "b": (0.2, 0.2)})
     n2 = _ro_result(tmp_path / "n2.json", {"a": (0.3, 0.2), "b": (0.4, 0.2)})
@@ -932,7 +932,7 @@ def test_model_compare_sittings_pairs_and_means(tmp_path, capsys):
 
 
 def test_map_shape_figures_of_a_binary_and_a_graded_map():
-    from benchmarks.map_shape import shape_figures
+    from benchmarks.studies.map_shape import shape_figures
 
     mask = np.zeros((1, 4, 4), dtype=bool)
     mask[0, 1, :] = True  # a 4-cell path
@@ -948,7 +948,7 @@ def test_map_shape_figures_of_a_binary_and_a_graded_map():
 
 
 def test_map_shape_scores_every_checkpoint(tmp_path, capsys):
-    from benchmarks import map_shape
+    from benchmarks.studies import map_shape
     from nets.checkpoint import save_checkpoint
     from nets.training.factory import define_G
     from nets.training.synthetic import make_synthetic_dataset
@@ -976,7 +976,7 @@ def test_map_shape_scores_every_checkpoint(tmp_path, capsys):
 
 
 def test_map_shape_batches_give_the_figures_of_the_whole_stack():
-    from benchmarks.map_shape import ShapeAccumulator, shape_figures
+    from benchmarks.studies.map_shape import ShapeAccumulator, shape_figures
 
     rng = np.random.default_rng(0)
     prob = rng.random((6, 8, 8)).astype(np.float32)

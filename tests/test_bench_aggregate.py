@@ -197,7 +197,7 @@ def test_json_safe_keeps_never_and_drops_undefined() -> None:
 
 
 def test_rewire_density_summary_counts_each_task_once_and_never_as_worst():
-    from benchmarks.rewire_tuner import tuner_summary
+    from benchmarks.studies.rewire_tuner import tuner_summary
 
     inf = math.inf
 
@@ -219,8 +219,8 @@ def test_rewire_density_summary_counts_each_task_once_and_never_as_worst():
 
 
 def test_presolution_summary_counts_a_run_without_solution_as_never():
-    from benchmarks.presolution_cost import same_first_solution
-    from benchmarks.presolution_cost import summarise as presolution_summary
+    from benchmarks.studies.presolution_cost import same_first_solution
+    from benchmarks.studies.presolution_cost import summarise as presolution_summary
 
     inf = math.inf
 
@@ -254,7 +254,7 @@ def test_presolution_summary_counts_a_run_without_solution_as_never():
 
 
 def test_presolution_cost_refuses_bad_input_before_any_run(tmp_path, capsys):
-    from benchmarks.presolution_cost import main
+    from benchmarks.studies.presolution_cost import main
 
     out = tmp_path / "r.json"
     assert main(["--seeds", "0", "--out", str(out)]) == 2

@@ -498,9 +498,9 @@ def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
 def test_trained_scenarios_counts_what_training_sees(
     reference: Path, tmp_path: Path, capsys
 ) -> None:
-    """``benchmarks.trained_scenarios`` counts the scenarios lwplan-train keeps after its
+    """``benchmarks.studies.trained_scenarios`` counts the scenarios lwplan-train keeps after its
     by-map hold-out, from the plan for a window, and each scenario once over stages."""
-    from benchmarks import trained_scenarios as ts
+    from benchmarks.studies import trained_scenarios as ts
 
     params = Params(**SMALL)
     train_specs = [s for s in plan_shards(params) if s.split == "train"]

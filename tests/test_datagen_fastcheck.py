@@ -145,11 +145,11 @@ def test_dataset_bytes_do_not_depend_on_the_validator(tmp_path: Path, monkeypatc
 
 
 def test_floor_benchmark_replays_the_same_trees(tmp_path: Path) -> None:
-    """benchmarks/datagen_floor.py: every check grows the recorded tree (a wrong replay does
+    """benchmarks/studies/datagen_floor.py: every check grows the recorded tree (a wrong replay does
     not), and the result holds each check's time and speed-up."""
     import json
 
-    from benchmarks import datagen_floor as floor
+    from benchmarks.studies import datagen_floor as floor
 
     task = floor.make_tasks(["objects"], 1, seed=3)[0]
     ref = floor.run_task(task, "record", 3)
@@ -175,7 +175,7 @@ def test_floor_benchmark_replays_the_same_trees(tmp_path: Path) -> None:
 def test_floor_benchmark_runs_end_at_the_limit_in_every_mode(monkeypatch) -> None:
     """With a limit the runs cannot beat, every check stops them after exactly that many
     iterations (the C++-terminated mode included)."""
-    from benchmarks import datagen_floor as floor
+    from benchmarks.studies import datagen_floor as floor
 
     monkeypatch.setattr(floor, "MAX_ITERATIONS", 40)
     task = floor.make_tasks(["maze"], 1, seed=5)[0]
@@ -196,7 +196,7 @@ def test_floor_benchmark_runs_end_at_the_limit_in_every_mode(monkeypatch) -> Non
     ],
 )
 def test_floor_benchmark_bad_input(tmp_path: Path, capsys, argv: list[str], words: str) -> None:
-    from benchmarks import datagen_floor as floor
+    from benchmarks.studies import datagen_floor as floor
 
     out = tmp_path / "floor.json"
     assert floor.main([*argv, "--out", str(out)]) == 2

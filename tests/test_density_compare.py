@@ -1,4 +1,4 @@
-"""benchmarks.density_compare: per-task ratios, 'never' handling, bad input."""
+"""benchmarks.studies.density_compare: per-task ratios, 'never' handling, bad input."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from benchmarks import density_compare as dc
+from benchmarks.studies import density_compare as dc
 
 
 def _summary(path, times: dict[str, object]) -> None:

@@ -121,7 +121,7 @@ def test_only_conv_then_batchnorm_is_folded() -> None:
 def test_fold_benchmark_writes_a_result(tmp_path) -> None:
     import json
 
-    from benchmarks import bn_fold_speed
+    from benchmarks.studies import bn_fold_speed
 
     out = tmp_path / "fold.json"
     argv = ["--rounds", "1", "--calls", "1", "--unet-calls", "1", "--warmup", "0"]
@@ -148,7 +148,7 @@ def test_fold_benchmark_writes_a_result(tmp_path) -> None:
     ],
 )
 def test_fold_benchmark_bad_input(argv, tmp_path, capsys) -> None:
-    from benchmarks import bn_fold_speed
+    from benchmarks.studies import bn_fold_speed
 
     assert bn_fold_speed.main(argv) == 2
     err = capsys.readouterr().err.strip()

@@ -207,7 +207,7 @@ def test_tiny_benchmark_has_route_rows_with_their_time_included(tmp_path):
 
 
 def test_early_waypoints_are_the_first_guided_draws_then_the_band(two_rooms):
-    from benchmarks.route_waypoints import EarlyWaypoints, waypoints
+    from benchmarks.studies.route_waypoints import EarlyWaypoints, waypoints
 
     gm = GuidanceMap.route(two_rooms, START, GOAL)
     pts = waypoints(two_rooms, START, GOAL, spacing=2.0)
@@ -222,7 +222,7 @@ def test_early_waypoints_are_the_first_guided_draws_then_the_band(two_rooms):
 
 @pytest.mark.parametrize(
     ("module", "argv"),
-    [("route_waypoints", ["--runs", "0"]), ("route_speed", ["--repeats", "0"])],
+    [("studies.route_waypoints", ["--runs", "0"]), ("route_speed", ["--repeats", "0"])],
 )
 def test_route_scripts_refuse_bad_numbers_in_one_line(module, argv, tmp_path, capsys):
     import importlib

@@ -47,7 +47,7 @@ __all__ = ["STEM_MAX_PIXELS", "LWNet", "LWNetConfig", "lwnet"]
 #: PyTorch (2.x) runs a one-channel convolution with a 3x3 kernel on its slow native path up
 #: to this many input elements and on oneDNN above it; above it the separate convolutions are
 #: the faster ones (the merged kernel is mostly zeros: at 256 cells it took about a tenth longer
-#: in a probe, while at 128 it saves a fifth of the time, ``benchmarks/bn_fold_speed.py``).
+#: in a probe, while at 128 it saves a fifth of the time, ``benchmarks/studies/bn_fold_speed.py``).
 STEM_MAX_PIXELS = 20480
 
 

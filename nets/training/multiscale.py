@@ -2,7 +2,7 @@
 
 The generator is fully convolutional, and the runtime can run a map at its own resolution
 (``native=True`` in :func:`nets.resize.prepare_input`). A model trained on 128-cell maps
-only is worse there (``benchmarks/native_resolution.py``): at 201 cells its corridors and
+only is worse there (``benchmarks/studies/native_resolution.py``): at 201 cells its corridors and
 walls are wider in cells than anything it saw, at 64 they are narrower. ``lwplan-train
 --multiscale P`` rescales a share ``P`` of the training batches to another side, so the
 network sees the same scenes at several cell sizes.

@@ -4,7 +4,7 @@
 :func:`generator_step`, kept apart as pix2pix keeps ``backward_D`` and ``backward_G`` -- with the
 cGAN remedies of :class:`DiscriminatorSchedule`; :class:`Amp` and :func:`resolve_precision`
 choose float32 or bfloat16 autocast for the forward passes (CPUs with AVX512-BF16 or
-AMX-BF16, CUDA devices with bf16). ``benchmarks/train_speed.py`` times this very step.
+AMX-BF16, CUDA devices with bf16). ``benchmarks/studies/train_speed.py`` times this very step.
 """
 
 from __future__ import annotations
@@ -34,11 +34,11 @@ __all__ = [
 
 #: What ``--precision auto`` picks, by device type where bf16 is supported. CPU: bf16, since
 #: bf16 autocast never took more CPU time per step than fp32 on this project's AMX-BF16
-#: Xeon and up to 19 % less (three interleaved runs of ``benchmarks/train_speed.py``:
+#: Xeon and up to 19 % less (three interleaved runs of ``benchmarks/studies/train_speed.py``:
 #: 1.00-1.19x without the GAN term, 1.03-1.15x with it; the committed one 1.00x / 1.03x;
 #: the lightweight net's convolutions are small, batch norm and ReLU memory-bound), with the
 #: same losses after a short run. CUDA: fp32 until measured there
-#: (``python benchmarks/train_speed.py --device cuda``).
+#: (``python benchmarks/studies/train_speed.py --device cuda``).
 AUTO_PRECISION: dict[str, str] = {"cpu": "bf16", "cuda": "fp32"}
 
 

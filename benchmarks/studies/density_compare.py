@@ -8,7 +8,7 @@ median of those ratios over tasks (each task counts once) and how many tasks got
 slower. The unguided rows are untouched by the option: their ratios show the machine's drift
 between the two runs.
 
-Run: ``python -m benchmarks.density_compare OFF_DIR ON_DIR [OFF_DIR ON_DIR ...]`` (folders
+Run: ``python -m benchmarks.studies.density_compare OFF_DIR ON_DIR [OFF_DIR ON_DIR ...]`` (folders
 written by ``lwplan-bench``, each with ``summary.json``); prints the table.
 """
 
@@ -73,7 +73,7 @@ def compare(off_dir: Path, on_dir: Path, setting: str = "default") -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.density_compare",
+        prog="python -m benchmarks.studies.density_compare",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

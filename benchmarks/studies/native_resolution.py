@@ -18,7 +18,7 @@ The MP maps are 201 x 201 cells (so ``--size 201`` is their own resolution); the
 
 Usage::
 
-    python -m benchmarks.native_resolution --data data/eval_mp201 data/eval_gen64 \\
+    python -m benchmarks.studies.native_resolution --data data/eval_mp201 data/eval_gen64 \\
         --model shipped=lwplan_ompl/data/models/default.pt [--model new=runs/x/best.pt]
 
 Result: ``benchmarks/results/native_resolution.json`` (per model, dataset and input mode:
@@ -39,7 +39,7 @@ from nets.checkpoint import CheckpointError, load_generator
 from nets.training.evaluate import evaluate_accuracy
 from nets.training.shards import ScenarioDataset, ShardError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: (label, input_size, native): the fixed training-size square, and native with two limits.
 MODES = (("fixed-128", 128, False), ("native-128", 128, True), ("native-256", 256, True))
 
@@ -47,7 +47,7 @@ MODES = (("fixed-128", 128, False), ("native-128", 128, True), ("native-256", 25
 def main(argv: Sequence[str] | None = None) -> int:
     """Score every --model on every --data in every input mode; write the JSON result."""
     ap = probe_parser(
-        "python -m benchmarks.native_resolution",
+        "python -m benchmarks.studies.native_resolution",
         __doc__.split("\n\n")[0],
         "benchmarks/results/native_resolution.json",
     )
@@ -95,7 +95,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )
     result = {
         "benchmark": "native_resolution",
-        "command": "python -m benchmarks.native_resolution " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.native_resolution "
+        + " ".join(argv or sys.argv[1:]),
         "commit": git_commit(ROOT),
         "machine": {"cpu": cpu_model(), "torch_threads": args.threads},
         "wall_s": round(time.time() - t0, 1),

@@ -1,6 +1,6 @@
 """What test-time augmentation costs in the run-time plugin: guidance time with and without.
 
-``python -m benchmarks.tta_speed [--maps-root DIR] [--repeats 15] [--out FILE]``
+``python -m benchmarks.studies.tta_speed [--maps-root DIR] [--repeats 15] [--out FILE]``
 
 ``GuidanceMap.from_model(grid, start, goal, repair=False, backend=B, input_size=N, tta=T)`` on
 the first MP-dataset image of each family (one far-apart task each), for both backends
@@ -26,7 +26,7 @@ from lwplan_ompl import GuidanceMap, load_map
 
 def main(argv: list[str] | None = None) -> int:
     ap = probe_parser(
-        "python -m benchmarks.tta_speed", __doc__, "benchmarks/results/tta_speed.json"
+        "python -m benchmarks.studies.tta_speed", __doc__, "benchmarks/results/tta_speed.json"
     )
     ap.add_argument("--repeats", type=int, default=15, help="timed calls per setting (default 15)")
     args = ap.parse_args(argv)
@@ -76,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     write_result(
         args.out,
         {
-            "command": "python -m benchmarks.tta_speed " + " ".join(argv or sys.argv[1:]),
-            "commit": git_commit(Path(__file__).resolve().parents[1]),
+            "command": "python -m benchmarks.studies.tta_speed " + " ".join(argv or sys.argv[1:]),
+            "commit": git_commit(Path(__file__).resolve().parents[2]),
             "cpu": cpu_model(),
             "cpu_count": os.cpu_count(),
             "maps": [f"{p.parent.name}/{p.name}" for p in files],

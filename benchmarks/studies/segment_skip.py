@@ -16,7 +16,7 @@ length uniform up to OMPL's default range for RRT* (a fifth of the map's diagona
 (jumps, steps, jumps, ...), and the figure is the median microseconds per call and the ratio of
 the medians. Results go to ``benchmarks/results/segment_skip.json`` (atomic write).
 
-Run: ``python -m benchmarks.segment_skip [--segments 20000] [--repeats 5]``.
+Run: ``python -m benchmarks.studies.segment_skip [--segments 20000] [--repeats 5]``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from benchmarks.tasks import upscale_grid
 from lwplan_ompl import LwplanError, OccupancyGrid, SegmentChecker, load_map
 from nets.fileio import atomic_write_text
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT / "benchmarks" / "suites" / "real"
 OUT = ROOT / "benchmarks" / "results" / "segment_skip.json"
 
@@ -109,7 +109,7 @@ def measure(grid: OccupancyGrid, segs: list, repeats: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: ``python -m benchmarks.segment_skip``; returns the exit code."""
+    """Entry point: ``python -m benchmarks.studies.segment_skip``; returns the exit code."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--segments", type=int, default=20000, help="motions per map and length (default 20000)"
@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
             }
             print(name, label, rows[f"{name}, {label}"], flush=True)
     result = {
-        "command": "python -m benchmarks.segment_skip "
+        "command": "python -m benchmarks.studies.segment_skip "
         + " ".join(argv if argv is not None else sys.argv[1:]),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
         "python": platform.python_version(),

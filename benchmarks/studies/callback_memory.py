@@ -12,7 +12,7 @@ records the resident set after each run. Modes, each in its own interpreter:
 * ``closure``: a callback that reads the planner's iteration count through a closure;
 * ``closure+detach``: the same, replaced by ``detach_solution_callback`` after the run.
 
-Run: ``python -m benchmarks.callback_memory [--runs 4] [--time 0.3]``; result in
+Run: ``python -m benchmarks.studies.callback_memory [--runs 4] [--time 0.3]``; result in
 ``benchmarks/results/callback_memory.json`` (atomic write).
 """
 
@@ -28,7 +28,7 @@ from pathlib import Path
 
 from benchmarks.probe_io import cpu_model, git_commit, write_result
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "benchmarks" / "results" / "callback_memory.json"
 MODES = ("none", "closure", "closure+detach")
 
@@ -65,7 +65,7 @@ def one_run(task, mode: str, seed: int, limit: float) -> None:
 
 def child(mode: str, runs: int, limit: float) -> dict:
     """The measurement of one mode, in this interpreter."""
-    from benchmarks.presolution_cost import MAPS, TASKS, _task
+    from benchmarks.studies.presolution_cost import MAPS, TASKS, _task
 
     task = _task(TASKS, MAPS)
     gc.collect()
@@ -79,7 +79,7 @@ def child(mode: str, runs: int, limit: float) -> dict:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.callback_memory",
+        prog="python -m benchmarks.studies.callback_memory",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     result: dict = {
         "benchmark": "callback_memory",
-        "command": "python -m benchmarks.callback_memory " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.callback_memory " + " ".join(argv or sys.argv[1:]),
         "commit": git_commit(ROOT),
         "date": datetime.date.today().isoformat(),
         "machine": {"cpu": cpu_model()},
@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         "modes": {},
     }
     for mode in MODES:
-        cmd = [sys.executable, "-m", "benchmarks.callback_memory", "--child", mode]
+        cmd = [sys.executable, "-m", "benchmarks.studies.callback_memory", "--child", mode]
         cmd += ["--runs", str(args.runs), "--time", str(args.time)]
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
         if proc.returncode != 0:

@@ -21,7 +21,7 @@ task the median over runs; then the per-task ratio of medians against the unguid
 and of waypoints against band (``benchmarks.aggregate`` rules: never counts as never), median
 over tasks and the worst task.
 
-Run: ``python -m benchmarks.route_waypoints [--suite quick|real] [--runs 5] [--time 0.5]``;
+Run: ``python -m benchmarks.studies.route_waypoints [--suite quick|real] [--runs 5] [--time 0.5]``;
 result in ``benchmarks/results/route_waypoints.json`` (``--out``; atomic write).
 """
 
@@ -42,7 +42,7 @@ from benchmarks import aggregate as A
 from lwplan_ompl import GuidanceMap, LwplanError
 from nets.fileio import atomic_write_text
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESULT = ROOT / "benchmarks" / "results" / "route_waypoints.json"
 VARIANTS = ("unguided", "band", "waypoints")
 BIAS = 0.9
@@ -135,7 +135,9 @@ def one_run(task, variant: str, seed: int, time_limit: float, tolerance: float, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.route_waypoints", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.studies.route_waypoints", description=__doc__
+    )
     p.add_argument("--runs", type=int, default=5, help="seeds per task and variant, >= 1")
     p.add_argument("--time", type=float, default=0.5, help="seconds per run, > 0")
     p.add_argument("--tolerance", type=float, default=1.05, help="near optimal factor, >= 1")
@@ -197,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         "what": "Informed RRT* at OMPL's default range: unguided (OMPL's direct informed "
         "sampler), guided by the route band, guided by the route band with its waypoints as the "
         "first guided draws; bias 0.9; per-task medians over runs, route set-up time included",
-        "command": "python -m benchmarks.route_waypoints"
+        "command": "python -m benchmarks.studies.route_waypoints"
         + (f" --suite {args.suite}" if args.suite != "quick" else "")
         + (f" --runs {args.runs}" if args.runs != 5 else "")
         + (f" --time {args.time:g}" if args.time != 0.5 else ""),

@@ -1,6 +1,6 @@
 """How sharp and how wide are a model's maps? Shape figures beside mIoU, per checkpoint.
 
-``python -m benchmarks.map_shape CKPT [CKPT ...] --data DIR [--split train] [--out FILE]``
+``python -m benchmarks.studies.map_shape CKPT [CKPT ...] --data DIR [--split train] [--out FILE]``
 
 mIoU scores a thresholded map against the RRT mask; the sampler draws from the probabilities
 themselves, so two models with the same mIoU can guide differently. For every scenario of the
@@ -40,7 +40,7 @@ FIGURES = ("area_ratio", "mass_ratio", "p_on_mask", "p_off_mask", "graded_share"
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.map_shape",
+        prog="python -m benchmarks.studies.map_shape",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -123,8 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     write_result(
         args.out,
         {
-            "command": "python -m benchmarks.map_shape " + " ".join(argv or sys.argv[1:]),
-            "commit": git_commit(Path(__file__).resolve().parents[1]),
+            "command": "python -m benchmarks.studies.map_shape " + " ".join(argv or sys.argv[1:]),
+            "commit": git_commit(Path(__file__).resolve().parents[2]),
             "data": str(args.data),
             "split": args.split,
             "n": len(dataset),

@@ -1,7 +1,7 @@
 """Does sizing the rewiring radius for the density of guided samples help? (``use_guidance(...,
 density_radius=True)``, :class:`lwplan_ompl.informed.RewireTuner`)
 
-``python -m benchmarks.rewire_tuner [--tasks 1] [--seeds 3] [--time 2] [--out benchmarks/results/rewire_tuner.json]``
+``python -m benchmarks.studies.rewire_tuner [--tasks 1] [--seeds 3] [--time 2] [--out benchmarks/results/rewire_tuner.json]``
 
 ``--tasks`` far-apart tasks on each of four real maps (the Moving AI warehouse and street maps,
 two MP dataset images), the shipped network's repaired guidance (made once per task, not
@@ -120,7 +120,7 @@ def tuner_summary(rows: list[dict]) -> dict[str, dict]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = probe_parser(
-        "python -m benchmarks.rewire_tuner", __doc__, "benchmarks/results/rewire_tuner.json"
+        "python -m benchmarks.studies.rewire_tuner", __doc__, "benchmarks/results/rewire_tuner.json"
     )
     ap.add_argument("--tasks", type=int, default=1, help="tasks per map (default 1)")
     ap.add_argument("--seeds", type=int, default=3, help="runs per configuration (default 3)")
@@ -178,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         args.out,
         json_safe(
             {
-                "command": "python -m benchmarks.rewire_tuner " + " ".join(argv or sys.argv[1:]),
+                "command": "python -m benchmarks.studies.rewire_tuner "
+                + " ".join(argv or sys.argv[1:]),
                 "unit": "seconds to 1.05 x near-optimal, median over seeds (inf: not within the limit)",
                 "tasks_per_map": args.tasks,
                 "seeds": args.seeds,

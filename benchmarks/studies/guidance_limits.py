@@ -1,6 +1,6 @@
 """Why perfect guidance does not speed up Informed RRT* at OMPL's default range.
 
-``python -m benchmarks.guidance_limits [--maps-root DIR] [--maps NAME ...] [--experiments ...]``
+``python -m benchmarks.studies.guidance_limits [--maps-root DIR] [--maps NAME ...] [--experiments ...]``
 
 Each task is one far-apart random task per Moving AI map (``benchmarks.tasks.random_tasks``,
 seed ``(0, i)``), its near-optimal length from ``benchmarks.optimal``. Every run is one
@@ -59,9 +59,9 @@ import numpy as np
 from skimage.graph import MCP_Geometric
 
 from benchmarks.aggregate import json_safe
-from benchmarks.limits_setups import EXPERIMENT_NAMES, Config, experiments
 from benchmarks.optimal import grid_path, oracle_band
 from benchmarks.recorder import detach_solution_callback
+from benchmarks.studies.limits_setups import EXPERIMENT_NAMES, Config, experiments
 from benchmarks.tasks import random_tasks
 from lwplan_ompl import (
     GuidanceMap,
@@ -81,10 +81,10 @@ from nets.fileio import atomic_write_text
 DEFAULT_ROOT = next(
     (
         p / "shared" / "data" / "movingai"
-        for p in Path(__file__).resolve().parents[2:4]
+        for p in Path(__file__).resolve().parents[3:5]
         if (p / "shared" / "data" / "movingai").is_dir()
     ),
-    Path(__file__).resolve().parents[2] / "shared" / "data" / "movingai",
+    Path(__file__).resolve().parents[3] / "shared" / "data" / "movingai",
 )
 DEFAULT_MAPS = ("maze512-16-1", "maze512-4-1", "warehouse-10-20-10-2-2", "Paris_1_256")
 DEFAULT_OUT = Path("benchmarks/results/guidance_limits.json")
@@ -421,7 +421,7 @@ def merge_results(files: list[Path], out: Path) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.guidance_limits",
+        prog="python -m benchmarks.studies.guidance_limits",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -507,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
     doc.setdefault("maps", {})
     doc["tolerance"] = TOLERANCE
     doc.setdefault("commands", []).append(
-        "python -m benchmarks.guidance_limits "
+        "python -m benchmarks.studies.guidance_limits "
         + " ".join(argv if argv is not None else sys.argv[1:])
     )
     for name in args.maps:

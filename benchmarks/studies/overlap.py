@@ -1,6 +1,6 @@
 """Is overlapped inference real on this machine? Arrival time and planner slowdown.
 
-``python -m benchmarks.overlap [--runs 5] [--out benchmarks/results/overlap.json]``
+``python -m benchmarks.studies.overlap [--runs 5] [--out benchmarks/results/overlap.json]``
 
 For one far-apart task on the first MP-dataset image of each family (201 x 201) and on the
 Moving AI street map, with the shipped network (``--backend``, default auto = ONNX Runtime):
@@ -55,7 +55,9 @@ def rrtstar_run(grid, s, g, guidance, bias: float, seed: int, limit: float) -> t
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = probe_parser("python -m benchmarks.overlap", __doc__, "benchmarks/results/overlap.json")
+    ap = probe_parser(
+        "python -m benchmarks.studies.overlap", __doc__, "benchmarks/results/overlap.json"
+    )
     ap.add_argument("--runs", type=int, default=5, help="repeats per task (default 5)")
     ap.add_argument(
         "--window", type=float, default=0.2, help="planning time per run, s (default 0.2)"
@@ -111,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     print("median over tasks:", {k: round(v, 2) for k, v in summary.items()})
     out = {
-        "command": "python -m benchmarks.overlap " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.overlap " + " ".join(argv or sys.argv[1:]),
         "cpu_count": os.cpu_count(),
         "load_avg_at_end": os.getloadavg(),
         "window_s": args.window,

@@ -1,9 +1,9 @@
 """Two models' planning side by side: the ship rule's planning check, per task.
 
-``python -m benchmarks.model_compare NEW.json OLD.json [--option taut-0.5] [--old-option O] [--out FILE]``
-``python -m benchmarks.model_compare NEW1.json NEW2.json ... --old OLD1.json OLD2.json ... [--pairing all]``
+``python -m benchmarks.studies.model_compare NEW.json OLD.json [--option taut-0.5] [--old-option O] [--out FILE]``
+``python -m benchmarks.studies.model_compare NEW1.json NEW2.json ... --old OLD1.json OLD2.json ... [--pairing all]``
 
-``NEW.json`` and ``OLD.json`` are ``benchmarks.repair_options`` results of the same tasks and
+``NEW.json`` and ``OLD.json`` are ``benchmarks.studies.repair_options`` results of the same tasks and
 seeds, one with the candidate model (``--checkpoint``) and one with the shipped model, run in
 one sitting on the same machine. For each range setting (OMPL's default range and the paper's
 2-cell step) and the chosen option, the figure of each task (median over seeds: seconds to
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.probe_io import write_result
-from benchmarks.repair_options import ratio
+from benchmarks.studies.repair_options import ratio
 
 #: The ship rule's bound on the median per-task ratio at the paper step.
 MEDIAN_LIMIT = 1.1
@@ -57,7 +57,7 @@ def _load(path: Path) -> dict:
     except ValueError:
         raise CompareError(f"{path} is not JSON") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("tasks"), list) or not doc["tasks"]:
-        raise CompareError(f"{path} is not a benchmarks.repair_options result (no tasks)")
+        raise CompareError(f"{path} is not a benchmarks.studies.repair_options result (no tasks)")
     return doc
 
 
@@ -214,7 +214,7 @@ def compare_sittings(
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.model_compare",
+        prog="python -m benchmarks.studies.model_compare",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -289,7 +289,7 @@ def main(argv: list[str] | None = None) -> int:
     except CompareError as exc:
         print(f"model_compare: error: {exc}", file=sys.stderr)
         return 2
-    res["command"] = "python -m benchmarks.model_compare " + " ".join(argv or sys.argv[1:])
+    res["command"] = "python -m benchmarks.studies.model_compare " + " ".join(argv or sys.argv[1:])
     for pair in res.get("pairs", [res]):
         for r, v in pair["ranges"].items():
             print(

@@ -1,6 +1,6 @@
 """How should a disconnected guidance map be repaired? Options measured on real maps.
 
-``python -m benchmarks.repair_options [--maps-root DIR] [--seeds 5] [--out FILE]``
+``python -m benchmarks.studies.repair_options [--maps-root DIR] [--seeds 5] [--out FILE]``
 
 For one far-apart task on each real map from outside the training data (by default two images
 of each MP-dataset family and the Moving AI maps in ``../shared/data``), the shipped network's
@@ -29,7 +29,7 @@ Any option may carry a softening of the network's raw map, applied before the op
 with the support threshold 0.1 and G = 0.5, cells from p = 0.01 get draws), ``OPTION+haloS``
 takes the cell-wise maximum of the map and its Gaussian blur of S cells (a graded fringe around
 a sharp map, the map's own cells unchanged). ``--options taut-0.5 taut-0.5+pow0.5`` measures both
-in one sitting, task by task; ``benchmarks.model_compare --old-option`` compares them.
+in one sitting, task by task; ``benchmarks.studies.model_compare --old-option`` compares them.
 
 ``--dataset DIR`` takes the tasks from a ``lwplan-datagen`` dataset instead (its scenarios'
 own start and goal, one per map, ``--per-family`` maps of each family, from ``--split``):
@@ -271,7 +271,7 @@ def ratio(a: float, b: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = probe_parser("python -m benchmarks.repair_options", __doc__, None)
+    ap = probe_parser("python -m benchmarks.studies.repair_options", __doc__, None)
     ap.add_argument("--per-family", type=int, default=2, help="MP images per family (default 2)")
     ap.add_argument(
         "--tasks-per-map", type=int, default=2, help="far-apart random tasks per map (default 2)"
@@ -384,8 +384,8 @@ def main(argv: list[str] | None = None) -> int:
                 ),
             }
     out = {
-        "command": "python -m benchmarks.repair_options " + " ".join(argv or sys.argv[1:]),
-        "commit": git_commit(Path(__file__).resolve().parents[1]),
+        "command": "python -m benchmarks.studies.repair_options " + " ".join(argv or sys.argv[1:]),
+        "commit": git_commit(Path(__file__).resolve().parents[2]),
         "cpu": cpu_model(),
         "seeds": args.seeds,
         "time_limit_s": args.time,

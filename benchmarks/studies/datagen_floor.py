@@ -31,7 +31,7 @@ are medians over rounds.
 
 Usage::
 
-    python -m benchmarks.datagen_floor [--maps 3] [--runs 10] [--repeats 5] [--seed 0]
+    python -m benchmarks.studies.datagen_floor [--maps 3] [--runs 10] [--repeats 5] [--seed 0]
         [--families maze,corridor,rooms,junction,objects] [--out benchmarks/results/datagen_floor.json]
 """
 
@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
@@ -61,7 +61,7 @@ from datagen.tasks import TaskSampler, default_min_distance  # noqa: E402
 from lwplan_ompl import ob  # noqa: E402
 from lwplan_ompl.validity import SegmentMotionValidator  # noqa: E402
 
-PROG = "python -m benchmarks.datagen_floor"
+PROG = "python -m benchmarks.studies.datagen_floor"
 #: The checks, in the order of the first round (see the module docstring).
 MODES = ("segment", "table", "replay_read", "replay", "replay_read_no_limit")
 SIZE = 128

@@ -1,6 +1,6 @@
 """How many distinct scenarios has a lineage of models (each warm-started from the last) trained on?
 
-``python -m benchmarks.trained_scenarios --stage NAME DATASET... [--stage ...] [--out FILE]``
+``python -m benchmarks.studies.trained_scenarios --stage NAME DATASET... [--stage ...] [--out FILE]``
 
 Each ``--stage`` names one ``lwplan-train`` run and the datasets it was given, each as
 ``DIR`` (the train-split shards its ``manifest.json`` lists now) or ``DIR@A:B[,C:D...]`` (the
@@ -98,7 +98,7 @@ def trained_keys(keys: np.ndarray, maps: np.ndarray, val_fraction: float) -> np.
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.trained_scenarios",
+        prog="python -m benchmarks.studies.trained_scenarios",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -164,9 +164,9 @@ def main(argv: list[str] | None = None) -> int:
             )
     doc = {
         "benchmark": "trained_scenarios",
-        "command": "python -m benchmarks.trained_scenarios "
+        "command": "python -m benchmarks.studies.trained_scenarios "
         + " ".join(sys.argv[1:] if argv is None else argv),
-        "commit": git_commit(Path(__file__).resolve().parent),
+        "commit": git_commit(Path(__file__).resolve().parents[1]),
         "val_fraction": args.val_fraction,
         "stages": rows,
         "distinct_per_dataset": {k: len(v) for k, v in union.items()},

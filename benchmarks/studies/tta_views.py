@@ -1,6 +1,6 @@
 """Which views should test-time augmentation average? Accuracy per set of views.
 
-``python -m benchmarks.tta_views CKPT --data DIR [--split train] [--out FILE]``
+``python -m benchmarks.studies.tta_views CKPT --data DIR [--split train] [--out FILE]``
 
 For every scenario of the split the generator is run once on each of the eight symmetric
 views of the task (:data:`nets.tta.D8`), each map is turned back, and these view sets are
@@ -46,7 +46,7 @@ SETS: dict[str, tuple[tuple[int, bool], ...]] = {
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.tta_views",
+        prog="python -m benchmarks.studies.tta_views",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -90,8 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     write_result(
         args.out,
         {
-            "command": "python -m benchmarks.tta_views " + " ".join(argv or sys.argv[1:]),
-            "commit": git_commit(Path(__file__).resolve().parents[1]),
+            "command": "python -m benchmarks.studies.tta_views " + " ".join(argv or sys.argv[1:]),
+            "commit": git_commit(Path(__file__).resolve().parents[2]),
             "checkpoint": str(args.checkpoint),
             "data": str(args.data),
             "split": args.split,

@@ -16,7 +16,7 @@ its calls, the reported one the median over ``--rounds`` rounds, with each varia
 ``plain`` and its largest output difference (probabilities). Run it with nothing else on the
 machine.
 
-Run: ``python -m benchmarks.bn_fold_speed [--rounds 5] [--calls 30] [--threads 2]``; result in
+Run: ``python -m benchmarks.studies.bn_fold_speed [--rounds 5] [--calls 30] [--threads 2]``; result in
 ``benchmarks/results/bn_fold_speed.json`` (atomic write).
 """
 
@@ -39,7 +39,7 @@ from nets.checkpoint import CheckpointError, load_generator
 from nets.models import UNet
 from nets.models.fuse import count_batchnorm, fold_for_inference, fuse_batchnorm
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CKPT = ROOT / "lwplan_ompl" / "data" / "models" / "default.pt"
 OUT = ROOT / "benchmarks" / "results" / "bn_fold_speed.json"
 SIZES = (128, 256)
@@ -89,7 +89,7 @@ def max_difference(plain: nn.Module, other: nn.Module, size: int) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m benchmarks.bn_fold_speed",
+        prog="python -m benchmarks.studies.bn_fold_speed",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     models = {"shipped": ours, "unet": UNet()}
     result: dict = {
         "benchmark": "bn_fold_speed",
-        "command": "python -m benchmarks.bn_fold_speed " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.bn_fold_speed " + " ".join(argv or sys.argv[1:]),
         "commit": git_commit(ROOT),
         "date": datetime.date.today().isoformat(),
         "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "load_avg": os.getloadavg()},

@@ -1,6 +1,6 @@
 """What a guided RRT*-family run pays before its first solution, run by run.
 
-``python -m benchmarks.presolution_cost [--seeds 10] [--time 4] [--out benchmarks/results/presolution_cost.json]``
+``python -m benchmarks.studies.presolution_cost [--seeds 10] [--time 4] [--out benchmarks/results/presolution_cost.json]``
 
 Written for the real suite's 2048 x 2048 street task (``benchmarks/results/real-x8/tasks.json``;
 the default), where guided Informed RRT* failed some runs. Each run is its own process (OMPL's
@@ -62,7 +62,7 @@ from lwplan_ompl import (
     use_guidance,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TASKS = ROOT / "benchmarks" / "results" / "real-x8" / "tasks.json"
 MAPS = ROOT / "benchmarks" / "suites" / "real"
 CONFIGS = (
@@ -192,7 +192,9 @@ def same_first_solution(runs: list[dict]) -> dict[str, dict[int, bool | None]]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     ap = probe_parser(
-        "python -m benchmarks.presolution_cost", __doc__, "benchmarks/results/presolution_cost.json"
+        "python -m benchmarks.studies.presolution_cost",
+        __doc__,
+        "benchmarks/results/presolution_cost.json",
     )
     ap.add_argument("--tasks", type=Path, default=TASKS, help="tasks file; its first task runs")
     ap.add_argument("--maps", type=Path, default=MAPS, help="folder the tasks file's maps are in")
@@ -229,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         np.save(npy, gm.prob)
         for seed in range(args.seeds):
             for config in CONFIGS:  # interleaved, so that load hits every configuration alike
-                cmd = [sys.executable, "-m", "benchmarks.presolution_cost", "--one", config]
+                cmd = [sys.executable, "-m", "benchmarks.studies.presolution_cost", "--one", config]
                 cmd += [str(seed), str(npy), "--tasks", str(args.tasks), "--maps", str(args.maps)]
                 cmd += ["--time", str(args.time)]
                 done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True)
@@ -237,7 +239,8 @@ def main(argv: list[str] | None = None) -> int:
                 runs.append(run)
                 print(config, seed, run["solved"], run["first_iteration"], flush=True)
     result = {
-        "command": "python -m benchmarks.presolution_cost " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.presolution_cost "
+        + " ".join(argv or sys.argv[1:]),
         "commit": git_commit(ROOT),
         "machine": cpu_model(),
         "task": task.name,

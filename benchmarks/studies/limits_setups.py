@@ -1,4 +1,4 @@
-"""The planner set-ups of ``benchmarks.guidance_limits``: :class:`Config` and the experiments
+"""The planner set-ups of ``benchmarks.studies.guidance_limits``: :class:`Config` and the experiments
 (lists of set-ups run on every map); the module docstring there says what each one asks."""
 
 from __future__ import annotations

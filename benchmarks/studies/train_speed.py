@@ -19,7 +19,7 @@ tensors, bf16 forward passes under ``torch.autocast`` or none) at 128 x 128 with
 
 Usage::
 
-    python benchmarks/train_speed.py [--rounds 3] [--steps 5] [--size 128] [--batch-size 16]
+    python benchmarks/studies/train_speed.py [--rounds 3] [--steps 5] [--size 128] [--batch-size 16]
         [--threads 0] [--device cpu|cuda] [--acc-epochs 4] [--no-accuracy]
         [--out benchmarks/results/train_speed.json]
 
@@ -38,7 +38,7 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
@@ -204,7 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {
         "benchmark": "train_speed",
         "command": " ".join(
-            ["python", "benchmarks/train_speed.py", *(argv if argv is not None else sys.argv[1:])]
+            [
+                "python",
+                "benchmarks/studies/train_speed.py",
+                *(argv if argv is not None else sys.argv[1:]),
+            ]
         ),
         "commit": git_commit(REPO),
         "machine": {

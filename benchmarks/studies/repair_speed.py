@@ -1,6 +1,6 @@
 """Speed of the guidance repair (:mod:`lwplan_ompl.repair`) at 128 and 512 cells.
 
-``python -m benchmarks.repair_speed [--repeats 9] [--out benchmarks/results/repair_speed.json]``
+``python -m benchmarks.studies.repair_speed [--repeats 9] [--out benchmarks/results/repair_speed.json]``
 
 Maps: the first MP-dataset image of each family resized to 128 x 128, and the Moving AI maps
 resized to 512 x 512 (``../shared/data``). On each, one far-apart task and the shipped
@@ -51,7 +51,7 @@ def timed(fn, repeats: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = probe_parser(
-        "python -m benchmarks.repair_speed", __doc__, "benchmarks/results/repair_speed.json"
+        "python -m benchmarks.studies.repair_speed", __doc__, "benchmarks/results/repair_speed.json"
     )
     ap.add_argument("--repeats", type=int, default=9, help="timed repeats per map (default 9)")
     args = ap.parse_args(argv)
@@ -110,12 +110,12 @@ def main(argv: list[str] | None = None) -> int:
             f"(target {target:g} ms)"
         )
     out = {
-        "command": "python -m benchmarks.repair_speed " + " ".join(argv or sys.argv[1:]),
+        "command": "python -m benchmarks.studies.repair_speed " + " ".join(argv or sys.argv[1:]),
         "cpu_count": os.cpu_count(),
         "load_avg": os.getloadavg(),
         "rows": rows,
         "summary": summary,
-        "commit": git_commit(Path(__file__).resolve().parents[1]),
+        "commit": git_commit(Path(__file__).resolve().parents[2]),
         "note": "times exclude building the GuidanceMap itself (measured and subtracted)",
     }
     write_result(args.out, out)

@@ -14,6 +14,10 @@ key                 value
 ``train_config``    dict of the training configuration (or ``{}``)
 ``metrics``         dict of validation metrics (or ``{}``)
 ``epoch``           number of completed epochs (or ``None``)
+``model_version``   optional: the model's version label, e.g. ``"1.0"``
+                    (:func:`nets.onnx_format.model_version_problem` gives the rule);
+                    absent in unversioned checkpoints and in those written before it
+                    existed
 ``extra``           anything else needed to resume training (discriminator and
                     optimiser states, RNG states, history); only tensors, numbers,
                     strings, lists, tuples, dicts and ``None``
@@ -47,6 +51,7 @@ from torch import nn
 from nets.fileio import atomic_writer
 from nets.models import build_generator, generator_spec
 from nets.models.fuse import fold_for_inference
+from nets.onnx_format import model_version_problem
 
 __all__ = [
     "FORMAT_VERSION",
@@ -56,6 +61,7 @@ __all__ = [
     "CheckpointError",
     "check_device",
     "check_model_config",
+    "check_model_version",
     "load_checkpoint",
     "load_generator",
     "save_checkpoint",
@@ -123,6 +129,25 @@ def check_model_config(name: str, config: dict[str, Any]) -> None:
                     f"checkpoint {name}: model_config {key}={value!r} is outside the limits "
                     f"(integers 0..{limit})"
                 )
+
+
+def check_model_version(value: object, what: str = "model_version") -> str:
+    """``value`` as a model version label; ``None`` and ``""`` mean unversioned (``""``).
+
+    Args:
+        value: the label, e.g. ``"1.0"``.
+        what: how the message names it (e.g. ``"checkpoint X: model_version"``).
+
+    Raises:
+        CheckpointError: one line naming the problem (not a string, too long, characters
+            other than letters, digits and ``. _ + -``).
+    """
+    if value is None or value == "":
+        return ""
+    problem = model_version_problem(value)
+    if problem:
+        raise CheckpointError(f"{what} {problem}")
+    return str(value)
 
 
 def check_device(device: str | torch.device) -> torch.device:
@@ -200,6 +225,7 @@ def save_checkpoint(
     metrics: dict[str, Any] | None = None,
     epoch: int | None = None,
     extra: dict[str, Any] | None = None,
+    model_version: str | None = None,
 ) -> Path:
     """Save a generator checkpoint atomically (:func:`nets.fileio.atomic_writer`).
 
@@ -211,11 +237,17 @@ def save_checkpoint(
         epoch: number of completed epochs.
         extra: resume state (must be weights-only loadable: tensors, numbers, str,
             lists, tuples, dicts, ``None``).
+        model_version: the model's version label, e.g. ``"1.0"`` (None or ``""``: unversioned,
+            no ``model_version`` key is written).
 
     Returns:
         The path written.
+
+    Raises:
+        CheckpointError: ``model_version`` is not a valid label (nothing is written).
     """
     path = Path(path)
+    version = check_model_version(model_version)
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     payload: dict[str, Any] = {
         "kind": KIND,
@@ -228,6 +260,8 @@ def save_checkpoint(
         "epoch": epoch,
         "extra": dict(extra or {}),
     }
+    if version:
+        payload["model_version"] = version
     with atomic_writer(path, make_parents=True) as fh:
         torch.save(payload, fh)
     return path
@@ -271,6 +305,8 @@ def load_checkpoint(
         )
     if not isinstance(data["state_dict"], dict) or not isinstance(data["model_config"], dict):
         raise CheckpointError(f"checkpoint {name}: state_dict/model_config are not dicts")
+    if "model_version" in data:
+        check_model_version(data["model_version"], f"checkpoint {name}: model_version")
     return data
 
 
@@ -298,8 +334,8 @@ def load_generator(
     Returns:
         ``(model, info)``: the model in eval mode on ``device`` and the checkpoint's
         other entries (``model_name``, ``model_config``, ``input_kind``,
-        ``train_config``, ``metrics``, ``epoch``, ``path``, ``bn_folded``, ``stem_merged``; no
-        weights, no resume state).
+        ``train_config``, ``metrics``, ``epoch``, ``model_version`` (``""`` when the checkpoint
+        has none), ``path``, ``bn_folded``, ``stem_merged``; no weights, no resume state).
 
     Raises:
         CheckpointError: one-line message naming the file, also when the stored
@@ -333,6 +369,7 @@ def load_generator(
         for k in ("model_name", "model_config", "input_kind", "train_config", "metrics", "epoch")
     }
     info["input_kind"] = model.input_kind
+    info["model_version"] = data.get("model_version") or ""
     info["path"] = name
     info["bn_folded"] = fold.bn_folded if fold else 0
     info["stem_merged"] = fold.stem_merged if fold else False

@@ -4,8 +4,9 @@
 exports it with PyTorch's ``torch.export``-based ONNX exporter (opset :data:`OPSET`, which the
 project's onnxruntime >= 1.17 runs) with a dynamic batch and a dynamic height and width
 (multiples of 16, up to :data:`MAX_SIDE` cells), writes the lwplan metadata of
-:mod:`nets.onnx_format`, then runs the file in ONNX Runtime on a few random tasks at several
-sizes (square and not) and compares it with PyTorch: if any output differs by more than the
+:mod:`nets.onnx_format` (among it the checkpoint's ``model_version``, when it has one), then
+runs the file in ONNX Runtime on a few random tasks at several sizes (square and not) and
+compares it with PyTorch: if any output differs by more than the
 tolerance (default :data:`DEFAULT_TOLERANCE`, 5e-4) nothing is written. The file is written
 under a temporary name and renamed, so a failed export leaves nothing behind. Exit codes: 0 written, 2 bad input or an
 export that failed or disagreed (one line on stderr).
@@ -182,6 +183,8 @@ def export_onnx(
     meta[onnx_format.META_INPUT_KIND] = input_kind
     meta[onnx_format.META_MODEL_NAME] = str(info.get("model_name") or "")
     meta[onnx_format.META_SOURCE_SHA256] = onnx_format.file_sha256(checkpoint)
+    if info.get("model_version"):  # unversioned checkpoints export without the key
+        meta[onnx_format.META_MODEL_VERSION] = info["model_version"]
     with atomic_path(out) as tmp:  # published only once it matches PyTorch
         program.save(str(tmp), external_data=False)
         opts = ort.SessionOptions()

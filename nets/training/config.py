@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, dataclass, fields
 from typing import Any
 
+from nets.onnx_format import model_version_problem
 from nets.training.factory import GENERATORS
 from nets.training.losses import LossWeights
 from nets.training.multiscale import DEFAULT_SIDES
@@ -96,6 +97,9 @@ class TrainConfig:
         progress: tqdm progress bar (None: only on a terminal).
         onnx: at the end, export ``best.pt`` to ``best.onnx`` beside it and check it in
             ONNX Runtime (False: leave the export to ``lwplan-export-onnx``).
+        model_version: version label (e.g. ``"1.0"``) written into every checkpoint of the
+            run, ``config.json`` and ``best.onnx`` (None: unversioned); letters, digits and
+            ``. _ + -``, at most 32 characters (:func:`nets.onnx_format.model_version_problem`).
     """
 
     data: str | os.PathLike[str] | Sequence[str | os.PathLike[str]]
@@ -137,6 +141,7 @@ class TrainConfig:
     force: bool = False
     progress: bool | None = None
     onnx: bool = True
+    model_version: str | None = None
 
     def __post_init__(self) -> None:
         # from Python a mapping {"maze": 2.0} is as good as the option's (name, weight) pairs
@@ -216,6 +221,10 @@ class TrainConfig:
             raise UsageError("--workers and --threads must be >= 0")
         if not 0 <= self.seed < 2**32:
             raise UsageError(f"--seed must be an integer in [0, 2^32), got {self.seed}")
+        if self.model_version is not None:
+            problem = model_version_problem(self.model_version)
+            if problem:
+                raise UsageError(f"--model-version {problem}")
 
 
 def defaults() -> dict[str, Any]:

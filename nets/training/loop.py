@@ -325,6 +325,7 @@ def _end_epoch(
     """Record a finished epoch: its row, ``best.pt`` if it is the best, ``last.pt``,
     ``log.csv`` and ``curves.png``."""
     out, config = setup.out, setup.config
+    version = config.get("model_version")  # --model-version, in every checkpoint of the run
     progress.history.append(row)
     metrics = {
         "miou": val["miou"],
@@ -335,7 +336,12 @@ def _end_epoch(
     if val["miou"] > progress.best_miou:
         progress.best_miou, progress.best_epoch = val["miou"], epoch + 1
         save_checkpoint(
-            out / "best.pt", nets.G, train_config=config, metrics=metrics, epoch=epoch + 1
+            out / "best.pt",
+            nets.G,
+            train_config=config,
+            metrics=metrics,
+            epoch=epoch + 1,
+            model_version=version,
         )
     save_checkpoint(
         out / "last.pt",
@@ -344,6 +350,7 @@ def _end_epoch(
         metrics=metrics,
         epoch=epoch + 1,
         extra=progress.resume_extra(nets),
+        model_version=version,
     )
     write_log(out / "log.csv", progress.history)
     plot_curves(out / "curves.png", progress.history)

@@ -455,6 +455,13 @@ def _teacher_record(parts: list[_Part], cfg: TrainConfig) -> dict[str, Any]:
     }
 
 
+def _version_record(cfg: TrainConfig) -> dict[str, Any]:
+    """``config.json``'s ``model_version`` (none without ``--model-version``, so an unversioned
+    run's record, and its resumption, are as before). Not a resumable key: every checkpoint
+    of a run carries the same label."""
+    return {"model_version": cfg.model_version} if cfg.model_version else {}
+
+
 def _resume_state(out: Path, config: dict[str, Any]) -> dict[str, Any] | None:
     """``out/last.pt`` when the run there may be continued with ``config``; None when there
     is nothing to continue (no ``last.pt``, or ``force``). Refuses another run's RUNDIR."""
@@ -516,6 +523,7 @@ def prepare(cfg: TrainConfig | argparse.Namespace) -> TrainingSetup:
     order, family_record = _epoch_order(splits[1], cfg)
     G, D, init_from = _networks(cfg)
     config = _run_record(cfg, G, D, init_from, splits, device) | family_record
+    config |= _version_record(cfg)
 
     resume_state = None
     has_run = out.is_dir() and any((out / f).exists() for f in RUN_FILES)

@@ -12,7 +12,7 @@ Usage::
                  [--init-from CKPT] [--gan-mode bce|lsgan|hinge] [--d-every K]
                  [--label-smoothing S] [--instance-noise SIGMA] [--spectral-norm]
                  [--lambda-cldice W] [--multiscale P] [--multiscale-sides S,S,...]
-                 [--family-weight NAME=W ...] [--no-onnx]
+                 [--family-weight NAME=W ...] [--no-onnx] [--model-version V]
 
 Training follows J. Li et al., "Lightweight Neural Path Planning" (Sec. III-C, IV-C):
 Adam with ``betas = (0.5, 0.999)`` as in pix2pix; per batch one discriminator step (real
@@ -466,6 +466,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="at the end, export best.pt to best.onnx beside it (what ONNX Runtime runs "
         "without PyTorch) and check it against PyTorch (default); --no-onnx skips that "
         "step, which lwplan-export-onnx RUNDIR/best.pt does later",
+    )
+    p.add_argument(
+        "--model-version",
+        default=_D["model_version"],
+        metavar="V",
+        help="version label of the model this run makes, e.g. 1.0 (letters, digits and "
+        ". _ + -, at most 32 characters): written into best.pt, last.pt, best.onnx and "
+        "config.json and shown at run time beside the model (default: unversioned)",
     )
     return p
 

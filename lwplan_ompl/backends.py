@@ -13,6 +13,11 @@ process, with one warm-up pass so that reported inference times are the steady p
   ``.onnx`` model is there (for a ``.pt`` checkpoint: ``X.onnx`` beside ``X.pt``, exported from
   that very file, checked by its SHA-256 in the ONNX metadata); PyTorch otherwise.
 
+Model version: each backend reads the model's version label (e.g. ``"1.0"``) from its file,
+the ONNX metadata key :data:`nets.onnx_format.META_MODEL_VERSION` or the checkpoint's
+``model_version`` (:mod:`nets.checkpoint`), into :attr:`Runner.model_version`; ``""`` for an
+unversioned model.
+
 Threads: PyTorch follows ``OMP_NUM_THREADS`` by itself; the ONNX session reads the same variable
 (unset = ONNX Runtime's default, one thread per physical core), so one setting governs both.
 """
@@ -49,12 +54,15 @@ class Runner:
         path: the model file it runs.
         input_kind: "dual" or "single" (how inputs are encoded).
         run: ``(1, C, H, W)`` float32 -> ``(1, 1, H, W)`` float32 numpy.
+        model_version: the model's version label from its file (e.g. ``"1.0"``); ``""`` when
+            the file has none.
     """
 
     backend: str
     path: Path
     input_kind: str
     run: Callable[[np.ndarray], np.ndarray]
+    model_version: str = ""
 
 
 def _one_line(exc: BaseException) -> str:
@@ -128,12 +136,16 @@ def _onnx_session(path: str, device: str, threads: int):
             f"ONNX model {path}: input shape {shape} does not take {want} channel(s) "
             f"(batch, {want}, H, W) for its '{input_kind}' encoding"
         )
-    return sess, input_kind, meta.get(onnx_format.META_SOURCE_SHA256, "")
+    version = meta.get(onnx_format.META_MODEL_VERSION, "")
+    problem = onnx_format.model_version_problem(version) if version else None
+    if problem:
+        raise LwplanError(f"ONNX model {path}: metadata {onnx_format.META_MODEL_VERSION} {problem}")
+    return sess, input_kind, meta.get(onnx_format.META_SOURCE_SHA256, ""), version
 
 
 @lru_cache(maxsize=8)
 def _onnx_runner(path: Path, device: str, threads: int) -> Runner:
-    sess, input_kind, _ = _onnx_session(str(path), device, threads)
+    sess, input_kind, _, version = _onnx_session(str(path), device, threads)
 
     def run(x: np.ndarray) -> np.ndarray:
         return sess.run(None, {onnx_format.INPUT_NAME: x})[0]
@@ -145,7 +157,7 @@ def _onnx_runner(path: Path, device: str, threads: int) -> Runner:
         raise LwplanError(
             f"ONNX model {path}: fails on a guidance input ({_one_line(exc)})"
         ) from None
-    return Runner("onnx", path, input_kind, run)
+    return Runner("onnx", path, input_kind, run, version)
 
 
 @lru_cache(maxsize=4)
@@ -188,7 +200,8 @@ def _torch_runner(path: Path, device: str) -> Runner:
         with torch.inference_mode():
             return model(torch.from_numpy(x).to(device)).float().cpu().numpy()
 
-    return Runner("torch", path, info.get("input_kind") or "dual", run)
+    version = info.get("model_version") or ""
+    return Runner("torch", path, info.get("input_kind") or "dual", run, version)
 
 
 @lru_cache(maxsize=16)
@@ -199,7 +212,7 @@ def _sha256(path: str, mtime_ns: int, size: int) -> str:
 def _matching_export(pt: Path, onnx_path: Path, device: str) -> bool:
     """True when ``onnx_path`` is a valid export of exactly the checkpoint ``pt``."""
     try:
-        _, _, source = _onnx_session(str(onnx_path), device, _threads())
+        _, _, source, _ = _onnx_session(str(onnx_path), device, _threads())
     except LwplanError:
         return False
     st = pt.stat()

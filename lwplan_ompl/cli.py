@@ -380,6 +380,10 @@ def _cmd_plan(args) -> int:
         d["map"] = str(args.map)
         d["guidance"] = guidance.info.source if guidance is not None else None
         d["guidance_views"] = guidance.info.views if guidance is not None else None
+        # the network's version label; None for an unversioned model or a map from no network
+        d["guidance_model_version"] = (
+            guidance.info.model_version or None if guidance is not None else None
+        )
         d["checks"] = native_status().reason
         print(json.dumps(d))
     else:
@@ -393,6 +397,11 @@ def _cmd_plan(args) -> int:
                 "guidance not ready when planning ended (not used)"
                 if math.isnan(res.inference_time_s)
                 else f"guidance inference {res.inference_time_s * 1000:.1f} ms"
+            )
+            + (
+                f" (model {guidance.info.model_version})"
+                if guidance is not None and guidance.info.model_version
+                else ""
             )
             + (" (route band added)" if res.repaired else "")
             + (

@@ -54,6 +54,10 @@ class InferenceInfo:
             :mod:`nets.resize`); None for maps not from a network.
         views: how many views of the task the network's map averages (test-time
             augmentation, :mod:`nets.tta`: 8, or 4 for a non-square input); 1 without it.
+        model_version: the version label of the network that made the map, as its file
+            records it (e.g. ``"1.0"`` for the shipped model; ONNX metadata or the
+            checkpoint's ``model_version``); ``""`` for an unversioned model and for maps not
+            from a network.
     """
 
     source: str = "array"
@@ -64,6 +68,7 @@ class InferenceInfo:
     was_connected: bool | None = None
     input_shape: tuple[int, int] | None = None
     views: int = 1
+    model_version: str = ""
 
     @property
     def repaired(self) -> bool:
@@ -121,9 +126,22 @@ class GuidanceMap:
         self.band = None if band is None else (np.asarray(band, dtype=bool) & grid.free)
         self.route_share = float(route_share)
         self._connected: dict = {}
-        keep = self.prob >= self.threshold if threshold > 0.0 else self.prob > 0.0
-        keep &= grid.free
+        weights, total = self._weights()
+        self.is_uniform = not (total > 0.0 and np.isfinite(total))
+        self._warned = False  # the uniform fallback warns once, when it is first sampled
+        self.support = weights > 0.0
+        # the running sum of the weights is made at the first guided draw, not here: a map
+        # that is never drawn from (bias 0, an unguided run's counting sampler) would pay
+        # seconds and 8 bytes per cell for it on a 10,000 x 10,000 map
+        self._cdf_memo: np.ndarray | None = None
+
+    def _weights(self) -> tuple[np.ndarray, float]:
+        """``(weights, total)``: each cell's share of the guided draws, unnormalised
+        (``(H, W)`` float32; 0 off the support), and their sum (0: no mass)."""
+        keep = self.prob >= self.threshold if self.threshold > 0.0 else self.prob > 0.0
+        keep &= self.grid.free
         weights = np.where(keep, self.prob, np.float32(0.0))
+        del keep
         total = float(weights.sum(dtype=np.float64))
         if self.band is not None and self.band.any():
             share = self.route_share if total > 0.0 else 1.0
@@ -131,10 +149,18 @@ class GuidanceMap:
             if total > 0.0:
                 mixed += weights * np.float32((1.0 - share) / total)
             weights, total = mixed, 1.0
-        self.is_uniform = not (total > 0.0 and np.isfinite(total))
-        self._warned = False  # the uniform fallback warns once, when it is first sampled
-        self._cdf = None if self.is_uniform else np.cumsum(weights.ravel(), dtype=np.float64)
-        self.support = weights > 0.0
+        return weights, total
+
+    @property
+    def _cdf(self) -> np.ndarray | None:
+        """Running sum of the cells' weights in row-major order (float64, one per cell), made
+        at its first use; None for a map without mass."""
+        if self.is_uniform:
+            return None
+        if self._cdf_memo is None:
+            weights, _ = self._weights()
+            self._cdf_memo = np.cumsum(weights.ravel(), dtype=np.float64)
+        return self._cdf_memo
 
     # ------------------------------------------------------------------ connectivity
     def connected(

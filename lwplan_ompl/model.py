@@ -87,8 +87,9 @@ def predict_guidance(
     Returns:
         A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
         pass(es), ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch",
-        ``info.input_shape`` the network input's ``(rows, cols)`` and ``info.views`` the
-        number of views averaged (1 without ``tta``).
+        ``info.input_shape`` the network input's ``(rows, cols)``, ``info.views`` the
+        number of views averaged (1 without ``tta``) and ``info.model_version`` the model
+        file's version label (``""`` when it has none).
     """
     if input_size <= 0 or input_size % 16:
         raise LwplanError(f"network input size must be a multiple of 16, got {input_size}")
@@ -119,5 +120,6 @@ def predict_guidance(
         backend=runner.backend,
         input_shape=shape,
         views=views,
+        model_version=runner.model_version,
     )
     return GuidanceMap(prob, grid, info=made)

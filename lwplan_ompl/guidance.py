@@ -86,6 +86,7 @@ class GuidanceMap:
 
     Args:
         prob: (H, W) array of the grid's shape; values are clipped to [0, 1] and NaN becomes 0.
+            A bool array is a map of 0 and 1 (taken without the clipping passes).
         grid: the map the values belong to.
         threshold: values below it get zero weight (see the module docstring).
         info: provenance and inference time.
@@ -107,7 +108,10 @@ class GuidanceMap:
         band: np.ndarray | None = None,
         route_share: float = 0.5,
     ) -> None:
-        arr = np.asarray(prob, dtype=np.float32)
+        arr = np.asarray(prob)
+        mask = arr.dtype == np.bool_
+        if not mask:
+            arr = arr.astype(np.float32, copy=False)
         if arr.ndim == 3 and arr.shape[0] == 1:
             arr = arr[0]
         if arr.shape != grid.shape:
@@ -119,36 +123,56 @@ class GuidanceMap:
         if not (0.0 <= threshold <= 1.0):
             raise LwplanError(f"guidance threshold must be in [0, 1], got {threshold}")
         self.grid = grid
-        # NaN and -inf -> 0, +inf -> 1 (one pass each: maps can have 16 M cells)
-        self.prob = np.where(arr >= 0.0, np.minimum(arr, 1.0), np.float32(0.0))
+        if mask:  # 0 and 1 already
+            self.prob = arr.astype(np.float32)
+        else:  # NaN and -inf -> 0 (fmax skips NaN), +inf -> 1: one new array, two passes
+            self.prob = np.fmax(arr, np.float32(0.0))
+            np.minimum(self.prob, np.float32(1.0), out=self.prob)
         self.threshold = float(threshold)
         self.info = info or InferenceInfo()
         self.band = None if band is None else (np.asarray(band, dtype=bool) & grid.free)
         self.route_share = float(route_share)
         self._connected: dict = {}
-        weights, total = self._weights()
+        # the support (cells of non-zero weight, see _weights) without the weights themselves:
+        # maps can have 100 M cells, and every full-size array costs a pass and 4 bytes a cell
+        keep = self._kept()
+        total = float(np.sum(self.prob, where=keep, dtype=np.float64))
+        if self.band is not None and self.band.any():
+            if total > 0.0 and self.route_share < 1.0:
+                keep |= self.band
+            else:
+                keep = self.band.copy()
+            total = 1.0
+        self.support = keep
         self.is_uniform = not (total > 0.0 and np.isfinite(total))
         self._warned = False  # the uniform fallback warns once, when it is first sampled
-        self.support = weights > 0.0
         # the running sum of the weights is made at the first guided draw, not here: a map
         # that is never drawn from (bias 0, an unguided run's counting sampler) would pay
         # seconds and 8 bytes per cell for it on a 10,000 x 10,000 map
         self._cdf_memo: np.ndarray | None = None
 
-    def _weights(self) -> tuple[np.ndarray, float]:
-        """``(weights, total)``: each cell's share of the guided draws, unnormalised
-        (``(H, W)`` float32; 0 off the support), and their sum (0: no mass)."""
+    def _kept(self) -> np.ndarray:
+        """``(H, W)`` bool: free cells whose value passes the threshold (above 0 at 0)."""
         keep = self.prob >= self.threshold if self.threshold > 0.0 else self.prob > 0.0
         keep &= self.grid.free
+        return keep
+
+    def _weights(self) -> tuple[np.ndarray, float]:
+        """``(weights, total)``: each cell's share of the guided draws, unnormalised
+        (``(H, W)`` float32; 0 off the support), and their sum (0: no mass). With a band, a
+        share ``route_share`` is spread evenly over the band and the rest follows the values
+        (the weights then sum to 1)."""
+        keep = self._kept()
         weights = np.where(keep, self.prob, np.float32(0.0))
         del keep
         total = float(weights.sum(dtype=np.float64))
         if self.band is not None and self.band.any():
             share = self.route_share if total > 0.0 else 1.0
-            mixed = self.band * np.float32(share / float(np.count_nonzero(self.band)))
-            if total > 0.0:
-                mixed += weights * np.float32((1.0 - share) / total)
-            weights, total = mixed, 1.0
+            if total > 0.0:  # in place: no second full-size array
+                weights *= np.float32((1.0 - share) / total)
+            per_cell = np.float32(share / float(np.count_nonzero(self.band)))
+            np.add(weights, per_cell, out=weights, where=self.band)
+            total = 1.0
         return weights, total
 
     @property
@@ -195,7 +219,7 @@ class GuidanceMap:
         # mass in free space the start cannot reach (a closed room) is dropped as well
         labels = self.grid.component_labels
         reach = labels == labels[self.grid.world_to_cell(*start)]
-        stray = bool((self.support & ~reach).any())
+        stray = bool(np.count_nonzero(self.support) > np.count_nonzero(self.support & reach))
         if not rep.repaired and not stray:
             out = self
             if self.info.was_connected is None:
@@ -209,8 +233,12 @@ class GuidanceMap:
                 repair_time_s=self.info.repair_time_s + rep.time_s,
                 inference_time_s=self.info.inference_time_s + rep.time_s,
             )
+            # max(prob, band) on the cells the start reaches, in one new array
+            prob = np.maximum(self.prob, band, dtype=np.float32)
+            np.multiply(prob, reach, out=prob)
+            del reach
             out = GuidanceMap(
-                np.where(reach, np.maximum(self.prob, band.astype(np.float32)), 0.0),
+                prob,
                 self.grid,
                 threshold=self.threshold,
                 info=info,
@@ -345,11 +373,15 @@ class GuidanceMap:
                 batch; :mod:`nets.tta`): more accurate, several times the inference time.
 
         Returns:
-            The predicted map; ``info.inference_time_s`` is what the prediction (and the
-            repair) cost, ``info.input_shape`` the network input's size.
+            The predicted map; ``info.inference_time_s`` is the wall time of this call after
+            the model is loaded (prediction, repair and the maps' set-up),
+            ``info.input_shape`` the network input's size.
         """
+        from .backends import load_runner
         from .model import predict_guidance
 
+        load_runner(checkpoint, backend, device)  # once per process: not part of the map's cost
+        t0 = time.perf_counter()
         gm = predict_guidance(
             grid,
             start,
@@ -361,7 +393,11 @@ class GuidanceMap:
             native=native,
             tta=tta,
         )
-        return gm._finish(start, goal, repair)
+        out = gm._finish(start, goal, repair)
+        # everything this call spent after loading the model (the repaired map's set-up
+        # included, which the repair's own time leaves out): what a caller waits for
+        out.info = replace(out.info, inference_time_s=time.perf_counter() - t0)
+        return out
 
     @classmethod
     def from_model_async(
@@ -460,7 +496,7 @@ class GuidanceMap:
     @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:
         """All free cells equally likely (useful as a control)."""
-        return cls(grid.free.astype(np.float32), grid, threshold=0.0, info=InferenceInfo("uniform"))
+        return cls(grid.free, grid, threshold=0.0, info=InferenceInfo("uniform"))
 
     # ------------------------------------------------------------------ sampling
     def warn_if_uniform(self) -> None:

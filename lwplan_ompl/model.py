@@ -17,6 +17,7 @@ The prediction is cropped and resized back to the grid.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from nets.resize import prepare_input, restore_output
@@ -85,8 +86,8 @@ def predict_guidance(
             (:mod:`nets.tta`): more accurate, several times the inference time.
 
     Returns:
-        A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding and the forward
-        pass(es), ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch",
+        A GuidanceMap whose ``info.inference_time_s`` covers resizing, encoding, the forward
+        pass(es) and the map's own set-up (wall seconds after the model is loaded), ``info.source`` is ``model:<file name>``, ``info.backend`` "onnx" or "torch",
         ``info.input_shape`` the network input's ``(rows, cols)``, ``info.views`` the
         number of views averaged (1 without ``tta``) and ``info.model_version`` the model
         file's version label (``""`` when it has none).
@@ -113,13 +114,15 @@ def predict_guidance(
     else:
         out, views = runner.run(inp.x), 1
     prob = restore_output(out, inp)
-    elapsed = time.perf_counter() - t0
     made = InferenceInfo(
         f"model:{runner.path.name}",
-        elapsed,
+        0.0,
         backend=runner.backend,
         input_shape=shape,
         views=views,
         model_version=runner.model_version,
     )
-    return GuidanceMap(prob, grid, info=made)
+    gm = GuidanceMap(prob, grid, info=made)
+    # the map's own set-up (its support) counts too: seconds on a 10,000-cell map
+    gm.info = replace(made, inference_time_s=time.perf_counter() - t0)
+    return gm

@@ -346,11 +346,12 @@ def guided_sampler(
     if pending is None:  # sampler does
         if tuner is not None:
             tuner.on_map(guidance)
-        table = guidance_table(guidance)
-        if table is None:
-            massless = guidance
-        else:
-            smp.set_guidance(table)
+        if bias > 0.0:  # bias 0 never draws from the map: no table (seconds on a large map)
+            table = guidance_table(guidance)
+            if table is None:
+                massless = guidance
+            else:
+                smp.set_guidance(table)
     if informed is not None:
         smp.set_informed(*informed.start, *informed.goal)
     periodic = informed is not None or tuner is not None

@@ -159,6 +159,52 @@ def test_query_refusals_name_the_problem():
             run_query(s, start, goal, cfg)
 
 
+@pytest.mark.parametrize("space", ["realvector", "se2"])
+def test_a_query_does_not_wait_for_a_map_still_in_the_making(space, monkeypatch):
+    """The answer goes out when planning ends: a map not ready by then is not waited for (no
+    guidance to publish, inference time NaN, said so in the log line); a map that is ready
+    is reported."""
+    import threading
+
+    from lwplan_ompl import GuidanceFuture, GuidanceMap
+    from lwplan_ompl.ros2 import query
+    from lwplan_ompl.ros2.node import inference_words
+
+    v = np.zeros((40, 60), np.uint8)
+    v[5:35, 29:31] = 100
+    s = MapSnapshot(v, 0.1, (1.0, -2.0), "map")
+    cfg = NodeConfig(guided=True, time_limit=0.05, space=space, planner="RRTstar")
+    gate = threading.Event()
+    made = []
+
+    def slow_map(grid, start, goal, cfg):
+        fut = GuidanceFuture(lambda: (gate.wait(30), GuidanceMap.uniform(grid))[1], grid)
+        made.append(fut)
+        return fut
+
+    monkeypatch.setattr(query, "_guidance", slow_map)
+    start, goal = (1.5, -1.5, 0.0), (6.5, -1.5, 0.0)
+    try:
+        q = run_query(s, start, goal, cfg)
+        assert not made[0].done()  # answered without waiting
+        assert q.guidance is None and math.isnan(q.result.inference_time_s)
+        assert q.result.guided_samples == 0
+        assert inference_words(q.result.inference_time_s).startswith("guidance not ready")
+    finally:
+        gate.set()
+    made[0].result(30)
+
+    def ready_map(grid, start, goal, cfg):
+        fut = GuidanceFuture(lambda: GuidanceMap.uniform(grid), grid)
+        fut.result(30)
+        return fut
+
+    monkeypatch.setattr(query, "_guidance", ready_map)
+    q = run_query(s, start, goal, cfg)
+    assert q.guidance is not None and q.result.inference_time_s >= 0.0
+    assert inference_words(0.0125) == "inference 12.5 ms"
+
+
 def test_importing_the_package_needs_no_ros():
     code = (
         "import sys\n"

@@ -17,6 +17,7 @@ keeps the map and the parameters it started with. Parameters may be changed at r
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -72,6 +73,14 @@ def _parameter_descriptions() -> dict[str, str]:
 def _one_line(exc: BaseException) -> str:
     """An exception's message as one log line (its first line)."""
     return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
+def inference_words(seconds: float) -> str:
+    """The plan log's words for the guidance's cost: its making time, or that it was not ready
+    when planning ended (NaN: the answer did not wait for it)."""
+    if math.isnan(seconds):
+        return "guidance not ready when planning ended (not used)"
+    return f"inference {1000.0 * seconds:.1f} ms"
 
 
 def _check_model(cfg: NodeConfig) -> None:
@@ -329,7 +338,7 @@ def build_node_class():
             line = (
                 f"plan {n}: {res.planner} {what}; planning {res.planning_time_s:.3f} s of "
                 f"{cfg.time_limit:g}, answered in {total:.3f} s; samples {res.samples} "
-                f"({share} guided); inference {1000.0 * res.inference_time_s:.1f} ms; "
+                f"({share} guided); {inference_words(res.inference_time_s)}; "
                 f"map {snap.seq}"
             )
             (log.info if res.solved else log.warning)(line)

@@ -50,7 +50,8 @@ class QueryResult:
     Attributes:
         poses: (N, 3) world (x, y, yaw) along the path, metres and radians; empty if none.
         result: the planner's report (length in metres, times in seconds, sample counts).
-        guidance: the guidance map the plan used or was given (None when unguided).
+        guidance: the guidance map the plan used or was given (None when unguided, or when
+            the map was not ready when planning ended: it is not waited for).
         grid: the planning grid (obstacles grown by the robot radius).
         goal: the goal actually planned to (moved within the request's tolerance, or as asked).
     """
@@ -199,8 +200,8 @@ def _plan_oriented(grid, start, goal, cfg: NodeConfig, guidance) -> tuple[PlanRe
         used = stats.guidance
         if stats.guidance_ready_at is not None:
             ready = stats.guidance_ready_at - t0
-        if used is None and guidance.error is None:
-            used = guidance.result()
+        if used is None and guidance.done() and guidance.error is None:
+            used = guidance.result()  # ready, but after the last sample: what it cost
     res = PlanResult(
         planner=p.getName(),
         solved=exact,
@@ -210,7 +211,9 @@ def _plan_oriented(grid, start, goal, cfg: NodeConfig, guidance) -> tuple[PlanRe
         samples=int(stats.samples if stats is not None else p.numIterations()),
         guided_samples=int(stats.guided_samples if stats is not None else 0),
         planning_time_s=elapsed,
-        inference_time_s=used.info.inference_time_s if used is not None else 0.0,
+        inference_time_s=(
+            used.info.inference_time_s if used is not None else math.nan if guided else 0.0
+        ),
         bias_factor=cfg.bias_factor if guided else 0.0,
         seed=cfg.seed,
         repaired=bool(used is not None and used.info.band_added),
@@ -271,6 +274,8 @@ def run_query(
     else:
         res, poses = _plan_oriented(grid, start, goal, cfg, guidance)
     used = None
-    if isinstance(guidance, GuidanceFuture) and guidance.error is None:
+    # a map still being made when planning ended is not waited for: the answer goes out now,
+    # without that map (no guidance message; inference time NaN)
+    if isinstance(guidance, GuidanceFuture) and guidance.done() and guidance.error is None:
         used = guidance.result()
     return QueryResult(poses, res, used, grid, goal)

@@ -19,7 +19,8 @@ aliases and :data:`MAX_YAML_NODES` nodes counted with every alias expanded: a "b
 billions of nodes) is refused after composing its few hundred nodes, and nothing ever expands
 it (error messages use :func:`short_repr`).
 
-Standard library and PyYAML only; no OMPL.
+Standard library, PyYAML and :mod:`nets.input_limit` (the network input's limit, shared with
+the training tools) only; no OMPL.
 """
 
 from __future__ import annotations
@@ -29,15 +30,21 @@ import reprlib
 import struct
 from pathlib import Path
 
+from nets.input_limit import (
+    DEFAULT_MAX_INPUT_CELLS,
+    MAX_INPUT_CELLS_ENV,
+    env_cells,
+    input_size_problem,
+)
+
 from .errors import LwplanError
 
 #: Default largest map, in cells (rows x columns).
 DEFAULT_MAX_CELLS = 150_000_000
-#: Default largest network input, in cells (``--input-size`` squared).
-DEFAULT_MAX_INPUT_CELLS = 1024 * 1024
-#: Environment variables that raise (or lower) the two limits.
+#: The environment variable that raises (or lowers) it; the network input's limit
+#: (:data:`DEFAULT_MAX_INPUT_CELLS`, ``--input-size`` squared, and ``LWPLAN_MAX_INPUT_CELLS``)
+#: lives in :mod:`nets.input_limit`, shared with the training tools.
 MAX_CELLS_ENV = "LWPLAN_MAX_CELLS"
-MAX_INPUT_CELLS_ENV = "LWPLAN_MAX_INPUT_CELLS"
 
 #: Largest YAML file read, in bytes (a ROS map's YAML is a few hundred bytes).
 MAX_YAML_BYTES = 1 << 20
@@ -62,16 +69,10 @@ def short_repr(value: object) -> str:
 
 
 def _env_limit(name: str, default: int) -> int:
-    text = os.environ.get(name, "").strip()
-    if not text:
-        return default
     try:
-        value = int(text.replace("_", ""))
-    except ValueError:
-        value = 0
-    if value <= 0:
-        raise LwplanError(f"{name} must be a positive integer (cells), got {text!r}")
-    return value
+        return env_cells(name, default)
+    except ValueError as exc:
+        raise LwplanError(str(exc)) from None
 
 
 def max_cells() -> int:
@@ -115,14 +116,12 @@ def check_input_size(size: int, what: str = "--input-size") -> None:
     Raises:
         LwplanError: one line naming the size, the limit and how to raise it.
     """
-    cells = int(size) * int(size)
-    limit = max_input_cells()
-    if cells > limit:
-        raise LwplanError(
-            f"{what} {size} makes a {size} x {size} = {cells:,}-cell network input, over the "
-            f"limit of {limit:,} cells; set {MAX_INPUT_CELLS_ENV}={cells} to allow it "
-            "(about 0.5 KB of memory per input cell)"
-        )
+    try:
+        problem = input_size_problem(size, what)
+    except ValueError as exc:
+        raise LwplanError(str(exc)) from None
+    if problem:
+        raise LwplanError(problem)
 
 
 # ------------------------------------------------------------------ image headers

@@ -259,6 +259,7 @@ CASES = [
     ("lwplan-eval-net", _eval("--split", "bogus"), "invalid choice"),
     ("lwplan-eval-net", _eval("--split", "val", "--val-fraction", "0"), "--val-fraction"),
     ("lwplan-eval-net", _eval("--input-size", "100"), "--input-size"),
+    ("lwplan-eval-net", _eval("--input-size", "100000"), "LWPLAN_MAX_INPUT_CELLS"),
     ("lwplan-eval-net", _eval("--max", "0"), "--max"),
     ("lwplan-eval-net", _eval("--batch-size", "0"), "--batch-size"),
     ("lwplan-eval-net", _eval("--repeats", "0"), "--repeats"),

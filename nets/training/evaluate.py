@@ -53,6 +53,7 @@ from torch import nn
 
 from nets.checkpoint import CheckpointError, load_generator
 from nets.cliargs import OneLineParser, UsageError
+from nets.input_limit import input_size_problem
 from nets.models import UNet, to_model_input
 from nets.models.fuse import fold_for_inference
 from nets.resize import DEFAULT_INPUT_SIZE, network_shape, prepare_input, restore_output
@@ -438,6 +439,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise UsageError("--max must be >= 1")
     if args.input_size < 16 or args.input_size % 16:
         raise UsageError(f"--input-size must be a positive multiple of 16, got {args.input_size}")
+    try:  # the run-time plugin's limit: a huge input is refused before any work
+        problem = input_size_problem(args.input_size)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if problem:
+        raise UsageError(problem)
     ckpt = Path(args.checkpoint) if args.checkpoint else DEFAULT_MODEL
     if args.checkpoint is None and not ckpt.is_file():
         raise UsageError(f"no checkpoint given and the default model {ckpt} does not exist yet")

@@ -119,3 +119,18 @@ def test_all_is_the_user_api_and_the_rest_stays_importable():
     from lwplan_ompl.sampler import wire_planner
 
     assert L.wire_planner is wire_planner
+
+
+def test_the_package_version_is_the_one_released():
+    """``lwplan_ompl.__version__``, the version in pyproject.toml and the newest release in
+    CHANGELOG.md are the same."""
+    import re
+    from pathlib import Path
+
+    import lwplan_ompl
+
+    root = Path(__file__).resolve().parents[1]
+    toml = (root / "pyproject.toml").read_text()
+    declared = re.search(r'^version = "([^"]+)"', toml, re.M).group(1)
+    released = re.search(r"^## (\d+\.\d+\.\d+)", (root / "CHANGELOG.md").read_text(), re.M)
+    assert lwplan_ompl.__version__ == declared == released.group(1)

@@ -6,9 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import lwplan_ompl as L
 from nets import export
+from nets.checkpoint import save_checkpoint
+from nets.models import GENERATORS
 from nets.training import train
 from nets.training.synthetic import make_synthetic_dataset
 
@@ -63,11 +66,25 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
         for b in ("onnx", "torch")
     ]
     assert np.abs(raw[0] - raw[1]).max() <= 5e-4  # float32 rounding (onnx_speed_model0.5)
-    # an export that disagrees beyond the tolerance is refused and leaves nothing behind
-    other = tmp_path / "strict.onnx"
-    assert export.main([str(pt), "--out", str(other), "--tolerance", "1e-30"]) == 2
-    assert "differs from PyTorch" in _one_line(capsys)
-    assert not other.exists() and not list(tmp_path.glob(".*"))
     # export_beside leaves a matching export alone
     before = onx.stat().st_mtime_ns
     assert export.export_beside(pt) == onx and onx.stat().st_mtime_ns == before
+
+
+def test_an_export_that_disagrees_beyond_the_tolerance_is_refused_and_leaves_nothing(
+    tmp_path: Path, capsys
+) -> None:
+    """The check's refusal, on a small network that exports in seconds (lwnet's export, 20-30
+    s, is checked above): a faithful export differs from PyTorch only by float32 rounding,
+    which no tolerance of 1e-30 admits. A Res-UNet of two levels, 4 channels wide: about half
+    its output cells differ by an ulp or so (a 2-channel plain UNet can match exactly)."""
+    torch.manual_seed(0)
+    pt = save_checkpoint(tmp_path / "g.pt", GENERATORS["resunet"](base_channels=4, depth=2))
+    out = tmp_path / "strict.onnx"
+    assert export.main([str(pt), "--out", str(out), "--tolerance", "1e-30"]) == 2
+    line = _one_line(capsys)
+    assert "differs from PyTorch by" in line and "nothing written" in line
+    # refused for the rounding only: the same export passes the default tolerance
+    worst = float(line.split("differs from PyTorch by ")[1].split()[0])
+    assert 0 < worst <= export.DEFAULT_TOLERANCE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt"]  # no temporary file left

@@ -25,6 +25,16 @@ TINY: dict[str, dict[str, int]] = {
     "fastfcn": {"base_channels": 2},
 }
 
+#: The export test's baselines: tiny widths and the fewest levels (residual units, for
+#: Fast-FCN) that still hold every kind of layer of each network. The exporter's time grows with
+#: the number of layers traced, not their width: about half that of the five-level networks.
+SHALLOW: dict[str, dict[str, int]] = {
+    "unet": {"base_channels": 2, "depth": 3},
+    "resunet": {"base_channels": 2, "depth": 3},
+    "nestunet": {"base_channels": 2, "depth": 3},
+    "fastfcn": {"base_channels": 2, "blocks": 1},
+}
+
 ALL = sorted(GENERATORS)
 
 
@@ -98,10 +108,12 @@ def test_checkpoint_round_trip_and_fold(name: str, tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", BASELINES)
 def test_onnx_export_matches_pytorch(name: str, tmp_path: Path) -> None:
-    """The project's exporter (``torch.export``, 10-25 s a model; lwnet's export is tested in
-    ``test_onnx_export.py``)."""
+    """The project's exporter (``torch.export``, 5-10 s a model at :data:`SHALLOW`'s sizes;
+    lwnet's export at its full size is tested in ``test_onnx_export.py``)."""
     pytest.importorskip("onnxruntime")
-    g = _tiny(name).eval()
+    assert set(SHALLOW) == set(BASELINES)
+    torch.manual_seed(0)
+    g = GENERATORS[name](**SHALLOW[name]).eval()
     ckpt = save_checkpoint(tmp_path / f"{name}.pt", g)
     result = export_onnx(ckpt, tmp_path / f"{name}.onnx")
     assert result.path.is_file() and result.max_abs_diff <= 1e-4

@@ -118,11 +118,14 @@ def test_only_conv_then_batchnorm_is_folded() -> None:
     assert count_batchnorm(seq) == 2
 
 
-def test_fold_benchmark_writes_a_result(tmp_path) -> None:
+def test_fold_benchmark_writes_a_result(tmp_path, monkeypatch) -> None:
     import json
 
     from benchmarks.studies import bn_fold_speed
 
+    # its sizes, 128 and 256, cost the full-width UNet seconds a call on one thread; two
+    # smaller sides go through the same code (the shipped model's merged stem at both)
+    monkeypatch.setattr(bn_fold_speed, "SIZES", (32, 64))
     out = tmp_path / "fold.json"
     argv = ["--rounds", "1", "--calls", "1", "--unet-calls", "1", "--warmup", "0"]
     assert bn_fold_speed.main([*argv, "--threads", "1", "--out", str(out)]) == 0
@@ -132,10 +135,12 @@ def test_fold_benchmark_writes_a_result(tmp_path) -> None:
     for label in ("shipped", "unet"):
         entry = res["models"][label]
         assert entry["bn_folded"] > 0
-        for size in ("128", "256"):
+        assert {k for k in entry if k.isdigit()} == {"32", "64"}
+        for size in ("32", "64"):
             for v in entry["variants"]:
                 assert entry[size][f"{v}_ms"] > 0
-            assert entry[size]["bn_max_abs_difference"] < 1e-3
+            for v in set(entry["variants"]) - {"plain"}:
+                assert entry[size][f"{v}_max_abs_difference"] < 1e-3
 
 
 @pytest.mark.parametrize(

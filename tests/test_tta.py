@@ -82,14 +82,18 @@ def test_eval_net_tta_scores_the_mean_map_and_times_a_batch_of_eight(tmp_path: P
 
     data = make_synthetic_dataset(tmp_path / "ds", n_train=4, n_test=4, size=32, shard_size=4)
     ckpt = save_checkpoint(tmp_path / "g.pt", define_G("lwnet"), epoch=1)
+    # a narrow UNet baseline: the default one (31 M parameters) is timed and counted at 128
+    # and 256 cells in each run, most of the test's time
+    unet = save_checkpoint(tmp_path / "unet.pt", define_G("unet", base_channels=4), epoch=1)
     base = [str(ckpt), "--data", str(data), "--json", "--repeats", "1", "--warmup", "0"]
-    base += ["--threads", "1"]
+    base += ["--threads", "1", "--baseline", str(unet)]
     results = {}
     for flag in ([], ["--tta"]):
         assert evaluate.main([*base, *flag]) == 0
         results[bool(flag)] = json.loads(capsys.readouterr().out)
     assert results[False]["views"] == 1 and results[True]["views"] == 8
     assert results[True]["tta"] is True and results[False]["tta"] is False
-    assert results[True]["baseline"]["views"] == 1
+    assert results[True]["baseline"]["views"] == 1  # the baseline stays at batch 1
+    assert results[True]["baseline"]["model_config"]["base_channels"] == 4
     for r in results.values():
         assert 0.0 <= r["miou"] <= 1.0 and r["n"] == 4

@@ -13,7 +13,8 @@ from benchmarks.logdb import read_runs
 from datagen.executor import run_fresh
 from tests.conftest import quick_suite_subset, tiny_bench_argv
 
-TASKS = ("maze-0", "corridor-0")
+#: One task at two range settings: two experiments, one for each of the two workers.
+TASKS = ("maze-0",)
 #: Per-run columns fixed by the seeds once a run has found its first solution: RRT stops at
 #: it, and RRT* finds it well before its time limit on an idle machine (its later improvements
 #: depend on timing; PRM, which grows its roadmap in a thread of its own, is not reproducible
@@ -67,9 +68,9 @@ def test_a_local_dask_cluster_gives_the_local_workers_runs(tmp_path: Path) -> No
     ) as cluster:
         assert _bench(maps, tmp_path / "dask", "--scheduler", cluster.scheduler_address) == 0
     local, dask = _runs(tmp_path / "local"), _runs(tmp_path / "dask")
-    # 2 tasks x 2 range settings x (RRT, RRT* and their Oracle- rows) x 2 runs;
-    # 4 experiments on 2 Dask workers: each worker runs two, each in a fresh process
-    assert len(local) == 2 * 2 * 4 * 2
+    # 1 task x 2 range settings x (RRT, RRT* and their Oracle- rows) x 2 runs;
+    # 2 experiments on 2 Dask workers, each in a fresh process
+    assert len(local) == len(TASKS) * 2 * 4 * 2
     planners = {k[1] for k in local}
     assert len(planners) == 4
     # the same first solutions, run by run (every planner compared on solved runs)

@@ -67,7 +67,8 @@ def _self_check(mod) -> None:
 
     A 2 x 2 grid with one occupied cell: the wheel's ``SpaceInformation.isValid`` and
     ``checkMotion`` (inline C++ compiled into the wheel, calling the first virtual slots of our
-    classes), the clearance slot through the wheel's binding, ``getSpecs()`` (a data member
+    classes), the checker's margin (an extension built before it had one fails here), the
+    clearance slot through the wheel's binding, ``getSpecs()`` (a data member
     read at the wheel's offset), the objective's description and cost-to-go heuristic (data
     members read by the wheel's code) and the sampler's draw slots (through the wheel's
     ``StateSampler`` binding) must give the known answers.
@@ -88,9 +89,16 @@ def _self_check(mod) -> None:
     a[0], a[1] = 0.5, 0.5
     b[0], b[1] = 1.5, 1.5  # the occupied cell (row 1, col 1)
     c[0], c[1] = 1.5, 0.5
+    # with a margin: c's square (+- 0.2) stays in free cells, a corner of d's reaches (1, 1)
+    square = mod.GridChecker(walk, REAL_VECTOR, 0.2)
+    d = ob.State(space)
+    d[0], d[1] = 0.9, 0.9
     got = (
         si.isValid(a()),
         si.isValid(b()),
+        checker.isValid(d()),
+        square.isValid(c()),
+        square.isValid(d()),
         si.checkMotion(a(), c()),
         si.checkMotion(a(), b()),
         si.getStateValidityChecker().clearance(c()),
@@ -109,7 +117,8 @@ def _self_check(mod) -> None:
     sampler.sampleUniformNear(c(), a(), 0.1)
     inside = 0.0 <= b[0] < 2.0 and 0.0 <= b[1] < 2.0
     got += (inside, counters.drawn, counters.near)
-    want = (True, False, True, False, 1.0, ob.StateValidityCheckerSpecs.EXACT, 1, 1)
+    want = (True, False, True, True, False, True, False, 1.0)
+    want += (ob.StateValidityCheckerSpecs.EXACT, 1, 1)
     want += ("Guided path length", True, True, 1, 1)
     if got != want:
         raise RuntimeError(f"the loaded OMPL does not match the extension's layout ({got})")
@@ -232,11 +241,16 @@ def space_kind(space: ob.StateSpace) -> tuple[int, int]:
     )
 
 
-def grid_checker(si: ob.SpaceInformation, grid: OccupancyGrid):
-    """A compiled state validity checker for ``si``'s space on ``grid``."""
+def grid_checker(si: ob.SpaceInformation, grid: OccupancyGrid, margin: float = 0.0):
+    """A compiled state validity checker for ``si``'s space on ``grid``: the answers of
+    :class:`~lwplan_ompl.validity.GridValidityChecker` with the same ``margin`` (metres, in
+    [0, half a cell): the square around the state that must be free)."""
+    from .validity import check_margin  # validity imports this module
+
     kind, _ = space_kind(si.getStateSpace())
+    margin = check_margin(margin, grid.resolution)
     walk, sc = _cached(grid)
-    checker = _module_or_raise().GridChecker(walk, kind)
+    checker = _module_or_raise().GridChecker(walk, kind, margin)
     checker.grid = grid
     checker.checker = sc  # the Python reference of the same checks (same attribute as
     checker.motion_validator = None  # GridValidityChecker's)

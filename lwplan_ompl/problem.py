@@ -49,11 +49,37 @@ def check_point(grid: OccupancyGrid, label: str, p) -> tuple[float, float]:
     return x, y
 
 
+def check_square(grid: OccupancyGrid, label: str, x: float, y: float, margin: float) -> None:
+    """Check that the square of half-side ``margin`` (metres) around world (x, y) lies in free
+    cells inside the map (its four corners' cells: ``margin`` is under half a cell).
+
+    Raises:
+        LwplanError: naming the point and the margin.
+    """
+    m = margin
+    if m > 0 and not all(grid.is_free(x + dx, y + dy) for dx in (-m, m) for dy in (-m, m)):
+        raise LwplanError(
+            f"{label} ({x:g}, {y:g}) is within {m:.3g} m of an obstacle or the map's border "
+            "(Dubins and Reeds-Shepp states keep that margin)"
+        )
+
+
 def validate_task(
-    grid: OccupancyGrid, start: tuple[float, float], goal: tuple[float, float]
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    margin: float = 0.0,
 ) -> None:
     """Check that start and goal (world metres) are inside the map, in free cells, and in one
     8-connected free component.
+
+    Args:
+        grid: the map.
+        start, goal: world (x, y) in metres.
+        margin: metres; above 0, the square of this half-side around each point must be free
+            and inside the map too (the validity checker's margin on Dubins and Reeds-Shepp
+            spaces, :func:`~lwplan_ompl.validity.install_validity`, which refuses such a start
+            or goal).
 
     Raises:
         LwplanError: naming which point is wrong and why.
@@ -63,6 +89,7 @@ def validate_task(
         x, y = points[label] = check_point(grid, label, p)
         if not grid.is_free(x, y):
             raise LwplanError(f"{label} ({x:g}, {y:g}) is inside an obstacle")
+        check_square(grid, label, x, y, margin)
     if not grid.same_component(points["start"], points["goal"]):
         (sx, sy), (gx, gy) = points["start"], points["goal"]
         raise LwplanError(
@@ -147,7 +174,8 @@ def make_setup(
             per-state checks through the same checker).
         turning_radius: metres, for Dubins and Reeds-Shepp.
         start_yaw, goal_yaw: radians, for SE2-like spaces.
-        check: validate start and goal first (:func:`validate_task`).
+        check: validate start and goal first (:func:`validate_task`; on Dubins and
+            Reeds-Shepp spaces with the checker's margin too).
         native: the compiled checks (None: when available, see :mod:`lwplan_ompl.native`;
             False: the Python checks).
     """
@@ -156,7 +184,10 @@ def make_setup(
     sp = make_space(grid, space, turning_radius)
     ss = og.SimpleSetup(sp)
     si = ss.getSpaceInformation()
-    install_validity(si, grid, motion, native=native)
+    checker = install_validity(si, grid, motion, native=native)
+    if check:
+        for label, (x, y) in (("start", start), ("goal", goal)):
+            check_square(grid, label, float(x), float(y), checker.margin)
     ss.setOptimizationObjective(path_length_objective(si))
     ss.setStartAndGoalStates(make_state(sp, *start, start_yaw), make_state(sp, *goal, goal_yaw))
     return ss

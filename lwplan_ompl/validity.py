@@ -8,8 +8,27 @@ segment validator walks the exact cells the segment crosses (:mod:`lwplan_ompl.s
 
 Straight segments are the motions of ``RealVectorStateSpace`` and ``SE2StateSpace`` (whose
 interpolation is linear in x, y). Dubins and Reeds-Shepp motions are curves: for them
-:func:`install_validity` keeps OMPL's discrete validator, driven by the same grid checker, at a
-resolution of a quarter cell.
+:func:`install_validity` keeps OMPL's discrete validator, driven by the same grid checker, and
+makes the checker conservative so that an accepted curve never enters an occupied cell:
+
+* OMPL 1.7.0's discrete validator checks the states at ``t = j / n`` (``j = 1 .. n``) of a
+  motion, ``n = ceil(d / L)``, where ``d`` is the Dubins / Reeds-Shepp distance (the curve's
+  arc length in metres: both spaces interpolate at a constant speed along it) and ``L`` the
+  longest valid segment, ``extent * fraction`` (metres). The motion's first state is not
+  checked again: it is a start state or the end of an earlier motion, checked by the same
+  checker. Neighbouring checked states are at most ``L`` apart along the curve, so every point
+  of the curve lies within ``L / 2`` of a checked state (along the curve, hence in Euclidean
+  and in chessboard distance).
+* :func:`install_validity` sets ``L`` to at most a quarter cell and gives the checker a
+  margin ``m`` of ``L / 2`` (at most an eighth of a cell; :func:`curve_margin`): a state is
+  valid only when the axis-aligned square of half-side ``m`` around its (x, y) lies in free
+  cells inside the map, i.e. the cells of the square's four corners are free (the square is
+  narrower than a cell, so those are all the cells it overlaps). Every point of an accepted
+  curve then lies in such a square: in a free cell.
+
+The margin costs curved spaces the states within ``m`` of an obstacle or of the map's border
+(start and goal included), about an eighth of a cell. Straight-line spaces keep the plain
+point check, and their exact segment validator.
 """
 
 from __future__ import annotations
@@ -45,18 +64,60 @@ def is_straight_line_space(space: ob.StateSpace) -> bool:
     return isinstance(space, (ob.SE2StateSpace, ob.RealVectorStateSpace))
 
 
+#: Relative slack of :func:`curve_margin` over half the longest valid segment: covers the
+#: round-off of OMPL's segment count and of its interpolation (about 1e-15 of the
+#: coordinates), a million times over.
+MARGIN_SLACK = 1e-6
+
+
+def curve_margin(longest_segment: float) -> float:
+    """Half-side in metres of the square a state of a curved space must have free, for
+    discrete motion checks whose states are at most ``longest_segment`` metres apart along
+    the curve (every curve point is then within half of that of a checked state)."""
+    return 0.5 * float(longest_segment) * (1.0 + MARGIN_SLACK)
+
+
+def check_margin(margin: float, resolution: float) -> float:
+    """``margin`` (metres) as a float; ValueError unless it is finite, >= 0 and under half a
+    cell (the four corners of the checked square must cover every cell it overlaps)."""
+    try:
+        m = float(margin)
+    except (TypeError, ValueError):
+        raise ValueError(f"margin must be a number of metres, got {margin!r}") from None
+    if not (math.isfinite(m) and 0.0 <= m < 0.5 * resolution):
+        raise ValueError(
+            f"margin must be >= 0 and under half a cell ({0.5 * resolution:g} m), got {margin!r}"
+        )
+    return m
+
+
 class GridValidityChecker(ob.StateValidityChecker):
-    """A state is valid when its (x, y) lies in a free cell of the grid.
+    """A state is valid when its (x, y) lies in a free cell of the grid; with a ``margin``,
+    when the whole axis-aligned square of half-side ``margin`` around it does.
 
     ``clearance(state)`` returns the distance in metres from the state's cell centre to the
     nearest obstacle cell centre (from the grid's distance transform).
+
+    Args:
+        si: the SpaceInformation.
+        grid: the map.
+        checker: a :class:`SegmentChecker` on ``grid`` to share, or None.
+        margin: metres, in [0, half a cell). 0 (default): the point check. Above 0: the cells
+            of the four corners ``(x +- margin, y +- margin)`` must be free and inside the map;
+            :func:`install_validity` sets :func:`curve_margin` on Dubins and Reeds-Shepp
+            spaces, whose motions OMPL checks at discrete states (see the module's notes).
     """
 
     def __init__(
-        self, si: ob.SpaceInformation, grid: OccupancyGrid, checker: SegmentChecker | None = None
+        self,
+        si: ob.SpaceInformation,
+        grid: OccupancyGrid,
+        checker: SegmentChecker | None = None,
+        margin: float = 0.0,
     ) -> None:
         super().__init__(si)
         self.grid = grid
+        self.margin = check_margin(margin, grid.resolution)
         self.checker = checker if checker is not None else SegmentChecker(grid)
         self._pos = position_getter(si.getStateSpace())
         self._point_free = self.checker.point_free
@@ -66,7 +127,13 @@ class GridValidityChecker(ob.StateValidityChecker):
 
     def isValid(self, state) -> bool:  # noqa: N802 (OMPL's name)
         x, y = self._pos(state)
-        return self._point_free(x, y)
+        m = self.margin
+        if m == 0.0:
+            return self._point_free(x, y)
+        free = self._point_free
+        return (
+            free(x - m, y - m) and free(x + m, y - m) and free(x - m, y + m) and free(x + m, y + m)
+        )
 
     def clearance(self, state) -> float:
         x, y = self._pos(state)
@@ -139,27 +206,41 @@ def install_validity(
         si: the SpaceInformation of a 2-D position space (see :func:`position_getter`).
         grid: the map.
         motion: "segment" (exact, one call per motion; falls back to "discrete" on curved
-            Dubins/Reeds-Shepp motions) or "discrete" (OMPL's per-state checks, a quarter cell
-            apart).
+            Dubins/Reeds-Shepp motions) or "discrete" (OMPL's per-state checks, at most a
+            quarter cell apart).
         native: None (default): the compiled checks when they are available and not switched
             off by ``LWPLAN_NATIVE=0`` (:mod:`lwplan_ompl.native`); True: the compiled checks
             (ValueError when unavailable); False: the Python checks. Both give the same answers.
 
+    On Dubins and Reeds-Shepp spaces the checker gets the margin :func:`curve_margin` of the
+    longest valid segment set here, so that the discrete checks never accept a curve through an
+    occupied cell (see the module's notes). That holds for the space's bounds at this call:
+    changing the bounds, ``setStateValidityCheckingResolution`` or the checker afterwards
+    undoes it (a finer resolution or a larger ``setValidSegmentCountFactor`` keeps it).
+
     Returns:
         The installed validity checker: a :class:`GridValidityChecker`, or the compiled
-        ``lwplan_ompl._native.GridChecker`` (with the same ``grid`` and ``motion_validator``
-        attributes).
+        ``lwplan_ompl._native.GridChecker`` (with the same ``grid``, ``margin`` and
+        ``motion_validator`` attributes).
     """
     if motion not in ("segment", "discrete"):
         raise ValueError(f"motion must be 'segment' or 'discrete', got {motion!r}")
     space = si.getStateSpace()
     position_getter(space)  # fail early on an unsupported space
     compiled = _native.use_native(native)
-    checker = _native.grid_checker(si, grid) if compiled else GridValidityChecker(si, grid)
-    si.setStateValidityChecker(checker)
     extent = space.getMaximumExtent()
-    if extent > 0:
-        si.setStateValidityCheckingResolution(min(0.01, 0.25 * grid.resolution / extent))
+    fraction = min(0.01, 0.25 * grid.resolution / extent) if extent > 0 else None
+    margin = 0.0
+    if fraction is not None and not is_straight_line_space(space):
+        # OMPL's longest valid segment, computed at setup as extent * fraction (metres)
+        margin = curve_margin(extent * fraction)
+    if compiled:
+        checker = _native.grid_checker(si, grid, margin)
+    else:
+        checker = GridValidityChecker(si, grid, margin=margin)
+    si.setStateValidityChecker(checker)
+    if fraction is not None:
+        si.setStateValidityCheckingResolution(fraction)
     if motion == "segment" and is_straight_line_space(space):
         if compiled:
             checker.motion_validator = _native.segment_validator(si, grid)

@@ -124,21 +124,29 @@ int check_kind(int kind) {
     return kind;
 }
 
+// The state check of lwplan_ompl.validity.GridValidityChecker: with margin 0, (x, y) in a free
+// cell; with a margin m in (0, half a cell), the cells of the four corners (x +- m, y +- m) of
+// the square around it free (all the cells the square overlaps). The corners are computed as
+// the Python checker computes them (x - m, x + m in metres, then point_free), so both give the
+// same answers bit for bit.
 class GridChecker : public ob::StateValidityChecker {
   public:
-    GridChecker(std::shared_ptr<GridWalk> grid, int kind)
-        : ob::StateValidityChecker(nullptr), grid_(std::move(grid)), kind_(check_kind(kind)) {
+    GridChecker(std::shared_ptr<GridWalk> grid, int kind, double margin = 0.0)
+        : ob::StateValidityChecker(nullptr), grid_(std::move(grid)), kind_(check_kind(kind)),
+          margin_(margin) {
         if (!grid_) throw std::invalid_argument("GridChecker needs a grid");
+        if (!(margin_ >= 0.0 && margin_ < 0.5 * grid_->res))
+            throw std::invalid_argument("margin must be >= 0 and under half a cell");
         specs_.clearanceComputationType = ob::StateValidityCheckerSpecs::EXACT;
     }
     bool isValid(const ob::State *s) const override {
         const double *p = xy_of(s, kind_);
-        return grid_->point_free(p[0], p[1]);
+        return free_at(p[0], p[1]);
     }
     bool isValid(const ob::State *s, double &dist) const override {
         const double *p = xy_of(s, kind_);
         dist = grid_->clearance_at(p[0], p[1]);
-        return grid_->point_free(p[0], p[1]);
+        return free_at(p[0], p[1]);
     }
     double clearance(const ob::State *s) const override {
         const double *p = xy_of(s, kind_);
@@ -146,10 +154,19 @@ class GridChecker : public ob::StateValidityChecker {
     }
     std::shared_ptr<GridWalk> grid() const { return grid_; }
     int kind() const { return kind_; }
+    double margin() const { return margin_; }
 
   private:
+    bool free_at(double x, double y) const {
+        const double m = margin_;
+        if (m == 0.0) return grid_->point_free(x, y);
+        return grid_->point_free(x - m, y - m) && grid_->point_free(x + m, y - m) &&
+               grid_->point_free(x - m, y + m) && grid_->point_free(x + m, y + m);
+    }
+
     std::shared_ptr<GridWalk> grid_;
     int kind_;
+    double margin_;
 };
 
 // Straight motions (RealVector, SE2): exact grid walk of (x, y); OMPL's valid / invalid motion
@@ -319,8 +336,10 @@ BOOST_PYTHON_MODULE(_native) {
         bp::init<std::shared_ptr<ob::SpaceInformation>, int, double, double>());
 
     bp::class_<GridChecker, std::shared_ptr<GridChecker>, bp::bases<ob::StateValidityChecker>,
-               boost::noncopyable>("GridChecker", bp::init<std::shared_ptr<GridWalk>, int>())
+               boost::noncopyable>(
+        "GridChecker", bp::init<std::shared_ptr<GridWalk>, int, bp::optional<double>>())
         .add_property("kind", &GridChecker::kind)
+        .add_property("margin", &GridChecker::margin)
         .add_property("native_grid", &GridChecker::grid);
 
     bp::class_<SegmentValidator, std::shared_ptr<SegmentValidator>,

@@ -279,10 +279,20 @@ def make_planner(
         An ``og.Planner`` (not yet set up).
 
     Raises:
-        LwplanError: unknown planner, or a range that is not a positive number.
+        LwplanError: unknown planner, a range that is not a positive number, or PRM on a
+            Dubins space.
     """
     canon = canonical_planner_name(name)
     check_range_cells(range_cells)
+    if canon == "PRM" and isinstance(si.getStateSpace(), ob.DubinsStateSpace):
+        # PRM's roadmap is undirected: an edge checked from a to b may be driven from b to a,
+        # and a Dubins curve run the other way is another, unchecked curve (measured: paths
+        # 0.2 cell deep into obstacles). Reeds-Shepp curves reverse into themselves.
+        raise LwplanError(
+            "PRM cannot plan on a Dubins space (its undirected roadmap drives edges both ways, "
+            "Dubins motions are one-way); use RRT, RRTstar, InformedRRTstar or BIT*, or the "
+            "reedsshepp space"
+        )
     step = None if range_cells is None else float(range_cells) * float(resolution)
     if canon == "RRT":
         planner = og.RRT(si)

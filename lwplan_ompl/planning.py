@@ -174,7 +174,9 @@ def plan(
             f"the map's {grid.height}x{grid.width} cells"
         )
     seed_everything(seed)
-    ss = make_setup(grid, start, goal, space=space, check=False)
+    # check=True: on Dubins and Reeds-Shepp spaces a start or goal within the checker's margin
+    # is refused in one line (validate_task above has checked the rest)
+    ss = make_setup(grid, start, goal, space=space, check=True)
     si = ss.getSpaceInformation()
     guided = guidance is not None
     set_objective(ss, canon, guided)  # the guided BIT* family samples through our sampler

@@ -276,3 +276,27 @@ def test_start_within_the_margin_of_a_wall_is_refused_in_one_line():
         make_setup(grid, (1.5, 2.05), (22.5, 2.5), space="dubins")
     assert "\n" not in str(err.value)
     make_setup(grid, (1.5, 2.05), (22.5, 2.5), space="se2")  # a point check on straight spaces
+
+
+def test_plan_refuses_a_start_within_the_margin_in_one_line():
+    """``plan()`` (and so ``lwplan plan`` and the ROS node) refuses such a start before
+    planning, instead of coming back unsolved."""
+    grid, _, goal = straight_corridor()
+    with pytest.raises(L.LwplanError, match="within") as err:
+        L.plan(grid, (1.5, 2.05), goal[:2], planner="RRT", space="dubins", time_limit=0.05)
+    assert "\n" not in str(err.value)
+
+
+def test_prm_is_refused_on_a_dubins_space():
+    """PRM drives its undirected roadmap's edges both ways; a Dubins curve reversed is an
+    unchecked curve (paths went 0.2 cell into obstacles), so PRM is refused there. Reeds-Shepp
+    curves reverse into themselves and stay allowed."""
+    grid, start, goal = single_cells()
+    si = L.make_setup(grid, start[:2], goal[:2], space="dubins").getSpaceInformation()
+    with pytest.raises(L.LwplanError, match="PRM cannot plan on a Dubins space") as err:
+        make_planner("PRM", si)
+    assert "\n" not in str(err.value)
+    si = L.make_setup(grid, start[:2], goal[:2], space="reedsshepp").getSpaceInformation()
+    make_planner("PRM", si)
+    with pytest.raises(L.LwplanError, match="Dubins"):
+        L.plan(grid, start[:2], goal[:2], planner="PRM", space="dubins", time_limit=0.05)

@@ -167,7 +167,7 @@ def _plan_oriented(grid, start, goal, cfg: NodeConfig, guidance) -> tuple[PlanRe
         turning_radius=cfg.turning_radius,
         start_yaw=start[2],
         goal_yaw=goal[2],
-        check=False,
+        check=True,  # a pose within the curved spaces' margin is refused in one line
     )
     si = ss.getSpaceInformation()
     guided = guidance is not None

@@ -153,19 +153,6 @@ def test_onnx_with_a_bad_version_is_one_line_exit_2(tmp_path: Path, capsys) -> N
     assert onnx_format.META_MODEL_VERSION in line and "may hold only" in line
 
 
-@pytest.mark.slow
-def test_training_writes_the_version_into_best_onnx(tiny_dataset: Path, tmp_path: Path) -> None:
-    """The whole way: lwplan-train's own export at the end of the run (most of a minute)."""
-    run = tmp_path / "run"
-    argv = train_argv(tiny_dataset, run, "--epochs", "1", "--max-train", "8", "--max-val", "4")
-    argv.remove("--no-onnx")
-    assert train.main([*argv, "--model-version", "0.5"]) == 0
-    assert _meta(run / "best.onnx")[onnx_format.META_MODEL_VERSION] == "0.5"
-    grid = L.load_map(DEMO)
-    gm = L.GuidanceMap.from_model(grid, *TASK, checkpoint=run / "best.pt", repair=False)
-    assert (gm.info.backend, gm.info.model_version) == ("onnx", "0.5")
-
-
 @pytest.mark.parametrize(
     "value, needle",
     [("", "must not be empty"), ("1 0", "may hold only"), ("v" * 40, "at most 32")],

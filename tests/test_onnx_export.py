@@ -43,6 +43,7 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
     data = make_synthetic_dataset(tmp_path / "ds", n_train=8, n_test=2, size=32, shard_size=8)
     run = tmp_path / "run"
     argv = ["--data", str(data), "--out", str(run), "--epochs", "1", "--batch-size", "8"]
+    argv += ["--model-version", "0.5"]  # the label travels into the run's own export
     assert train.main([*argv, "--threads", "1", "--device", "cpu"]) == 0
     pt, onx = run / "best.pt", run / "best.onnx"
     assert onx.is_file() and "wrote" in capsys.readouterr().out
@@ -58,6 +59,9 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
         "onnx",
     )
     assert np.array_equal(auto.prob, direct.prob)
+    assert {auto.info.model_version, torch_.info.model_version, direct.info.model_version} == {
+        "0.5"
+    }
     # the networks agree; compared before the repair, whose threshold can turn a 1e-7
     # difference into a different route band for this barely trained model (seen on an
     # AMD EPYC: raw maps 6e-8 apart, repaired maps 0.52 apart in 30 cells)

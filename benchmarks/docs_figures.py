@@ -1,6 +1,6 @@
 """Regenerate the figure tables of the documentation from the committed result files.
 
-Every table of figures in ``README.md``, ``docs/results.md`` and ``MODEL_CARD.md`` sits between
+Every table of figures in ``README.md``, ``docs/results.md``, ``docs/limits.md`` and ``MODEL_CARD.md`` sits between
 two marker comments::
 
     <!-- figures:NAME -->
@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = "benchmarks/results"
 
 #: Files that hold generated blocks, relative to the repository root.
-DOC_FILES = ("README.md", "docs/results.md", "MODEL_CARD.md")
+DOC_FILES = ("README.md", "docs/results.md", "docs/limits.md", "MODEL_CARD.md")
 
 #: The unguided planners a user would pick instead (as ``benchmarks.aggregate.BASELINES``).
 BASELINES = ("InformedRRTstar", "BITstar", "AITstar", "EITstar")
@@ -89,6 +89,7 @@ TTA_FILE = "tta_views_model1.0.json"
 TTA_TEST_FILE = "net_eval_test_s13_model1.0_tta.json"
 ONNX_FILE = "onnx_speed_model0.8.json"
 LARGE_FILE = "large_map.json"
+HUGE_FILE = "huge_map.json"
 PLANNING_CHECKS = (
     (
         "40 generated validation tasks x 10 seeds",
@@ -540,6 +541,28 @@ def block_large_map() -> str:
     return text
 
 
+def block_huge_map() -> str:
+    d = load(HUGE_FILE)
+    rows = []
+    for mode, label in (("unguided", "`--no-guidance`"), ("guided", "the shipped model")):
+        r = d["runs"][mode]
+        rows.append(
+            [
+                label,
+                f"{r['wall_s']:.2f} s (target {r['target_s']:g} s)",
+                f"{r['peak_mb']:,.0f} MB (target {r['target_mb']:,.0f} MB)",
+                "met" if r["met"] else "not met",
+            ]
+        )
+    text = table(["`lwplan plan`", "wall time, start to exit", "peak memory", "target"], rows)
+    text += (
+        f"\n\n{d['map']}, start and goal 250 m apart, `--time {d['time_limit_s']:g}`; one "
+        f"process each on {d.get('host', '?')}. Source: `python -m benchmarks.huge_map`: "
+        f"`{RESULTS}/{HUGE_FILE}`."
+    )
+    return text
+
+
 def _net_rows(sets) -> list[list[str]]:
     rows = []
     for label, data, f in sets:
@@ -828,6 +851,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "twins-quick": block_twins_quick,
     "twins-real": block_twins_real,
     "large-map": block_large_map,
+    "huge-map": block_huge_map,
     "net-test": block_net_test,
     "net-val": block_net_val,
     "net-families": block_net_families,
@@ -895,7 +919,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.docs_figures",
         description="Regenerate (--write) or verify (--check) the figure tables between "
-        "'<!-- figures:NAME -->' markers in README.md, docs/results.md and MODEL_CARD.md from "
+        "'<!-- figures:NAME -->' markers in README.md, docs/results.md, docs/limits.md and MODEL_CARD.md from "
         "the committed files under benchmarks/results/.",
     )
     g = ap.add_mutually_exclusive_group(required=True)

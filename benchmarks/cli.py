@@ -168,8 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--infer-first",
         action="store_true",
         help="Guided-* runs wait for the network's map before planning and its inference time "
-        "is added to their times (the old mode); default: overlapped inference, planning "
-        "starts at once with uniform sampling and switches to the map when it is ready",
+        "is added to their times, so that every run is reproducible sample for sample; "
+        "default: overlapped inference, planning starts at once with uniform sampling and "
+        "switches to the map when it is ready",
     )
     p.add_argument(
         "--no-repair",
@@ -189,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="add the Route-* rows (the default): planners guided by the learning-free route "
         "band (GuidanceMap.route: the band along the shortest route pulled taut, no network), "
         "made once per task with its set-up time added to their times; --no-route leaves "
-        "them out (and resumes output folders made before the rows existed)",
+        "them out",
     )
     p.add_argument(
         "--density-radius",
@@ -214,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=True,
         help="the repaired maps' route band follows the route pulled taut "
         "(RepairConfig(taut=True), the default); --no-taut-band: along the 8-connected grid "
-        "route, the earlier default",
+        "route, for comparison (the taut band converged faster: docs/history/experiments.md)",
     )
     p.add_argument(
         "--inference-threads",

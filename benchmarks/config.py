@@ -83,7 +83,7 @@ class BenchConfig:
             it was run without Route-* rows and resumes with ``--no-route``.
         taut_band: the repaired maps' route band follows the route pulled taut
             (``RepairConfig(taut=True)``, the default there too); False (``--no-taut-band``):
-            along the 8-connected grid route, the earlier default.
+            along the 8-connected grid route (for comparison).
     """
 
     suite: str = "quick"

@@ -76,11 +76,22 @@ def die_with_parent(parent_pid: int | None = None) -> None:
         os.kill(os.getpid(), signal.SIGKILL)  # the end the parent-death signal would give
 
 
+#: What a worker's pipe to the main process raises when that process stops mid-talk.
+_LOST_PARENT = (BrokenPipeError, ConnectionResetError, EOFError)
+
+
 def _quiet_lost_parent(args) -> None:
     """Thread exception hook of a worker: a pipe to the main process that broke because that
     process stopped (Ctrl-C, SIGTERM) is not worth a traceback."""
-    if not issubclass(args.exc_type, (BrokenPipeError, ConnectionResetError, EOFError)):
+    if not issubclass(args.exc_type, _LOST_PARENT):
         threading.__excepthook__(args)
+
+
+def _quiet_lost_parent_sys(exc_type, exc, tb) -> None:
+    """The same for ``sys.excepthook``: multiprocessing's handle-sharing thread catches its own
+    errors and reports them through ``sys.excepthook``, not through the thread hook."""
+    if not issubclass(exc_type, _LOST_PARENT):
+        sys.__excepthook__(exc_type, exc, tb)
 
 
 def loader_worker_init(worker_id: int) -> None:
@@ -95,3 +106,4 @@ def loader_worker_init(worker_id: int) -> None:
     """
     die_with_parent()
     threading.excepthook = _quiet_lost_parent
+    sys.excepthook = _quiet_lost_parent_sys

@@ -215,3 +215,28 @@ def _train(data: Path, out: Path) -> list[str]:
 
 def test_train_stops_on_sigterm_and_its_loader_workers_die_with_it(dataset, tmp_path):
     _both(_train(dataset, tmp_path / "R1"), _train(dataset, tmp_path / "R2"), 1)
+
+
+def test_a_loader_worker_stays_quiet_when_the_main_process_drops_its_handle_pipe():
+    # multiprocessing's handle-sharing thread (it hands a batch's file descriptors to the main
+    # process) reports its errors through sys.excepthook; a pipe the stopping main process
+    # reset is not worth a traceback there, any other error still is
+    code = (
+        "import sys, threading\n"
+        "from nets.processes import loader_worker_init\n"
+        "loader_worker_init(0)\n"
+        "for exc in (ConnectionResetError(104, 'reset'), BrokenPipeError(), EOFError()):\n"
+        "    sys.excepthook(type(exc), exc, None)\n"
+        "sys.excepthook(ValueError, ValueError('kept'), None)\n"
+        "def fail():\n"
+        "    raise ConnectionResetError(104, 'reset')\n"
+        "t = threading.Thread(target=fail)\n"
+        "t.start()\n"
+        "t.join()\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env=ENV, capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    assert "ValueError: kept" in r.stderr
+    assert "Reset" not in r.stderr and "BrokenPipe" not in r.stderr and "EOFError" not in r.stderr

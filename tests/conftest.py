@@ -1,11 +1,31 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+#: Most worker processes ``-n auto`` starts (each holds PyTorch and its own session fixtures).
+MAX_WORKERS = 8
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # one compute thread per worker (and per process a test starts): the workers already use
+    # every CPU, and threads that wait on each other's cores spin instead of computing
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: the CPUs this process may run on (not the host's, as psutil counts in a
+    container), at most :data:`MAX_WORKERS`."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, MAX_WORKERS))
+
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"

@@ -37,6 +37,7 @@ def tiny(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_tiny_run_outputs(tiny):
     logs = sorted(p.stem for p in (tiny / "logs").glob("*.log"))
     assert logs == sorted(f"{t}@{s}" for t in TINY_TASKS for s in ("default", "paper"))
@@ -89,6 +90,7 @@ def test_tiny_run_outputs(tiny):
     assert (tiny / "summary.md").read_text().startswith("# Benchmark summary")
 
 
+@pytest.mark.slow
 def test_guided_run_with_the_shipped_model(tmp_path):
     """The default model guides Guided-RRT; its inference time is recorded and summarised."""
     out = tmp_path / "out"
@@ -115,6 +117,7 @@ def test_guided_run_with_the_shipped_model(tmp_path):
     assert "inference time (s)" in (out / "summary.md").read_text()
 
 
+@pytest.mark.slow
 def test_overlapped_inference_rows(tmp_path):
     """Default mode: Guided-* runs start at once (nothing added to their times) and draw guided
     samples only once the map is ready; GuidedRaw-* rows use the unrepaired map."""
@@ -144,6 +147,7 @@ def test_overlapped_inference_rows(tmp_path):
     assert any(r["guided_samples"] > 0 for r in by["Guided-RRTstar"])
 
 
+@pytest.mark.slow
 def test_guided_share_matches_bias(tiny):
     rows = read_runs(tiny / "benchmark.db")
     by = {}
@@ -178,6 +182,7 @@ def test_guided_share_matches_bias(tiny):
             assert r["solution_length"] <= r["first_solution_length"] * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_converter_round_trip(tiny, tmp_path):
     logs = sorted((tiny / "logs").glob("*.log"))
     db = logs_to_db(logs, tmp_path / "rt.db")
@@ -405,6 +410,7 @@ def test_help_explains_every_option(capsys):
         assert opt in text
 
 
+@pytest.mark.slow
 def test_runs_record_the_segment_validators_valid_fraction(tmp_path):
     """OMPL's 'valid segment fraction' stays 0 with our validator, so each run
     carries our own fraction (in (0, 1] on a map with walls)."""
@@ -508,6 +514,7 @@ def test_results_of_another_model_are_not_resumed_and_force_starts_over(tmp_path
     assert not (out / "logs").exists()
 
 
+@pytest.mark.slow
 def test_density_radius_option_reaches_the_guided_runs(tmp_path):
     """The density radius (the default): the guided RRT* runs end with a rewire factor below
     OMPL's (the tuner scaled it for the guided samples); with --no-density-radius they keep

@@ -59,6 +59,7 @@ def _same_seeded_runs(local: dict[tuple, dict], dask: dict[tuple, dict]) -> set[
     return compared
 
 
+@pytest.mark.slow
 def test_a_local_dask_cluster_gives_the_local_workers_runs(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     maps = quick_suite_subset(tmp_path / "maps", TASKS)

@@ -227,6 +227,7 @@ def test_truncated_shard_is_made_again(reference: Path, tmp_path: Path) -> None:
     assert _bytes(out) == _bytes(reference)
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_same_bytes(reference: Path, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
@@ -377,6 +378,7 @@ def test_min_size_table_matches_generators() -> None:
         Params(count=1, size=(20, 20), families=("maze",)).validate()
 
 
+@pytest.mark.slow
 def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
     """SIGKILL a real ``lwplan-datagen`` mid-job, run it again, compare with an uninterrupted run."""
     import os
@@ -436,6 +438,7 @@ def test_killed_process_resumes_to_same_bytes(tmp_path: Path) -> None:
     assert _bytes(out) == _bytes(ref)
 
 
+@pytest.mark.slow
 def test_ctrl_c_with_two_workers_exits_130_and_resumes(tmp_path: Path) -> None:
     """SIGINT to a real ``lwplan-datagen --workers 2``: exit 130, one line, finished shards kept."""
     import os

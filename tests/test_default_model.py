@@ -50,6 +50,7 @@ def test_default_guidance_connects_start_and_goal(start, goal) -> None:
     assert g.info.source.startswith("model:") and g.info.inference_time_s > 0
 
 
+@pytest.mark.slow
 def test_plan_cli_uses_the_default_model(tmp_path) -> None:
     demo = L.__path__[0] + "/data/maps/demo_rooms.png"
     argv = ["plan", demo, "--start", "10", "10", "--goal", "118", "118", "--time", "2", "--json"]

@@ -125,6 +125,7 @@ def test_missing_result_file_is_one_line(monkeypatch, capsys):
     assert "no_such_file.json is missing" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_readme_example_runs():
     """The README's Python example reaches a planned path as written (repository root)."""
     readme = (F.ROOT / "README.md").read_text()

@@ -73,6 +73,7 @@ def _run_all(scripts: list[str], env: dict | None = None) -> list[subprocess.Com
     return done
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solve", [False, True], ids=["import-only", "solve"])
 def test_every_import_order_exits_zero(solve):
     cases = [(imp, first) for imp in OMPL_IMPORTS for first in (True, False)]

@@ -121,6 +121,7 @@ def _all_modules(packages: tuple[str, ...]) -> list[str]:
     return names
 
 
+@pytest.mark.slow
 def test_importing_every_runtime_module_loads_no_training_code() -> None:
     modules = [
         m for m in _all_modules(("lwplan_ompl", "nets")) if not _within(m, ("nets.training",))
@@ -139,6 +140,7 @@ def test_importing_every_runtime_module_loads_no_training_code() -> None:
     assert json.loads(proc.stdout) == []
 
 
+@pytest.mark.slow
 def test_importing_every_nets_module_needs_no_ompl() -> None:
     modules = _all_modules(("nets",))
     assert "nets.training.train" in modules
@@ -156,6 +158,7 @@ def test_importing_every_nets_module_needs_no_ompl() -> None:
     assert json.loads(proc.stdout) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["onnx", "torch"])
 def test_from_model_loads_no_training_module(backend: str) -> None:
     demo = ROOT / "lwplan_ompl" / "data" / "maps" / "demo_rooms.png"

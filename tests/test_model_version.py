@@ -80,6 +80,7 @@ def test_shipped_files_carry_the_version_and_onnx_is_still_preferred() -> None:
     assert backends.resolve(backends.DEFAULT_MODEL, "auto", "cpu")[0] == "onnx"
 
 
+@pytest.mark.slow
 def test_plan_names_the_model_version(capsys) -> None:
     argv = ["plan", DEMO, "--start", "10", "10", "--goal", "118", "118", "--time", "0.5"]
     lwplan_main([*argv, "--infer-first", "--json"])
@@ -119,6 +120,7 @@ def test_bad_versions_are_one_line_checkpoint_errors(tmp_path: Path, bad) -> Non
     assert "\n" not in str(exc.value)
 
 
+@pytest.mark.slow
 def test_training_records_the_version(tiny_dataset: Path, tmp_path: Path, capsys) -> None:
     run = tmp_path / "run"
     argv = train_argv(tiny_dataset, run, "--epochs", "1", "--max-train", "8", "--max-val", "4")

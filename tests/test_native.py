@@ -87,6 +87,7 @@ def _random_points(grid: OccupancyGrid, rng, n: int) -> np.ndarray:
     return pts
 
 
+@pytest.mark.slow
 def test_same_answers_as_python_on_random_states_and_segments(grid):
     rng = np.random.default_rng(11)
     ref = SegmentChecker(grid)

@@ -118,6 +118,7 @@ def test_architecture_mismatch(tmp_path) -> None:
         load_generator(tmp_path / "future.pt")
 
 
+@pytest.mark.slow
 def test_load_generator_imports_no_training_code() -> None:
     # (tqdm is not checked: ``import torch`` itself imports it.)
     import subprocess

@@ -42,6 +42,7 @@ def test_train_defaults_are_the_shipped_models_recipe() -> None:
         assert ours[key] == shipped[key], key
 
 
+@pytest.mark.slow
 def test_train_end_to_end_and_resume(dataset: Path, tmp_path: Path, capsys) -> None:
     full = tmp_path / "full"
     assert train.main(train_argv(dataset, full, "--epochs", "2", *PAPER)) == 0
@@ -248,6 +249,7 @@ def test_eval_bad_inputs(tmp_path: Path, dataset: Path, capsys, monkeypatch) -> 
     assert "default model" in one_line_error(capsys)
 
 
+@pytest.mark.slow
 def test_eval_val_split_is_the_training_runs_held_out_maps(
     dataset: Path, tmp_path: Path, capsys
 ) -> None:

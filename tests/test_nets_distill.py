@@ -36,6 +36,7 @@ def setup(tmp_path_factory) -> tuple[Path, Path, Path]:
     return data, ckpt, folder
 
 
+@pytest.mark.slow
 def test_targets_are_the_eight_view_mean_of_every_training_scenario(setup) -> None:
     data, ckpt, folder = setup
     targets = np.load(folder / TARGETS_NAME)
@@ -73,6 +74,7 @@ def test_an_interrupted_run_resumes(setup, tmp_path: Path) -> None:
     assert np.array_equal(np.load(copy / TARGETS_NAME), full)
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_exit_2(setup, tmp_path: Path, capsys) -> None:
     data, ckpt, folder = setup
     cases = [
@@ -127,6 +129,7 @@ def _weights(path: Path) -> torch.Tensor:
     return torch.cat([p.detach().flatten() for p in model.parameters()])
 
 
+@pytest.mark.slow
 def test_training_with_a_teacher_trains_on_its_maps(setup, tmp_path: Path) -> None:
     data, _, folder = setup
     base = ("--lambda-gan", "0", "--epochs", "1", "--seed", "0")

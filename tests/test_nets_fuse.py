@@ -118,6 +118,7 @@ def test_only_conv_then_batchnorm_is_folded() -> None:
     assert count_batchnorm(seq) == 2
 
 
+@pytest.mark.slow
 def test_fold_benchmark_writes_a_result(tmp_path, monkeypatch) -> None:
     import json
 

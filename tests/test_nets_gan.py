@@ -127,6 +127,7 @@ def test_discriminator_step_can_be_skipped_and_noise_added() -> None:
 
 
 # ----------------------------------------------------------------------------- CLI
+@pytest.mark.slow
 def test_gan_options_train_from_a_warm_start(
     dataset: Path, tmp_path: Path, capsys, plain_run: Path
 ) -> None:

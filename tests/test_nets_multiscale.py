@@ -93,6 +93,7 @@ def _args(data: Path, out: Path, *extra: str) -> list[str]:
     return train_argv(data, out, "--lambda-gan", "0", "--epochs", "1", "--seed", "3", *extra)
 
 
+@pytest.mark.slow
 def test_multiscale_training_runs_records_and_changes_the_weights(
     dataset: Path, tmp_path: Path
 ) -> None:

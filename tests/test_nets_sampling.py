@@ -110,6 +110,7 @@ def test_family_item_weights(dataset: Path) -> None:
         family_item_weights(ds, [(f, 0.0) for f in present])
 
 
+@pytest.mark.slow
 def test_family_weight_trains_and_is_recorded(
     dataset: Path, tmp_path: Path, plain_run: Path
 ) -> None:

@@ -63,6 +63,7 @@ def test_shapes_range_and_bad_input(name: str) -> None:
         g(torch.rand(1, 3, 32, 32))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL)
 def test_gradient_steps_lower_the_loss(name: str) -> None:
     g = _tiny(name).train()

@@ -48,6 +48,7 @@ def test_config_check_names_the_option() -> None:
         TrainConfig(data="d", out="o", d_every=0).check()
 
 
+@pytest.mark.slow
 def test_train_from_python_equals_the_cli(dataset: Path, tmp_path: Path) -> None:
     extra = ("--epochs", "1", "--lambda-gan", "1", "--seed", "3", "--precision", "fp32")
     assert train.main(train_argv(dataset, tmp_path / "cli", *extra)) == 0

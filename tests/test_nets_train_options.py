@@ -99,6 +99,7 @@ def test_val_data_validates_on_another_dataset(dataset: Path, tmp_path: Path, ca
         assert not bad.exists()
 
 
+@pytest.mark.slow
 def test_several_datasets_train_together(dataset: Path, tmp_path: Path, capsys) -> None:
     other = make_synthetic_dataset(tmp_path / "other", n_train=12, n_test=4, size=32, seed=5)
     out = tmp_path / "run"

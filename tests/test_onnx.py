@@ -93,6 +93,7 @@ def test_runtime_imports_no_extras_and_onnx_backend_no_torch() -> None:
     assert proc.stdout.split() == ["[]", "onnx", "[]"]
 
 
+@pytest.mark.slow
 def test_runtime_works_end_to_end_without_torch(tmp_path: Path) -> None:
     """torch blocked: lwplan plan and use_guidance run; the PyTorch tools say so in one line."""
     proc = _subprocess(
@@ -153,6 +154,7 @@ def test_dataset_generator_needs_no_torch(tmp_path: Path) -> None:
     assert (out / "manifest.json").is_file()
 
 
+@pytest.mark.slow
 def test_missing_onnxruntime() -> None:
     proc = _subprocess(
         f"""

@@ -75,6 +75,7 @@ def test_train_writes_best_onnx_that_the_runtime_prefers(tmp_path: Path, capsys)
     assert export.export_beside(pt) == onx and onx.stat().st_mtime_ns == before
 
 
+@pytest.mark.slow
 def test_an_export_that_disagrees_beyond_the_tolerance_is_refused_and_leaves_nothing(
     tmp_path: Path, capsys
 ) -> None:

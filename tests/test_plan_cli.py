@@ -12,6 +12,7 @@ from tests.conftest import DEMO_MAPS, dense_segment_hits
 DEMO = DEMO_MAPS / "demo_rooms.png"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("planner", ["RRT", "RRTstar", "InformedRRTstar", "PRM"])
 def test_paths_on_a_maze_are_collision_free_by_a_dense_check(shared_data, planner):
     grid = L.load_map(shared_data / "mp_validation" / "mazes" / "800.png")
@@ -230,6 +231,7 @@ def test_cli_help_explains_every_option(capsys):
         assert opt in text
 
 
+@pytest.mark.slow
 def test_plan_overlaps_inference_by_default_and_reports_it(tmp_path):
     """lwplan plan starts planning at once and switches to the network's map when it is ready;
     --infer-first waits for it (then no 'in use after' time); --no-repair keeps the raw map."""

@@ -136,6 +136,7 @@ def _bench_argv(maps: Path, out: Path) -> list[str]:
     return [*argv, "--pictures", "0", "--no-progress", "--out", str(out)]
 
 
+@pytest.mark.slow
 def test_bench_full_disk_then_resume(small_disk, tmp_path):
     """A task's log (written by OMPL, which does not report the error itself) does not fit;
     then, from the finished logs, a database that does not fit (SQLite's own error)."""

@@ -190,6 +190,7 @@ def _both(argv_term: list[str], argv_kill: list[str], workers: int) -> None:
                 proc.communicate()
 
 
+@pytest.mark.slow
 def test_bench_stops_on_sigterm_and_its_workers_die_with_it(maps, tmp_path):
     # the progress manager and two task processes
     _both(_bench(maps, tmp_path / "B1"), _bench(maps, tmp_path / "B2"), 3)
@@ -213,6 +214,7 @@ def _train(data: Path, out: Path) -> list[str]:
     ]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_train_stops_on_sigterm_and_its_loader_workers_die_with_it(dataset, tmp_path):
     _both(_train(dataset, tmp_path / "R1"), _train(dataset, tmp_path / "R2"), 1)
 

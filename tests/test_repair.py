@@ -280,6 +280,7 @@ def test_future_lowers_the_switch_interval_only_while_pending():
     assert sys.getswitchinterval() == pytest.approx(before)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("planner", ["RRT", "RRTstar", "PRM"])
 def test_guidance_in_an_unreachable_pocket_still_solves_every_run(planner):
     """Target: guidance placed in an unreachable pocket, bias 0.9, solves 100 %."""

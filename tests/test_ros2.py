@@ -351,6 +351,7 @@ def test_rotated_origin_is_refused(client, node):
     assert len(client.plan(LEFT, RIGHT).poses) > 0
 
 
+@pytest.mark.slow
 def test_map_update_during_a_plan(client, node):
     """A plan keeps the map it started with; the next plan uses the new one."""
     first, second = wall_map(slice(32, 38)), wall_map(slice(2, 8))
@@ -485,6 +486,7 @@ def test_map_publisher_script(env, tmp_module, client):
     assert rc == 0 and "Traceback" not in pub.text()
 
 
+@pytest.mark.slow
 def test_bad_start_up_input_is_one_line_exit_2(env):
     full = {**os.environ, **env}
     cases = [

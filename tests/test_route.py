@@ -181,6 +181,7 @@ def test_old_summaries_without_route_rows_have_no_route_comparison():
     assert "Route-*" not in md
 
 
+@pytest.mark.slow
 def test_tiny_benchmark_has_route_rows_with_their_time_included(tmp_path):
     maps = quick_suite_subset(tmp_path / "maps", ("corridor-0",))
     out = tmp_path / "out"

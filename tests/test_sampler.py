@@ -179,6 +179,7 @@ def test_near_and_gaussian_sampling_behave_like_ompls(wall_grid):
     assert stats.near_samples == 6000 and stats.samples == 0
 
 
+@pytest.mark.slow
 def test_repeated_planning_frees_its_samplers_and_setups():
     """plan() in a loop (a robot replanning) must not keep samplers or setups alive: OMPL
     holds them from C++, so a Python-side cycle (a bound method stored on the sampler, a

@@ -94,6 +94,7 @@ def _open_map(rng, h, w):
     return free & (rng.random((h, w)) > rng.choice([0.0, 0.001, 0.01]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("bound_cells", [1 << 20, 600])  # the exact bound, then blocks
 def test_jumps_give_the_step_walks_answer(monkeypatch, bound_cells):
     monkeypatch.setattr(segments, "EXACT_BOUND_CELLS", bound_cells)

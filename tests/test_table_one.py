@@ -39,6 +39,7 @@ def _one_line(capsys) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_table_from_checkpoints(setup, tmp_path: Path, capsys) -> None:
     data, runs = setup
     out = tmp_path / "t1"
@@ -96,6 +97,7 @@ def test_cuda_without_cuda(setup, capsys) -> None:
     assert "no CUDA" in _one_line(capsys)
 
 
+@pytest.mark.slow
 def test_train_equal_budget_then_resume(setup, tmp_path: Path, capsys) -> None:
     data, _ = setup
     runs = tmp_path / "runs"

@@ -74,6 +74,7 @@ def test_guidance_with_tta_uses_eight_views_and_differs():
     assert native.info.views == 4 and native.info.input_shape == (32, 64)
 
 
+@pytest.mark.slow
 def test_eval_net_tta_scores_the_mean_map_and_times_a_batch_of_eight(tmp_path: Path, capsys):
     import nets.training.evaluate as evaluate
     from nets.checkpoint import save_checkpoint

@@ -25,7 +25,10 @@ from setuptools.command.build_ext import build_ext
 SOURCES = ["lwplan_ompl/native_src/module.cpp"]
 DEPENDS = [
     "lwplan_ompl/native_src/grid_walk.hpp",
+    "lwplan_ompl/native_src/guided_objective.hpp",
+    "lwplan_ompl/native_src/guided_sampler.hpp",
     "lwplan_ompl/native_src/ompl_layout.hpp",
+    "lwplan_ompl/native_src/route_search.hpp",
 ]
 
 

@@ -39,7 +39,13 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = "benchmarks/results"
 
 #: Files that hold generated blocks, relative to the repository root.
-DOC_FILES = ("README.md", "docs/results.md", "docs/limits.md", "MODEL_CARD.md")
+DOC_FILES = (
+    "README.md",
+    "docs/results.md",
+    "docs/limits.md",
+    "docs/route-band.md",
+    "MODEL_CARD.md",
+)
 
 #: The unguided planners a user would pick instead (as ``benchmarks.aggregate.BASELINES``).
 BASELINES = ("InformedRRTstar", "BITstar", "AITstar", "EITstar")
@@ -90,6 +96,7 @@ TTA_TEST_FILE = "net_eval_test_s13_model1.0_tta.json"
 ONNX_FILE = "onnx_speed_model0.8.json"
 LARGE_FILE = "large_map.json"
 HUGE_FILE = "huge_map.json"
+ROUTE_SPEED_FILE = "route_speed.json"
 PLANNING_CHECKS = (
     (
         "40 generated validation tasks x 10 seeds",
@@ -563,6 +570,38 @@ def block_huge_map() -> str:
     return text
 
 
+def block_route_speed() -> str:
+    d = load(ROUTE_SPEED_FILE)
+    groups: dict[tuple[int, int], list[str]] = {}
+    for name, m in d["maps"].items():
+        groups.setdefault(tuple(m["shape"]), []).append(name)
+
+    def span(names: list[str], search: str, when: str) -> str:
+        ms = [d["maps"][n][search][when]["wall_ms_median"] for n in names]
+        lo, hi = min(ms), max(ms)
+        return f"{lo:.1f} ms" if round(lo, 1) == round(hi, 1) else f"{lo:.1f}-{hi:.1f} ms"
+
+    rows = []
+    for shape, names in sorted(groups.items()):
+        row = [", ".join(f"`{n}`" for n in names), f"{shape[0]} x {shape[1]}"]
+        for when in ("warm", "cold"):
+            row.append(f"{span(names, 'compiled', when)} ({span(names, 'scikit-image', when)})")
+        rows.append(row)
+    head = ["map", "cells", "set-up, warm grid", "fresh grid"]
+    text = table(head, rows)
+    target = d.get("targets_ms", {}).get("256x256")
+    text += (
+        "\n\nMedian wall-clock time of a `GuidanceMap.route` call with the compiled route search "
+        "(with scikit-image's `MCP_Geometric`, the fallback without the compiled part, in "
+        f"brackets; timed in turns in one run on a machine with {d['machine']['cpus']} CPUs, "
+        f"load average {d['machine']['load_average_at_end']:g} at the end)"
+        + (f"; set-up target {target:g} ms on a 256 x 256 map" if target else "")
+        + f". Source: `{d.get('command', 'python -m benchmarks.route_speed')}`: "
+        f"`{RESULTS}/{ROUTE_SPEED_FILE}`."
+    )
+    return text
+
+
 def _net_rows(sets) -> list[list[str]]:
     rows = []
     for label, data, f in sets:
@@ -852,6 +891,7 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "twins-real": block_twins_real,
     "large-map": block_large_map,
     "huge-map": block_huge_map,
+    "route-speed": block_route_speed,
     "net-test": block_net_test,
     "net-val": block_net_val,
     "net-families": block_net_families,

@@ -11,8 +11,12 @@ Two figures per map: ``cold`` on a fresh copy of the grid (its free-component la
 ``make_setup`` also computes and caches on the grid, are computed inside the call) and
 ``warm`` on a grid whose labels are already there (what the call costs after ``make_setup``).
 Each is the median and the minimum of ``--repeats`` calls, wall clock and process CPU time (CPU
-time is less sensitive to other jobs on a shared machine). Set-up targets: <= 10 ms on a
-256 x 256 map; the large map within the setup budget of :mod:`benchmarks.large_map` (1 s).
+time is less sensitive to other jobs on a shared machine). Both route searches are timed side
+by side on each map: ``compiled`` (the extension's A*, the default where the compiled part is in
+use) and ``scikit-image`` (``MCP_Geometric``, the fallback without it), each map's two
+searches in turns of one call each, so that both see the same machine. Set-up targets:
+<= 10 ms on a 256 x 256 map; the large map within the setup budget of
+:mod:`benchmarks.large_map` (1 s).
 
 Run: ``python -m benchmarks.route_speed [--repeats 15]``; result in
 ``benchmarks/results/route_speed.json`` (atomic write).
@@ -21,6 +25,7 @@ Run: ``python -m benchmarks.route_speed [--repeats 15]``; result in
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -28,6 +33,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 from nets.fileio import atomic_write_text
 
@@ -35,36 +41,69 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "benchmarks" / "results" / "route_speed.json"
 
 
-def _time(fn, repeats: int) -> dict:
-    """Median and minimum wall and CPU milliseconds of ``repeats`` calls of ``fn()``."""
-    wall, cpu = [], []
+#: The route searches timed: name -> whether the compiled one is used.
+SEARCHES = {"compiled": True, "scikit-image": False}
+
+
+@contextlib.contextmanager
+def _search(compiled: bool):
+    """Within the block the repair uses the compiled search (``compiled``; the default) or
+    scikit-image's, as it does where the compiled part is not in use."""
+    from lwplan_ompl import native
+
+    if compiled:
+        yield
+        return
+    with mock.patch.object(native, "route_search", lambda: None):
+        yield
+
+
+def _summary(ms: list[float]) -> tuple[float, float]:
+    return round(1e3 * statistics.median(ms), 2), round(1e3 * min(ms), 2)
+
+
+def _time(fns: dict, repeats: int) -> dict:
+    """Per search: median and minimum wall and CPU milliseconds of ``repeats`` calls of its
+    ``fn()``, the searches taking turns call by call."""
+    wall = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
     for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return {
-        "wall_ms_median": round(1e3 * statistics.median(wall), 2),
-        "wall_ms_min": round(1e3 * min(wall), 2),
-        "cpu_ms_median": round(1e3 * statistics.median(cpu), 2),
-        "cpu_ms_min": round(1e3 * min(cpu), 2),
-    }
+        for name, fn in fns.items():
+            with _search(SEARCHES[name]):
+                c0, t0 = time.process_time(), time.perf_counter()
+                fn()
+                wall[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0)
+    out = {}
+    for name in fns:
+        wm, wn = _summary(wall[name])
+        cm, cn = _summary(cpu[name])
+        out[name] = {"wall_ms_median": wm, "wall_ms_min": wn, "cpu_ms_median": cm, "cpu_ms_min": cn}
+    return out
 
 
 def measure(grid, start, goal, repeats: int) -> dict:
-    """``cold`` and ``warm`` timings of ``GuidanceMap.route`` on one task, plus the band."""
+    """``cold`` and ``warm`` timings of ``GuidanceMap.route`` on one task with each search,
+    the band's cells and the two routes' lengths."""
     from lwplan_ompl import GuidanceMap, OccupancyGrid
 
     def cold():
         fresh = OccupancyGrid(grid.free, grid.resolution, grid.origin)
         GuidanceMap.route(fresh, start, goal)
 
-    gm = GuidanceMap.route(grid, start, goal)  # warms imports and the grid's labels
+    def warm():
+        GuidanceMap.route(grid, start, goal)
+
+    bands = {}
+    for name, compiled in SEARCHES.items():
+        with _search(compiled):
+            bands[name] = int(GuidanceMap.route(grid, start, goal).band.sum())  # warms up
+    cold_t = _time(dict.fromkeys(SEARCHES, cold), repeats)
+    warm_t = _time(dict.fromkeys(SEARCHES, warm), repeats)
     return {
         "shape": list(grid.shape),
-        "band_cells": int(gm.band.sum()),
-        "cold": _time(cold, repeats),
-        "warm": _time(lambda: GuidanceMap.route(grid, start, goal), repeats),
+        "band_cells": bands,
+        **{name: {"cold": cold_t[name], "warm": warm_t[name]} for name in SEARCHES},
     }
 
 
@@ -93,7 +132,14 @@ def main(argv: list[str] | None = None) -> int:
         print("route_speed: error: --repeats and --large-repeats must be >= 1", file=sys.stderr)
         return 2
     from benchmarks.large_map import GOAL, ORIGIN, RES, START, make_floor
-    from lwplan_ompl import OccupancyGrid
+    from lwplan_ompl import OccupancyGrid, native
+
+    if native.route_search() is None:
+        print(
+            f"route_speed: error: no compiled route search ({native.status().reason})",
+            file=sys.stderr,
+        )
+        return 2
 
     maps = {}
     for name, grid, start, goal in real_tasks_to_time():
@@ -105,7 +151,8 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "what": "GuidanceMap.route set-up time (validation, shortest route, taut band, sampling "
         "table); cold: on a fresh grid (free-component labels computed in the call), warm: "
-        "labels already cached on the grid (as after make_setup)",
+        "labels already cached on the grid (as after make_setup); compiled: the extension's "
+        "route search, scikit-image: MCP_Geometric (the fallback), timed in turns",
         "command": "python -m benchmarks.route_speed"
         + (f" --repeats {args.repeats}" if args.repeats != 15 else "")
         + (f" --large-repeats {args.large_repeats}" if args.large_repeats != 3 else ""),

@@ -439,9 +439,9 @@ class GuidanceMap:
         ``ceil(longer side / config.large_side)`` cells and the band is the route's blocks.
 
         Cost (``python -m benchmarks.route_speed``, ``benchmarks/results/route_speed.json``,
-        CPU time on a shared machine): 10-14 ms on 201 x 201 maps, 33 ms on a 256 x 256 street
-        map whose route needs three full-grid searches, 0.4 s on a 4000 x 4000 map; the time
-        is in ``info.inference_time_s``. The map is made for this start and goal: ``use_guidance``
+        with the compiled route search): 3.5-5 ms on 201 x 201 maps, 6 ms on a 256 x 256 street
+        map, 45-70 ms on 512 x 512 mazes, 0.2 s on a 4000 x 4000 map; the time is in
+        ``info.inference_time_s``. The map is made for this start and goal: ``use_guidance``
         finds it connected and does not repair it again.
 
         Args:

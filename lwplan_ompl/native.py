@@ -10,6 +10,8 @@ The extension holds, in C++ and called by OMPL's planners with no Python in the 
   :class:`~lwplan_ompl.sampler.HybridStateSampler`;
 * the guided path-length objective of the BIT* family (an ``ob.OptimizationObjective``,
   :func:`guided_objective`).
+* the least-cost route search of the guidance repair and the route band (:func:`route_search`;
+  A*, the cost model of scikit-image's ``MCP_Geometric``, which it replaces).
 
 It is built by the ordinary install against the boost.python library and libompl of the
 ``ompl==1.7.0`` wheel (see ``setup.py``) and checked against them at import (:func:`status`).
@@ -161,6 +163,16 @@ def use_native(native: bool | None = None) -> bool:
     if native and not st.available:
         raise ValueError(f"compiled checks requested but unavailable: {st.reason}")
     return bool(native)
+
+
+def route_search():
+    """The compiled least-cost route search (``least_cost_route(cost, h, w, s_row, s_col,
+    g_row, g_col, diagonal)``: bytes of int64 (row, col) pairs, or None for no route) when the
+    compiled part is in use, else None: the repair then searches with scikit-image. Unlike the
+    checks it needs nothing from OMPL, so it is not part of the self-check."""
+    if not status().enabled:
+        return None
+    return getattr(_module, "least_cost_route", None)  # None: an extension built before it
 
 
 def _walk_for(mod, grid: OccupancyGrid, checker: SegmentChecker | None = None):

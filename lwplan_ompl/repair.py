@@ -8,7 +8,9 @@ inside a trap, and a planner biased towards it is then worse than one that sampl
 and, if not, adds a *route band* joining them.
 
 The route is the least-cost path over free cells from the start's cell to the goal's
-(scikit-image's ``MCP_Geometric``: Dijkstra with diagonal moves costed by their length), with
+(a step costs the mean of its two cells' costs times its length, diagonal steps included:
+scikit-image's ``MCP_Geometric`` model; searched by the compiled A* of ``native_src/route_search.hpp``,
+or by ``MCP_Geometric`` itself without the compiled part), with
 the per-cell cost ``1 + cost_weight * (1 - p)`` for guidance value ``p``. The constant 1 keeps
 the route short where the network says nothing, and the weight (default 20) makes a cell the
 network is sure of 21 times cheaper than an empty one, so the route follows the network's
@@ -84,6 +86,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from . import native
 from .errors import LwplanError
 from .grid import OccupancyGrid
 
@@ -193,11 +196,22 @@ def support_connects(support: np.ndarray, s: tuple[int, int], g: tuple[int, int]
     return bool(labels[s] == labels[g])
 
 
-def _mcp_route(
+def _least_cost_route(
     cost: np.ndarray, s: tuple[int, int], g: tuple[int, int], diagonal: bool = True
 ) -> np.ndarray | None:
     """Least-cost 8-connected (4-connected without ``diagonal``) route over finite-cost
-    cells, or None if there is none."""
+    cells, or None if there is none: (N, 2) int64 (row, col) cells, ``s`` to ``g``.
+
+    The compiled A* search where the compiled part is in use (:func:`~lwplan_ompl.native.
+    route_search`), else scikit-image's ``MCP_Geometric``: the same cost model and routes of
+    the same cost (where several routes share the least cost, they may pick different ones).
+    """
+    search = native.route_search()
+    if search is not None:
+        c = np.ascontiguousarray(cost, dtype=np.float64)
+        h, w = c.shape
+        out = search(c, h, w, int(s[0]), int(s[1]), int(g[0]), int(g[1]), bool(diagonal))
+        return None if out is None else np.frombuffer(out, dtype=np.int64).reshape(-1, 2).copy()
     from skimage.graph import MCP_Geometric
 
     mcp = MCP_Geometric(cost, fully_connected=diagonal)
@@ -222,7 +236,7 @@ def _coarse_route(
     blocks_cost = pad_cost.reshape(hh, f, ww, f).sum(axis=(1, 3))
     with np.errstate(invalid="ignore", divide="ignore"):
         coarse = np.where(blocks_free > 0, blocks_cost / np.maximum(blocks_free, 1), np.inf)
-    return _mcp_route(coarse, (s[0] // f, s[1] // f), (g[0] // f, g[1] // f))
+    return _least_cost_route(coarse, (s[0] // f, s[1] // f), (g[0] // f, g[1] // f))
 
 
 def find_route(
@@ -260,9 +274,9 @@ def find_route(
             # a coarse cell is free when any of its cells is, so the corridor can cross a wall
             # that has no gap at full resolution: then skip its (futile) search
             if support_connects(mask & free, s, g):
-                route = _mcp_route(np.where(mask, cost, np.inf), s, g)
+                route = _least_cost_route(np.where(mask, cost, np.inf), s, g)
     if route is None:
-        route = _mcp_route(cost, s, g)
+        route = _least_cost_route(cost, s, g)
     if route is None:
         raise LwplanError("start and goal are not connected in free space: no route for guidance")
     if pinch_steps(route, free).any():
@@ -270,7 +284,7 @@ def find_route(
         # grid, but no straight motion passes there, so a band through it leads the planner
         # into a dead end. The 4-connected route never takes such a step (kept only if one
         # exists: without it the two cells are joined through pinches alone)
-        straight = _mcp_route(cost, s, g, diagonal=False)
+        straight = _least_cost_route(cost, s, g, diagonal=False)
         if straight is not None:
             route = straight
     return route
@@ -303,13 +317,13 @@ def block_band(
     usable[bs] = usable[bg] = True  # the route starts and ends in the task's blocks
     p = cv2.resize(prob.astype(np.float32), (ww, hh), interpolation=cv2.INTER_AREA)
     cost = np.where(usable, 1.0 + cfg.cost_weight * (1.0 - p.astype(np.float64)), np.inf)
-    route = _mcp_route(cost, bs, bg)
+    route = _least_cost_route(cost, bs, bg)
     if route is None:
         return None
     if pinch_steps(route, usable).any():
         # a diagonal step past two unusable blocks may cross a corner pinch at full
         # resolution (see find_route): the 4-connected block route never does
-        straight = _mcp_route(cost, bs, bg, diagonal=False)
+        straight = _least_cost_route(cost, bs, bg, diagonal=False)
         route = route if straight is None else straight
     blocks = np.zeros((hh, ww), dtype=np.uint8)
     blocks[route[:, 0], route[:, 1]] = 1

@@ -19,6 +19,7 @@
 #include "guided_objective.hpp"
 #include "guided_sampler.hpp"
 #include "ompl_layout.hpp"
+#include "route_search.hpp"
 
 namespace bp = boost::python;
 namespace ob = ompl::base;
@@ -288,6 +289,47 @@ void sampler_set_refresh(GuidedSampler &s, const bp::object &fn, long every_pend
     s.set_refresh(fn.ptr(), every_pending, every_ready, after_map);
 }
 
+// least_cost_route(cost, h, w, s_row, s_col, g_row, g_col, diagonal): the route of
+// route_search.hpp as bytes of int64 (row, col) pairs, start to goal, or None when there is
+// none. The float64 cost buffer (C order, h * w) is read in place, with the interpreter lock
+// released during the search (the planner's threads go on meanwhile).
+bp::object py_least_cost_route(const bp::object &cost, long h, long w, long sr, long sc, long gr,
+                               long gc, bool diagonal) {
+    if (h < 1 || w < 1) throw std::invalid_argument("route grid must have at least 1 x 1 cells");
+    if (sr < 0 || sr >= h || sc < 0 || sc >= w || gr < 0 || gr >= h || gc < 0 || gc >= w)
+        throw std::invalid_argument("route start or goal lies outside the grid");
+    Py_buffer view;
+    if (PyObject_GetBuffer(cost.ptr(), &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0)
+        bp::throw_error_already_set();
+    const std::string fmt = view.format ? view.format : "B";
+    const bool ok = view.itemsize == 8 && !fmt.empty() && fmt.back() == 'd' &&
+                    view.len == (Py_ssize_t)(h * w * 8);
+    std::vector<std::int64_t> route;
+    std::string err = ok ? "" : "route costs must be h x w float64 values";
+    if (ok) {
+        PyThreadState *ts = PyEval_SaveThread();
+        try {
+            route = least_cost_route(static_cast<const double *>(view.buf), h, w, sr * w + sc,
+                                     gr * w + gc, diagonal);
+        } catch (const std::exception &e) {
+            err = e.what();
+        }
+        PyEval_RestoreThread(ts);
+    }
+    PyBuffer_Release(&view);
+    if (!err.empty()) throw std::invalid_argument(err);
+    if (route.empty()) return bp::object();
+    std::vector<std::int64_t> pairs(2 * route.size());
+    for (std::size_t i = 0; i < route.size(); ++i) {
+        pairs[2 * i] = route[i] / w;
+        pairs[2 * i + 1] = route[i] % w;
+    }
+    PyObject *out = PyBytes_FromStringAndSize(reinterpret_cast<const char *>(pairs.data()),
+                                              (Py_ssize_t)(pairs.size() * sizeof(std::int64_t)));
+    if (out == nullptr) bp::throw_error_already_set();
+    return bp::object(bp::handle<>(out));
+}
+
 void translate_invalid_argument(const std::invalid_argument &e) {
     PyErr_SetString(PyExc_ValueError, e.what());
 }
@@ -300,6 +342,8 @@ BOOST_PYTHON_MODULE(_native) {
     bp::scope().attr("LAYOUT_SIZES") = bp::make_tuple(
         sizeof(ob::StateValidityChecker), sizeof(ob::MotionValidator),
         sizeof(ob::StateValidityCheckerSpecs));
+
+    bp::def("least_cost_route", &py_least_cost_route);
 
     bp::class_<GridWalk, std::shared_ptr<GridWalk>, boost::noncopyable>("Grid", bp::no_init)
         .def("__init__", bp::make_constructor(&make_grid))

@@ -1,7 +1,7 @@
 """Regenerate the figure tables of the documentation from the committed result files.
 
-Every table of figures in ``README.md``, ``docs/results.md``, ``docs/limits.md`` and ``MODEL_CARD.md`` sits between
-two marker comments::
+Every table of figures in the documents of :data:`DOC_FILES` (``README.md``, ``docs/results.md``,
+``docs/limits.md``, ``docs/route-band.md``, ``MODEL_CARD.md``) sits between two marker comments::
 
     <!-- figures:NAME -->
     ...generated text...
@@ -959,7 +959,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m benchmarks.docs_figures",
         description="Regenerate (--write) or verify (--check) the figure tables between "
-        "'<!-- figures:NAME -->' markers in README.md, docs/results.md, docs/limits.md and MODEL_CARD.md from "
+        "'<!-- figures:NAME -->' markers in " + ", ".join(DOC_FILES) + " from "
         "the committed files under benchmarks/results/.",
     )
     g = ap.add_mutually_exclusive_group(required=True)

@@ -1,8 +1,8 @@
 """Set-up time of the learning-free route guidance (``GuidanceMap.route``).
 
 What a planner pays before its first sample when guided by the route band: validating start
-and goal (free, one free component), the shortest-route search, pulling it taut, painting the
-band and building the sampling table. Measured on
+and goal (free, one free component), the shortest-route search, pulling it taut and painting
+the band (the sampling table is made at the first guided draw, not here). Measured on
 
 * the real suite's 201-512-cell maps, one task each (``benchmarks/suites/real``);
 * the 4000 x 4000 ROS floor of :mod:`benchmarks.large_map` (200 m at 5 cm), its task.
@@ -84,7 +84,7 @@ def _time(fns: dict, repeats: int) -> dict:
 
 def measure(grid, start, goal, repeats: int) -> dict:
     """``cold`` and ``warm`` timings of ``GuidanceMap.route`` on one task with each search,
-    the band's cells and the two routes' lengths."""
+    and the band's cells with each."""
     from lwplan_ompl import GuidanceMap, OccupancyGrid
 
     def cold():
@@ -149,8 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     maps["floor-4000"] = measure(floor, START, GOAL, args.large_repeats)
     print("floor-4000", json.dumps(maps["floor-4000"]), file=sys.stderr)
     result = {
-        "what": "GuidanceMap.route set-up time (validation, shortest route, taut band, sampling "
-        "table); cold: on a fresh grid (free-component labels computed in the call), warm: "
+        "what": "GuidanceMap.route set-up time (validation, shortest route, taut band); cold: on a fresh grid (free-component labels computed in the call), warm: "
         "labels already cached on the grid (as after make_setup); compiled: the extension's "
         "route search, scikit-image: MCP_Geometric (the fallback), timed in turns",
         "command": "python -m benchmarks.route_speed"

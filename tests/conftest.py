@@ -1,25 +1,31 @@
 from __future__ import annotations
 
-import json
 import os
-import shutil
-from pathlib import Path
 
-import numpy as np
-import pytest
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # one compute thread per worker (and per process a test starts): the workers already use
+    # every CPU, and threads that wait on each other's cores spin instead of computing. Set
+    # before numpy, whose BLAS reads it when it loads.
+    for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
+import json  # noqa: E402
+import shutil  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 #: Most worker processes ``-n auto`` starts (each holds PyTorch and its own session fixtures).
 MAX_WORKERS = 8
 
-if os.environ.get("PYTEST_XDIST_WORKER"):
-    # one compute thread per worker (and per process a test starts): the workers already use
-    # every CPU, and threads that wait on each other's cores spin instead of computing
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-
-def pytest_xdist_auto_num_workers(config) -> int:
+def pytest_xdist_auto_num_workers(config) -> int | None:
     """``-n auto``: the CPUs this process may run on (not the host's, as psutil counts in a
-    container), at most :data:`MAX_WORKERS`."""
+    container), at most :data:`MAX_WORKERS`; ``PYTEST_XDIST_AUTO_NUM_WORKERS`` still decides
+    where it is set (None leaves it to pytest-xdist)."""
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None
     try:
         n = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux

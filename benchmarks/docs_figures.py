@@ -25,18 +25,35 @@ its column out.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
-import statistics
 import sys
 from collections.abc import Callable
-from pathlib import Path
 
+from benchmarks.figures_base import (  # noqa: F401 (ROOT, RESULTS, num: the module's names)
+    RESULTS,
+    ROOT,
+    FiguresError,
+    command_of,
+    fms,
+    fx,
+    load,
+    median,
+    num,
+    ratio,
+    table,
+)
+from benchmarks.model_figures import (
+    block_lineage,
+    block_net_families,
+    block_net_speed,
+    block_net_test,
+    block_net_val,
+    block_planning_check,
+    block_training,
+    block_tta,
+)
 from nets.fileio import atomic_write_text
-
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = "benchmarks/results"
 
 #: Files that hold generated blocks, relative to the repository root.
 DOC_FILES = (
@@ -64,49 +81,9 @@ SUITES = {
 }
 
 #: The shipped model's evaluation files: (set, split and size label, file).
-NET_TEST = (
-    (
-        "generated scenes, five families (`gen_s13` test split)",
-        "data/gen_s13",
-        "net_eval_test_s13_model1.0.json",
-    ),
-    (
-        "generated scenes, larger test split (`gen_s14`)",
-        "data/gen_s14",
-        "net_eval_test_s14_model1.0.json",
-    ),
-    (
-        "warehouse floors (`shelves` test split)",
-        "data/shelves",
-        "net_eval_test_shelves_model1.0.json",
-    ),
-    ("MP dataset maps (real, 201-512 cells)", "data/eval_mp", "net_eval_mp_model1.0.json"),
-    ("Moving AI maps (real)", "data/eval_movingai", "net_eval_movingai_model1.0.json"),
-)
-NET_VAL = (
-    ("generated validation maps (`val16k`)", "data/val16k", "net_eval_val16k_model1.0.json"),
-    (
-        "warehouse validation split (`shelves`)",
-        "data/shelves",
-        "net_eval_val_shelves_model1.0.json",
-    ),
-)
-TTA_FILE = "tta_views_model1.0.json"
-TTA_TEST_FILE = "net_eval_test_s13_model1.0_tta.json"
-ONNX_FILE = "onnx_speed_model0.8.json"
 LARGE_FILE = "large_map.json"
 HUGE_FILE = "huge_map.json"
 ROUTE_SPEED_FILE = "route_speed.json"
-PLANNING_CHECKS = (
-    (
-        "40 generated validation tasks x 10 seeds",
-        "planning_check/cmp_val40_model1.0_vs_model0.9.json",
-    ),
-    (
-        "42 real-map tasks (MP, Moving AI) x 5 seeds",
-        "planning_check/cmp_real_model1.0_vs_model0.9.json",
-    ),
-)
 
 MARKER = re.compile(
     r"(<!-- figures:(?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)(<!-- /figures:(?P=name) -->)",
@@ -114,44 +91,10 @@ MARKER = re.compile(
 )
 
 
-class FiguresError(Exception):
-    """A result file is missing or unreadable, or a document names an unknown block."""
-
-
 # ----------------------------------------------------------------------------- reading
 
 
-def load(rel: str) -> dict:
-    """A result file, by its path under ``benchmarks/results/`` (or from the root, or absolute)."""
-    if Path(rel).is_absolute():
-        path = Path(rel)
-    else:
-        path = ROOT / (rel if rel.startswith(RESULTS) else f"{RESULTS}/{rel}")
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError as e:
-        raise FiguresError(f"result file {rel} is missing") from e
-    except json.JSONDecodeError as e:
-        raise FiguresError(f"result file {rel} is not JSON: {e}") from e
-
-
 #: The run that became the shipped ``default.pt`` (the same bytes), as the result files name it.
-SHIPPED_RUN = "runs/stage10p/best.pt"
-SHIPPED = "lwplan_ompl/data/models/default.pt"
-
-
-def command_of(d: dict, default: str) -> str:
-    """A result file's recorded command, with the shipped checkpoint named by its package path."""
-    return str(d.get("command") or default).replace(SHIPPED_RUN, SHIPPED)
-
-
-def num(x) -> float:
-    """A summary value as a float: 'inf' strings and None (undefined) handled."""
-    if x is None:
-        return math.nan
-    if isinstance(x, str):
-        return float(x)  # "inf", "-inf", "nan"
-    return float(x)
 
 
 def kind_of(label: str) -> tuple[str, str]:
@@ -160,31 +103,6 @@ def kind_of(label: str) -> tuple[str, str]:
         if label.startswith(prefix):
             return kind, label[len(prefix) :]
     return "unguided", label
-
-
-def ratio(a: float, b: float) -> float:
-    """a / b with the summary's 'never' rules: inf/inf undefined, a never -> inf, b never -> 0."""
-    if math.isnan(a) or math.isnan(b) or (math.isinf(a) and math.isinf(b)):
-        return math.nan
-    if math.isinf(a):
-        return math.inf
-    if math.isinf(b):
-        return 0.0
-    if b <= 0:
-        return math.nan if a > 0 else 1.0
-    return a / b
-
-
-def median(values: list[float]) -> float:
-    """Median over tasks of ratios (NaN dropped; inf allowed; NaN if nothing is left)."""
-    vals = sorted(v for v in values if not math.isnan(v))
-    if not vals:
-        return math.nan
-    if any(math.isinf(v) for v in vals):
-        n = len(vals)
-        mid = vals[(n - 1) // 2 : n // 2 + 1]
-        return math.inf if any(math.isinf(v) for v in mid) else statistics.fmean(mid)
-    return statistics.median(vals)
 
 
 class Setting:
@@ -263,35 +181,6 @@ def suite_settings(suite: str) -> dict[str, Setting]:
 # ----------------------------------------------------------------------------- formatting
 
 
-def fx(r: float) -> str:
-    """A ratio: 'never' (only the guided side never got there), 'only guided' (only the
-    unguided side never did), '-' (both never)."""
-    if math.isnan(r):
-        return "-"
-    if math.isinf(r):
-        return "never"
-    if r == 0:
-        return "only guided"
-    return f"{r:.1f}x" if r >= 10 else f"{r:.2f}x"
-
-
-def fms(s: float) -> str:
-    if math.isnan(s):
-        return "-"
-    if math.isinf(s):
-        return "never"
-    ms = s * 1000
-    if ms < 1:
-        return f"{ms:.1f} ms"
-    if ms < 1000:
-        return f"{ms:.0f} ms"
-    return f"{s:.2f} s"
-
-
-def f3(x) -> str:
-    return "-" if x is None else f"{float(x):.3f}"
-
-
 def spread(values: list[float]) -> str:
     """Median of per-task ratios; with several tasks also the range of the finite ones, the
     count of faster tasks and those only one side reached."""
@@ -326,12 +215,6 @@ def verdict(r: float) -> str:
     if r < 1.1:
         return "about even"
     return "hurts"
-
-
-def table(header: list[str], rows: list[list[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(out)
 
 
 def suite_line(suite: str, meta: dict) -> str:
@@ -600,285 +483,6 @@ def block_route_speed() -> str:
         f"`{RESULTS}/{ROUTE_SPEED_FILE}`."
     )
     return text
-
-
-def _net_rows(sets) -> list[list[str]]:
-    rows = []
-    for label, data, f in sets:
-        d = load(f)
-        args = f"--data {data} --split {d.get('split', 'test')} --repeats {d.get('repeats', 3)}"
-        rows.append(
-            [
-                label,
-                str(d.get("n", "-")),
-                f3(d.get("miou")),
-                f3(d.get("mdice")),
-                f3(d.get("connectivity")),
-                f"`{RESULTS}/{f}` (`{args}`)",
-            ]
-        )
-    return rows
-
-
-NET_HEADER = [
-    "evaluation set",
-    "scenarios",
-    "mIoU",
-    "mDice",
-    "connectivity",
-    "result file (`lwplan-eval-net` arguments)",
-]
-
-
-def block_net_test() -> str:
-    text = table(NET_HEADER, _net_rows(NET_TEST))
-    text += (
-        "\n\nOne forward pass per scenario (no test-time augmentation); prediction and ground "
-        "truth binarised at 0.5, IoU and Dice per scenario, averaged; connectivity: the share of "
-        "scenarios whose predicted region holds start and goal in one 8-connected component. "
-        "Command: `lwplan-eval-net lwplan_ompl/data/models/default.pt ARGUMENTS --json` "
-        "with each row's arguments; the datasets are made by `lwplan-datagen` (commands in "
-        "the model card)."
-    )
-    return text
-
-
-def block_net_val() -> str:
-    text = table(NET_HEADER, _net_rows(NET_VAL))
-    text += (
-        "\n\nThe sets that chose the epoch (validation, not test; `val16k` is a dataset of its "
-        "own, whose one split is called `train`). Command: `lwplan-eval-net "
-        "lwplan_ompl/data/models/default.pt ARGUMENTS --json` with each row's arguments."
-    )
-    return text
-
-
-def block_net_families() -> str:
-    d = load(NET_TEST[0][2])
-    fams = d.get("per_family", {})
-    rows = [
-        [
-            name,
-            str(int(f.get("n", 0))),
-            f3(f.get("miou")),
-            f3(f.get("mdice")),
-            f3(f.get("connectivity")),
-        ]
-        for name, f in fams.items()
-    ]
-    return table(["family", "scenarios", "mIoU", "mDice", "connectivity"], rows) + (
-        f"\n\nSource: `{RESULTS}/{NET_TEST[0][2]}` (the first row of the test table)."
-    )
-
-
-def block_net_speed() -> str:
-    d = load(NET_TEST[0][2])
-    o = load(ONNX_FILE)
-    lat = o.get("latency_batch1", {})
-    rows = [
-        ["parameters", f"{d['params']:,}", f"UNet baseline {d['baseline']['params']:,}"],
-        [
-            "GFLOPs per 128 x 128 pass",
-            f"{d['gflops_128']:.3f}",
-            f"UNet {d['baseline']['gflops_128']:.1f}",
-        ],
-        [
-            "PyTorch, batch 1, 2 threads, 128 / 256 cells",
-            f"{d['cpu_ms_128']:.1f} / {d['cpu_ms_256']:.1f} ms",
-            f"UNet {d['baseline']['cpu_ms_128']:.0f} / {d['baseline']['cpu_ms_256']:.0f} ms",
-        ],
-    ]
-    for threads in (1, 2):
-        cells = [lat.get(f"{s}_threads{threads}") for s in (64, 128, 256)]
-        if all(cells):
-            rows.append(
-                [
-                    f"ONNX Runtime, batch 1, {threads} thread{'s' if threads > 1 else ''}, 64 / 128 / 256 cells",
-                    " / ".join(f"{c['onnx_ms']:.1f}" for c in cells) + " ms",
-                    "PyTorch " + " / ".join(f"{c['torch_ms']:.1f}" for c in cells) + " ms",
-                ]
-            )
-    fp = o.get("fresh_process_plan", {})
-    if "onnx" in fp and "torch" in fp:
-        rows.append(
-            [
-                "a fresh `lwplan plan` process (import, inference, plan)",
-                f"{fp['onnx']['wall_s']:.2f} s, {fp['onnx']['peak_rss_mb']:.0f} MB peak (ONNX Runtime)",
-                f"PyTorch {fp['torch']['wall_s']:.2f} s, {fp['torch']['peak_rss_mb']:.0f} MB",
-            ]
-        )
-    agree = o.get("agreement", {})
-    if agree:
-        worst = max(v["max_abs_diff"] for v in agree.values())
-        same = min(v["thresholded_identical_fraction"] for v in agree.values())
-        rows.append(
-            [
-                "ONNX vs PyTorch, largest difference of a cell (64-512 cells)",
-                f"{worst:.1e}",
-                f"thresholded regions identical on {same * 100:.4g} % of cells",
-            ]
-        )
-    text = table(["figure", "value", "for comparison"], rows)
-    text += (
-        f"\n\nSources: `lwplan-eval-net` of the test table's first row (`{RESULTS}/{NET_TEST[0][2]}`"
-        f", {d.get('cpu_threads', '?')} threads); `{command_of(o, 'python -m benchmarks.onnx_speed')}` "
-        f"(`{RESULTS}/{ONNX_FILE}`, run with model 0.8, which has the same architecture and size; "
-        "latency does not depend on the weights). Timings are of a shared 2-core cloud machine."
-    )
-    return text
-
-
-def block_tta() -> str:
-    d = load(TTA_FILE)
-    t = load(TTA_TEST_FILE)
-    fig = d["figures"]
-    names = {
-        "identity": "1 (default)",
-        "mirror2": "2 (mirror)",
-        "turns4": "4 (quarter turns)",
-        "d8": "8 (turns and mirrors)",
-    }
-    rows = [
-        [names[k], f3(fig[k]["miou"]), f3(fig[k]["mdice"]), f3(fig[k]["connectivity"])]
-        for k in names
-        if k in fig
-    ]
-    text = table(["views averaged", "mIoU", "mDice", "connectivity"], rows)
-    text += (
-        f"\n\nOn the validation maps, {d.get('n')} scenarios: `{command_of(d, '')}` "
-        f"(`{RESULTS}/{TTA_FILE}`). On the `gen_s13` test split with eight views: "
-        f"{f3(t['miou'])} / {f3(t['mdice'])} / {f3(t['connectivity'])} at "
-        f"{t['cpu_ms_128']:.0f} ms per task (PyTorch, 2 threads) "
-        f"(`lwplan-eval-net ... --split test --tta --json`, `{RESULTS}/{TTA_TEST_FILE}`)."
-    )
-    return text
-
-
-def block_planning_check() -> str:
-    rows = []
-    for label, f in PLANNING_CHECKS:
-        d = load(f)
-        r = d["ranges"]
-        cells = [label]
-        for rng in ("default", "paper"):
-            x = r.get(rng, {})
-            cells.append(
-                f"{x.get('median_ratio', math.nan):.3f}x ({x.get('faster', 0):g} of {d.get('tasks')} "
-                f"tasks faster; never reached: {x.get('never_new', 0)} vs {x.get('never_old', 0)})"
-            )
-        cells.append(f"`{RESULTS}/{f}`")
-        rows.append(cells)
-    text = table(
-        [
-            "tasks",
-            "default range: model 1.0 / model 0.9",
-            "paper step: model 1.0 / model 0.9",
-            "result file",
-        ],
-        rows,
-    )
-    text += (
-        "\n\nGuided RRT\\*'s time to 1.05x the near-optimal length, model 1.0 over model 0.9, "
-        "median over tasks of the per-task ratio, mean over the four pairings of two sittings "
-        "per model (tasks faster: mean over the pairings; `python -m benchmarks.studies.model_compare NEW_A.json NEW_B.json --old OLD_A.json "
-        "OLD_B.json`, each sitting made by `python -m benchmarks.studies.repair_options`; the exact "
-        "commands are in each file's `command`)."
-    )
-    return text
-
-
-#: Earlier models: (version, what changed, result file on the `gen_s13` test split or None).
-LINEAGE = (
-    ("0.1", "first model: 2,400 generated scenarios, L1 + Dice from scratch", None),
-    (
-        "0.2",
-        "fine-tuned on 9,600 generated scenarios; no adversarial term",
-        "net_eval_test_s13_model0.2.json",
-    ),
-    ("0.3", "three datasets at once, warehouse floors added", "net_eval_test_s13_model0.3.json"),
-    ("0.4", "first new maps of a 16,000-scenario job", "net_eval_test_s13_model0.4.json"),
-    ("0.5", "all of that job's new maps", "net_eval_test_s13_model0.5.json"),
-    ("0.6", "a fourth dataset of unseen maps", "net_eval_test_s13_model0.6.json"),
-    ("0.7", "the fourth dataset grown", "net_eval_test_s13_model0.7.json"),
-    ("0.8", "new maps only", "net_eval_test_s13_model0.8.json"),
-    (
-        "0.9",
-        "plus 8,704 maps labelled by model 0.8's eight-view mean",
-        "net_eval_test_s13_model0.9.json",
-    ),
-    (
-        "1.0",
-        "model 0.9 trained 7 more epochs on the ground-truth datasets (shipped)",
-        "net_eval_test_s13_model1.0.json",
-    ),
-)
-TRAIN_LOG = "training/model1.0.csv"
-TRAIN_CONFIG = "training/model1.0_config.json"
-
-
-def block_lineage() -> str:
-    rows = []
-    for version, what, f in LINEAGE:
-        if f is None:
-            rows.append([f"model {version}", what, "-", "-", "-"])
-            continue
-        d = load(f)
-        rows.append(
-            [
-                f"model {version}",
-                what,
-                f3(d.get("miou")),
-                f3(d.get("connectivity")),
-                f"`{RESULTS}/{f}`",
-            ]
-        )
-    text = table(["version", "what changed", "mIoU", "connectivity", "result file"], rows)
-    return text + (
-        "\n\nEach model continues the one before it. Figures on the `gen_s13` test split (320 "
-        "scenarios, `lwplan-eval-net CKPT --data data/gen_s13 --split test --repeats 10 --json`); "
-        "model 0.1 was not scored on it. The decisions behind each step: "
-        "[docs/history/models.md](docs/history/models.md)."
-    )
-
-
-def block_training() -> str:
-    import csv
-
-    path = ROOT / RESULTS / TRAIN_LOG
-    try:
-        rows = list(csv.DictReader(path.open()))
-    except FileNotFoundError as e:
-        raise FiguresError(f"result file {RESULTS}/{TRAIN_LOG} is missing") from e
-    cfg = load(TRAIN_CONFIG)
-    n = cfg["dataset"]["n_train"]
-    secs = [float(r["seconds"]) for r in rows]
-    best = cfg.get("result", {}).get("best_epoch")
-    last = rows[-1]
-    parts = " + ".join(f"{p['n_train']:,}" for p in cfg["dataset"]["parts"])
-    out = [
-        ["training scenarios", f"{n:,} ({parts})"],
-        ["validation scenarios (pick the epoch)", f"{cfg['dataset']['n_val']:,}"],
-        ["epochs, batch size", f"{len(rows)}, {cfg['batch_size']}"],
-        [
-            "losses",
-            f"L1 x {cfg['lambda_l1']:g} + soft Dice x {cfg['lambda_dice']:g}, adversarial x {cfg['lambda_gan']:g}",
-        ],
-        [
-            "optimiser",
-            f"Adam, betas {cfg['betas'][0]:g} / {cfg['betas'][1]:g}, learning rate {cfg['lr_g']:g}, {cfg['lr_schedule']} schedule",
-        ],
-        ["augmentation", "quarter turns and flips" if cfg.get("augment") else "none"],
-        ["precision, device, threads", f"{cfg['precision']}, {cfg['device']}, {cfg['threads']}"],
-        [
-            "seconds per epoch",
-            f"{min(secs):.0f}-{max(secs):.0f} ({min(secs) / n * 1000:.0f}-{max(secs) / n * 1000:.0f} s per 1,000 scenarios)",
-        ],
-        ["epoch kept", f"{best} (validation mIoU {float(last['val_miou']):.4f} at the last epoch)"],
-    ]
-    return table(["", "model 1.0"], out) + (
-        f"\n\nSource: the run's `log.csv` and `config.json`, committed as `{RESULTS}/{TRAIN_LOG}` "
-        f"and `{RESULTS}/{TRAIN_CONFIG}`."
-    )
 
 
 BLOCKS: dict[str, Callable[[], str]] = {

@@ -188,15 +188,26 @@ class PlannerSpec:
     bias: float
 
 
+#: Planners a space cannot take (``make_planner`` refuses them there): PRM's undirected roadmap
+#: drives an edge both ways, and a Dubins curve driven backwards is another, unchecked curve.
+NOT_ON_SPACE = {"dubins": frozenset({"PRM"})}
+
+
 def planner_specs(
-    cfg: BenchConfig, have_model: bool, have_oracle: bool, setting: str = "default"
+    cfg: BenchConfig,
+    have_model: bool,
+    have_oracle: bool,
+    setting: str = "default",
+    space: str = "realvector",
 ) -> list[PlannerSpec]:
     """The planner rows of one experiment, in the order they run (at a non-default range
-    setting only the planners with a step size; Route-* rows when ``cfg.route``)."""
+    setting only the planners with a step size; Route-* rows when ``cfg.route``; on ``space``,
+    none of the planners it cannot take, :data:`NOT_ON_SPACE`)."""
     multi = len(cfg.biases) > 1
     specs = []
+    left_out = NOT_ON_SPACE.get(space, frozenset())
     for canon in cfg.planners:
-        if setting != "default" and canon not in RANGED:
+        if (setting != "default" and canon not in RANGED) or canon in left_out:
             continue
         specs.append(PlannerSpec(canon, canon, "unguided", 0.0))
         if canon in UNGUIDED_ONLY:

@@ -233,12 +233,13 @@ def run_task(
         rec_dir.mkdir(parents=True, exist_ok=True)
     seed_everything(_seed_of(cfg.seed, task.name, setting))
     guidance = task_guidance(task, cfg)
-    specs = planner_specs(cfg, guidance.guided is not None, guidance.oracle is not None, setting)
+    have_oracle = guidance.oracle is not None
+    specs = planner_specs(cfg, guidance.guided is not None, have_oracle, setting, task.space)
     if tick is not None and cfg.model != "off" and guidance.guided is None:
         # the parent counted Guided-* runs for this task that will not happen
         tick(
-            cfg.runs * len(planner_specs(cfg, True, False, setting))
-            - cfg.runs * len(planner_specs(cfg, False, False, setting))
+            cfg.runs * len(planner_specs(cfg, True, False, setting, task.space))
+            - cfg.runs * len(planner_specs(cfg, False, False, setting, task.space))
         )
     ss = make_setup(
         task.grid,
@@ -515,7 +516,7 @@ def _unpack_remote(result: TaskResult, files: dict[str, bytes], out_dir: Path) -
 def runs_per_task(cfg: BenchConfig, task: Task, have_model: bool, setting: str = "default") -> int:
     """Runs one task makes at one range setting (for progress bars)."""
     return cfg.runs * len(
-        planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None, setting)
+        planner_specs(cfg, have_model, cfg.oracle and task.oracle is not None, setting, task.space)
     )
 
 

@@ -318,6 +318,17 @@ def test_planner_specs_sweep():
     ]
 
 
+def test_a_dubins_task_runs_no_prm_rows():
+    # make_planner refuses PRM on a Dubins space (its roadmap drives edges both ways): the
+    # benchmark leaves its rows out there instead of stopping the run
+    cfg = BenchConfig(planners=("RRT", "PRM"), biases=(0.9,))
+    plain = {s.canon for s in planner_specs(cfg, True, True, "default")}
+    dubins = [s for s in planner_specs(cfg, True, True, "default", "dubins")]
+    assert plain == {"RRT", "PRM"}
+    assert dubins and {s.canon for s in dubins} == {"RRT"}
+    assert {s.canon for s in planner_specs(cfg, True, True, "default", "reedsshepp")} == plain
+
+
 # ------------------------------------------------------------------ bad input
 def _bad(capsys, argv):
     rc = cli.main(argv)

@@ -23,8 +23,8 @@ from __future__ import annotations
 # ``X as X``: importable from the package, kept out of ``__all__`` (documented in its module)
 from ._ompl import ob, og, ot, ou
 from .errors import LwplanError
+from .future import GuidanceFuture as GuidanceFuture
 from .grid import OccupancyGrid
-from .guidance import GuidanceFuture as GuidanceFuture
 from .guidance import GuidanceMap
 from .guidance import InferenceInfo as InferenceInfo
 from .maps import load_map

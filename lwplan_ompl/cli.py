@@ -323,7 +323,7 @@ def _check_args(args) -> Path | None:
 
 
 def _cmd_plan(args) -> int:
-    from .guidance import GuidanceFuture
+    from .future import GuidanceFuture
     from .maps import load_map
     from .planning import plan
     from .problem import validate_task

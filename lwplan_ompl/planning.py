@@ -14,8 +14,9 @@ import numpy as np
 
 from ._ompl import ob, ou
 from .errors import LwplanError
+from .future import GuidanceFuture
 from .grid import OccupancyGrid
-from .guidance import GuidanceFuture, GuidanceMap
+from .guidance import GuidanceMap
 from .planners import (
     COUNTED_UNGUIDED,
     INFORMED_PLANNERS,
@@ -136,7 +137,7 @@ def plan(
         planner: one of :data:`~lwplan_ompl.planners.PLANNERS` ("RRT", "RRTstar",
             "InformedRRTstar", "PRM", "BITstar", "ABITstar", "AITstar", "EITstar"; any
             spelling :func:`~lwplan_ompl.planners.canonical_planner_name` accepts).
-        guidance: a guidance map, a :class:`~lwplan_ompl.guidance.GuidanceFuture` (planning
+        guidance: a guidance map, a :class:`~lwplan_ompl.future.GuidanceFuture` (planning
             starts at once, uniformly, and switches to the map when it arrives; see
             :meth:`GuidanceMap.from_model_async`), or None to plan unguided (the hybrid sampler then runs with
             bias 0 so samples are still counted; unguided Informed RRT* keeps OMPL's direct

@@ -33,7 +33,8 @@ import numpy as np
 from . import native as _native
 from ._ompl import ob
 from .errors import LwplanError
-from .guidance import GuidanceFuture, GuidanceMap
+from .future import GuidanceFuture
+from .guidance import GuidanceMap
 from .informed import INFORMED_BATCH, InformedSet, RewireTuner, planner_best_cost
 from .repair import RepairConfig
 from .stats import SamplerStats, _BatchRecord
@@ -269,7 +270,7 @@ class HybridStateSampler(_BatchedHybrid, ob.StateSampler):
     Args:
         space: the OMPL state space (passed in by the allocator).
         guidance: the guidance map (world coordinates must match the space's x, y), or a
-            :class:`~lwplan_ompl.guidance.GuidanceFuture` (uniform draws until it is ready).
+            :class:`~lwplan_ompl.future.GuidanceFuture` (uniform draws until it is ready).
         bias_factor: probability of drawing from the guidance map, in [0, 1].
         rng: numpy Generator; the only randomness of ``sampleUniform``.
         stats: shared counters.
@@ -437,7 +438,7 @@ def use_guidance(
     the setup's start and goal gets a route band first
     (:meth:`GuidanceMap.connected <lwplan_ompl.guidance.GuidanceMap.connected>`; its time is
     added to ``stats.guidance.info.inference_time_s``). A
-    :class:`~lwplan_ompl.guidance.GuidanceFuture` is used as it arrives (repair it in the
+    :class:`~lwplan_ompl.future.GuidanceFuture` is used as it arrives (repair it in the
     function that makes it: :meth:`GuidanceMap.from_model_async` does).
 
     Reproducibility: allocation k (OMPL allocates a new sampler each time a planner is set up

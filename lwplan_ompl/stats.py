@@ -57,7 +57,7 @@ class SamplerStats:
         allocations: samplers allocated so far (OMPL allocates one per planner setup).
         record: keep every served (x, y) for :meth:`points` (pictures).
         guidance: the guidance map the samplers use (after the repair; for a
-            :class:`~lwplan_ompl.guidance.GuidanceFuture`, None until it has arrived).
+            :class:`~lwplan_ompl.future.GuidanceFuture`, None until it has arrived).
         guidance_ready_at: ``time.perf_counter()`` when a sampler first switched to a map that
             arrived from a future (None before, and for maps given ready).
         wired: what :func:`~lwplan_ompl.use_guidance` set up for the planner besides the

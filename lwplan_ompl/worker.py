@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import operator
 import os
 import socket
 import subprocess
@@ -45,8 +46,9 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 
 from .errors import LwplanError
+from .future import GuidanceFuture
 from .grid import OccupancyGrid
-from .guidance import _ITSELF, GuidanceFuture, GuidanceMap, InferenceInfo
+from .guidance import _ITSELF, GuidanceMap, InferenceInfo
 from .repair import RepairConfig, task_cells
 
 #: grids the worker keeps (a planner usually asks about one map many times)
@@ -226,8 +228,13 @@ class GuidanceWorker:
         device: str = "cpu",
         threads: int = 1,
     ) -> None:
-        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        try:
+            n_threads = None if isinstance(threads, bool) else operator.index(threads)
+        except TypeError:
+            n_threads = None
+        if n_threads is None or n_threads < 1:
             raise LwplanError(f"worker threads must be an integer >= 1, got {threads!r}")
+        threads = n_threads
         # a fresh interpreter (not multiprocessing's spawn, which would run the caller's
         # unguarded main script again) talking over a socket pair
         ours, theirs = socket.socketpair()

@@ -9,7 +9,7 @@ import pytest
 
 import lwplan_ompl as L
 from lwplan_ompl import native as nat
-from lwplan_ompl.guidance import GuidanceFuture
+from lwplan_ompl.future import GuidanceFuture
 from lwplan_ompl.worker import GuidanceWorker, WorkerFuture
 
 START, GOAL = (3.5, 3.5), (36.5, 36.5)

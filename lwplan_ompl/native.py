@@ -10,8 +10,8 @@ The extension holds, in C++ and called by OMPL's planners with no Python in the 
   :class:`~lwplan_ompl.sampler.HybridStateSampler`;
 * the guided path-length objective of the BIT* family (an ``ob.OptimizationObjective``,
   :func:`guided_objective`).
-* the least-cost route search of the guidance repair and the route band (:func:`route_search`;
-  A*, the cost model of scikit-image's ``MCP_Geometric``, which it replaces).
+* the least-cost route search of the guidance repair and the route band (:func:`route_search`:
+  A* over a 16-neighbourhood; scikit-image's ``MCP_Geometric`` over 8 neighbours without it).
 
 It is built by the ordinary install against the boost.python library and libompl of the
 ``ompl==1.7.0`` wheel (see ``setup.py``) and checked against them at import (:func:`status`).
@@ -167,9 +167,10 @@ def use_native(native: bool | None = None) -> bool:
 
 def route_search():
     """The compiled least-cost route search (``least_cost_route(cost, h, w, s_row, s_col,
-    g_row, g_col, diagonal)``: bytes of int64 (row, col) pairs, or None for no route) when the
-    compiled part is in use, else None: the repair then searches with scikit-image. Unlike the
-    checks it needs nothing from OMPL, so it is not part of the self-check."""
+    g_row, g_col, diagonal)``: (bytes of int64 (row, col) pairs, the route's cost), or None for
+    no route; ``native_src/route_search.hpp`` says which steps it takes) when the compiled part
+    is in use, else None: the repair then searches with scikit-image. Unlike the checks it
+    needs nothing from OMPL, so it is not part of the self-check."""
     if not status().enabled:
         return None
     return getattr(_module, "least_cost_route", None)  # None: an extension built before it
@@ -386,7 +387,7 @@ def guided_sampler(
         # massless map the periodic one (or, with nothing periodic, only the first draw)
         first = PENDING_EVERY if pending is not None else READY_EVERY if periodic else 1 << 62
         smp.set_refresh(
-            _refresh(smp, pending, informed, tuner, on_map, massless),
+            _refresh(smp, pending, informed, tuner, on_map, massless, guided=bias > 0.0),
             first,
             READY_EVERY,
             periodic,
@@ -394,8 +395,10 @@ def guided_sampler(
     return smp
 
 
-def _refresh(smp, pending, informed, tuner, on_map, massless=None):
-    """The sampler's periodic Python step. Holds the sampler weakly (the sampler holds it)."""
+def _refresh(smp, pending, informed, tuner, on_map, massless=None, guided=True):
+    """The sampler's periodic Python step. Holds the sampler weakly (the sampler holds it).
+    ``guided`` False (bias 0): a future's maps are taken over for the caller's bookkeeping but
+    no sampling table is built for them (the sampler never draws from a map)."""
     ref = weakref.ref(smp)
     state = {"pending": pending, "massless": massless, "early": False}
 
@@ -408,13 +411,13 @@ def _refresh(smp, pending, informed, tuner, on_map, massless=None):
             state["pending"] = None
             gm = on_map(fut) if on_map is not None else None
             s = ref()
-            if s is not None:
+            if s is not None and guided:
                 table = None if gm is None else guidance_table(gm)
                 if table is not None or state["early"]:
                     s.set_guidance(table)  # None: back to uniform after an early map
                 if gm is not None and table is None:
                     gm.warn_if_uniform()
-        elif fut is not None and not state["early"] and fut.early is not None:
+        elif guided and fut is not None and not state["early"] and fut.early is not None:
             state["early"] = True  # the route band until the final map comes
             table = guidance_table(fut.early)
             s = ref()

@@ -54,6 +54,26 @@ def test_the_sampling_table_is_made_only_for_guided_draws(native: bool) -> None:
     assert drawn._cdf_memo is not None
 
 
+def test_a_future_taken_at_bias_0_builds_no_table() -> None:
+    # a sampler takes a future's map over when it arrives (the run's bookkeeping), but at
+    # bias 0 it never draws from it: no table, as for a map that was ready from the start
+    import threading
+
+    from lwplan_ompl import GuidanceFuture
+
+    for native in (False, True) if nat.status().available else (False,):
+        made, gate = GuidanceMap.uniform(_grid()), threading.Event()
+        fut = GuidanceFuture(lambda m=made, e=gate: (e.wait(30), m)[1], made.grid)
+        ss = make_setup(made.grid, START, GOAL, native=native)
+        p = make_planner("RRTstar", ss.getSpaceInformation())
+        use_guidance(ss, fut, 0.0, seed=0, repair=False, planner=p, native=native)
+        ss.setPlanner(p)
+        gate.set()
+        fut.result(timeout=30)  # arrives before the first draw: taken at the first refresh
+        ss.solve(0.05)
+        assert made._cdf_memo is None, native
+
+
 def _weights_by_definition(prob, free, threshold, band, share):
     """The draw weights as the map's docstring defines them, written out plainly."""
     keep = (prob >= threshold if threshold > 0 else prob > 0) & free

@@ -475,8 +475,8 @@ def block_route_speed() -> str:
     target = d.get("targets_ms", {}).get("256x256")
     text += (
         "\n\nMedian wall-clock time of a `GuidanceMap.route` call with the compiled route search "
-        "(with scikit-image's `MCP_Geometric`, the fallback without the compiled part, in "
-        f"brackets; timed in turns in one run on a machine with {d['machine']['cpus']} CPUs, "
+        "(in brackets: the same call searching with scikit-image's `MCP_Geometric`, as without "
+        f"the compiled part; timed in turns in one run on a machine with {d['machine']['cpus']} CPUs, "
         f"load average {d['machine']['load_average_at_end']:g} at the end)"
         + (f"; set-up target {target:g} ms on a 256 x 256 map" if target else "")
         + f". Source: `{d.get('command', 'python -m benchmarks.route_speed')}`: "

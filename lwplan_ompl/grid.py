@@ -126,6 +126,13 @@ class OccupancyGrid:
         row, col = self.world_to_cell(x, y)
         return bool(self.free[row, col])
 
+    def __getstate__(self) -> dict:
+        """Pickled (to a worker process) without the compiled part's copy of the grid, which
+        :mod:`lwplan_ompl.native` makes once per process and which cannot be pickled."""
+        state = dict(self.__dict__)
+        state.pop("_native_checks", None)
+        return state
+
     # ----------------------------------------------------------------- derived maps
     @cached_property
     def clearance_map(self) -> np.ndarray:

@@ -7,10 +7,12 @@ inside a trap, and a planner biased towards it is then worse than one that sampl
 :func:`connect` checks whether start and goal lie in one 8-connected component of the support
 and, if not, adds a *route band* joining them.
 
-The route is the least-cost path over free cells from the start's cell to the goal's
-(a step costs the mean of its two cells' costs times its length, diagonal steps included:
-scikit-image's ``MCP_Geometric`` model; searched by the compiled A* of ``native_src/route_search.hpp``,
-or by ``MCP_Geometric`` itself without the compiled part), with
+The route is the least-cost path over free cells from the start's cell to the goal's (a step
+costs the mean of its two cells' costs times its length; the compiled A* of
+``native_src/route_search.hpp`` steps to 16 neighbours, knight's moves included, so that the
+route's cost follows its Euclidean length and of many equally short grid routes it keeps the
+one that goes the shortest path's way round the obstacles; without the compiled part
+scikit-image's ``MCP_Geometric`` steps to 8), with
 the per-cell cost ``1 + cost_weight * (1 - p)`` for guidance value ``p``. The constant 1 keeps
 the route short where the network says nothing, and the weight (default 20) makes a cell the
 network is sure of 21 times cheaper than an empty one, so the route follows the network's
@@ -54,9 +56,10 @@ line cut by a corner), the grid band is used. Large maps routed on blocks keep t
 The share (0.5) and width (3 cells) were swept again with the taut band on the same validation
 tasks and kept (``repair_options_val16k_taut_sweep_model0.{8,7}.json``, README).
 
-A route that steps diagonally between two obstacles touching at a corner (8-connected on the
-grid, but no straight motion passes there) is replaced by the least-cost 4-connected route,
-which never does; the taut band straightens its steps anyway.
+The compiled search never steps diagonally between two obstacles touching at a corner
+(8-connected on the grid, but no straight motion passes there). A route that does (the
+scikit-image search's) is replaced by the least-cost 4-connected route, which never does; the
+taut band straightens its steps anyway.
 
 Maps above 96 cells: the search runs on a coarse grid first (longer side at most
 ``coarse_cells``, a coarse cell free when any of its cells is) and then on the full grid inside a
@@ -199,19 +202,26 @@ def support_connects(support: np.ndarray, s: tuple[int, int], g: tuple[int, int]
 def _least_cost_route(
     cost: np.ndarray, s: tuple[int, int], g: tuple[int, int], diagonal: bool = True
 ) -> np.ndarray | None:
-    """Least-cost 8-connected (4-connected without ``diagonal``) route over finite-cost
-    cells, or None if there is none: (N, 2) int64 (row, col) cells, ``s`` to ``g``.
+    """Least-cost route over finite-cost cells, or None if there is none: (N, 2) int64
+    (row, col) cells, ``s`` to ``g``, 8-connected (4-connected without ``diagonal``).
 
-    The compiled A* search where the compiled part is in use (:func:`~lwplan_ompl.native.
-    route_search`), else scikit-image's ``MCP_Geometric``: the same cost model and routes of
-    the same cost (where several routes share the least cost, they may pick different ones).
+    Where the compiled part is in use, its A* (:func:`~lwplan_ompl.native.route_search`): with
+    ``diagonal`` over a 16-neighbourhood (knight's moves written as two steps; no diagonal step
+    through a corner pinch), so the route follows the shortest path's way round the obstacles.
+    Else, and where only corner pinches join ``s`` and ``g``, scikit-image's ``MCP_Geometric``
+    over the 8-neighbourhood (corner pinches allowed; the callers replace such a route where
+    they can). Without ``diagonal`` both search the same 4-neighbourhood.
     """
     search = native.route_search()
     if search is not None:
         c = np.ascontiguousarray(cost, dtype=np.float64)
         h, w = c.shape
         out = search(c, h, w, int(s[0]), int(s[1]), int(g[0]), int(g[1]), bool(diagonal))
-        return None if out is None else np.frombuffer(out, dtype=np.int64).reshape(-1, 2).copy()
+        if out is not None:
+            return np.frombuffer(out[0], dtype=np.int64).reshape(-1, 2).copy()
+        if not diagonal:
+            return None
+        # no route without corner pinches: the 8-neighbourhood's, through them, if there is one
     from skimage.graph import MCP_Geometric
 
     mcp = MCP_Geometric(cost, fully_connected=diagonal)
@@ -351,7 +361,8 @@ def taut_route(route: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
 
     From each kept cell the walk jumps to the farthest later cell of the route that a straight
     segment between the two cells' centres reaches without touching an obstacle (exact checks,
-    :class:`~lwplan_ompl.segments.SegmentChecker`; the farthest one found by doubling the jump
+    :class:`~lwplan_ompl.segments.SegmentChecker`'s walk, compiled where the compiled part is in
+    use; the farthest one found by doubling the jump
     and then halving it, which may stop short of the farthest one where sight lines along the
     route come and go). A diagonal step of the route between two obstacles that touch at a
     corner is kept as a step. The result goes the route's way round every obstacle and is
@@ -369,12 +380,21 @@ def taut_route(route: np.ndarray, grid: OccupancyGrid) -> np.ndarray:
     n = len(route)
     if n <= 2:
         return np.asarray(route, dtype=np.int64)
-    checker = SegmentChecker(grid)
     xs, ys = grid.cell_to_world(route[:, 0], route[:, 1])
     xs, ys = xs.tolist(), ys.tolist()
+    if native.status().enabled:
+        # the compiled walk, step for step the Python one's (the grid's copy, made once per
+        # grid: make_setup has made it already where the compiled checks are in use)
+        hit = native.native_grid(grid).first_hit
 
-    def sees(i: int, j: int) -> bool:
-        return checker.segment_free(xs[i], ys[i], xs[j], ys[j])
+        def sees(i: int, j: int) -> bool:
+            return hit(xs[i], ys[i], xs[j], ys[j]) is None
+
+    else:
+        checker = SegmentChecker(grid)
+
+        def sees(i: int, j: int) -> bool:
+            return checker.segment_free(xs[i], ys[i], xs[j], ys[j])
 
     keep = [0]
     i = 0

@@ -312,9 +312,10 @@ def test_range_is_ompls_by_default_paper_or_cells_when_asked(capsys):
 
 
 def test_plan_that_ends_before_its_map_reports_at_once_and_exits_cleanly():
-    """RRT on the demo map is done in about a millisecond, long before the network's map: the
-    report says the map was not used (nothing waited for it), and the process still exits 0
-    (a map thread inside ONNX Runtime at interpreter shutdown used to abort it)."""
+    """RRT on the demo map is done in about a millisecond, long before the network's map (eight
+    views of the task with --tta: eight forward passes): the report says the map was not used
+    (nothing waited for it), and the process still exits 0 (a map thread inside ONNX Runtime at
+    interpreter shutdown used to abort it)."""
     import json
     import subprocess
     import sys
@@ -323,6 +324,7 @@ def test_plan_that_ends_before_its_map_reports_at_once_and_exits_cleanly():
 
     base = [sys.executable, "-m", "lwplan_ompl.cli", "plan", str(DEMO_MAPS / "demo_rooms.png")]
     base += ["--start", "10", "10", "--goal", "118", "118", "--planner", "RRT", "--time", "1"]
+    base += ["--tta"]
     for extra in ([], ["--json"]):
         out = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr

@@ -11,6 +11,8 @@
 #include <boost/python/stl_iterator.hpp>
 
 #include <cstring>
+#include <limits>
+#include <new>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -290,33 +292,61 @@ void sampler_set_refresh(GuidedSampler &s, const bp::object &fn, long every_pend
 }
 
 // least_cost_route(cost, h, w, s_row, s_col, g_row, g_col, diagonal): the route of
-// route_search.hpp as bytes of int64 (row, col) pairs, start to goal, or None when there is
-// none. The float64 cost buffer (C order, h * w) is read in place, with the interpreter lock
-// released during the search (the planner's threads go on meanwhile).
+// route_search.hpp as (bytes of int64 (row, col) pairs, start to goal; its cost), or None when
+// there is none. The float64 cost buffer (C order, h * w) is read in place, with the
+// interpreter lock released during the search (the planner's threads go on meanwhile).
+struct BufferView {  // a Py_buffer released on every way out of the scope
+    Py_buffer view{};
+    bool held = false;
+    ~BufferView() {
+        if (held) PyBuffer_Release(&view);
+    }
+};
+
+// Native float64 in the buffer protocol's format codes: "d", or with a byte order that is
+// this machine's ("@", "=", and "<" on little-endian hosts).
+inline bool native_double(const char *fmt) {
+    if (fmt == nullptr) return false;
+    const std::string f(fmt);
+    const std::uint16_t probe = 1;
+    const bool little = *reinterpret_cast<const std::uint8_t *>(&probe) == 1;
+    return f == "d" || f == "@d" || f == "=d" || (little ? f == "<d" : f == ">d");
+}
+
 bp::object py_least_cost_route(const bp::object &cost, long h, long w, long sr, long sc, long gr,
                                long gc, bool diagonal) {
     if (h < 1 || w < 1) throw std::invalid_argument("route grid must have at least 1 x 1 cells");
+    if (h > std::numeric_limits<std::int32_t>::max() / w)
+        throw std::invalid_argument("route grid has more cells than a search can index");
     if (sr < 0 || sr >= h || sc < 0 || sc >= w || gr < 0 || gr >= h || gc < 0 || gc >= w)
         throw std::invalid_argument("route start or goal lies outside the grid");
-    Py_buffer view;
-    if (PyObject_GetBuffer(cost.ptr(), &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0)
+    BufferView buf;
+    if (PyObject_GetBuffer(cost.ptr(), &buf.view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) != 0)
         bp::throw_error_already_set();
-    const std::string fmt = view.format ? view.format : "B";
-    const bool ok = view.itemsize == 8 && !fmt.empty() && fmt.back() == 'd' &&
-                    view.len == (Py_ssize_t)(h * w * 8);
+    buf.held = true;
+    if (buf.view.itemsize != 8 || !native_double(buf.view.format) ||
+        buf.view.len != (Py_ssize_t)(h * w) * 8)
+        throw std::invalid_argument("route costs must be h x w float64 values");
     std::vector<std::int64_t> route;
-    std::string err = ok ? "" : "route costs must be h x w float64 values";
-    if (ok) {
-        PyThreadState *ts = PyEval_SaveThread();
-        try {
-            route = least_cost_route(static_cast<const double *>(view.buf), h, w, sr * w + sc,
-                                     gr * w + gc, diagonal);
-        } catch (const std::exception &e) {
-            err = e.what();
-        }
-        PyEval_RestoreThread(ts);
+    double total = 0.0;
+    std::string err;
+    bool no_memory = false;
+    PyThreadState *ts = PyEval_SaveThread();  // nothing below may throw past the restore
+    try {
+        route = least_cost_route(static_cast<const double *>(buf.view.buf), h, w, sr * w + sc,
+                                 gr * w + gc, diagonal, &total);
+    } catch (const std::bad_alloc &) {
+        no_memory = true;
+    } catch (const std::exception &e) {
+        err = e.what();
+    } catch (...) {
+        err = "route search failed";
     }
-    PyBuffer_Release(&view);
+    PyEval_RestoreThread(ts);
+    if (no_memory) {
+        PyErr_NoMemory();
+        bp::throw_error_already_set();
+    }
     if (!err.empty()) throw std::invalid_argument(err);
     if (route.empty()) return bp::object();
     std::vector<std::int64_t> pairs(2 * route.size());
@@ -327,7 +357,7 @@ bp::object py_least_cost_route(const bp::object &cost, long h, long w, long sr, 
     PyObject *out = PyBytes_FromStringAndSize(reinterpret_cast<const char *>(pairs.data()),
                                               (Py_ssize_t)(pairs.size() * sizeof(std::int64_t)));
     if (out == nullptr) bp::throw_error_already_set();
-    return bp::object(bp::handle<>(out));
+    return bp::make_tuple(bp::object(bp::handle<>(out)), total);
 }
 
 void translate_invalid_argument(const std::invalid_argument &e) {

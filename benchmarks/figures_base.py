@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 import math
-import statistics
 from pathlib import Path
+
+from benchmarks.aggregate import median_inf as median  # noqa: F401 (the suites' own rules)
+from benchmarks.aggregate import ratio_inf as ratio  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = "benchmarks/results"
@@ -46,31 +48,6 @@ def num(x) -> float:
     if isinstance(x, str):
         return float(x)  # "inf", "-inf", "nan"
     return float(x)
-
-
-def ratio(a: float, b: float) -> float:
-    """a / b with the summary's 'never' rules: inf/inf undefined, a never -> inf, b never -> 0."""
-    if math.isnan(a) or math.isnan(b) or (math.isinf(a) and math.isinf(b)):
-        return math.nan
-    if math.isinf(a):
-        return math.inf
-    if math.isinf(b):
-        return 0.0
-    if b <= 0:
-        return math.nan if a > 0 else 1.0
-    return a / b
-
-
-def median(values: list[float]) -> float:
-    """Median over tasks of ratios (NaN dropped; inf allowed; NaN if nothing is left)."""
-    vals = sorted(v for v in values if not math.isnan(v))
-    if not vals:
-        return math.nan
-    if any(math.isinf(v) for v in vals):
-        n = len(vals)
-        mid = vals[(n - 1) // 2 : n // 2 + 1]
-        return math.inf if any(math.isinf(v) for v in mid) else statistics.fmean(mid)
-    return statistics.median(vals)
 
 
 def fx(r: float) -> str:

@@ -428,8 +428,9 @@ class GuidanceMap:
 
         The band the connectivity repair adds (:func:`~lwplan_ompl.repair.route_band`): the
         shortest route over free cells (16 neighbours where the compiled part is in use, see
-        :mod:`lwplan_ompl.repair`) pulled taut into straight collision-free segments, painted ``config.band_cells`` cells wide (default 3) on free cells; every
-        guided draw lands uniformly on the band. No network: a grid search of a few
+        :mod:`lwplan_ompl.repair`) pulled taut into straight collision-free segments, painted
+        ``config.band_cells`` cells wide (default 3) on free cells; every guided draw lands
+        uniformly on the band. No network: a grid search of a few
         milliseconds that tells a planner which way round the obstacles the shortest path goes,
         so it is the baseline a learned map has to beat. Maps of more than
         ``config.large_cells`` cells (default 1024 x 1024) are routed on blocks of

@@ -219,9 +219,9 @@ def _least_cost_route(
         out = search(c, h, w, int(s[0]), int(s[1]), int(g[0]), int(g[1]), bool(diagonal))
         if out is not None:
             return np.frombuffer(out[0], dtype=np.int64).reshape(-1, 2).copy()
-        if not diagonal:
-            return None
-        # no route without corner pinches: the 8-neighbourhood's, through them, if there is one
+        if not diagonal or not support_connects(np.isfinite(c), s, g):
+            return None  # no route at all (the 8-connected check costs far less than a search)
+        # no route without corner pinches: the 8-neighbourhood's, through them
     from skimage.graph import MCP_Geometric
 
     mcp = MCP_Geometric(cost, fully_connected=diagonal)

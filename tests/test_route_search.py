@@ -124,8 +124,12 @@ def test_four_neighbours_cost_what_scikit_image_finds(monkeypatch, weighted):
 def test_no_route_and_start_at_goal(monkeypatch):
     cost = np.full((20, 30), 1.0)
     cost[:, 15] = np.inf  # a wall with no gap
-    assert R._least_cost_route(cost, (3, 2), (10, 25)) is None
     assert fallback(monkeypatch, cost, (3, 2), (10, 25)) is None
+    with monkeypatch.context() as m:  # no route at all: found without a second search
+        import skimage.graph
+
+        m.setattr(skimage.graph, "MCP_Geometric", None)
+        assert R._least_cost_route(cost, (3, 2), (10, 25)) is None
     assert R._least_cost_route(cost, (4, 4), (4, 4)).tolist() == [[4, 4]]
     cost[5, 15] = 1.0  # a one-cell gap: the route goes through it
     route = R._least_cost_route(cost, (3, 2), (10, 25))

@@ -44,6 +44,8 @@ from nets.fileio import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULT = ROOT / "benchmarks" / "results" / "route_waypoints.json"
+#: the default result file of ``--suite real``
+RESULT_REAL = RESULT.with_name("route_waypoints_real.json")
 VARIANTS = ("unguided", "band", "waypoints")
 BIAS = 0.9
 
@@ -149,8 +151,16 @@ def main(argv: list[str] | None = None) -> int:
         "tasks on maps of at most 512 cells (default part), --time scaled by each task's "
         "time factor",
     )
-    p.add_argument("--out", type=Path, default=RESULT, help="result JSON (default %(default)s)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help=f"result JSON (default {RESULT.name}, with --suite real {RESULT_REAL.name}, "
+        "in benchmarks/results/)",
+    )
     args = p.parse_args(argv)
+    default_out = RESULT_REAL if args.suite == "real" else RESULT
+    out = args.out or default_out
     if args.runs < 1 or not args.time > 0 or not args.tolerance >= 1:
         print("route_waypoints: error: --runs >= 1, --time > 0, --tolerance >= 1", file=sys.stderr)
         return 2
@@ -202,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
         "command": "python -m benchmarks.studies.route_waypoints"
         + (f" --suite {args.suite}" if args.suite != "quick" else "")
         + (f" --runs {args.runs}" if args.runs != 5 else "")
-        + (f" --time {args.time:g}" if args.time != 0.5 else ""),
+        + (f" --time {args.time:g}" if args.time != 0.5 else "")
+        + (f" --out {out}" if out.resolve() != default_out.resolve() else ""),
         "tolerance": args.tolerance,
         "time_limit_s": args.time,
         "per_task": per_task,
@@ -214,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
             "load_average_at_end": round(os.getloadavg()[0], 1),
         },
     }
-    atomic_write_text(args.out, json.dumps(A.json_safe(result), indent=1) + "\n", make_parents=True)
+    atomic_write_text(out, json.dumps(A.json_safe(result), indent=1) + "\n", make_parents=True)
     print(json.dumps(A.json_safe(comparisons), indent=1))
     return 0
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -143,10 +143,10 @@ class GuidanceMap:
         self.support = keep
         self.is_uniform = not (total > 0.0 and np.isfinite(total))
         self._warned = False  # the uniform fallback warns once, when it is first sampled
-        # the running sum of the weights is made at the first guided draw, not here: a map
-        # that is never drawn from (bias 0, an unguided run's counting sampler) would pay
-        # seconds and 8 bytes per cell for it on a 10,000 x 10,000 map
-        self._cdf_memo: np.ndarray | None = None
+        # the sampling table is made at the first guided draw, not here: a map that is never
+        # drawn from (bias 0, an unguided run's counting sampler) would pay seconds for it on
+        # a 10,000 x 10,000 map
+        self._table_memo: tuple[np.ndarray, np.ndarray] | None = None
 
     def _kept(self) -> np.ndarray:
         """``(H, W)`` bool: free cells whose value passes the threshold (above 0 at 0)."""
@@ -172,16 +172,59 @@ class GuidanceMap:
             total = 1.0
         return weights, total
 
-    @property
-    def _cdf(self) -> np.ndarray | None:
-        """Running sum of the cells' weights in row-major order (float64, one per cell), made
-        at its first use; None for a map without mass."""
+    def _table(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The sampling table, made at its first use: the row-major indices of the cells of
+        non-zero weight (int64, ascending) and the running sum of their weights (float64, the
+        same sums as over every cell, zeros adding nothing); None for a map without mass. A
+        draw ``u`` in ``[0, cum[-1])`` takes the first cell whose sum exceeds it."""
         if self.is_uniform:
             return None
-        if self._cdf_memo is None:
+        if self._table_memo is None:
             weights, _ = self._weights()
-            self._cdf_memo = np.cumsum(weights.ravel(), dtype=np.float64)
-        return self._cdf_memo
+            flat = weights.ravel()
+            cells = np.flatnonzero(flat).astype(np.int64, copy=False)
+            self._table_memo = (cells, np.cumsum(flat[cells], dtype=np.float64))
+        return self._table_memo
+
+    def _wire(self, with_prob: bool = True) -> dict:
+        """This map as plain arrays and values for another process (the guidance worker,
+        :mod:`lwplan_ompl.worker`), everything :meth:`__init__` derives already made, the
+        sampling table included: the receiving planning thread only copies it
+        (:meth:`_from_wire`). ``with_prob`` False leaves the values out for a band map, whose
+        values are its band (:meth:`band_map`)."""
+        return {
+            "prob": self.prob if with_prob else None,
+            "threshold": self.threshold,
+            "info": asdict(self.info),
+            "band": self.band,
+            "route_share": self.route_share,
+            "support": self.support,
+            "is_uniform": self.is_uniform,
+            "table": self._table(),
+        }
+
+    @classmethod
+    def _from_wire(cls, parts: dict, grid: OccupancyGrid) -> GuidanceMap:
+        """The map :meth:`_wire` describes, on ``grid`` (the map it was made on), rebuilt
+        without recomputing anything (a full pass over a 2048 x 2048 map costs milliseconds
+        of the planning thread that receives it)."""
+        gm = cls.__new__(cls)
+        gm.grid = grid
+        band = parts["band"]
+        gm.prob = parts["prob"] if parts["prob"] is not None else band.astype(np.float32)
+        gm.threshold = float(parts["threshold"])
+        info = dict(parts["info"])
+        if info.get("input_shape") is not None:
+            info["input_shape"] = tuple(info["input_shape"])
+        gm.info = InferenceInfo(**info)
+        gm.band = band
+        gm.route_share = float(parts["route_share"])
+        gm._connected = {}
+        gm.support = parts["support"]
+        gm.is_uniform = bool(parts["is_uniform"])
+        gm._warned = False
+        gm._table_memo = parts["table"]
+        return gm
 
     # ------------------------------------------------------------------ connectivity
     def connected(
@@ -485,11 +528,15 @@ class GuidanceMap:
             repair_time_s=made,
             was_connected=True,
         )
-        # made for this task: connected() (and so use_guidance's repair) returns the map itself
-        for c in {config or RepairConfig(), RepairConfig()}:
-            key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), c)
-            gm._connected[key] = _ITSELF
+        gm._made_for(start, goal, config or RepairConfig(), RepairConfig())
         return gm
+
+    def _made_for(self, start, goal, *configs: RepairConfig) -> None:
+        """Mark this map as made for ``start`` and ``goal`` under each repair configuration:
+        :meth:`connected` (and so ``use_guidance``'s repair) returns the map itself."""
+        for c in set(configs):
+            key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]), c)
+            self._connected[key] = _ITSELF
 
     @classmethod
     def uniform(cls, grid: OccupancyGrid) -> GuidanceMap:
@@ -519,14 +566,16 @@ class GuidanceMap:
             (n, 2) float64 array of world (x, y) in metres.
         """
         g = self.grid
-        if self._cdf is None:
+        table = self._table()
+        if table is None:
             self.warn_if_uniform()
             x0, x1, y0, y1 = g.bounds
             return np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n)])
-        u = rng.random(n) * self._cdf[-1]
-        idx = np.searchsorted(self._cdf, u, side="right")
-        np.minimum(idx, self._cdf.size - 1, out=idx)
-        rows, cols = np.divmod(idx, g.width)
+        cells, cum = table
+        u = rng.random(n) * cum[-1]
+        idx = np.searchsorted(cum, u, side="right")
+        np.minimum(idx, cum.size - 1, out=idx)
+        rows, cols = np.divmod(cells[idx], g.width)
         jitter = rng.random((n, 2))
         x = g.origin[0] + (cols + jitter[:, 0]) * g.resolution
         y = g.origin[1] + (rows + jitter[:, 1]) * g.resolution

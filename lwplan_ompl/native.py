@@ -309,9 +309,7 @@ def guidance_table(guidance):
         return None
     table = getattr(guidance, "_native_table", None)
     if table is None:
-        cdf = guidance._cdf
-        cells = np.flatnonzero(np.diff(cdf, prepend=0.0) > 0.0).astype(np.int64)
-        cum = np.ascontiguousarray(cdf[cells], dtype=np.float64)
+        cells, cum = guidance._table()
         g = guidance.grid
         ox, oy = g.origin
         table = _module_or_raise().GuidanceTable(

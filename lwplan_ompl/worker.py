@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import mmap
 import operator
 import os
 import socket
@@ -41,14 +42,15 @@ import sys
 import threading
 import time
 import weakref
-from dataclasses import asdict
 from multiprocessing.connection import Connection
 from pathlib import Path
+
+import numpy as np
 
 from .errors import LwplanError
 from .future import GuidanceFuture
 from .grid import OccupancyGrid
-from .guidance import _ITSELF, GuidanceMap, InferenceInfo
+from .guidance import GuidanceMap
 from .repair import RepairConfig, task_cells
 
 #: grids the worker keeps (a planner usually asks about one map many times)
@@ -57,6 +59,61 @@ _KEPT_GRIDS = 4
 POLL_EVERY = 2e-4
 #: what a request may set besides the repair
 _OPTIONS = ("input_size", "native", "tta")
+
+
+#: byte alignment of the arrays in a map's memory file
+_ALIGN = 64
+
+
+def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> None:
+    """Send a map's parts (:meth:`GuidanceMap._wire`): the values in the message, the arrays
+    in one anonymous memory file whose descriptor follows the message over the socket. The
+    planning process maps that file instead of reading some 30 MB (a 2048 x 2048 map's
+    arrays) through the pipe in its planning thread, and a file without a name is freed with
+    its last mapping: nothing is left behind, whoever exits first."""
+    arrays = {k: v for k, v in parts.items() if isinstance(v, np.ndarray)}
+    if parts.get("table") is not None:
+        arrays["table.cells"], arrays["table.cum"] = parts["table"]
+    layout, offset = {}, 0
+    for k, a in arrays.items():
+        layout[k] = (a.dtype.str, a.shape, offset)
+        offset += -(-a.nbytes // _ALIGN) * _ALIGN
+    meta = {k: v for k, v in parts.items() if k not in arrays and k != "table"}
+    meta["arrays"] = layout
+    meta["has_table"] = parts.get("table") is not None
+    fd = os.memfd_create("lwplan-guidance", os.MFD_CLOEXEC)
+    try:
+        os.ftruncate(fd, max(offset, 1))
+        for k, a in arrays.items():
+            if a.nbytes:
+                os.pwrite(fd, memoryview(np.ascontiguousarray(a)).cast("B"), layout[k][2])
+        conn.send((kind, meta))
+        socket.send_fds(sock, [b"m"], [fd])
+    finally:
+        os.close(fd)
+
+
+def _recv_map(sock: socket.socket, meta: dict) -> dict:
+    """The parts :func:`_send_map` sent, their arrays mapped from the file that follows the
+    message (private copy-on-write pages: writable, and nothing goes back to the worker)."""
+    _, fds, _, _ = socket.recv_fds(sock, 1, 1)
+    if len(fds) != 1:
+        for fd in fds:
+            os.close(fd)
+        raise OSError("the guidance worker sent a map without its arrays")
+    try:
+        size = os.fstat(fds[0]).st_size
+        mm = mmap.mmap(fds[0], size, flags=mmap.MAP_PRIVATE, prot=mmap.PROT_READ | mmap.PROT_WRITE)
+    finally:
+        os.close(fds[0])
+    parts = {k: v for k, v in meta.items() if k not in ("arrays", "has_table")}
+    for k, (dtype, shape, offset) in meta["arrays"].items():
+        count = int(np.prod(shape, dtype=np.int64))
+        parts[k] = np.frombuffer(mm, dtype, count, offset).reshape(shape)
+    parts["table"] = (
+        (parts.pop("table.cells"), parts.pop("table.cum")) if meta["has_table"] else None
+    )
+    return parts
 
 
 def _serve(conn, checkpoint, backend: str, device: str, threads: int) -> None:
@@ -70,6 +127,7 @@ def _serve(conn, checkpoint, backend: str, device: str, threads: int) -> None:
     except Exception as exc:  # a bad model file: the parent raises it
         conn.send(("error", str(exc)))
         return
+    sock = socket.socket(fileno=os.dup(conn.fileno()))  # the same socket, for descriptors
     conn.send(("ready", None))
     grids: dict[int, OccupancyGrid] = {}
     while True:
@@ -90,18 +148,24 @@ def _serve(conn, checkpoint, backend: str, device: str, threads: int) -> None:
                 repair = options["repair"]
                 cfg = repair if isinstance(repair, RepairConfig) else None
                 band = GuidanceMap.route(grid, start, goal, cfg)
-                conn.send(("early", band.band, band.info.inference_time_s))
+                try:
+                    _send_map(conn, sock, "early", band._wire(with_prob=False))
+                except OSError:  # the parent went away
+                    return
             gm = GuidanceMap.from_model(
                 grid, start, goal, checkpoint=checkpoint, device=device, backend=backend,
                 **options,
             )  # fmt: skip
-            reply = ("ok", gm.prob, gm.band, gm.threshold, gm.route_share, asdict(gm.info))
+            reply = None
         except LwplanError as exc:
             reply = ("error", str(exc))
         except Exception as exc:  # noqa: BLE001 - reported to the caller, one line
             reply = ("error", f"{type(exc).__name__}: {exc}")
         try:
-            conn.send(reply)
+            if reply is None:  # the sampling table made here, on the worker's core
+                _send_map(conn, sock, "ok", gm._wire())
+            else:
+                conn.send(reply)
         except OSError:
             return
 
@@ -133,18 +197,18 @@ class WorkerFuture(GuidanceFuture):
     # ---------------------------------------------------------------- reading the pipe
     def _take(self, msg) -> None:
         now = time.perf_counter()
+        start, goal = self._task[:2], self._task[2:]
+        if msg[0] in ("early", "ok"):
+            msg = (msg[0], _recv_map(self._worker._sock, msg[1]))
         if msg[0] == "early":
-            start, goal = self._task[:2], self._task[2:]
-            gm = GuidanceMap.band_map(msg[1], self.grid, start, goal, self._cfg, made=msg[2])
+            gm = GuidanceMap._from_wire(msg[1], self.grid)
+            gm._made_for(start, goal, self._cfg, RepairConfig())
             self._early, self.early_at = gm, now
             return
         if msg[0] == "ok":
-            _, prob, band, threshold, share, info = msg
-            if info.get("input_shape") is not None:
-                info["input_shape"] = tuple(info["input_shape"])
-            gm = GuidanceMap(prob, self.grid, threshold, InferenceInfo(**info), band, share)
+            gm = GuidanceMap._from_wire(msg[1], self.grid)
             if self._repair:  # made for this task: use_guidance need not repair it
-                gm._connected[(*self._task, self._cfg)] = _ITSELF
+                gm._made_for(start, goal, self._cfg)
             self._map = gm
         else:
             self._error = LwplanError(msg[1])
@@ -249,11 +313,12 @@ class GuidanceWorker:
         )
         theirs.close()
         self._conn = Connection(ours.detach())
+        self._sock = socket.socket(fileno=os.dup(self._conn.fileno()))  # maps' descriptors
         self._tokens: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._next_token = 0
         self._held: list[int] = []  # the tokens of the grids the worker keeps, oldest first
         self._current: WorkerFuture | None = None
-        self._finalizer = weakref.finalize(self, _stop, self._conn, self._proc)
+        self._finalizer = weakref.finalize(self, _stop, self._conn, self._sock, self._proc)
         try:
             kind, detail = self._conn.recv()
         except (EOFError, OSError):
@@ -337,7 +402,7 @@ class GuidanceWorker:
         self.close()
 
 
-def _stop(conn: Connection, proc: subprocess.Popen) -> None:
+def _stop(conn: Connection, sock: socket.socket, proc: subprocess.Popen) -> None:
     with contextlib.suppress(OSError):
         conn.send(None)
     try:
@@ -346,6 +411,7 @@ def _stop(conn: Connection, proc: subprocess.Popen) -> None:
         proc.kill()
         proc.wait(2)
     conn.close()
+    sock.close()
 
 
 __all__ = ["GuidanceWorker", "WorkerFuture"]

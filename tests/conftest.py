@@ -68,6 +68,17 @@ def dense_segment_hits(free: np.ndarray, p: np.ndarray, q: np.ndarray, step: flo
     return bool((~free[rows, cols]).any())
 
 
+def cell_weights(gm) -> np.ndarray:
+    """A guidance map's draw weight per cell, (H, W) float64, read back from its sampling
+    table (the running sum over the cells of non-zero weight)."""
+    w = np.zeros(gm.grid.height * gm.grid.width)
+    table = gm._table()
+    if table is not None:
+        cells, cum = table
+        w[cells] = np.diff(cum, prepend=0.0)
+    return w.reshape(gm.grid.shape)
+
+
 @pytest.fixture
 def one_torch_thread():
     """One torch thread for the test: far faster than two on a shared CPU (no spin-waits)."""

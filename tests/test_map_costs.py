@@ -16,6 +16,7 @@ import pytest
 
 from lwplan_ompl import GuidanceMap, OccupancyGrid, make_planner, make_setup, use_guidance
 from lwplan_ompl import native as nat
+from tests.conftest import cell_weights
 
 START, GOAL = (1.25, 1.25), (18.75, 8.75)
 
@@ -48,10 +49,10 @@ def _solve(gm: GuidanceMap, bias: float, native: bool) -> None:
 def test_the_sampling_table_is_made_only_for_guided_draws(native: bool) -> None:
     never = GuidanceMap.uniform(_grid())
     _solve(never, 0.0, native)  # bias 0: an unguided run's counting sampler
-    assert never._cdf_memo is None
+    assert never._table_memo is None
     drawn = GuidanceMap.uniform(_grid())
     _solve(drawn, 0.9, native)
-    assert drawn._cdf_memo is not None
+    assert drawn._table_memo is not None
 
 
 def test_a_future_taken_at_bias_0_builds_no_table() -> None:
@@ -71,7 +72,7 @@ def test_a_future_taken_at_bias_0_builds_no_table() -> None:
         gate.set()
         fut.result(timeout=30)  # arrives before the first draw: taken at the first refresh
         ss.solve(0.05)
-        assert made._cdf_memo is None, native
+        assert made._table_memo is None, native
 
 
 def _weights_by_definition(prob, free, threshold, band, share):
@@ -103,7 +104,7 @@ def test_support_and_table_follow_the_weights(threshold, with_band, share) -> No
     assert np.array_equal(gm.prob, clean)
     want = _weights_by_definition(clean, grid.free, threshold, band if with_band else None, share)
     assert np.array_equal(gm.support, want > 0)
-    got = np.diff(gm._cdf, prepend=0.0).reshape(grid.shape)
+    got = cell_weights(gm)
     np.testing.assert_allclose(got / got.sum(), want / want.sum(), rtol=1e-5, atol=1e-9)
 
 
@@ -117,9 +118,9 @@ def test_a_boolean_map_is_the_same_as_its_zeros_and_ones() -> None:
         a, b = GuidanceMap(mask, grid, **kw), GuidanceMap(mask.astype(np.float32), grid, **kw)
         assert a.prob.dtype == b.prob.dtype == np.float32
         assert np.array_equal(a.prob, b.prob) and np.array_equal(a.support, b.support)
-        assert np.array_equal(a._cdf, b._cdf) and a.is_uniform == b.is_uniform
+        assert np.array_equal(cell_weights(a), cell_weights(b)) and a.is_uniform == b.is_uniform
     empty = GuidanceMap(np.zeros(grid.shape, bool), grid)
-    assert empty.is_uniform and empty._cdf is None
+    assert empty.is_uniform and empty._table() is None
 
 
 def test_inference_time_is_the_whole_call() -> None:

@@ -21,7 +21,7 @@ from lwplan_ompl import (
 from lwplan_ompl import native as nat
 from lwplan_ompl.guidance import GuidanceFuture
 from lwplan_ompl.sampler import HybridStateSampler
-from tests.conftest import DEMO_MAPS
+from tests.conftest import DEMO_MAPS, cell_weights
 
 pytestmark = pytest.mark.skipif(
     not nat.status().available, reason=f"compiled part unavailable: {nat.status().reason}"
@@ -74,7 +74,7 @@ def test_distribution_matches_the_python_sampler():
         assert (xy[:, 1] >= y0).all() and (xy[:, 1] < y1).all()
         shares[native] = (_cell_share(grid, xy, 5, 10), _cell_share(grid, xy, 20, 50))
     # guided draws: a cell in proportion to its sampling weight, plus the uniform share
-    weights = np.diff(gm._cdf, prepend=0.0).reshape(grid.shape)
+    weights = cell_weights(gm)
     uniform_cell = 0.4 / (grid.height * grid.width)
     for native, (a, b) in shares.items():
         want_a = 0.6 * weights[5, 10] / weights.sum() + uniform_cell

@@ -45,6 +45,47 @@ def test_worker_maps_match_the_ones_made_here(worker):
     assert np.array_equal(early.band, L.GuidanceMap.route(grid, START, GOAL).band)
 
 
+def _same_map(a: L.GuidanceMap, b: L.GuidanceMap) -> None:
+    """Every attribute alike (arrays equal, the sampling tables too)."""
+    a._table(), b._table()
+    assert a.__dict__.keys() == b.__dict__.keys()
+    for k, v in a.__dict__.items():
+        w = b.__dict__[k]
+        if k in ("grid", "_connected"):
+            continue
+        if k == "_table_memo":
+            assert (v is None) == (w is None)
+            if v is not None:
+                assert all(np.array_equal(x, y) for x, y in zip(v, w, strict=True))
+        elif isinstance(v, np.ndarray) or v is None:
+            assert (v is None and w is None) or np.array_equal(v, w), k
+        else:
+            assert v == w, k
+
+
+@pytest.mark.parametrize("kind", ["network", "route", "raw", "massless"])
+def test_a_map_crosses_to_the_planning_process_whole(kind):
+    # the worker sends a map with everything __init__ derives already made; rebuilt here it is
+    # the same map, attribute for attribute (a new attribute not sent fails this test)
+    grid = _grid()
+    if kind == "network":
+        gm = L.GuidanceMap.from_model(grid, START, GOAL)
+    elif kind == "route":
+        gm = L.GuidanceMap.route(grid, START, GOAL)
+    elif kind == "raw":
+        gm = L.GuidanceMap.from_model(grid, START, GOAL, repair=False)
+    else:
+        gm = L.GuidanceMap(np.zeros(grid.shape, np.float32), grid)
+    back = L.GuidanceMap._from_wire(gm._wire(with_prob=kind != "route"), grid)
+    _same_map(gm, back)
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    if kind == "massless":  # uniform draws, with the map's one warning
+        with pytest.warns(RuntimeWarning, match="no mass"):
+            assert np.array_equal(gm.sample(200, rng_a), back.sample(200, rng_b))
+    else:
+        assert np.array_equal(gm.sample(200, rng_a), back.sample(200, rng_b))
+
+
 def test_raw_maps_have_no_early_band(worker):
     grid = _grid()
     fut = worker.submit(grid, START, GOAL, repair=False)

@@ -78,6 +78,7 @@ KINDS = (
 SUITES = {
     "quick": ("lwplan-bench", f"{RESULTS}/quick/summary.json"),
     "real": ("lwplan-bench --suite real", f"{RESULTS}/real/summary.json"),
+    "real-hard": ("lwplan-bench --suite real --part hard", f"{RESULTS}/real-hard/summary.json"),
 }
 
 #: The shipped model's evaluation files: (set, split and size label, file).
@@ -239,6 +240,7 @@ def block_guidance_when() -> str:
     rows, notes = [], []
     have_route = False
     sources = []
+    shown: set[str] = set()  # a task in two suites (the large map) is shown once, the first
     for suite in SUITES:
         settings = suite_settings(suite)
         default = settings.get("default") or next(iter(settings.values()))
@@ -255,7 +257,10 @@ def block_guidance_when() -> str:
         notes.append(note)
         sources.append(suite_line(suite, default.meta))
         for fam in default.families():
-            tasks = default.tasks_of(fam)
+            tasks = [t for t in default.tasks_of(fam) if t not in shown]
+            if not tasks:
+                continue
+            shown.update(tasks)
             base = [default.baseline(t)[1] for t in tasks]
             gv = list(default.vs_baseline(g, tasks).values()) if g else []
             row = [

@@ -56,7 +56,7 @@ from .validity import SegmentMotionValidator as SegmentMotionValidator
 from .validity import install_validity as install_validity
 from .validity import segment_validator as segment_validator
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"
 
 __all__ = [
     "GuidanceMap",

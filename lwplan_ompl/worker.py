@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import mmap
 import operator
 import os
 import socket
@@ -63,14 +62,16 @@ _OPTIONS = ("input_size", "native", "tta")
 
 #: byte alignment of the arrays in a map's memory file
 _ALIGN = 64
+#: anonymous memory files and descriptor passing (Linux); elsewhere maps go through the pipe
+_MEMORY_FILES = hasattr(os, "memfd_create") and hasattr(socket, "send_fds")
 
 
 def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> None:
     """Send a map's parts (:meth:`GuidanceMap._wire`): the values in the message, the arrays
     in one anonymous memory file whose descriptor follows the message over the socket. The
-    planning process maps that file instead of reading some 30 MB (a 2048 x 2048 map's
+    planning process reads that file at memory speed instead of some 30 MB (a 2048 x 2048 map's
     arrays) through the pipe in its planning thread, and a file without a name is freed with
-    its last mapping: nothing is left behind, whoever exits first."""
+    its last descriptor: nothing is left behind, whoever exits first."""
     arrays = {k: v for k, v in parts.items() if isinstance(v, np.ndarray)}
     if parts.get("table") is not None:
         arrays["table.cells"], arrays["table.cum"] = parts["table"]
@@ -78,6 +79,9 @@ def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> 
     for k, a in arrays.items():
         layout[k] = (a.dtype.str, a.shape, offset)
         offset += -(-a.nbytes // _ALIGN) * _ALIGN
+    if not _MEMORY_FILES:  # no anonymous memory files here: through the pipe
+        conn.send((kind, {"inline": parts}))
+        return
     meta = {k: v for k, v in parts.items() if k not in arrays and k != "table"}
     meta["arrays"] = layout
     meta["has_table"] = parts.get("table") is not None
@@ -94,22 +98,25 @@ def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> 
 
 
 def _recv_map(sock: socket.socket, meta: dict) -> dict:
-    """The parts :func:`_send_map` sent, their arrays mapped from the file that follows the
-    message (private copy-on-write pages: writable, and nothing goes back to the worker)."""
+    """The parts :func:`_send_map` sent, their arrays read from the file that follows the
+    message into arrays of this process (a copy at memory speed: a mapping would hold a
+    descriptor for as long as the map lives)."""
+    if "inline" in meta:
+        return meta["inline"]
     _, fds, _, _ = socket.recv_fds(sock, 1, 1)
     if len(fds) != 1:
         for fd in fds:
             os.close(fd)
         raise OSError("the guidance worker sent a map without its arrays")
+    parts = {k: v for k, v in meta.items() if k not in ("arrays", "has_table")}
     try:
-        size = os.fstat(fds[0]).st_size
-        mm = mmap.mmap(fds[0], size, flags=mmap.MAP_PRIVATE, prot=mmap.PROT_READ | mmap.PROT_WRITE)
+        for k, (dtype, shape, offset) in meta["arrays"].items():
+            a = np.empty(shape, dtype)
+            if a.nbytes and os.preadv(fds[0], [memoryview(a).cast("B")], offset) != a.nbytes:
+                raise OSError("the guidance worker sent a map cut short")
+            parts[k] = a
     finally:
         os.close(fds[0])
-    parts = {k: v for k, v in meta.items() if k not in ("arrays", "has_table")}
-    for k, (dtype, shape, offset) in meta["arrays"].items():
-        count = int(np.prod(shape, dtype=np.int64))
-        parts[k] = np.frombuffer(mm, dtype, count, offset).reshape(shape)
     parts["table"] = (
         (parts.pop("table.cells"), parts.pop("table.cum")) if meta["has_table"] else None
     )

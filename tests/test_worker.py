@@ -86,6 +86,21 @@ def test_a_map_crosses_to_the_planning_process_whole(kind):
         assert np.array_equal(gm.sample(200, rng_a), back.sample(200, rng_b))
 
 
+def test_maps_cross_in_memory_files_without_leaking_descriptors(worker):
+    # each map's arrays come in an anonymous memory file whose descriptor is closed once it
+    # is mapped: many requests leave the process with the descriptors it had
+    import os
+
+    grid = _grid()
+    worker.submit(grid, START, GOAL).result(60)
+    before = len(os.listdir("/proc/self/fd"))
+    for _ in range(20):
+        gm = worker.submit(grid, START, GOAL).result(60)
+    assert len(os.listdir("/proc/self/fd")) == before
+    gm.prob[0, 0] = 0.5  # the user's own copy: writable
+    assert gm.prob[0, 0] == 0.5
+
+
 def test_raw_maps_have_no_early_band(worker):
     grid = _grid()
     fut = worker.submit(grid, START, GOAL, repair=False)

@@ -164,13 +164,14 @@ def _serve(conn, checkpoint, backend: str, device: str, threads: int) -> None:
                 **options,
             )  # fmt: skip
             reply = None
+            parts = gm._wire()  # the sampling table made here, on the worker's core
         except LwplanError as exc:
             reply = ("error", str(exc))
         except Exception as exc:  # noqa: BLE001 - reported to the caller, one line
             reply = ("error", f"{type(exc).__name__}: {exc}")
         try:
-            if reply is None:  # the sampling table made here, on the worker's core
-                _send_map(conn, sock, "ok", gm._wire())
+            if reply is None:
+                _send_map(conn, sock, "ok", parts)
             else:
                 conn.send(reply)
         except OSError:

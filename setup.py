@@ -28,6 +28,7 @@ DEPENDS = [
     "lwplan_ompl/native_src/guided_objective.hpp",
     "lwplan_ompl/native_src/guided_sampler.hpp",
     "lwplan_ompl/native_src/ompl_layout.hpp",
+    "lwplan_ompl/native_src/plane_nearest.hpp",
     "lwplan_ompl/native_src/route_search.hpp",
 ]
 

@@ -143,7 +143,8 @@ def make_rrt_setup(
         start: (x, y) in world units (cells for the generator's unit grids).
         goal: (x, y) in world units.
         range_cells: RRT step size in cells.
-        validator: "native" (the compiled checker and motion validator), "segment"
+        validator: "native" (the compiled checker and motion validator, and the compiled
+            nearest-neighbour structure :func:`lwplan_ompl.native.plane_nearest`), "segment"
             (``lwplan_ompl``'s Python ones) or "table" (the Python checker and
             :class:`datagen.fastcheck.TableMotionValidator`, same answers, faster than
             "segment"; unit grids only).
@@ -161,6 +162,8 @@ def make_rrt_setup(
         "RRT", ss.getSpaceInformation(), range_cells=range_cells, resolution=grid.resolution
     )
     ss.setPlanner(planner)
+    if validator == "native":  # and its nearest neighbours: the same paths, sooner
+        lwplan_ompl.native.plane_nearest(planner, ss.getStateSpace())
     ss.setup()
     return ss
 

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._ompl import ob
+from ._ompl import ob, og, ou
 from .grid import OccupancyGrid
 from .segments import SegmentChecker
 
@@ -292,6 +292,45 @@ def guided_objective(si, goal: tuple[float, float]):
 def is_guided_objective(obj) -> bool:
     """Whether ``obj`` is the compiled guided objective."""
     return _module is not None and isinstance(obj, _module.GuidedPathLength)
+
+
+#: Goal bias and range an RRT carries for an instant while :func:`plane_nearest` finds its
+#: nearest-neighbour member (values no caller sets: the search needs them to be unique).
+_SLOT_BIAS = 0.0123456789012345
+_SLOT_RANGE = 1234.5678901234567
+
+
+def plane_nearest(planner, space) -> bool:
+    """Give OMPL's RRT (an ``og.RRT`` not set up yet, on a ``RealVectorStateSpace(2)``) the
+    compiled plane nearest-neighbour structure in place of OMPL's default (GNAT): the same
+    nearest motion (exact Euclidean distance, ties aside), found in a few dozen comparisons
+    instead of about a microsecond of metric-tree search. OMPL's planner keeps everything else.
+    The planner's member is found from a goal bias and range set for the purpose through the
+    wheel's bindings (and put back); True when installed, False (OMPL's default kept) for any
+    other planner or space, a planner set up already, or a member not found exactly once.
+    A seeded run finds the same paths as with OMPL's default (the seed it would take is
+    taken), only sooner."""
+    if _module is None or not status().enabled or type(planner) is not og.RRT:
+        return False
+    kind, dims = space_kind(space)
+    if kind != REAL_VECTOR or dims != 2:
+        return False
+    b = space.getBounds()
+    box = (float(b.low[0]), float(b.low[1]), float(b.high[0]), float(b.high[1]))
+    bias, step = planner.getGoalBias(), planner.getRange()
+    try:
+        planner.setGoalBias(_SLOT_BIAS)
+        planner.setRange(_SLOT_RANGE)
+        ok = _module.install_plane_nearest(planner, _SLOT_BIAS, _SLOT_RANGE, *box)
+    finally:
+        planner.setGoalBias(bias)
+        planner.setRange(step)
+    if ok:
+        # OMPL's default structure would take one seed from OMPL's seed sequence when the
+        # planner is set up (its random engine); taking it here keeps every later object's
+        # seed, so a seeded run draws what it drew with OMPL's structure
+        ou.RNG()
+    return bool(ok)
 
 
 #: Draws between two looks at a pending guidance future (a short interval: each look also lets

@@ -22,6 +22,11 @@ from datagen.scenes import generate_map
 from datagen.tasks import TaskSampler, default_min_distance
 from lwplan_ompl.segments import SegmentChecker
 
+#: the generator's paths here: the Python ones, and the compiled one where it is built
+VALIDATORS_HERE = ("segment", "table") + (
+    ("native",) if lwplan_ompl.native.status().enabled else ()
+)
+
 
 def _maps() -> list[np.ndarray]:
     rng = np.random.default_rng(5)
@@ -122,26 +127,28 @@ def test_ground_truth_is_the_same_with_either_validator(family: str) -> None:
     task = TaskSampler(free, default_min_distance(64, 64)).sample(rng)
     kw = dict(runs=8, seed=5, min_successes=1, max_iterations=5000)
     a = ground_truth(free, task.start, task.goal, validator="segment", **kw)
-    b = ground_truth(free, task.start, task.goal, validator="table", **kw)
     assert a.successes > 0
-    assert (a.successes, a.runs, a.iterations, a.kept) == (
-        b.successes,
-        b.runs,
-        b.iterations,
-        b.kept,
-    )
-    assert np.array_equal(a.counts, b.counts)
+    for v in VALIDATORS_HERE[1:]:  # the compiled path with its own nearest neighbours too
+        b = ground_truth(free, task.start, task.goal, validator=v, **kw)
+        assert (a.successes, a.runs, a.iterations, a.kept) == (
+            b.successes,
+            b.runs,
+            b.iterations,
+            b.kept,
+        ), v
+        assert np.array_equal(a.counts, b.counts), v
 
 
 def test_dataset_bytes_do_not_depend_on_the_validator(tmp_path: Path, monkeypatch) -> None:
     params = dict(count=4, size=(48, 48), runs=4, tasks_per_map=2, maps_per_shard=1, seed=8)
     out = {}
-    for v in ("segment", "table"):
+    for v in VALIDATORS_HERE:
         monkeypatch.setenv("LWPLAN_DATAGEN_VALIDATOR", v)
         run_job(tmp_path / v, Params(**params), workers=1, progress=False)
         files = sorted((tmp_path / v / "shards").glob("*.npy")) + [tmp_path / v / "manifest.json"]
         out[v] = {f.name: f.read_bytes() for f in files}
-    assert out["segment"] == out["table"]
+    for v in VALIDATORS_HERE[1:]:
+        assert out["segment"] == out[v], v
 
 
 def test_floor_benchmark_replays_the_same_trees(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+import lwplan_ompl as L
 from lwplan_ompl import (
     GridValidityChecker,
     OccupancyGrid,
@@ -322,3 +323,43 @@ def test_a_grid_and_its_compiled_copy_go_together():
     del ss, grid
     gc.collect()
     assert ref() is None  # no cache keeps a map (and its copies) alive
+
+
+@pytest.mark.skipif(not nat.status().enabled, reason="no compiled part")
+def test_plane_nearest_finds_the_paths_of_ompls_own_structure() -> None:
+    # OMPL's RRT with the compiled plane nearest neighbours: the same seeded paths as with
+    # OMPL's default structure (the same nearest motion, the same seeds), run after run
+    grid = L.load_map(DEMO_MAPS / "demo_rooms.png")
+    start, goal = (10.5, 10.5), (118.5, 118.5)
+
+    def paths(plane: bool) -> list:
+        L.seed_everything(3)
+        ss = L.make_setup(grid, start, goal, native=True)
+        p = L.make_planner("RRT", ss.getSpaceInformation(), range_cells=2.0)
+        ss.setPlanner(p)
+        if plane:
+            assert nat.plane_nearest(p, ss.getStateSpace())
+        assert p.getGoalBias() == 0.05 and p.getRange() == 2.0  # put back
+        ss.setup()
+        out = []
+        for _ in range(6):
+            ss.clear()
+            assert ss.solve(5.0) and ss.haveExactSolutionPath()
+            out.append([(s[0], s[1]) for s in ss.getSolutionPath().getStates()])
+        return out
+
+    assert paths(True) == paths(False)
+
+
+@pytest.mark.skipif(not nat.status().enabled, reason="no compiled part")
+def test_plane_nearest_leaves_other_planners_and_set_up_ones_alone() -> None:
+    grid = L.OccupancyGrid(np.ones((20, 20), bool))
+    ss = L.make_setup(grid, (1.5, 1.5), (18.5, 18.5), native=True)
+    si, space = ss.getSpaceInformation(), ss.getStateSpace()
+    assert not nat.plane_nearest(L.og.RRTstar(si), space)  # not RRT
+    ready = L.og.RRT(si)
+    ss.setPlanner(ready)
+    ss.setup()
+    assert not nat.plane_nearest(ready, space)  # its structure is made already
+    se2 = L.make_setup(grid, (1.5, 1.5), (18.5, 18.5), space="se2", native=True)
+    assert not nat.plane_nearest(L.og.RRT(se2.getSpaceInformation()), se2.getStateSpace())

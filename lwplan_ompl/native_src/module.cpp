@@ -21,6 +21,7 @@
 #include "guided_objective.hpp"
 #include "guided_sampler.hpp"
 #include "ompl_layout.hpp"
+#include "plane_nearest.hpp"
 #include "route_search.hpp"
 
 namespace bp = boost::python;
@@ -360,6 +361,23 @@ bp::object py_least_cost_route(const bp::object &cost, long h, long w, long sr, 
     return bp::make_tuple(bp::object(bp::handle<>(out)), total);
 }
 
+// install_plane_nearest(planner, bias, range, lox, loy, hix, hiy): give an og.RRT that
+// is not set up yet a PlaneNearest (plane_nearest.hpp) in place of OMPL's default structure.
+// The caller has just set the planner's goal bias to `bias` and its range to `range` through
+// the wheel's bindings; the member is found from them. False (the planner untouched) when it
+// is not found exactly once.
+bool py_install_plane_nearest(const bp::object &planner, double bias, double range, double lox,
+                              double loy, double hix, double hiy) {
+    ompl::geometric::RRT *p = bp::extract<ompl::geometric::RRT *>(planner);
+    auto nearest = std::make_shared<PlaneNearest>(lox, loy, hix, hiy);
+    const long off = rrt_nearest_slot(p, bias, range, 1024);
+    if (off < 0) return false;
+    using Slot = std::shared_ptr<ompl::NearestNeighbors<RRTMotion *>>;
+    auto *slot = reinterpret_cast<Slot *>(reinterpret_cast<unsigned char *>(p) + off);
+    *slot = std::move(nearest);
+    return true;
+}
+
 void translate_invalid_argument(const std::invalid_argument &e) {
     PyErr_SetString(PyExc_ValueError, e.what());
 }
@@ -374,6 +392,7 @@ BOOST_PYTHON_MODULE(_native) {
         sizeof(ob::StateValidityCheckerSpecs));
 
     bp::def("least_cost_route", &py_least_cost_route);
+    bp::def("install_plane_nearest", &py_install_plane_nearest);
 
     bp::class_<GridWalk, std::shared_ptr<GridWalk>, boost::noncopyable>("Grid", bp::no_init)
         .def("__init__", bp::make_constructor(&make_grid))

@@ -17,6 +17,7 @@
 #include <random>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace ompl {
 namespace control {
@@ -182,4 +183,43 @@ class OptimizationObjective {
 };
 
 }  // namespace base
+
+// The nearest-neighbour interface OMPL's planners keep their trees in (datastructures/
+// NearestNeighbors.h in 1.7.0): the virtual functions in their order, the distance as the one
+// data member. PlaneNearest (plane_nearest.hpp) implements it for RRT's motions.
+template <typename T>
+class NearestNeighbors {
+  public:
+    using DistanceFunction = std::function<double(const T &, const T &)>;
+    NearestNeighbors() = default;
+    NearestNeighbors(const NearestNeighbors &) = delete;
+    NearestNeighbors &operator=(const NearestNeighbors &) = delete;
+    virtual ~NearestNeighbors() = default;
+    virtual void setDistanceFunction(const DistanceFunction &fn) { distFun_ = fn; }
+    virtual bool reportsSortedResults() const = 0;
+    virtual void clear() = 0;
+    virtual void add(const T &data) = 0;
+    virtual void add(const std::vector<T> &data) {
+        for (const T &d : data) add(d);
+    }
+    virtual bool remove(const T &data) = 0;
+    virtual T nearest(const T &data) const = 0;
+    virtual void nearestK(const T &data, std::size_t k, std::vector<T> &nbh) const = 0;
+    virtual void nearestR(const T &data, double radius, std::vector<T> &nbh) const = 0;
+    virtual std::size_t size() const = 0;
+    virtual void list(std::vector<T> &data) const = 0;
+
+  protected:
+    DistanceFunction distFun_;
+};
+
+namespace geometric {
+// Only named: boost.python finds the wheel's planner object by this name, and RRT's motions
+// are only handled by pointer (their layout: plane_nearest.hpp).
+class RRT {
+  public:
+    class Motion;
+    RRT() = delete;
+};
+}  // namespace geometric
 }  // namespace ompl

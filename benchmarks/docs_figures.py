@@ -386,22 +386,21 @@ def block_suite_real() -> str:
     return _suite_tables("real")
 
 
-def block_twins_quick() -> str:
+def _twins(suite: str) -> str:
     return (
-        _twin_table("quick")
+        _twin_table(suite)
         + "\n\nSource: "
-        + suite_line("quick", next(iter(suite_settings("quick").values())).meta)
+        + suite_line(suite, next(iter(suite_settings(suite).values())).meta)
         + "."
     )
+
+
+def block_twins_quick() -> str:
+    return _twins("quick")
 
 
 def block_twins_real() -> str:
-    return (
-        _twin_table("real")
-        + "\n\nSource: "
-        + suite_line("real", next(iter(suite_settings("real").values())).meta)
-        + "."
-    )
+    return _twins("real")
 
 
 def block_large_map() -> str:
@@ -498,6 +497,8 @@ BLOCKS: dict[str, Callable[[], str]] = {
     "suite-real": block_suite_real,
     "twins-quick": block_twins_quick,
     "twins-real": block_twins_real,
+    "suite-real-hard": lambda: _suite_tables("real-hard"),
+    "twins-real-hard": lambda: _twins("real-hard"),
     "large-map": block_large_map,
     "huge-map": block_huge_map,
     "route-speed": block_route_speed,

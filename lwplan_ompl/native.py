@@ -303,13 +303,14 @@ _SLOT_RANGE = 1234.5678901234567
 def plane_nearest(planner, space) -> bool:
     """Give OMPL's RRT (an ``og.RRT`` not set up yet, on a ``RealVectorStateSpace(2)``) the
     compiled plane nearest-neighbour structure in place of OMPL's default (GNAT): the same
-    nearest motion (exact Euclidean distance, ties aside), found in a few dozen comparisons
-    instead of about a microsecond of metric-tree search. OMPL's planner keeps everything else.
-    The planner's member is found from a goal bias and range set for the purpose through the
-    wheel's bindings (and put back); True when installed, False (OMPL's default kept) for any
-    other planner or space, a planner set up already, or a member not found exactly once.
-    A seeded run finds the same paths as with OMPL's default (the seed it would take is
-    taken), only sooner."""
+    nearest motion (exact Euclidean distance, ties aside), found in a 2-d tree on (x, y)
+    instead of a metric tree that calls a distance function for every comparison. OMPL's
+    planner keeps everything else. The planner's member is found from a goal bias and range
+    set for the purpose through the wheel's bindings (and put back); True when installed,
+    False (OMPL's default kept) for any other planner or space, a planner set up already, or
+    a member not found exactly once. Installed just before the planner is set up (as the
+    dataset generator does), a seeded run finds the same paths as with OMPL's default, since
+    the seed the default would take at set-up is taken here."""
     if _module is None or not status().enabled or type(planner) is not og.RRT:
         return False
     kind, dims = space_kind(space)

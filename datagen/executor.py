@@ -38,7 +38,7 @@ import traceback
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from nets.processes import die_with_parent
+from nets.processes import die_with_parent, interrupts_held
 
 __all__ = ["SchedulerError", "connect_dask", "imap_unordered", "run_fresh"]
 
@@ -142,12 +142,14 @@ def _iter_pool(
     poll: Callable[[], None] | None,
 ) -> Iterator[tuple[int, Any]]:
     ctx = mp.get_context("spawn")
-    pool = ctx.Pool(
-        min(max(1, workers), len(jobs)),
-        initializer=initializer,
-        initargs=initargs,
-    )
+    pool = None
     try:
+        with interrupts_held():  # every worker started whole; a stop comes after, to the except
+            pool = ctx.Pool(
+                min(max(1, workers), len(jobs)),
+                initializer=initializer,
+                initargs=initargs,
+            )
         pid = os.getpid()
         results = pool.imap_unordered(_indexed, [(fn, i, j, pid) for i, j in enumerate(jobs)], 1)
         for _ in range(len(jobs)):
@@ -163,10 +165,12 @@ def _iter_pool(
                 poll()
         pool.close()
     except BaseException:
-        pool.terminate()
+        if pool is not None:
+            pool.terminate()
         raise
     finally:
-        pool.join()
+        if pool is not None:
+            pool.join()
 
 
 def _iter_dask(
@@ -244,9 +248,10 @@ def _iter_fresh(
                     args=(send, fn, i, job, initializer, initargs, pid),
                     daemon=True,
                 )
-                proc.start()
-                send.close()
-                running[recv] = (proc, i)
+                with interrupts_held():  # started whole and known to the clean-up below
+                    proc.start()
+                    send.close()
+                    running[recv] = (proc, i)
             ready = wait(list(running), timeout=0.2)
             if not ready:
                 if poll is not None:

@@ -4,6 +4,8 @@ processes that never outlive the process that started them.
 * :func:`sigterm_as_interrupt`: inside it, SIGTERM raises ``KeyboardInterrupt`` in the main
   thread, so ``kill PID`` takes the path Ctrl-C takes (workers stopped, finished files kept,
   one line, exit code 130) instead of killing the process where it stands.
+* :func:`interrupts_held`: around the start of worker processes, so that a stop cannot cut a
+  start short (the half-started process would print a traceback).
 * :func:`die_with_parent`: called first thing in a worker process, it asks Linux to send the
   worker SIGKILL when its parent goes away (``prctl(PR_SET_PDEATHSIG)`` through ``ctypes``),
   so a parent killed with SIGKILL leaves no worker computing and writing behind it. If the
@@ -26,7 +28,7 @@ import sys
 import threading
 from collections.abc import Iterator
 
-__all__ = ["die_with_parent", "loader_worker_init", "sigterm_as_interrupt"]
+__all__ = ["die_with_parent", "interrupts_held", "loader_worker_init", "sigterm_as_interrupt"]
 
 _PR_SET_PDEATHSIG = 1
 
@@ -48,6 +50,31 @@ def sigterm_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+@contextlib.contextmanager
+def interrupts_held() -> Iterator[None]:
+    """Within the block, SIGINT and SIGTERM are held and delivered at its end (to the handlers
+    in place before it). For starting worker processes: a ``spawn``-ed process whose start is
+    cut short reads an empty pipe and prints a traceback of its own, which a stopped tool must
+    not show. Main thread only (elsewhere, and where signals cannot be set, the block runs
+    unchanged)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        came.append(signum)
+
+    old = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        if came:
+            signal.raise_signal(came[0])
 
 
 def die_with_parent(parent_pid: int | None = None) -> None:

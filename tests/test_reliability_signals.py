@@ -242,3 +242,17 @@ def test_a_loader_worker_stays_quiet_when_the_main_process_drops_its_handle_pipe
     assert r.returncode == 0, r.stderr
     assert "ValueError: kept" in r.stderr
     assert "Reset" not in r.stderr and "BrokenPipe" not in r.stderr and "EOFError" not in r.stderr
+
+
+def test_a_stop_while_workers_start_comes_after_they_started() -> None:
+    # a stop that arrived while worker processes were being started is delivered when the
+    # start is over: a spawned process cut short in its start prints a traceback of its own
+    from nets.processes import interrupts_held, sigterm_as_interrupt
+
+    reached = []
+    with sigterm_as_interrupt(), pytest.raises(KeyboardInterrupt), interrupts_held():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)  # the signal has come: the block goes on
+        reached.append(True)
+    assert reached == [True]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back

@@ -72,6 +72,9 @@ def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> 
     planning process reads that file at memory speed instead of some 30 MB (a 2048 x 2048 map's
     arrays) through the pipe in its planning thread, and a file without a name is freed with
     its last descriptor: nothing is left behind, whoever exits first."""
+    if not _MEMORY_FILES:  # no anonymous memory files here: through the pipe
+        conn.send((kind, {"inline": parts}))
+        return
     arrays = {k: v for k, v in parts.items() if isinstance(v, np.ndarray)}
     if parts.get("table") is not None:
         arrays["table.cells"], arrays["table.cum"] = parts["table"]
@@ -79,9 +82,6 @@ def _send_map(conn: Connection, sock: socket.socket, kind: str, parts: dict) -> 
     for k, a in arrays.items():
         layout[k] = (a.dtype.str, a.shape, offset)
         offset += -(-a.nbytes // _ALIGN) * _ALIGN
-    if not _MEMORY_FILES:  # no anonymous memory files here: through the pipe
-        conn.send((kind, {"inline": parts}))
-        return
     meta = {k: v for k, v in parts.items() if k not in arrays and k != "table"}
     meta["arrays"] = layout
     meta["has_table"] = parts.get("table") is not None
